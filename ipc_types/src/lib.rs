@@ -1,0 +1,60 @@
+//! Every type that crosses seeker's shared memory, and nothing else.
+//!
+//! All types are `#[repr(C)]`, `Copy`, fixed-capacity and pointer-free so that a subscriber in another
+//! process can read them in place. Each carries an iceoryx2 type name `seeker.<Name>.v<N>`; iceoryx2
+//! refuses to connect ports whose type name, size or alignment differ, and the schema version in
+//! [`MsgHeader`] catches a peer built from an older layout under the same name.
+//!
+//! # Layout
+//! - [`header`]: the common [`MsgHeader`] and the [`Message`] / [`SliceMessage`] contracts.
+//! - [`name`]: fixed-capacity names (frame ids, robot ids, service names).
+//! - [`pose`]: poses and twists.
+//! - [`image`]: depth (`f32` metres) and RGB (`u8`) images with their camera model.
+//! - [`grid`]: multi-layer BEV grids (occupancy, explored) with origin and resolution.
+//! - [`frontier`]: frontier candidate lists.
+//! - [`scan`]: planar LiDAR scans.
+//! - [`motion`]: odometry and velocity commands.
+//! - [`system`]: heartbeats, control requests, the simulation clock and profiles.
+//!
+//! Enumerations are carried as integer constants, never as Rust `enum`s: a corrupt or newer peer can
+//! write any bit pattern into shared memory, and an out-of-range `enum` discriminant is undefined
+//! behaviour while an unknown integer is just an unknown value.
+
+pub mod frontier;
+pub mod grid;
+pub mod header;
+pub mod image;
+pub mod motion;
+pub mod name;
+pub mod pose;
+pub mod scan;
+pub mod system;
+
+pub use frontier::{Frontier, FrontierList};
+pub use grid::{GridMap, layer_kind};
+pub use header::{Message, MsgHeader, SliceMessage};
+pub use image::{CameraIntrinsics, DepthImage, RgbImage};
+pub use motion::{Odometry, VelocityCommand};
+pub use name::Name;
+pub use pose::{Pose3, PoseStamped, Twist2};
+pub use scan::LaserScan;
+pub use system::{
+    ClockTick, Control, Heartbeat, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport, RawBytes,
+    control_command, service_state,
+};
+
+/// Implements [`Message`] for a struct whose first field is `header: MsgHeader`.
+macro_rules! impl_message {
+    ($ty:ty, $version:expr) => {
+        impl $crate::header::Message for $ty {
+            const SCHEMA_VERSION: u32 = $version;
+            fn header(&self) -> &$crate::header::MsgHeader {
+                &self.header
+            }
+            fn header_mut(&mut self) -> &mut $crate::header::MsgHeader {
+                &mut self.header
+            }
+        }
+    };
+}
+pub(crate) use impl_message;

@@ -1,0 +1,140 @@
+//! System topics: heartbeats (`sys/heartbeat`), control (`sys/control`), clock (`sys/clock`) and
+//! profiles (`sys/profile`).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::{
+    header::{MsgHeader, SliceMessage},
+    impl_message,
+    name::Name,
+};
+
+/// Values of [`Heartbeat::state`].
+pub mod service_state {
+    /// Initialising: ports are being created.
+    pub const STARTING: u32 = 1;
+    /// Running its loop.
+    pub const RUNNING: u32 = 2;
+    /// Shutting down after a stop request.
+    pub const STOPPING: u32 = 3;
+}
+
+/// Liveness signal every service sends every 100 ms on `sys/heartbeat`.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.Heartbeat.v1")]
+pub struct Heartbeat {
+    pub header: MsgHeader,
+    /// Service instance name as given in the pipeline.
+    pub service: Name,
+    pub pid: u32,
+    /// A [`service_state`] value.
+    pub state: u32,
+    /// Time since the process started, wall clock.
+    pub uptime_ns: u64,
+}
+impl_message!(Heartbeat, 1);
+
+/// Values of [`Control::command`].
+pub mod control_command {
+    /// Orchestrator → service: stop cooperatively (finish the callback, release ports, exit 0).
+    pub const SHUTDOWN: u32 = 1;
+    /// Service → orchestrator: the mission is over; end the run with exit code [`super::Control::arg`].
+    pub const END_RUN: u32 = 2;
+}
+
+/// A control request on `sys/control`.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.Control.v1")]
+pub struct Control {
+    pub header: MsgHeader,
+    /// A [`control_command`] value.
+    pub command: u32,
+    pub _reserved: u32,
+    /// Service the request is for (`"*"` = every service) or, for `END_RUN`, the sender.
+    pub target: Name,
+    /// Command argument (exit code for `END_RUN`).
+    pub arg: i64,
+}
+impl_message!(Control, 1);
+
+/// The simulator's clock on `sys/clock`; services in simulation read time from it.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.ClockTick.v1")]
+pub struct ClockTick {
+    pub header: MsgHeader,
+    /// Simulated time in nanoseconds since the start of the episode.
+    pub sim_time_ns: u64,
+    /// Simulated seconds per wall second the simulator aims for.
+    pub real_time_factor: f64,
+}
+impl_message!(ClockTick, 1);
+
+/// Most callbacks one [`ProfileReport`] describes.
+pub const PROFILE_MAX_ENTRIES: usize = 16;
+
+/// Statistics of one callback since the service started (nanoseconds).
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.ProfileEntry.v1")]
+pub struct ProfileEntry {
+    /// Callback name: the input topic or timer name.
+    pub name: Name,
+    pub count: u64,
+    /// Callbacks that returned an error (input dropped).
+    pub errors: u64,
+    /// Messages refused before the callback (wrong schema version or size).
+    pub refused: u64,
+    pub proc_p50_ns: u64,
+    pub proc_p90_ns: u64,
+    pub proc_p99_ns: u64,
+    pub proc_max_ns: u64,
+    /// Message age at receipt: run clock now − header stamp.
+    pub age_p50_ns: u64,
+    pub age_p90_ns: u64,
+    pub age_p99_ns: u64,
+    pub age_max_ns: u64,
+}
+
+/// A service's profile, published once a second on `sys/profile`; cumulative since start.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.ProfileReport.v1")]
+pub struct ProfileReport {
+    pub header: MsgHeader,
+    pub service: Name,
+    pub pid: u32,
+    /// Entries used in `entries`.
+    pub entry_count: u32,
+    /// User + system CPU time of the process.
+    pub cpu_time_ns: u64,
+    /// Peak resident set size of the process.
+    pub max_rss_kb: u64,
+    /// All callbacks together.
+    pub total: ProfileEntry,
+    pub entries: [ProfileEntry; PROFILE_MAX_ENTRIES],
+}
+impl_message!(ProfileReport, 1);
+
+/// An opaque byte payload (benchmarks, fixtures): `len` bytes.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.RawBytes.v1")]
+pub struct RawBytes {
+    pub header: MsgHeader,
+    pub len: u64,
+    /// Publisher's monotonic clock right before sending, for one-way latency measurements.
+    pub sent_mono_ns: u64,
+    /// Checksum of the payload as the publisher defines it (fixtures: sum of bytes).
+    pub checksum: u64,
+}
+impl_message!(RawBytes, 1);
+
+impl SliceMessage for RawBytes {
+    type Element = u8;
+    fn expected_len(&self) -> usize {
+        self.len as usize
+    }
+}

@@ -1,0 +1,134 @@
+//! Per-callback processing time and message age, as HDR histograms, summarised into
+//! [`ProfileReport`]s for `sys/profile`.
+
+use hdrhistogram::Histogram;
+use ipc_types::{Name, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport};
+
+/// Largest value a histogram tracks (60 s); larger ones are clamped.
+const MAX_TRACKED_NS: u64 = 60_000_000_000;
+
+/// Statistics of one callback.
+#[derive(Debug, Clone)]
+pub struct CallbackStats {
+    name: String,
+    proc_ns: Histogram<u64>,
+    age_ns: Histogram<u64>,
+    errors: u64,
+    refused: u64,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, MAX_TRACKED_NS, 3).expect("static histogram bounds are valid")
+}
+
+impl CallbackStats {
+    fn new(name: &str) -> Self {
+        Self { name: name.to_owned(), proc_ns: histogram(), age_ns: histogram(), errors: 0, refused: 0 }
+    }
+
+    fn entry(&self) -> ProfileEntry {
+        let q = |h: &Histogram<u64>, q: f64| if h.is_empty() { 0 } else { h.value_at_quantile(q) };
+        ProfileEntry {
+            name: Name::new(&self.name),
+            count: self.proc_ns.len(),
+            errors: self.errors,
+            refused: self.refused,
+            proc_p50_ns: q(&self.proc_ns, 0.5),
+            proc_p90_ns: q(&self.proc_ns, 0.9),
+            proc_p99_ns: q(&self.proc_ns, 0.99),
+            proc_max_ns: self.proc_ns.max(),
+            age_p50_ns: q(&self.age_ns, 0.5),
+            age_p90_ns: q(&self.age_ns, 0.9),
+            age_p99_ns: q(&self.age_ns, 0.99),
+            age_max_ns: self.age_ns.max(),
+        }
+    }
+}
+
+/// Index of a callback in a [`Profiler`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CallbackId(usize);
+
+/// Collects statistics for every callback of a service, plus their sum.
+#[derive(Debug, Clone)]
+pub struct Profiler {
+    total: CallbackStats,
+    callbacks: Vec<CallbackStats>,
+}
+
+impl Default for Profiler {
+    fn default() -> Self {
+        Self { total: CallbackStats::new("total"), callbacks: Vec::new() }
+    }
+}
+
+impl Profiler {
+    /// Registers a callback by name (topic or timer).
+    pub fn register(&mut self, name: &str) -> CallbackId {
+        self.callbacks.push(CallbackStats::new(name));
+        CallbackId(self.callbacks.len() - 1)
+    }
+
+    /// Records one callback run; `age_ns` is the message age at receipt, if it has one.
+    pub fn record(&mut self, id: CallbackId, proc_ns: u64, age_ns: Option<u64>, failed: bool) {
+        let proc_ns = proc_ns.clamp(1, MAX_TRACKED_NS);
+        for s in [&mut self.callbacks[id.0], &mut self.total] {
+            s.proc_ns.saturating_record(proc_ns);
+            if let Some(age) = age_ns {
+                s.age_ns.saturating_record(age.clamp(1, MAX_TRACKED_NS));
+            }
+            if failed {
+                s.errors += 1;
+            }
+        }
+    }
+
+    /// Counts a message refused before its callback.
+    pub fn record_refused(&mut self, id: CallbackId) {
+        self.callbacks[id.0].refused += 1;
+        self.total.refused += 1;
+    }
+
+    /// The summary of the callback named `name`, if registered.
+    pub fn entry(&self, name: &str) -> Option<ProfileEntry> {
+        self.callbacks.iter().find(|c| c.name == name).map(CallbackStats::entry)
+    }
+
+    /// Fills a report's statistics (the first 16 callbacks; the total covers all).
+    pub fn fill(&self, report: &mut ProfileReport) {
+        report.total = self.total.entry();
+        let n = self.callbacks.len().min(PROFILE_MAX_ENTRIES);
+        for (slot, cb) in report.entries.iter_mut().zip(&self.callbacks[..n]) {
+            *slot = cb.entry();
+        }
+        report.entry_count = n as u32;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_and_counts_reach_the_report() {
+        let mut p = Profiler::default();
+        let a = p.register("sensor/frame");
+        let b = p.register("tick");
+        for i in 1..=100u64 {
+            p.record(a, i * 1_000, Some(i * 10_000), i == 100);
+        }
+        p.record(b, 5, None, false);
+        p.record_refused(a);
+        let mut r = ProfileReport::default();
+        p.fill(&mut r);
+        assert_eq!(r.entry_count, 2);
+        let e = r.entries[0];
+        assert_eq!(e.name.as_str(), "sensor/frame");
+        assert_eq!((e.count, e.errors, e.refused), (100, 1, 1));
+        assert!((49_000..=51_000).contains(&e.proc_p50_ns), "{}", e.proc_p50_ns);
+        assert!((99_000..=100_100).contains(&e.proc_max_ns));
+        assert!((980_000..=1_001_000).contains(&e.age_p99_ns), "{}", e.age_p99_ns);
+        assert_eq!(r.total.count, 101);
+        assert_eq!(r.entries[1].age_max_ns, 0, "a timer has no message age");
+    }
+}

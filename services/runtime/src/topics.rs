@@ -1,0 +1,53 @@
+//! Names and QoS of the system topics every process shares. Every opener of a topic must ask for
+//! the same QoS (iceoryx2 treats QoS on open as minimum requirements), so they are defined once here.
+
+use crate::ports::Qos;
+
+/// Liveness signals, one per service every 100 ms.
+pub const HEARTBEAT: &str = "sys/heartbeat";
+/// Control requests (orchestrator → services: shutdown; services → orchestrator: end of run).
+pub const CONTROL: &str = "sys/control";
+/// Per-service profiles, once a second.
+pub const PROFILE: &str = "sys/profile";
+/// The simulator's clock.
+pub const CLOCK: &str = "sys/clock";
+
+/// Most processes in one run (services plus orchestrator and tools).
+pub const MAX_PROCESSES: usize = 48;
+
+/// QoS of `sys/heartbeat` and `sys/profile`: every process publishes, the orchestrator listens.
+pub fn many_to_few() -> Qos {
+    Qos {
+        max_publishers: MAX_PROCESSES,
+        max_subscribers: 4,
+        buffer: 256,
+        history: 0,
+        max_nodes: MAX_PROCESSES + 4,
+        ..Qos::default()
+    }
+}
+
+/// QoS of `sys/control`: everyone may publish and everyone listens.
+pub fn many_to_many() -> Qos {
+    Qos {
+        max_publishers: MAX_PROCESSES,
+        max_subscribers: MAX_PROCESSES,
+        buffer: 16,
+        history: 0,
+        max_nodes: MAX_PROCESSES + 4,
+        ..Qos::default()
+    }
+}
+
+/// QoS of `sys/clock`: the simulator publishes, every service listens; the last tick is kept so a
+/// late joiner knows the time at once.
+pub fn clock() -> Qos {
+    Qos {
+        max_publishers: 2,
+        max_subscribers: MAX_PROCESSES,
+        buffer: 4,
+        history: 1,
+        max_nodes: MAX_PROCESSES + 4,
+        ..Qos::default()
+    }
+}
