@@ -29,7 +29,30 @@ pub mod topics;
 pub use clock::Clock;
 pub use config::{ConfigError, load_config};
 pub use env::{ClockMode, RunEnv, ServiceArgs};
-pub use executor::{CallbackResult, Ctx, Executor, Runtime, RuntimeError, StopReason, WaitMode};
+pub use executor::{
+    CallbackResult, Ctx, Executor, Runtime, RuntimeError, RuntimeOptions, StopReason, WaitMode,
+};
 pub use ports::{
     Publisher, Qos, ReceiveError, Refusal, SlicePublisher, SliceSample, SliceSubscriber, Subscriber,
 };
+
+/// What a service's entry point returns: why its loop ended, or why it could not run.
+pub type ServiceResult = Result<StopReason, Box<dyn std::error::Error + Send + Sync>>;
+
+/// A service's entry point, as the `seeker service <role>` registry holds it.
+pub type ServiceMain = fn(ServiceArgs) -> ServiceResult;
+
+/// Process exit code for a service's result: 0 after a requested stop, 1 otherwise.
+pub fn exit_code(result: &ServiceResult) -> i32 {
+    match result {
+        Ok(StopReason::Failed(reason)) => {
+            tracing::error!(reason, "service failed");
+            1
+        }
+        Ok(_) => 0,
+        Err(e) => {
+            tracing::error!(error = %e, "service could not run");
+            1
+        }
+    }
+}
