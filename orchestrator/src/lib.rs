@@ -1,1 +1,18 @@
+//! The `seeker` binary's library: the CLI, the pipeline config, the supervisor and its report.
+//!
+//! # Layout
+//! - [`cli`]: `seeker run | service | bench | roles`.
+//! - [`pipeline`]: typed `configs/pipeline.toml`.
+//! - [`supervisor`]: bring-up, supervision, restarts, ordered shutdown.
+//! - [`process`]: process groups, signals, reaping with resource usage.
+//! - [`shm`]: the run's shared-memory footprint and its cleanup.
+//! - [`report`]: `report.json`.
+//! - [`registry`]: the roles a service process can play.
 
+pub mod cli;
+pub mod pipeline;
+pub mod process;
+pub mod registry;
+pub mod report;
+pub mod shm;
+pub mod supervisor;

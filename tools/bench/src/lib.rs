@@ -1,1 +1,10 @@
+//! Benchmarks behind `seeker bench <what>`. Each prints a readable table and, with `--json`, one
+//! object `{"bench", "results": [{name, unit, p50, p99, max, …}], "ratios": [{name, value}]}`.
+//!
+//! # Layout
+//! - [`ipc`]: one-way latency of large payloads between two real processes, zero-copy (WaitSet
+//!   wake-up and low-latency spin) against a Unix domain socket, side by side.
+//! - [`report`]: the common result shape.
 
+pub mod ipc;
+pub mod report;

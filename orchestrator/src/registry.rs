@@ -1,0 +1,15 @@
+//! Every role `seeker service <role>` can play.
+
+use seeker_runtime::ServiceMain;
+
+/// Roles by name: the navigation services as they land, and the fixtures.
+pub fn roles() -> Vec<(&'static str, ServiceMain)> {
+    let mut roles: Vec<(&'static str, ServiceMain)> = Vec::new();
+    roles.extend_from_slice(seeker_fixtures::ROLES);
+    roles
+}
+
+/// The entry point of `role`.
+pub fn find(role: &str) -> Option<ServiceMain> {
+    roles().into_iter().find(|(n, _)| *n == role).map(|(_, f)| f)
+}
