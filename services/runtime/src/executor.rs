@@ -509,10 +509,16 @@ impl<S: 'static> Executor<S> {
         let reason = loop {
             let now = Instant::now();
             // Timers are armed once the run clock has a value (a sim clock starts at its first tick).
+            // Simulated timers are phase-aligned to the episode clock (multiples of their period),
+            // so a replay fires them at the same simulated instants however late the service starts.
             if !timers_armed && (!rt.ctx.clock.is_sim() || rt.ctx.now_ns() > 0) {
                 let t0 = rt.ctx.now_ns();
                 for t in &mut timers {
-                    t.next_ns = t0.saturating_add(t.period_ns);
+                    t.next_ns = if rt.ctx.clock.is_sim() {
+                        (t0 / t.period_ns + 1) * t.period_ns
+                    } else {
+                        t0.saturating_add(t.period_ns)
+                    };
                 }
                 timers_armed = true;
             }

@@ -24,6 +24,7 @@ pub mod logging;
 pub mod ports;
 pub mod procstat;
 pub mod profile;
+pub mod testing;
 pub mod topics;
 
 pub use clock::Clock;

@@ -1,0 +1,268 @@
+//! Ports and the executor across two iceoryx2 nodes of one namespace: bad messages are refused
+//! and the service goes on, stop requests end the loop, the simulated clock drives timers.
+
+use std::sync::mpsc;
+use std::thread;
+use std::time::{Duration, Instant};
+
+use ipc_types::{
+    CameraIntrinsics, ClockTick, Control, DepthImage, Heartbeat, MsgHeader, Name, ProfileReport,
+    RawBytes, control_command,
+};
+use seeker_runtime::ports::PortError;
+use seeker_runtime::testing::IsolatedEnv;
+use seeker_runtime::{
+    ClockMode, Executor, Qos, ReceiveError, Refusal, Runtime, RuntimeOptions, StopReason, WaitMode,
+    topics,
+};
+
+fn raw(len: u64, checksum: u64) -> RawBytes {
+    RawBytes { header: MsgHeader::default(), len, checksum, sent_mono_ns: 0 }
+}
+
+#[test]
+fn a_subscriber_of_another_type_is_refused_at_open_with_a_clear_error() {
+    let iso = IsolatedEnv::new("rta");
+    let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
+    let _p = rt.slice_publisher::<RawBytes>("t/frames", Qos::default()).unwrap();
+    let rt2 = Runtime::new(RuntimeOptions::new("sub", iso.env.clone())).unwrap();
+    let err = rt2.slice_subscriber::<DepthImage>("t/frames", Qos::default()).unwrap_err();
+    assert!(matches!(err, PortError::IncompatibleType { .. }), "{err:?}");
+    let msg = err.to_string();
+    assert!(msg.contains("t/frames") && msg.contains("DepthImage"), "{msg}");
+    // Same header type, other element type: also refused.
+    let err = rt2.subscriber::<RawBytes>("t/frames", Qos::default()).unwrap_err();
+    assert!(matches!(err, PortError::IncompatibleType { .. }), "{err:?}");
+}
+
+#[test]
+fn wrong_schema_versions_and_sizes_are_refused_and_later_messages_still_arrive() {
+    let iso = IsolatedEnv::new("rtb");
+    let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
+    let mut p = rt.slice_publisher::<RawBytes>("t/bytes", Qos::sized(64)).unwrap();
+    let s = rt.slice_subscriber::<RawBytes>("t/bytes", Qos::default()).unwrap();
+
+    let mut old = raw(4, 0);
+    old.header.schema_version = 7;
+    p.send_unvalidated(old, &[1, 2, 3, 4]).unwrap();
+    match s.receive() {
+        Err(ReceiveError::Refused { refusal: Refusal::SchemaVersion { got: 7, expected: 1 }, .. }) => {}
+        other => panic!("expected a version refusal, got {:?}", other.map(|o| o.is_some())),
+    }
+
+    let mut short = raw(100, 0);
+    short.header.schema_version = 1;
+    p.send_unvalidated(short, &[0; 50]).unwrap();
+    match s.receive() {
+        Err(ReceiveError::Refused { refusal: Refusal::Length { got: 50, expected: 100 }, .. }) => {}
+        other => panic!("expected a length refusal, got {:?}", other.map(|o| o.is_some())),
+    }
+
+    p.send_slice(raw(3, 6), &[1, 2, 3]).unwrap();
+    let good = s.receive().unwrap().expect("the good message arrives");
+    assert_eq!(good.payload(), &[1, 2, 3]);
+    assert_eq!(good.header().header.schema_version, 1);
+    assert!(s.receive().unwrap().is_none());
+
+    // A length mismatch is also caught on the sending side.
+    assert!(p.send_slice(raw(5, 0), &[1, 2]).is_err());
+}
+
+#[test]
+fn a_fixed_message_of_another_schema_version_is_refused() {
+    let iso = IsolatedEnv::new("rtc");
+    let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
+    let mut p = rt.publisher::<ClockTick>("t/tick", Qos::default()).unwrap();
+    let s = rt.subscriber::<ClockTick>("t/tick", Qos::default()).unwrap();
+    let mut t = ClockTick::default();
+    t.header.schema_version = 2;
+    p.send_unvalidated(t).unwrap();
+    assert!(matches!(s.receive(), Err(ReceiveError::Refused { .. })));
+    p.send(ClockTick { sim_time_ns: 5, ..ClockTick::default() }).unwrap();
+    assert_eq!(s.receive().unwrap().unwrap().sim_time_ns, 5);
+}
+
+#[derive(Default)]
+struct Counter {
+    good: Vec<u64>,
+    stop_after: usize,
+}
+
+/// Runs a service in a thread that counts `t/in` payload sums and stops after `stop_after`.
+fn spawn_counter(
+    iso: &IsolatedEnv,
+    name: &str,
+    mode: WaitMode,
+    stop_after: usize,
+) -> (thread::JoinHandle<(StopReason, Vec<u64>)>, mpsc::Receiver<()>) {
+    let env = iso.env.clone();
+    let name = name.to_owned();
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let h = thread::spawn(move || {
+        let rt = Runtime::new(RuntimeOptions::new(&name, env)).unwrap();
+        let sub = rt.slice_subscriber::<RawBytes>("t/in", Qos::default()).unwrap();
+        let mut exec = Executor::new();
+        exec.on_slice(sub, mode, |c: &mut Counter, ctx, s| {
+            c.good.push(s.payload().iter().map(|&b| b as u64).sum());
+            if c.good.len() >= c.stop_after {
+                ctx.request_stop();
+            }
+            Ok(())
+        });
+        let mut state = Counter { stop_after, ..Counter::default() };
+        ready_tx.send(()).unwrap();
+        let reason = exec.run(rt, &mut state).unwrap();
+        (reason, state.good)
+    });
+    (h, ready_rx)
+}
+
+#[test]
+fn the_executor_drops_refused_inputs_counts_them_and_keeps_serving() {
+    let iso = IsolatedEnv::new("rtd");
+    let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
+    let mut p = rt.slice_publisher::<RawBytes>("t/in", Qos::sized(16)).unwrap();
+    let profiles = rt.subscriber::<ProfileReport>(topics::PROFILE, topics::many_to_few()).unwrap();
+    let mut control = rt.publisher::<Control>(topics::CONTROL, topics::many_to_many()).unwrap();
+    let (h, ready) = spawn_counter(&iso, "counter", WaitMode::Block, usize::MAX);
+    ready.recv().unwrap();
+    thread::sleep(Duration::from_millis(100));
+    let mut bad = raw(4, 0);
+    bad.header.schema_version = 9;
+    for i in 0..3u8 {
+        p.send_unvalidated(bad, &[9; 4]).unwrap();
+        p.send_slice(raw(2, 0), &[i, 1]).unwrap();
+        thread::sleep(Duration::from_millis(20));
+    }
+    // Profiles arrive once a second; wait for one that has seen all six messages.
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut seen = None;
+    while seen.is_none() && Instant::now() < deadline {
+        while let Ok(Some(r)) = profiles.receive() {
+            if r.service.as_str() == "counter" && r.entries[0].count + r.entries[0].refused == 6 {
+                seen = Some(r);
+            }
+        }
+        thread::sleep(Duration::from_millis(20));
+    }
+    let r = seen.expect("the service publishes its profile every second");
+    assert_eq!(r.entries[0].name.as_str(), "t/in");
+    assert_eq!((r.entries[0].count, r.entries[0].refused), (3, 3));
+    assert_eq!(r.pid, std::process::id());
+    control
+        .send(Control { command: control_command::SHUTDOWN, target: Name::new("*"), ..Control::default() })
+        .unwrap();
+    let (reason, good) = h.join().unwrap();
+    assert_eq!(reason, StopReason::ShutdownRequested);
+    assert_eq!(good, vec![1, 2, 3], "only the valid payloads reach the callback");
+}
+
+#[test]
+fn low_latency_inputs_receive_every_message() {
+    let iso = IsolatedEnv::new("rte");
+    let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
+    let mut p = rt.slice_publisher::<RawBytes>("t/in", Qos::sized(1024)).unwrap();
+    let (h, ready) = spawn_counter(&iso, "spinner", WaitMode::low_latency(), 40);
+    ready.recv().unwrap();
+    thread::sleep(Duration::from_millis(100));
+    for i in 0..40u64 {
+        p.send_slice(raw(1024, 0), &[(i % 200) as u8; 1024]).unwrap();
+        thread::sleep(Duration::from_millis(3));
+    }
+    let (_, good) = h.join().unwrap();
+    let expected: Vec<u64> = (0..40u64).map(|i| (i % 200) * 1024).collect();
+    assert_eq!(good, expected);
+}
+
+#[test]
+fn a_shutdown_request_for_this_service_ends_its_loop_and_heartbeats_flow_until_then() {
+    let iso = IsolatedEnv::new("rtf");
+    let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
+    let mut control = rt.publisher::<Control>(topics::CONTROL, topics::many_to_many()).unwrap();
+    let beats = rt.subscriber::<Heartbeat>(topics::HEARTBEAT, topics::many_to_few()).unwrap();
+    let (h, ready) = spawn_counter(&iso, "worker", WaitMode::Block, usize::MAX);
+    ready.recv().unwrap();
+    thread::sleep(Duration::from_millis(350));
+    let shutdown = |target: &str| Control {
+        command: control_command::SHUTDOWN,
+        target: Name::new(target),
+        ..Control::default()
+    };
+    control.send(shutdown("someone_else")).unwrap();
+    thread::sleep(Duration::from_millis(100));
+    assert!(!h.is_finished(), "a request for another service is ignored");
+    // Samples of a publisher that is gone cannot be read, so count the heartbeats while it lives.
+    let mut n = 0;
+    while let Ok(Some(hb)) = beats.receive() {
+        assert_eq!(hb.service.as_str(), "worker");
+        assert_eq!(hb.pid, std::process::id());
+        n += 1;
+    }
+    assert!(n >= 3, "expected heartbeats every 100 ms, got {n}");
+    control.send(shutdown("worker")).unwrap();
+    let (reason, _) = h.join().unwrap();
+    assert_eq!(reason, StopReason::ShutdownRequested);
+}
+
+#[test]
+fn timers_follow_the_simulated_clock_not_the_wall() {
+    let iso = IsolatedEnv::new("rtg");
+    let mut env = iso.env.clone();
+    env.clock = ClockMode::Sim;
+    let driver = Runtime::new(RuntimeOptions::new("sim", iso.env.clone())).unwrap();
+    let mut clock = driver.publisher::<ClockTick>(topics::CLOCK, topics::clock()).unwrap();
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let h = thread::spawn(move || {
+        let rt = Runtime::new(RuntimeOptions::new("timed", env)).unwrap();
+        let mut exec = Executor::new();
+        // 100 ms of simulated time per firing.
+        exec.every("tick", Duration::from_millis(100), |fired: &mut Vec<u64>, ctx| {
+            fired.push(ctx.now_ns());
+            if fired.len() == 10 {
+                ctx.request_stop();
+            }
+            Ok(())
+        });
+        let mut fired = Vec::new();
+        ready_tx.send(()).unwrap();
+        exec.run(rt, &mut fired).unwrap();
+        fired
+    });
+    ready_rx.recv().unwrap();
+    thread::sleep(Duration::from_millis(100));
+    let started = Instant::now();
+    // 1.2 s of simulated time in 50 ms steps, sent as fast as the receiver keeps up.
+    for step in 1..=24u64 {
+        clock.send(ClockTick { sim_time_ns: step * 50_000_000, real_time_factor: 10.0, ..Default::default() }).unwrap();
+        thread::sleep(Duration::from_millis(5));
+    }
+    let fired = h.join().unwrap();
+    assert!(started.elapsed() < Duration::from_millis(1000), "ran faster than real time");
+    assert_eq!(fired.len(), 10);
+    for (i, t) in fired.iter().enumerate() {
+        assert_eq!(*t, (i as u64 + 1) * 100_000_000, "firing {i} at sim time {t}");
+    }
+}
+
+#[test]
+fn a_depth_image_round_trips_zero_copy_in_place() {
+    let iso = IsolatedEnv::new("rth");
+    let rt = Runtime::new(RuntimeOptions::new("cam", iso.env.clone())).unwrap();
+    let (w, h) = (64u32, 48u32);
+    let mut p = rt.slice_publisher::<DepthImage>("raw/depth", Qos::sized((w * h) as usize)).unwrap();
+    let s = rt.slice_subscriber::<DepthImage>("raw/depth", Qos::default()).unwrap();
+    let img = DepthImage {
+        camera: CameraIntrinsics { width: w, height: h, fx_px: 50.0, fy_px: 50.0, cx_px: 32.0, cy_px: 24.0 },
+        min_range_m: 0.5,
+        max_range_m: 5.0,
+        ..DepthImage::default()
+    };
+    let mut loan = p.loan(img).unwrap();
+    loan.fill_with(|i| if i == 0 { f32::NAN } else { i as f32 * 0.001 });
+    loan.send().unwrap();
+    let got = s.receive().unwrap().unwrap();
+    assert_eq!(got.payload().len(), (w * h) as usize);
+    assert!(got.payload()[0].is_nan());
+    assert_eq!(got.payload()[100], 0.1);
+    assert_eq!(got.header().camera.width, w);
+}
