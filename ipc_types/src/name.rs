@@ -17,7 +17,9 @@ pub struct Name {
 
 impl Default for Name {
     fn default() -> Self {
-        Self { bytes: [0; NAME_CAPACITY] }
+        Self {
+            bytes: [0; NAME_CAPACITY],
+        }
     }
 }
 
@@ -35,7 +37,11 @@ impl Name {
 
     /// The name up to its first zero byte; a corrupt (non UTF-8) name reads as `"<invalid>"`.
     pub fn as_str(&self) -> &str {
-        let len = self.bytes.iter().position(|&b| b == 0).unwrap_or(NAME_CAPACITY);
+        let len = self
+            .bytes
+            .iter()
+            .position(|&b| b == 0)
+            .unwrap_or(NAME_CAPACITY);
         core::str::from_utf8(&self.bytes[..len]).unwrap_or("<invalid>")
     }
 }

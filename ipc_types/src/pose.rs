@@ -24,7 +24,15 @@ pub struct Pose3 {
 impl Default for Pose3 {
     /// The identity transform.
     fn default() -> Self {
-        Self { x_m: 0.0, y_m: 0.0, z_m: 0.0, qw: 1.0, qx: 0.0, qy: 0.0, qz: 0.0 }
+        Self {
+            x_m: 0.0,
+            y_m: 0.0,
+            z_m: 0.0,
+            qw: 1.0,
+            qx: 0.0,
+            qy: 0.0,
+            qz: 0.0,
+        }
     }
 }
 

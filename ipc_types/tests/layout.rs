@@ -9,10 +9,22 @@ use ipc_types::*;
 
 fn pin<T: ZeroCopySend>(size: usize, align: usize, type_name: &str) {
     let name = core::any::type_name::<T>();
-    assert_eq!(size_of::<T>(), size, "protocol break: size of {name} changed; bump the version");
-    assert_eq!(align_of::<T>(), align, "protocol break: alignment of {name} changed; bump the version");
+    assert_eq!(
+        size_of::<T>(),
+        size,
+        "protocol break: size of {name} changed; bump the version"
+    );
+    assert_eq!(
+        align_of::<T>(),
+        align,
+        "protocol break: alignment of {name} changed; bump the version"
+    );
     // SAFETY: type_name only returns a static string.
-    assert_eq!(unsafe { <T as ZeroCopySend>::type_name() }, type_name, "protocol break: type name of {name} changed");
+    assert_eq!(
+        unsafe { <T as ZeroCopySend>::type_name() },
+        type_name,
+        "protocol break: type name of {name} changed"
+    );
 }
 
 macro_rules! offsets {
@@ -27,68 +39,164 @@ macro_rules! offsets {
 #[test]
 fn the_common_header_layout_is_pinned() {
     pin::<MsgHeader>(88, 8, "seeker.MsgHeader.v1");
-    offsets!(MsgHeader { schema_version: 0, flags: 4, seq: 8, stamp_ns: 16, frame_id: 24, robot_id: 56 });
+    offsets!(MsgHeader {
+        schema_version: 0,
+        flags: 4,
+        seq: 8,
+        stamp_ns: 16,
+        frame_id: 24,
+        robot_id: 56
+    });
     pin::<Name>(32, 1, "seeker.Name.v1");
 }
 
 #[test]
 fn pose_and_motion_layouts_are_pinned() {
     pin::<Pose3>(56, 8, "seeker.Pose3.v1");
-    offsets!(Pose3 { x_m: 0, y_m: 8, z_m: 16, qw: 24, qx: 32, qy: 40, qz: 48 });
+    offsets!(Pose3 {
+        x_m: 0,
+        y_m: 8,
+        z_m: 16,
+        qw: 24,
+        qx: 32,
+        qy: 40,
+        qz: 48
+    });
     pin::<Twist2>(24, 8, "seeker.Twist2.v1");
     pin::<PoseStamped>(144, 8, "seeker.PoseStamped.v1");
-    offsets!(PoseStamped { header: 0, pose_world_base: 88 });
+    offsets!(PoseStamped {
+        header: 0,
+        pose_world_base: 88
+    });
     pin::<Odometry>(168, 8, "seeker.Odometry.v1");
-    offsets!(Odometry { header: 0, pose_world_base: 88, twist_base: 144 });
+    offsets!(Odometry {
+        header: 0,
+        pose_world_base: 88,
+        twist_base: 144
+    });
     pin::<VelocityCommand>(112, 8, "seeker.VelocityCommand.v1");
-    offsets!(VelocityCommand { header: 0, twist_base: 88 });
+    offsets!(VelocityCommand {
+        header: 0,
+        twist_base: 88
+    });
 }
 
 #[test]
 fn image_layouts_are_pinned() {
     pin::<CameraIntrinsics>(40, 8, "seeker.CameraIntrinsics.v1");
-    offsets!(CameraIntrinsics { width: 0, height: 4, fx_px: 8, fy_px: 16, cx_px: 24, cy_px: 32 });
+    offsets!(CameraIntrinsics {
+        width: 0,
+        height: 4,
+        fx_px: 8,
+        fy_px: 16,
+        cx_px: 24,
+        cy_px: 32
+    });
     pin::<DepthImage>(192, 8, "seeker.DepthImage.v1");
-    offsets!(DepthImage { header: 0, camera: 88, pose_world_camera: 128, min_range_m: 184, max_range_m: 188 });
+    offsets!(DepthImage {
+        header: 0,
+        camera: 88,
+        pose_world_camera: 128,
+        min_range_m: 184,
+        max_range_m: 188
+    });
     pin::<RgbImage>(192, 8, "seeker.RgbImage.v1");
-    offsets!(RgbImage { header: 0, camera: 88, pose_world_camera: 128, stride_bytes: 184 });
+    offsets!(RgbImage {
+        header: 0,
+        camera: 88,
+        pose_world_camera: 128,
+        stride_bytes: 184
+    });
 }
 
 #[test]
 fn grid_frontier_and_scan_layouts_are_pinned() {
     pin::<GridMap>(136, 8, "seeker.GridMap.v1");
     offsets!(GridMap {
-        header: 0, width: 88, height: 92, layer_count: 96, resolution_m: 104, origin_x_m: 112,
-        origin_y_m: 120, layer_kinds: 128,
+        header: 0,
+        width: 88,
+        height: 92,
+        layer_count: 96,
+        resolution_m: 104,
+        origin_x_m: 112,
+        origin_y_m: 120,
+        layer_kinds: 128,
     });
     pin::<Frontier>(32, 8, "seeker.Frontier.v1");
-    offsets!(Frontier { id: 0, size_cells: 4, center_x_m: 8, center_y_m: 16, birth_frame_seq: 24 });
+    offsets!(Frontier {
+        id: 0,
+        size_cells: 4,
+        center_x_m: 8,
+        center_y_m: 16,
+        birth_frame_seq: 24
+    });
     pin::<FrontierList>(96, 8, "seeker.FrontierList.v1");
-    offsets!(FrontierList { header: 0, count: 88 });
+    offsets!(FrontierList {
+        header: 0,
+        count: 88
+    });
     pin::<LaserScan>(168, 8, "seeker.LaserScan.v1");
     offsets!(LaserScan {
-        header: 0, pose_world_sensor: 88, angle_min_rad: 144, angle_increment_rad: 148,
-        range_min_m: 152, range_max_m: 156, count: 160,
+        header: 0,
+        pose_world_sensor: 88,
+        angle_min_rad: 144,
+        angle_increment_rad: 148,
+        range_min_m: 152,
+        range_max_m: 156,
+        count: 160,
     });
 }
 
 #[test]
 fn system_layouts_are_pinned() {
     pin::<Heartbeat>(136, 8, "seeker.Heartbeat.v1");
-    offsets!(Heartbeat { header: 0, service: 88, pid: 120, state: 124, uptime_ns: 128 });
+    offsets!(Heartbeat {
+        header: 0,
+        service: 88,
+        pid: 120,
+        state: 124,
+        uptime_ns: 128
+    });
     pin::<Control>(136, 8, "seeker.Control.v1");
-    offsets!(Control { header: 0, command: 88, target: 96, arg: 128 });
+    offsets!(Control {
+        header: 0,
+        command: 88,
+        target: 96,
+        arg: 128
+    });
     pin::<ClockTick>(104, 8, "seeker.ClockTick.v1");
-    offsets!(ClockTick { header: 0, sim_time_ns: 88, real_time_factor: 96 });
+    offsets!(ClockTick {
+        header: 0,
+        sim_time_ns: 88,
+        real_time_factor: 96
+    });
     pin::<ProfileEntry>(120, 8, "seeker.ProfileEntry.v1");
-    offsets!(ProfileEntry { name: 0, count: 32, errors: 40, refused: 48, proc_p50_ns: 56, age_max_ns: 112 });
+    offsets!(ProfileEntry {
+        name: 0,
+        count: 32,
+        errors: 40,
+        refused: 48,
+        proc_p50_ns: 56,
+        age_max_ns: 112
+    });
     pin::<ProfileReport>(2184, 8, "seeker.ProfileReport.v1");
     offsets!(ProfileReport {
-        header: 0, service: 88, pid: 120, entry_count: 124, cpu_time_ns: 128, max_rss_kb: 136,
-        total: 144, entries: 264,
+        header: 0,
+        service: 88,
+        pid: 120,
+        entry_count: 124,
+        cpu_time_ns: 128,
+        max_rss_kb: 136,
+        total: 144,
+        entries: 264,
     });
     pin::<RawBytes>(112, 8, "seeker.RawBytes.v1");
-    offsets!(RawBytes { header: 0, len: 88, sent_mono_ns: 96, checksum: 104 });
+    offsets!(RawBytes {
+        header: 0,
+        len: 88,
+        sent_mono_ns: 96,
+        checksum: 104
+    });
 }
 
 #[test]
@@ -100,16 +208,46 @@ fn schema_versions_start_at_one() {
 
 #[test]
 fn slice_lengths_follow_the_header_layout_fields() {
-    let d = DepthImage { camera: CameraIntrinsics { width: 640, height: 480, ..Default::default() }, ..Default::default() };
+    let d = DepthImage {
+        camera: CameraIntrinsics {
+            width: 640,
+            height: 480,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
     assert_eq!(d.expected_len(), 640 * 480);
     let r = RgbImage {
-        camera: CameraIntrinsics { width: 640, height: 480, ..Default::default() },
+        camera: CameraIntrinsics {
+            width: 640,
+            height: 480,
+            ..Default::default()
+        },
         stride_bytes: 1920,
         ..Default::default()
     };
     assert_eq!(r.expected_len(), 1920 * 480);
-    let g = GridMap { width: 1344, height: 1344, layer_count: 2, ..Default::default() };
+    let g = GridMap {
+        width: 1344,
+        height: 1344,
+        layer_count: 2,
+        ..Default::default()
+    };
     assert_eq!(g.expected_len(), 2 * 1344 * 1344);
-    assert_eq!(FrontierList { count: 32, ..Default::default() }.expected_len(), 32);
-    assert_eq!(LaserScan { count: 720, ..Default::default() }.expected_len(), 720);
+    assert_eq!(
+        FrontierList {
+            count: 32,
+            ..Default::default()
+        }
+        .expected_len(),
+        32
+    );
+    assert_eq!(
+        LaserScan {
+            count: 720,
+            ..Default::default()
+        }
+        .expected_len(),
+        720
+    );
 }

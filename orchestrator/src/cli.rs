@@ -133,7 +133,11 @@ fn run(args: RunArgs) -> i32 {
     };
     for (_, spec) in &pipeline.services {
         if registry::find(&spec.role).is_none() {
-            eprintln!("seeker: {}: unknown role {:?} (see `seeker roles`)", pipeline.source.display(), spec.role);
+            eprintln!(
+                "seeker: {}: unknown role {:?} (see `seeker roles`)",
+                pipeline.source.display(),
+                spec.role
+            );
             return 2;
         }
     }
@@ -155,7 +159,11 @@ fn run(args: RunArgs) -> i32 {
                     }
                 }
             }
-            eprintln!("seeker: run {:?}: {}", report.run.outcome.expect("finished"), report.run.reason);
+            eprintln!(
+                "seeker: run {:?}: {}",
+                report.run.outcome.expect("finished"),
+                report.run.reason
+            );
             report.run.exit_code
         }
         Err(e) => {
@@ -166,7 +174,10 @@ fn run(args: RunArgs) -> i32 {
 }
 
 fn service(cmd: ServiceCmd) -> i32 {
-    let name = cmd.name.clone().unwrap_or_else(|| cmd.role.replace('.', "_"));
+    let name = cmd
+        .name
+        .clone()
+        .unwrap_or_else(|| cmd.role.replace('.', "_"));
     let _span = seeker_runtime::logging::init(&name);
     let Some(main) = registry::find(&cmd.role) else {
         eprintln!("seeker: unknown role {:?} (see `seeker roles`)", cmd.role);
@@ -179,14 +190,24 @@ fn service(cmd: ServiceCmd) -> i32 {
             return 2;
         }
     };
-    let args = ServiceArgs { name, config: cmd.config, overrides: cmd.overrides, env };
+    let args = ServiceArgs {
+        name,
+        config: cmd.config,
+        overrides: cmd.overrides,
+        env,
+    };
     let result = main(args);
     seeker_runtime::exit_code(&result)
 }
 
 fn bench(what: BenchCmd) -> i32 {
     match what {
-        BenchCmd::Ipc { json, count, period_us, sizes } => {
+        BenchCmd::Ipc {
+            json,
+            count,
+            period_us,
+            sizes,
+        } => {
             let exe = match std::env::current_exe() {
                 Ok(e) => e,
                 Err(e) => {
@@ -196,7 +217,11 @@ fn bench(what: BenchCmd) -> i32 {
             };
             let opts = seeker_bench::ipc::Options {
                 exe,
-                sizes: if sizes.is_empty() { seeker_bench::ipc::DEFAULT_SIZES.to_vec() } else { sizes },
+                sizes: if sizes.is_empty() {
+                    seeker_bench::ipc::DEFAULT_SIZES.to_vec()
+                } else {
+                    sizes
+                },
                 count: count.max(1),
                 period: Duration::from_micros(period_us.max(10)),
                 warmup: 50,

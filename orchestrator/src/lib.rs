@@ -6,7 +6,7 @@
 //! - [`supervisor`]: bring-up, supervision, restarts, ordered shutdown.
 //! - [`process`]: process groups, signals, reaping with resource usage.
 //! - [`shm`]: the run's shared-memory footprint and its cleanup.
-//! - [`report`]: `report.json`.
+//! - [`report`]: the run's `report.json`.
 //! - [`registry`]: the roles a service process can play.
 
 pub mod cli;

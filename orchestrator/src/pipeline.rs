@@ -126,7 +126,10 @@ impl Default for RestartConfig {
 impl RestartConfig {
     /// Delay before restart number `n` (0-based) within the window.
     pub fn backoff(&self, n: u32) -> Duration {
-        let ms = self.backoff_ms.saturating_mul(1u64 << n.min(20)).min(self.backoff_max_ms);
+        let ms = self
+            .backoff_ms
+            .saturating_mul(1u64 << n.min(20))
+            .min(self.backoff_max_ms);
         Duration::from_millis(ms)
     }
 }
@@ -146,11 +149,16 @@ impl Pipeline {
     pub fn load(file: Option<&Path>, overrides: &[String]) -> Result<Self, ConfigError> {
         let (source, text) = match file {
             Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .map_err(|source| ConfigError::Read { file: path.to_owned(), source })?;
+                let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                    file: path.to_owned(),
+                    source,
+                })?;
                 (path.to_owned(), text)
             }
-            None => (PathBuf::from(DEFAULT_PIPELINE_NAME), DEFAULT_PIPELINE.to_owned()),
+            None => (
+                PathBuf::from(DEFAULT_PIPELINE_NAME),
+                DEFAULT_PIPELINE.to_owned(),
+            ),
         };
         Self::parse(&source, &text, overrides)
     }
@@ -167,7 +175,9 @@ impl Pipeline {
         let body = p.strip_suffix('_').unwrap_or("");
         if body.is_empty()
             || p.len() > 24
-            || !body.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit())
+            || !body
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit())
         {
             return Err(invalid(
                 "run.ipc_prefix",
@@ -180,7 +190,7 @@ impl Pipeline {
                 "must be at least 200 (two heartbeat periods)".into(),
             ));
         }
-        if !(cfg.run.max_duration_s >= 0.0) {
+        if cfg.run.max_duration_s.is_nan() || cfg.run.max_duration_s < 0.0 {
             return Err(invalid("run.max_duration_s", "must be ≥ 0".into()));
         }
         for (name, spec) in &cfg.services {
@@ -198,13 +208,15 @@ impl Pipeline {
                     ));
                 }
             }
-            if !(spec.restart.window_s > 0.0) {
-                return Err(invalid(&format!("services.{name}.restart.window_s"), "must be > 0".into()));
+            if spec.restart.window_s.is_nan() || spec.restart.window_s <= 0.0 {
+                return Err(invalid(
+                    &format!("services.{name}.restart.window_s"),
+                    "must be > 0".into(),
+                ));
             }
         }
-        let order = start_order(&cfg.services).map_err(|cycle| {
-            invalid("services", format!("dependency cycle through {cycle:?}"))
-        })?;
+        let order = start_order(&cfg.services)
+            .map_err(|cycle| invalid("services", format!("dependency cycle through {cycle:?}")))?;
         let base = source.parent().unwrap_or(Path::new("."));
         let services = order
             .into_iter()
@@ -218,7 +230,11 @@ impl Pipeline {
                 (name, spec)
             })
             .collect();
-        Ok(Self { source: source.to_owned(), run: cfg.run, services })
+        Ok(Self {
+            source: source.to_owned(),
+            run: cfg.run,
+            services,
+        })
     }
 
     /// The run's iceoryx2 namespace.
@@ -237,16 +253,19 @@ fn start_order(services: &BTreeMap<String, ServiceSpec>) -> Result<Vec<String>, 
     let mut done: BTreeSet<&str> = BTreeSet::new();
     let mut order = Vec::new();
     while order.len() < services.len() {
-        let next = services
-            .iter()
-            .find(|(n, s)| !done.contains(n.as_str()) && s.after.iter().all(|d| done.contains(d.as_str())));
+        let next = services.iter().find(|(n, s)| {
+            !done.contains(n.as_str()) && s.after.iter().all(|d| done.contains(d.as_str()))
+        });
         match next {
             Some((n, _)) => {
                 done.insert(n);
                 order.push(n.clone());
             }
             None => {
-                let stuck = services.keys().find(|n| !done.contains(n.as_str())).cloned();
+                let stuck = services
+                    .keys()
+                    .find(|n| !done.contains(n.as_str()))
+                    .cloned();
                 return Err(stuck.unwrap_or_default());
             }
         }
@@ -258,7 +277,11 @@ fn start_order(services: &BTreeMap<String, ServiceSpec>) -> Result<Vec<String>, 
 pub fn settings_overrides(settings: &Table) -> Vec<String> {
     fn walk(prefix: &str, t: &Table, out: &mut Vec<String>) {
         for (k, v) in t {
-            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            let key = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
             match v {
                 Value::Table(inner) => walk(&key, inner, out),
                 other => out.push(format!("{key}={other}")),
@@ -302,7 +325,10 @@ restart = { policy = "always", backoff_ms = 50 }
         let p = Pipeline::parse(
             Path::new("p.toml"),
             P,
-            &["services.a.restart.policy=never".into(), "run.max_duration_s=2.5".into()],
+            &[
+                "services.a.restart.policy=never".into(),
+                "run.max_duration_s=2.5".into(),
+            ],
         )
         .unwrap();
         assert_eq!(p.services[0].1.restart.policy, RestartPolicy::Never);
@@ -311,26 +337,46 @@ restart = { policy = "always", backoff_ms = 50 }
 
     #[test]
     fn an_unknown_key_fails_naming_file_and_key() {
-        let err = Pipeline::parse(Path::new("bad.toml"), "[run]\nheartbeat_ms = 5\n", &[]).unwrap_err();
+        let err =
+            Pipeline::parse(Path::new("bad.toml"), "[run]\nheartbeat_ms = 5\n", &[]).unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("bad.toml") && msg.contains("heartbeat_ms"), "{msg}");
+        assert!(
+            msg.contains("bad.toml") && msg.contains("heartbeat_ms"),
+            "{msg}"
+        );
         let err = Pipeline::parse(
             Path::new("bad.toml"),
             "[services.a]\nrole = \"x\"\nrestart = { policy = \"sometimes\" }\n",
             &[],
         )
         .unwrap_err();
-        assert!(err.to_string().contains("services.a.restart.policy"), "{err}");
+        assert!(
+            err.to_string().contains("services.a.restart.policy"),
+            "{err}"
+        );
     }
 
     #[test]
     fn cycles_unknown_dependencies_and_bad_prefixes_are_refused() {
-        let cyc = "[services.a]\nrole=\"r\"\nafter=[\"b\"]\n[services.b]\nrole=\"r\"\nafter=[\"a\"]\n";
-        assert!(Pipeline::parse(Path::new("c.toml"), cyc, &[]).unwrap_err().to_string().contains("cycle"));
+        let cyc =
+            "[services.a]\nrole=\"r\"\nafter=[\"b\"]\n[services.b]\nrole=\"r\"\nafter=[\"a\"]\n";
+        assert!(
+            Pipeline::parse(Path::new("c.toml"), cyc, &[])
+                .unwrap_err()
+                .to_string()
+                .contains("cycle")
+        );
         let unk = "[services.a]\nrole=\"r\"\nafter=[\"zz\"]\n";
-        assert!(Pipeline::parse(Path::new("u.toml"), unk, &[]).unwrap_err().to_string().contains("zz"));
+        assert!(
+            Pipeline::parse(Path::new("u.toml"), unk, &[])
+                .unwrap_err()
+                .to_string()
+                .contains("zz")
+        );
         let pre = "[run]\nipc_prefix = \"Bad-Prefix\"\n";
-        let e = Pipeline::parse(Path::new("p.toml"), pre, &[]).unwrap_err().to_string();
+        let e = Pipeline::parse(Path::new("p.toml"), pre, &[])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("run.ipc_prefix"), "{e}");
     }
 
@@ -342,7 +388,11 @@ restart = { policy = "always", backoff_ms = 50 }
 
     #[test]
     fn backoff_doubles_up_to_its_bound() {
-        let r = RestartConfig { backoff_ms: 100, backoff_max_ms: 350, ..RestartConfig::default() };
+        let r = RestartConfig {
+            backoff_ms: 100,
+            backoff_max_ms: 350,
+            ..RestartConfig::default()
+        };
         assert_eq!(r.backoff(0), Duration::from_millis(100));
         assert_eq!(r.backoff(1), Duration::from_millis(200));
         assert_eq!(r.backoff(2), Duration::from_millis(350));

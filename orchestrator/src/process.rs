@@ -120,5 +120,8 @@ pub fn live_usage(pid: i32) -> Option<ProcUsage> {
         .find_map(|l| l.strip_prefix("VmHWM:"))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
         .unwrap_or(0);
-    Some(ProcUsage { cpu_time_ns: (utime + stime) * 1_000_000_000 / ticks, max_rss_kb: hwm })
+    Some(ProcUsage {
+        cpu_time_ns: (utime + stime) * 1_000_000_000 / ticks,
+        max_rss_kb: hwm,
+    })
 }

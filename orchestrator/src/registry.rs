@@ -11,5 +11,8 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
 
 /// The entry point of `role`.
 pub fn find(role: &str) -> Option<ServiceMain> {
-    roles().into_iter().find(|(n, _)| *n == role).map(|(_, f)| f)
+    roles()
+        .into_iter()
+        .find(|(n, _)| *n == role)
+        .map(|(_, f)| f)
 }

@@ -67,16 +67,29 @@ fn ms(ns: u64) -> f64 {
 }
 
 fn proc_pct(e: &ProfileEntry) -> Percentiles {
-    Percentiles { p50: ms(e.proc_p50_ns), p90: ms(e.proc_p90_ns), p99: ms(e.proc_p99_ns), max: ms(e.proc_max_ns) }
+    Percentiles {
+        p50: ms(e.proc_p50_ns),
+        p90: ms(e.proc_p90_ns),
+        p99: ms(e.proc_p99_ns),
+        max: ms(e.proc_max_ns),
+    }
 }
 
 fn age_pct(e: &ProfileEntry) -> Percentiles {
-    Percentiles { p50: ms(e.age_p50_ns), p90: ms(e.age_p90_ns), p99: ms(e.age_p99_ns), max: ms(e.age_max_ns) }
+    Percentiles {
+        p50: ms(e.age_p50_ns),
+        p90: ms(e.age_p90_ns),
+        p99: ms(e.age_p99_ns),
+        max: ms(e.age_max_ns),
+    }
 }
 
 impl ServiceReport {
     pub fn new(role: &str) -> Self {
-        Self { role: role.to_owned(), ..Self::default() }
+        Self {
+            role: role.to_owned(),
+            ..Self::default()
+        }
     }
 
     /// Takes the latency figures from a profile.
@@ -90,7 +103,14 @@ impl ServiceReport {
         self.callbacks_by_name = p.entries[..n]
             .iter()
             .map(|e| {
-                (e.name.as_str().to_owned(), CallbackReport { count: e.count, latency_ms: proc_pct(e), age_ms: age_pct(e) })
+                (
+                    e.name.as_str().to_owned(),
+                    CallbackReport {
+                        count: e.count,
+                        latency_ms: proc_pct(e),
+                        age_ms: age_pct(e),
+                    },
+                )
             })
             .collect();
     }

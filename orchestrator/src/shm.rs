@@ -67,16 +67,24 @@ pub fn remove_dead_nodes(env: &RunEnv) -> Result<usize, EnvError> {
 /// keeps another run's longer prefix (`seeker_t1_…` when ours is `seeker_`) out, since prefixes are
 /// at most 24 characters.
 pub fn shm_entry_is_ours(prefix: &str, file: &str) -> bool {
-    let Some(rest) = file.strip_prefix(prefix) else { return false };
+    let Some(rest) = file.strip_prefix(prefix) else {
+        return false;
+    };
     let digest = rest.bytes().take_while(u8::is_ascii_hexdigit).count();
     digest == 40 && matches!(rest.as_bytes().get(40), None | Some(b'_') | Some(b'.'))
 }
 
 /// `/dev/shm` entries of the namespace.
 pub fn shm_entries(env: &RunEnv) -> Vec<PathBuf> {
-    let Ok(dir) = std::fs::read_dir(SHM_DIR) else { return Vec::new() };
+    let Ok(dir) = std::fs::read_dir(SHM_DIR) else {
+        return Vec::new();
+    };
     dir.filter_map(Result::ok)
-        .filter(|e| e.file_name().to_str().is_some_and(|f| shm_entry_is_ours(&env.prefix, f)))
+        .filter(|e| {
+            e.file_name()
+                .to_str()
+                .is_some_and(|f| shm_entry_is_ours(&env.prefix, f))
+        })
         .map(|e| e.path())
         .collect()
 }
@@ -89,7 +97,9 @@ pub fn leftovers(env: &RunEnv) -> Vec<PathBuf> {
 }
 
 fn collect_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in rd.filter_map(Result::ok) {
         let p = e.path();
         if p.is_dir() {
@@ -128,11 +138,26 @@ mod tests {
     #[test]
     fn shm_entries_of_a_longer_prefix_are_not_ours() {
         let digest = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
-        assert!(shm_entry_is_ours("seeker_", &format!("seeker_{digest}_node.0_10_0.global_mgmt")));
-        assert!(shm_entry_is_ours("seeker_", &format!("seeker_{digest}_1584564952.data")));
+        assert!(shm_entry_is_ours(
+            "seeker_",
+            &format!("seeker_{digest}_node.0_10_0.global_mgmt")
+        ));
+        assert!(shm_entry_is_ours(
+            "seeker_",
+            &format!("seeker_{digest}_1584564952.data")
+        ));
         assert!(shm_entry_is_ours("seeker_", &format!("seeker_{digest}")));
-        assert!(!shm_entry_is_ours("seeker_", &format!("seeker_t1_{digest}_1.data")));
-        assert!(!shm_entry_is_ours("seeker_", &format!("seeker_abc_{digest}.data")));
-        assert!(!shm_entry_is_ours("seeker_", &format!("iox2_{digest}.data")));
+        assert!(!shm_entry_is_ours(
+            "seeker_",
+            &format!("seeker_t1_{digest}_1.data")
+        ));
+        assert!(!shm_entry_is_ours(
+            "seeker_",
+            &format!("seeker_abc_{digest}.data")
+        ));
+        assert!(!shm_entry_is_ours(
+            "seeker_",
+            &format!("iox2_{digest}.data")
+        ));
     }
 }

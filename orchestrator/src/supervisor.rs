@@ -30,7 +30,11 @@ const POLL: Duration = Duration::from_millis(5);
 pub enum SupervisorError {
     /// Another live run uses the same iceoryx2 namespace.
     #[error("another run is active in namespace {prefix:?}: node {node:?} (pid {pid})")]
-    NamespaceInUse { prefix: String, node: String, pid: i32 },
+    NamespaceInUse {
+        prefix: String,
+        node: String,
+        pid: i32,
+    },
     /// The namespace is invalid.
     #[error(transparent)]
     Env(#[from] seeker_runtime::env::EnvError),
@@ -122,10 +126,14 @@ fn open_ports(env: &RunEnv) -> Result<Ports, SupervisorError> {
         .create::<ipc::Service>()
         .map_err(|e| SupervisorError::Ports(format!("{e:?}")))?;
     Ok(Ports {
-        control_out: Publisher::create(&node, topics::CONTROL, topics::many_to_many()).map_err(|e| err(&e))?,
-        control_in: Subscriber::create(&node, topics::CONTROL, topics::many_to_many()).map_err(|e| err(&e))?,
-        heartbeats: Subscriber::create(&node, topics::HEARTBEAT, topics::many_to_few()).map_err(|e| err(&e))?,
-        profiles: Subscriber::create(&node, topics::PROFILE, topics::many_to_few()).map_err(|e| err(&e))?,
+        control_out: Publisher::create(&node, topics::CONTROL, topics::many_to_many())
+            .map_err(|e| err(&e))?,
+        control_in: Subscriber::create(&node, topics::CONTROL, topics::many_to_many())
+            .map_err(|e| err(&e))?,
+        heartbeats: Subscriber::create(&node, topics::HEARTBEAT, topics::many_to_few())
+            .map_err(|e| err(&e))?,
+        profiles: Subscriber::create(&node, topics::PROFILE, topics::many_to_few())
+            .map_err(|e| err(&e))?,
         _node: node,
     })
 }
@@ -138,11 +146,18 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
 
     // A stale namespace from a crashed run is reclaimed; a live one is someone else's.
     if let Some(n) = shm::alive_nodes(&env, None)?.into_iter().next() {
-        return Err(SupervisorError::NamespaceInUse { prefix: env.prefix.clone(), node: n.name, pid: n.pid });
+        return Err(SupervisorError::NamespaceInUse {
+            prefix: env.prefix.clone(),
+            node: n.name,
+            pid: n.pid,
+        });
     }
     let stale = shm::remove_leftovers(&env);
     if stale > 0 {
-        info!(entries = stale, "removed stale shared memory of an earlier run");
+        info!(
+            entries = stale,
+            "removed stale shared memory of an earlier run"
+        );
     }
     std::fs::create_dir_all(&env.root).map_err(|e| SupervisorError::Ports(e.to_string()))?;
 
@@ -214,12 +229,20 @@ impl Supervisor {
         loop {
             let sig = SIGNALLED.load(Ordering::SeqCst);
             if sig != 0 {
-                return (Outcome::Interrupted, format!("{} received", process::signal_name(sig)), 130);
+                return (
+                    Outcome::Interrupted,
+                    format!("{} received", process::signal_name(sig)),
+                    130,
+                );
             }
             if let Some(max) = max_duration
                 && started_at.elapsed() >= max
             {
-                return (Outcome::MaxDuration, format!("max duration {max:?} reached"), 0);
+                return (
+                    Outcome::MaxDuration,
+                    format!("max duration {max:?} reached"),
+                    0,
+                );
             }
 
             while let Some((pid, status, usage)) = process::reap_any() {
@@ -233,10 +256,15 @@ impl Supervisor {
                 self.on_heartbeat(&hb, now);
             }
             while let Ok(Some(p)) = self.ports.profiles.receive() {
-                if let Some(c) = self.children.iter_mut().find(|c| c.name == p.service.as_str()) {
-                    let better = c.best_profile.as_ref().is_none_or(|b| {
-                        b.pid != p.pid || b.total.count <= p.total.count
-                    });
+                if let Some(c) = self
+                    .children
+                    .iter_mut()
+                    .find(|c| c.name == p.service.as_str())
+                {
+                    let better = c
+                        .best_profile
+                        .as_ref()
+                        .is_none_or(|b| b.pid != p.pid || b.total.count <= p.total.count);
                     if better {
                         c.best_profile = Some(p);
                     }
@@ -246,7 +274,11 @@ impl Supervisor {
                 if ctl.command == control_command::END_RUN {
                     let code = ctl.arg.clamp(0, 255) as i32;
                     return (
-                        if code == 0 { Outcome::Completed } else { Outcome::Failed },
+                        if code == 0 {
+                            Outcome::Completed
+                        } else {
+                            Outcome::Failed
+                        },
                         format!("{} ended the run (code {code})", ctl.target),
                         code,
                     );
@@ -259,9 +291,10 @@ impl Supervisor {
                     State::Starting { pid, since } if now - since > startup_timeout => {
                         Some((pid, "no first heartbeat within the startup timeout"))
                     }
-                    State::Running { pid, last_heartbeat } if now - last_heartbeat > hb_timeout => {
-                        Some((pid, "heartbeat timeout"))
-                    }
+                    State::Running {
+                        pid,
+                        last_heartbeat,
+                    } if now - last_heartbeat > hb_timeout => Some((pid, "heartbeat timeout")),
                     _ => None,
                 };
                 if let Some((pid, why)) = frozen {
@@ -278,7 +311,11 @@ impl Supervisor {
                 return (Outcome::Failed, reason, 3);
             }
 
-            if self.children.iter().all(|c| matches!(c.state, State::Finished)) {
+            if self
+                .children
+                .iter()
+                .all(|c| matches!(c.state, State::Finished))
+            {
                 return (Outcome::Completed, "every service ended".into(), 0);
             }
 
@@ -295,7 +332,11 @@ impl Supervisor {
     }
 
     fn on_heartbeat(&mut self, hb: &Heartbeat, now: Instant) {
-        let Some(c) = self.children.iter_mut().find(|c| c.name == hb.service.as_str()) else {
+        let Some(c) = self
+            .children
+            .iter_mut()
+            .find(|c| c.name == hb.service.as_str())
+        else {
             return;
         };
         match c.state {
@@ -307,7 +348,10 @@ impl Supervisor {
                 } else if matches!(c.state, State::Starting { .. }) {
                     info!(service = %c.name, pid, "service is up");
                 }
-                c.state = State::Running { pid, last_heartbeat: now };
+                c.state = State::Running {
+                    pid,
+                    last_heartbeat: now,
+                };
             }
             _ => {}
         }
@@ -370,7 +414,9 @@ impl Supervisor {
         for i in 0..self.children.len() {
             let ready = match self.children[i].state {
                 State::Pending => self.children[i].spec.after.iter().all(|dep| {
-                    self.children.iter().any(|d| &d.name == dep && (d.is_up() || matches!(d.state, State::Finished)))
+                    self.children.iter().any(|d| {
+                        &d.name == dep && (d.is_up() || matches!(d.state, State::Finished))
+                    })
                 }),
                 State::Backoff { until } => now >= until,
                 _ => false,
@@ -380,7 +426,12 @@ impl Supervisor {
             }
             let restart = matches!(self.children[i].state, State::Backoff { .. });
             let c = &mut self.children[i];
-            let mut args = vec!["service".to_owned(), c.spec.role.clone(), "--name".into(), c.name.clone()];
+            let mut args = vec![
+                "service".to_owned(),
+                c.spec.role.clone(),
+                "--name".into(),
+                c.name.clone(),
+            ];
             if let Some(cfg) = &c.spec.config {
                 args.push("--config".into());
                 args.push(cfg.display().to_string());
@@ -417,7 +468,10 @@ impl Supervisor {
             };
             let name = self.children[i].name.clone();
             let request = Control {
-                header: MsgHeader { stamp_ns: seeker_runtime::clock::wall_now_ns(), ..MsgHeader::default() },
+                header: MsgHeader {
+                    stamp_ns: seeker_runtime::clock::wall_now_ns(),
+                    ..MsgHeader::default()
+                },
                 command: control_command::SHUTDOWN,
                 target: Name::new(&name),
                 ..Control::default()
@@ -449,8 +503,15 @@ impl Supervisor {
         }
         // Late profiles (each service sends a final one when it stops).
         while let Ok(Some(p)) = self.ports.profiles.receive() {
-            if let Some(c) = self.children.iter_mut().find(|c| c.name == p.service.as_str()) {
-                let better = c.best_profile.as_ref().is_none_or(|b| b.pid != p.pid || b.total.count <= p.total.count);
+            if let Some(c) = self
+                .children
+                .iter_mut()
+                .find(|c| c.name == p.service.as_str())
+            {
+                let better = c
+                    .best_profile
+                    .as_ref()
+                    .is_none_or(|b| b.pid != p.pid || b.total.count <= p.total.count);
                 if better {
                     c.best_profile = Some(p);
                 }

@@ -30,7 +30,12 @@ fn a_pipeline_runs_to_its_end_writes_its_report_and_leaves_nothing_behind() {
     assert_eq!(s.exit_code(Duration::from_secs(30)), 0, "{}", t.log());
     let r = t.report();
     assert_eq!(r["run"]["outcome"], "completed");
-    assert!(r["run"]["reason"].as_str().unwrap().contains("listener ended the run"));
+    assert!(
+        r["run"]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("listener ended the run")
+    );
     for name in ["talker", "listener"] {
         let svc = &r["services"][name];
         assert_eq!(svc["restarts"], 0, "{name}");
@@ -38,7 +43,10 @@ fn a_pipeline_runs_to_its_end_writes_its_report_and_leaves_nothing_behind() {
         assert!(svc["cpu_s"].as_f64().unwrap() > 0.0, "{name}");
         assert!(svc["max_rss_mb"].as_f64().unwrap() > 1.0, "{name}");
         assert!(svc["latency_ms"]["p50"].as_f64().is_some(), "{name}");
-        assert!(svc["latency_ms"]["p99"].as_f64().unwrap() >= svc["latency_ms"]["p50"].as_f64().unwrap());
+        assert!(
+            svc["latency_ms"]["p99"].as_f64().unwrap()
+                >= svc["latency_ms"]["p50"].as_f64().unwrap()
+        );
     }
     assert!(r["services"]["listener"]["callbacks"].as_u64().unwrap() >= 40);
     t.assert_nothing_left();
@@ -65,9 +73,15 @@ settings = { topic = "t/data", end_run_after = 40 }
     assert_eq!(r["run"]["outcome"], "completed", "{}", t.log());
     let talker = &r["services"]["talker"];
     assert!(talker["restarts"].as_u64().unwrap() >= 2, "{talker}");
-    assert!(talker["recovery_ms"].as_array().unwrap().len() >= 2, "{talker}");
+    assert!(
+        talker["recovery_ms"].as_array().unwrap().len() >= 2,
+        "{talker}"
+    );
     assert_eq!(r["services"]["listener"]["restarts"], 0);
-    assert!(t.log().contains("signal 6 (SIGABRT)"), "the crash is logged with its signal");
+    assert!(
+        t.log().contains("signal 6 (SIGABRT)"),
+        "the crash is logged with its signal"
+    );
     t.assert_nothing_left();
 }
 
@@ -76,7 +90,11 @@ fn a_frozen_service_is_found_by_its_missing_heartbeats_killed_and_restarted() {
     let t = TestRun::new("itc");
     t.pipeline("heartbeat_timeout_ms = 400\nmax_duration_s = 30.0", TALKER);
     let mut s = t.run(&[]);
-    assert!(wait_until(Duration::from_secs(10), || t.pid_of("talker").is_some()), "{}", t.log());
+    assert!(
+        wait_until(Duration::from_secs(10), || t.pid_of("talker").is_some()),
+        "{}",
+        t.log()
+    );
     let frozen = t.pid_of("talker").unwrap();
     // Let it send heartbeats first, then freeze it.
     std::thread::sleep(Duration::from_millis(300));
@@ -109,9 +127,15 @@ role = "fixture.ignore_sigterm"
     assert_eq!(s.exit_code(Duration::from_secs(20)), 0, "{}", t.log());
     let r = t.report();
     assert_eq!(r["run"]["outcome"], "max_duration");
-    assert_eq!(r["services"]["stubborn"]["exit_status"], "signal 9 (SIGKILL)");
+    assert_eq!(
+        r["services"]["stubborn"]["exit_status"],
+        "signal 9 (SIGKILL)"
+    );
     let log = t.log();
-    assert!(log.contains("sending SIGTERM") && log.contains("sending SIGKILL"), "{log}");
+    assert!(
+        log.contains("sending SIGTERM") && log.contains("sending SIGKILL"),
+        "{log}"
+    );
     t.assert_nothing_left();
 }
 
@@ -130,7 +154,10 @@ restart = { policy = "on-failure", backoff_ms = 20, max_restarts = 2, window_s =
     let r = t.report();
     assert_eq!(r["run"]["outcome"], "failed");
     let reason = r["run"]["reason"].as_str().unwrap();
-    assert!(reason.contains("crasher") && reason.contains("giving up"), "{reason}");
+    assert!(
+        reason.contains("crasher") && reason.contains("giving up"),
+        "{reason}"
+    );
     assert_eq!(r["services"]["crasher"]["restarts"], 2);
     assert!(t.log().contains("giving up"));
     t.assert_nothing_left();
@@ -141,12 +168,18 @@ fn ctrl_c_stops_every_service_cooperatively_and_cleans_up() {
     let t = TestRun::new("itf");
     t.pipeline("max_duration_s = 30.0", &format!("{TALKER}{LISTENER}"));
     let mut s = t.run(&[]);
-    let up = wait_until(Duration::from_secs(10), || t.log().matches("service is up").count() == 2);
+    let up = wait_until(Duration::from_secs(10), || {
+        t.log().matches("service is up").count() == 2
+    });
     assert!(up, "{}", t.log());
     s.signal(libc::SIGINT);
     assert_eq!(s.exit_code(Duration::from_secs(20)), 130, "{}", t.log());
     let log = t.log();
-    assert_eq!(log.matches("stopped reason=ShutdownRequested").count(), 2, "{log}");
+    assert_eq!(
+        log.matches("stopped reason=ShutdownRequested").count(),
+        2,
+        "{log}"
+    );
     // Reverse order: the listener (started last) stops first.
     let stop_of = |svc: &str| {
         log.lines()
@@ -164,15 +197,28 @@ fn a_killed_orchestrator_takes_its_services_along_and_the_next_run_reclaims_the_
     let t = TestRun::new("itg");
     t.pipeline("max_duration_s = 30.0", &format!("{TALKER}{LISTENER}"));
     let s = t.run(&[]);
-    let up = wait_until(Duration::from_secs(10), || t.log().matches("service is up").count() == 2);
+    let up = wait_until(Duration::from_secs(10), || {
+        t.log().matches("service is up").count() == 2
+    });
     assert!(up, "{}", t.log());
     s.signal(libc::SIGKILL);
     drop(s);
-    assert!(wait_until(Duration::from_secs(5), || t.processes().is_empty()), "orphans: {:?}", t.processes());
-    assert!(!t.leftovers().is_empty(), "a killed run leaves shared memory behind");
+    assert!(
+        wait_until(Duration::from_secs(5), || t.processes().is_empty()),
+        "orphans: {:?}",
+        t.processes()
+    );
+    assert!(
+        !t.leftovers().is_empty(),
+        "a killed run leaves shared memory behind"
+    );
     let mut s = t.run(&["--max-duration", "1"]);
     assert_eq!(s.exit_code(Duration::from_secs(20)), 0, "{}", t.log());
-    assert!(t.log().contains("removed stale shared memory"), "{}", t.log());
+    assert!(
+        t.log().contains("removed stale shared memory"),
+        "{}",
+        t.log()
+    );
     t.assert_nothing_left();
 }
 
@@ -183,7 +229,10 @@ fn a_bad_key_in_the_pipeline_fails_start_up_naming_the_file_and_the_key() {
     let mut s = t.run(&[]);
     assert_eq!(s.exit_code(Duration::from_secs(10)), 2);
     let log = t.log();
-    assert!(log.contains("pipeline.toml") && log.contains("run.heartbeat_ms"), "{log}");
+    assert!(
+        log.contains("pipeline.toml") && log.contains("run.heartbeat_ms"),
+        "{log}"
+    );
     assert!(t.processes().is_empty());
 }
 
@@ -200,7 +249,10 @@ restart = { policy = "on-failure", backoff_ms = 20, max_restarts = 1, window_s =
     let mut s = t.run(&[]);
     assert_eq!(s.exit_code(Duration::from_secs(20)), 3, "{}", t.log());
     let log = t.log();
-    assert!(log.contains("payload_bytez") && log.contains("unknown field"), "{log}");
+    assert!(
+        log.contains("payload_bytez") && log.contains("unknown field"),
+        "{log}"
+    );
     t.assert_nothing_left();
 }
 
@@ -210,5 +262,9 @@ fn an_unknown_role_is_refused_before_anything_starts() {
     t.pipeline("", "[services.x]\nrole = \"no_such_role\"\n");
     let mut s = t.run(&[]);
     assert_eq!(s.exit_code(Duration::from_secs(10)), 2);
-    assert!(t.log().contains("unknown role \"no_such_role\""), "{}", t.log());
+    assert!(
+        t.log().contains("unknown role \"no_such_role\""),
+        "{}",
+        t.log()
+    );
 }

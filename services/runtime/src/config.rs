@@ -22,7 +22,11 @@ pub enum ConfigError {
     Syntax { file: PathBuf, message: String },
     /// A key is unknown, missing or has the wrong type.
     #[error("{file}: key `{key}`: {message}")]
-    Key { file: PathBuf, key: String, message: String },
+    Key {
+        file: PathBuf,
+        key: String,
+        message: String,
+    },
     /// A `--set` override is not of the form `dotted.key=value`.
     #[error("override {0:?}: expected `dotted.key=value`")]
     BadOverride(String),
@@ -31,7 +35,11 @@ pub enum ConfigError {
     OverrideNotTable(String, String),
     /// The values parse but break a rule of the service (a range, a relation between keys).
     #[error("{file}: key `{key}`: {message}")]
-    Invalid { file: PathBuf, key: String, message: String },
+    Invalid {
+        file: PathBuf,
+        key: String,
+        message: String,
+    },
 }
 
 /// Parses `text` (read from `file`, for messages), applies overrides and deserializes into `T`.
@@ -52,7 +60,11 @@ pub fn parse_config<T: DeserializeOwned>(
     let de = Value::Table(table);
     serde_path_to_error::deserialize(de).map_err(|e| {
         let key = e.path().to_string();
-        ConfigError::Key { file: file.to_owned(), key, message: e.inner().to_string() }
+        ConfigError::Key {
+            file: file.to_owned(),
+            key,
+            message: e.inner().to_string(),
+        }
     })
 }
 
@@ -64,8 +76,10 @@ pub fn load_config<T: DeserializeOwned>(
 ) -> Result<T, ConfigError> {
     match file {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
-                .map_err(|source| ConfigError::Read { file: path.to_owned(), source })?;
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                file: path.to_owned(),
+                source,
+            })?;
             parse_config(path, &text, overrides)
         }
         None => parse_config(Path::new("<defaults>"), "", overrides),
@@ -75,7 +89,9 @@ pub fn load_config<T: DeserializeOwned>(
 /// Applies one `dotted.key=value` override; the value is read as TOML (`3`, `true`, `"x"`,
 /// `[1, 2]`) and falls back to a plain string (`policy=always`).
 pub fn apply_override(table: &mut Table, ov: &str) -> Result<(), ConfigError> {
-    let (key, raw) = ov.split_once('=').ok_or_else(|| ConfigError::BadOverride(ov.to_owned()))?;
+    let (key, raw) = ov
+        .split_once('=')
+        .ok_or_else(|| ConfigError::BadOverride(ov.to_owned()))?;
     let key = key.trim();
     if key.is_empty() || key.split('.').any(str::is_empty) {
         return Err(ConfigError::BadOverride(ov.to_owned()));
@@ -90,7 +106,9 @@ pub fn apply_override(table: &mut Table, ov: &str) -> Result<(), ConfigError> {
             walked.push('.');
         }
         walked.push_str(part);
-        let entry = cur.entry(part.to_owned()).or_insert_with(|| Value::Table(Table::new()));
+        let entry = cur
+            .entry(part.to_owned())
+            .or_insert_with(|| Value::Table(Table::new()));
         cur = match entry {
             Value::Table(t) => t,
             // `services.1.restart` addresses an element of an array of tables by index.
@@ -105,7 +123,9 @@ pub fn apply_override(table: &mut Table, ov: &str) -> Result<(), ConfigError> {
 fn parse_value(raw: &str) -> Value {
     let doc = format!("v = {raw}");
     match doc.parse::<Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or_else(|| Value::String(raw.to_owned())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| Value::String(raw.to_owned())),
         Err(_) => Value::String(raw.to_owned()),
     }
 }
@@ -142,12 +162,19 @@ mod tests {
             &["inner.rate_hz=30".into(), "name=plain words".into()],
         )
         .unwrap();
-        assert_eq!(c, Cfg { name: "plain words".into(), inner: Inner { rate_hz: 30.0 } });
+        assert_eq!(
+            c,
+            Cfg {
+                name: "plain words".into(),
+                inner: Inner { rate_hz: 30.0 }
+            }
+        );
     }
 
     #[test]
     fn an_unknown_key_names_the_file_and_the_dotted_key() {
-        let err = parse_config::<Cfg>(Path::new("svc.toml"), "[inner]\nrate = 3\n", &[]).unwrap_err();
+        let err =
+            parse_config::<Cfg>(Path::new("svc.toml"), "[inner]\nrate = 3\n", &[]).unwrap_err();
         let msg = err.to_string();
         assert!(msg.contains("svc.toml"), "{msg}");
         assert!(msg.contains("inner"), "{msg}");

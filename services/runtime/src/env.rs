@@ -99,7 +99,8 @@ impl RunEnv {
         if !root.starts_with('/') || root.len() >= 80 {
             return Err(EnvError::InvalidRoot(self.root.clone()));
         }
-        let path = Path::new(root.as_bytes()).map_err(|_| EnvError::InvalidRoot(self.root.clone()))?;
+        let path =
+            Path::new(root.as_bytes()).map_err(|_| EnvError::InvalidRoot(self.root.clone()))?;
         cfg.global.set_root_path(&path);
         Ok(cfg)
     }

@@ -14,7 +14,9 @@ use tracing::{debug, info, warn};
 
 use crate::clock::Clock;
 use crate::env::{ClockMode, EnvError, RunEnv};
-use crate::ports::{PortError, Publisher, Qos, ReceiveError, SliceSample, SliceSubscriber, Subscriber};
+use crate::ports::{
+    PortError, Publisher, Qos, ReceiveError, SliceSample, SliceSubscriber, Subscriber,
+};
 use crate::procstat::self_usage;
 use crate::profile::{CallbackId, Profiler};
 use crate::topics;
@@ -79,7 +81,12 @@ pub struct RuntimeOptions {
 impl RuntimeOptions {
     /// Options for service `name` in the run `env`.
     pub fn new(name: &str, env: RunEnv) -> Self {
-        Self { name: name.to_owned(), env, robot_id: "robot0".to_owned(), clock: None }
+        Self {
+            name: name.to_owned(),
+            env,
+            robot_id: "robot0".to_owned(),
+            clock: None,
+        }
     }
 }
 
@@ -171,7 +178,10 @@ impl Runtime {
             .config(&cfg)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<ipc::Service>()
-            .map_err(|e| RuntimeError::Node { name: opts.name.clone(), detail: format!("{e:?}") })?;
+            .map_err(|e| RuntimeError::Node {
+                name: opts.name.clone(),
+                detail: format!("{e:?}"),
+            })?;
         let heartbeat = Publisher::create(&node, topics::HEARTBEAT, topics::many_to_few())?;
         let profile = Publisher::create(&node, topics::PROFILE, topics::many_to_few())?;
         let control = Subscriber::create(&node, topics::CONTROL, topics::many_to_many())?;
@@ -191,7 +201,15 @@ impl Runtime {
             stop: None,
             control: control_pub,
         };
-        Ok(Self { node, started: Instant::now(), ctx, heartbeat, profile, control, clock: clock_sub })
+        Ok(Self {
+            node,
+            started: Instant::now(),
+            ctx,
+            heartbeat,
+            profile,
+            control,
+            clock: clock_sub,
+        })
     }
 
     /// The iceoryx2 node, to create the service's own ports.
@@ -219,7 +237,11 @@ impl Runtime {
     }
 
     /// A subscriber of fixed messages on `topic`.
-    pub fn subscriber<M: Message>(&self, topic: &str, qos: Qos) -> Result<Subscriber<M>, PortError> {
+    pub fn subscriber<M: Message>(
+        &self,
+        topic: &str,
+        qos: Qos,
+    ) -> Result<Subscriber<M>, PortError> {
         Subscriber::create(&self.node, topic, qos)
     }
 
@@ -277,7 +299,10 @@ pub enum WaitMode {
 impl WaitMode {
     /// Low latency with a 300 µs lead and a 2 ms spin bound.
     pub fn low_latency() -> Self {
-        WaitMode::LowLatency { lead: Duration::from_micros(300), max_spin: Duration::from_millis(2) }
+        WaitMode::LowLatency {
+            lead: Duration::from_micros(300),
+            max_spin: Duration::from_millis(2),
+        }
     }
 }
 
@@ -350,7 +375,11 @@ pub struct Executor<S> {
 
 impl<S> Default for Executor<S> {
     fn default() -> Self {
-        Self { profiler: Profiler::default(), inputs: Vec::new(), timers: Vec::new() }
+        Self {
+            profiler: Profiler::default(),
+            inputs: Vec::new(),
+            timers: Vec::new(),
+        }
     }
 }
 
@@ -369,7 +398,12 @@ fn record(
     if let Err(e) = result {
         warn!(topic, error = %e, "callback failed; input dropped");
     }
-    profiler.record(id, started.elapsed().as_nanos() as u64, age, result.is_err());
+    profiler.record(
+        id,
+        started.elapsed().as_nanos() as u64,
+        age,
+        result.is_err(),
+    );
 }
 
 impl<S: 'static> Executor<S> {
@@ -385,8 +419,13 @@ impl<S: 'static> Executor<S> {
         mut f: impl FnMut(&mut S, &mut Ctx, &M) -> CallbackResult + 'static,
     ) -> &mut Self {
         let id = self.profiler.register(sub.topic());
-        let listener = sub.take_listener().expect("a fresh subscriber has its listener");
-        let mut refusals = RefusalLog { window_start: Instant::now(), in_window: 0 };
+        let listener = sub
+            .take_listener()
+            .expect("a fresh subscriber has its listener");
+        let mut refusals = RefusalLog {
+            window_start: Instant::now(),
+            in_window: 0,
+        };
         let drain: Drain<S> = Box::new(move |state, ctx, profiler| {
             let mut handled = 0;
             loop {
@@ -413,7 +452,12 @@ impl<S: 'static> Executor<S> {
             }
             handled
         });
-        let input = Input { drain, mode: WaitMode::Block, last_arrival: None, period: None };
+        let input = Input {
+            drain,
+            mode: WaitMode::Block,
+            last_arrival: None,
+            period: None,
+        };
         self.inputs.push((listener, input));
         self
     }
@@ -426,8 +470,13 @@ impl<S: 'static> Executor<S> {
         mut f: impl FnMut(&mut S, &mut Ctx, &SliceSample<M>) -> CallbackResult + 'static,
     ) -> &mut Self {
         let id = self.profiler.register(sub.topic());
-        let listener = sub.take_listener().expect("a fresh subscriber has its listener");
-        let mut refusals = RefusalLog { window_start: Instant::now(), in_window: 0 };
+        let listener = sub
+            .take_listener()
+            .expect("a fresh subscriber has its listener");
+        let mut refusals = RefusalLog {
+            window_start: Instant::now(),
+            in_window: 0,
+        };
         let drain: Drain<S> = Box::new(move |state, ctx, profiler| {
             let mut handled = 0;
             loop {
@@ -455,7 +504,12 @@ impl<S: 'static> Executor<S> {
             }
             handled
         });
-        let input = Input { drain, mode, last_arrival: None, period: None };
+        let input = Input {
+            drain,
+            mode,
+            last_arrival: None,
+            period: None,
+        };
         self.inputs.push((listener, input));
         self
     }
@@ -471,15 +525,27 @@ impl<S: 'static> Executor<S> {
         let id = self.profiler.register(name);
         let period_ns = (period.as_nanos() as u64).max(1);
         // Deadlines are set on the first loop iteration, when the clock is known.
-        self.timers.push(Timer { id, period_ns, next_ns: u64::MAX, f: Box::new(f) });
+        self.timers.push(Timer {
+            id,
+            period_ns,
+            next_ns: u64::MAX,
+            f: Box::new(f),
+        });
         self
     }
 
     /// Runs the loop until a signal, an orchestrator request or the service stops it.
     pub fn run(self, mut rt: Runtime, state: &mut S) -> Result<StopReason, RuntimeError> {
-        let Executor { mut profiler, inputs, mut timers } = self;
+        let Executor {
+            mut profiler,
+            inputs,
+            mut timers,
+        } = self;
         let (listeners, mut inputs): (Vec<_>, Vec<_>) = inputs.into_iter().unzip();
-        let control_listener = rt.control.take_listener().expect("fresh control subscriber");
+        let control_listener = rt
+            .control
+            .take_listener()
+            .expect("fresh control subscriber");
         let clock_listener = rt.clock.as_mut().and_then(Subscriber::take_listener);
 
         let ws_err = |e: &dyn core::fmt::Debug| RuntimeError::WaitSet(format!("{e:?}"));
@@ -491,7 +557,9 @@ impl<S: 'static> Executor<S> {
         for l in &listeners {
             guards.push(waitset.attach_notification(l).map_err(|e| ws_err(&e))?);
         }
-        let control_guard = waitset.attach_notification(&control_listener).map_err(|e| ws_err(&e))?;
+        let control_guard = waitset
+            .attach_notification(&control_listener)
+            .map_err(|e| ws_err(&e))?;
         let clock_guard = match &clock_listener {
             Some(l) => Some(waitset.attach_notification(l).map_err(|e| ws_err(&e))?),
             None => None,
@@ -525,7 +593,8 @@ impl<S: 'static> Executor<S> {
 
             // Low-latency inputs whose next message is due: poll instead of sleeping.
             for (i, input) in inputs.iter_mut().enumerate() {
-                let (Some(from), WaitMode::LowLatency { max_spin, .. }) = (input.spin_from(), input.mode)
+                let (Some(from), WaitMode::LowLatency { max_spin, .. }) =
+                    (input.spin_from(), input.mode)
                 else {
                     continue;
                 };
@@ -534,9 +603,11 @@ impl<S: 'static> Executor<S> {
                 }
                 let until = now + max_spin;
                 loop {
+                    // Arrival is when the poll starts, not after the callback ran.
+                    let polled_at = Instant::now();
                     let n = (input.drain)(state, &mut rt.ctx, &mut profiler);
                     if n > 0 {
-                        input.note_arrival(Instant::now());
+                        input.note_arrival(polled_at);
                         let _ = listeners[i].try_wait(|_| {});
                         break;
                     }
@@ -550,17 +621,31 @@ impl<S: 'static> Executor<S> {
             }
 
             let now = Instant::now();
-            let mut timeout = next_heartbeat.min(next_profile).saturating_duration_since(now);
-            for input in &inputs {
-                if let Some(from) = input.spin_from() {
-                    timeout = timeout.min(from.saturating_duration_since(now));
-                }
-            }
+            let mut timeout = next_heartbeat
+                .min(next_profile)
+                .saturating_duration_since(now);
             if !rt.ctx.clock.is_sim() && timers_armed {
                 let now_ns = rt.ctx.now_ns();
                 for t in &timers {
                     timeout = timeout.min(Duration::from_nanos(t.next_ns.saturating_sub(now_ns)));
                 }
+            }
+            // The WaitSet sleeps in whole milliseconds, rounded up (epoll), which would overshoot a
+            // spin start; wake at the last whole millisecond before it and sleep the rest precisely.
+            let spin_start = inputs
+                .iter()
+                .filter_map(Input::spin_from)
+                .min()
+                .map(|f| f.saturating_duration_since(now));
+            if let Some(until) = spin_start
+                && until < timeout
+            {
+                let whole_ms = Duration::from_millis(until.as_millis() as u64);
+                if whole_ms.is_zero() {
+                    std::thread::sleep(until);
+                    continue;
+                }
+                timeout = whole_ms;
             }
 
             fired.clear();

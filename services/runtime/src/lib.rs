@@ -16,6 +16,7 @@
 //! - [`topics`]: names and QoS of the system topics.
 //! - [`logging`]: `tracing` set-up with the service name on every line.
 
+pub mod checksum;
 pub mod clock;
 pub mod config;
 pub mod env;

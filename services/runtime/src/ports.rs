@@ -56,7 +56,10 @@ impl Default for Qos {
 impl Qos {
     /// Default QoS with the slice sized for `len` elements up front.
     pub fn sized(len: usize) -> Self {
-        Self { initial_max_len: len.max(1), ..Self::default() }
+        Self {
+            initial_max_len: len.max(1),
+            ..Self::default()
+        }
     }
 }
 
@@ -78,7 +81,11 @@ pub enum PortError {
     Open { topic: String, detail: String },
     /// Creating the publisher, subscriber, notifier or listener failed.
     #[error("topic {topic:?}: cannot create {what}: {detail}")]
-    Create { topic: String, what: &'static str, detail: String },
+    Create {
+        topic: String,
+        what: &'static str,
+        detail: String,
+    },
 }
 
 /// Why a send failed.
@@ -93,7 +100,11 @@ pub enum SendError {
     Send { topic: String, detail: String },
     /// The slice has another length than the header promises.
     #[error("topic {topic:?}: payload has {got} elements, header promises {expected}")]
-    LengthMismatch { topic: String, got: usize, expected: usize },
+    LengthMismatch {
+        topic: String,
+        got: usize,
+        expected: usize,
+    },
 }
 
 /// Why a received message was refused.
@@ -121,7 +132,9 @@ pub enum ReceiveError {
 }
 
 fn service_name(topic: &str) -> Result<ServiceName, PortError> {
-    ServiceName::new(topic).map_err(|_| PortError::InvalidTopic { topic: topic.to_owned() })
+    ServiceName::new(topic).map_err(|_| PortError::InvalidTopic {
+        topic: topic.to_owned(),
+    })
 }
 
 fn map_open_error(
@@ -133,10 +146,14 @@ fn map_open_error(
         PublishSubscribeOpenError as O, PublishSubscribeOpenOrCreateError as E,
     };
     match e {
-        E::PublishSubscribeOpenError(O::IncompatibleTypes) => {
-            PortError::IncompatibleType { topic: topic.to_owned(), expected: expected.to_owned() }
-        }
-        other => PortError::Open { topic: topic.to_owned(), detail: format!("{other:?}") },
+        E::PublishSubscribeOpenError(O::IncompatibleTypes) => PortError::IncompatibleType {
+            topic: topic.to_owned(),
+            expected: expected.to_owned(),
+        },
+        other => PortError::Open {
+            topic: topic.to_owned(),
+            detail: format!("{other:?}"),
+        },
     }
 }
 
@@ -152,37 +169,56 @@ fn open_events(
         .max_nodes(qos.max_nodes)
         .notifier_dead_event(EventId::new(EVENT_PUBLISHER_DEAD))
         .open_or_create()
-        .map_err(|e| PortError::Open { topic: topic.to_owned(), detail: format!("event: {e:?}") })
+        .map_err(|e| PortError::Open {
+            topic: topic.to_owned(),
+            detail: format!("event: {e:?}"),
+        })
 }
 
 fn create_notifier(
     events: &event::PortFactory<ipc::Service>,
     topic: &str,
 ) -> Result<Notifier<ipc::Service>, PortError> {
-    events.notifier_builder().default_event_id(EventId::new(EVENT_DATA)).create().map_err(|e| {
-        PortError::Create { topic: topic.to_owned(), what: "notifier", detail: format!("{e:?}") }
-    })
+    events
+        .notifier_builder()
+        .default_event_id(EventId::new(EVENT_DATA))
+        .create()
+        .map_err(|e| PortError::Create {
+            topic: topic.to_owned(),
+            what: "notifier",
+            detail: format!("{e:?}"),
+        })
 }
 
 fn create_listener(
     events: &event::PortFactory<ipc::Service>,
     topic: &str,
 ) -> Result<Listener<ipc::Service>, PortError> {
-    events.listener_builder().create().map_err(|e| PortError::Create {
-        topic: topic.to_owned(),
-        what: "listener",
-        detail: format!("{e:?}"),
-    })
+    events
+        .listener_builder()
+        .create()
+        .map_err(|e| PortError::Create {
+            topic: topic.to_owned(),
+            what: "listener",
+            detail: format!("{e:?}"),
+        })
 }
 
 fn type_label<T: ?Sized>() -> String {
-    core::any::type_name::<T>().rsplit("::").next().unwrap_or("?").to_owned()
+    core::any::type_name::<T>()
+        .rsplit("::")
+        .next()
+        .unwrap_or("?")
+        .to_owned()
 }
 
 fn check_version<M: Message>(msg: &M) -> Result<(), Refusal> {
     let got = msg.header().schema_version;
     if got != M::SCHEMA_VERSION {
-        return Err(Refusal::SchemaVersion { got, expected: M::SCHEMA_VERSION });
+        return Err(Refusal::SchemaVersion {
+            got,
+            expected: M::SCHEMA_VERSION,
+        });
     }
     Ok(())
 }
@@ -209,8 +245,12 @@ fn open_fixed<M: Message>(
     topic: &str,
     qos: &Qos,
 ) -> Result<FixedFactory<M>, PortError> {
-    let b = node.service_builder(&service_name(topic)?).publish_subscribe::<M>();
-    qos_builder!(b, qos).open_or_create().map_err(|e| map_open_error(topic, &type_label::<M>(), e))
+    let b = node
+        .service_builder(&service_name(topic)?)
+        .publish_subscribe::<M>();
+    qos_builder!(b, qos)
+        .open_or_create()
+        .map_err(|e| map_open_error(topic, &type_label::<M>(), e))
 }
 
 fn open_slice<M: SliceMessage>(
@@ -241,11 +281,22 @@ impl<M: Message> Publisher<M> {
     /// Opens (or creates) `topic` and a publisher on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
         let svc = open_fixed::<M>(node, topic, &qos)?;
-        let port = svc.publisher_builder().max_loaned_samples(2).create().map_err(|e| {
-            PortError::Create { topic: topic.to_owned(), what: "publisher", detail: format!("{e:?}") }
-        })?;
+        let port = svc
+            .publisher_builder()
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| PortError::Create {
+                topic: topic.to_owned(),
+                what: "publisher",
+                detail: format!("{e:?}"),
+            })?;
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
-        Ok(Self { topic: topic.to_owned(), port, notifier, seq: 0 })
+        Ok(Self {
+            topic: topic.to_owned(),
+            port,
+            notifier,
+            seq: 0,
+        })
     }
 
     /// Topic name.
@@ -264,10 +315,10 @@ impl<M: Message> Publisher<M> {
     /// Sends `msg` exactly as given (schema version and sequence untouched): for fault injection and
     /// tests of the receiving side.
     pub fn send_unvalidated(&mut self, msg: M) -> Result<usize, SendError> {
-        let n = self
-            .port
-            .send_copy(msg)
-            .map_err(|e| SendError::Send { topic: self.topic.clone(), detail: format!("{e:?}") })?;
+        let n = self.port.send_copy(msg).map_err(|e| SendError::Send {
+            topic: self.topic.clone(),
+            detail: format!("{e:?}"),
+        })?;
         self.seq += 1;
         // A failed wake-up loses no data: the sample is queued and read on the next wake.
         let _ = self.notifier.notify();
@@ -287,11 +338,21 @@ impl<M: Message> Subscriber<M> {
     /// Opens (or creates) `topic` and a subscriber on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
         let svc = open_fixed::<M>(node, topic, &qos)?;
-        let port = svc.subscriber_builder().buffer_size(qos.buffer).create().map_err(|e| {
-            PortError::Create { topic: topic.to_owned(), what: "subscriber", detail: format!("{e:?}") }
-        })?;
+        let port = svc
+            .subscriber_builder()
+            .buffer_size(qos.buffer)
+            .create()
+            .map_err(|e| PortError::Create {
+                topic: topic.to_owned(),
+                what: "subscriber",
+                detail: format!("{e:?}"),
+            })?;
         let listener = Some(create_listener(&open_events(node, topic, &qos)?, topic)?);
-        Ok(Self { topic: topic.to_owned(), port, listener })
+        Ok(Self {
+            topic: topic.to_owned(),
+            port,
+            listener,
+        })
     }
 
     /// Topic name.
@@ -305,10 +366,14 @@ impl<M: Message> Subscriber<M> {
             topic: self.topic.clone(),
             detail: format!("{e:?}"),
         })?;
-        let Some(sample) = sample else { return Ok(None) };
+        let Some(sample) = sample else {
+            return Ok(None);
+        };
         let msg = *sample.payload();
-        check_version(&msg)
-            .map_err(|refusal| ReceiveError::Refused { topic: self.topic.clone(), refusal })?;
+        check_version(&msg).map_err(|refusal| ReceiveError::Refused {
+            topic: self.topic.clone(),
+            refusal,
+        })?;
         Ok(Some(msg))
     }
 
@@ -362,7 +427,12 @@ impl<M: SliceMessage> SlicePublisher<M> {
                 detail: format!("{e:?}"),
             })?;
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
-        Ok(Self { topic: topic.to_owned(), port, notifier, seq: 0 })
+        Ok(Self {
+            topic: topic.to_owned(),
+            port,
+            notifier,
+            seq: 0,
+        })
     }
 
     /// Topic name.
@@ -383,9 +453,15 @@ impl<M: SliceMessage> SlicePublisher<M> {
         let mut sample = self
             .port
             .loan_slice_uninit(msg.expected_len())
-            .map_err(|e| SendError::Loan { topic: self.topic.clone(), detail: format!("{e:?}") })?;
+            .map_err(|e| SendError::Loan {
+                topic: self.topic.clone(),
+                detail: format!("{e:?}"),
+            })?;
         *sample.user_header_mut() = msg;
-        Ok(SliceLoan { publisher: self, sample })
+        Ok(SliceLoan {
+            publisher: self,
+            sample,
+        })
     }
 
     /// Copies `data` into shared memory and sends it; `data` must have the promised length.
@@ -409,12 +485,16 @@ impl<M: SliceMessage> SlicePublisher<M> {
         let sample = self
             .port
             .loan_slice_uninit(data.len())
-            .map_err(|e| SendError::Loan { topic: self.topic.clone(), detail: format!("{e:?}") })?;
+            .map_err(|e| SendError::Loan {
+                topic: self.topic.clone(),
+                detail: format!("{e:?}"),
+            })?;
         let mut sample = sample.write_from_slice(data);
         *sample.user_header_mut() = msg;
-        let n = sample
-            .send()
-            .map_err(|e| SendError::Send { topic: self.topic.clone(), detail: format!("{e:?}") })?;
+        let n = sample.send().map_err(|e| SendError::Send {
+            topic: self.topic.clone(),
+            detail: format!("{e:?}"),
+        })?;
         self.seq += 1;
         let _ = self.notifier.notify();
         Ok(n)
@@ -442,7 +522,11 @@ impl<M: SliceMessage> SliceLoan<'_, M> {
     /// Copies `data` (of the loaned length) into the payload.
     pub fn write_from_slice(&mut self, data: &[M::Element]) {
         let dst = self.sample.payload_mut();
-        assert_eq!(dst.len(), data.len(), "loaned length and data length differ");
+        assert_eq!(
+            dst.len(),
+            data.len(),
+            "loaned length and data length differ"
+        );
         for (slot, v) in dst.iter_mut().zip(data) {
             slot.write(*v);
         }
@@ -495,11 +579,21 @@ impl<M: SliceMessage> SliceSubscriber<M> {
     /// Opens (or creates) `topic` and a subscriber on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
         let svc = open_slice::<M>(node, topic, &qos)?;
-        let port = svc.subscriber_builder().buffer_size(qos.buffer).create().map_err(|e| {
-            PortError::Create { topic: topic.to_owned(), what: "subscriber", detail: format!("{e:?}") }
-        })?;
+        let port = svc
+            .subscriber_builder()
+            .buffer_size(qos.buffer)
+            .create()
+            .map_err(|e| PortError::Create {
+                topic: topic.to_owned(),
+                what: "subscriber",
+                detail: format!("{e:?}"),
+            })?;
         let listener = Some(create_listener(&open_events(node, topic, &qos)?, topic)?);
-        Ok(Self { topic: topic.to_owned(), port, listener })
+        Ok(Self {
+            topic: topic.to_owned(),
+            port,
+            listener,
+        })
     }
 
     /// Topic name.
@@ -514,9 +608,14 @@ impl<M: SliceMessage> SliceSubscriber<M> {
             topic: self.topic.clone(),
             detail: format!("{e:?}"),
         })?;
-        let Some(sample) = sample else { return Ok(None) };
+        let Some(sample) = sample else {
+            return Ok(None);
+        };
         let header = sample.user_header();
-        let refused = |refusal| ReceiveError::Refused { topic: self.topic.clone(), refusal };
+        let refused = |refusal| ReceiveError::Refused {
+            topic: self.topic.clone(),
+            refusal,
+        };
         check_version(header).map_err(refused)?;
         let (got, expected) = (sample.payload().len(), header.expected_len());
         if got != expected {

@@ -19,5 +19,8 @@ pub fn self_usage() -> ProcUsage {
 /// Converts a kernel `rusage` (from `getrusage` or `wait4`).
 pub fn from_rusage(ru: &libc::rusage) -> ProcUsage {
     let tv = |t: libc::timeval| t.tv_sec as u64 * 1_000_000_000 + t.tv_usec as u64 * 1_000;
-    ProcUsage { cpu_time_ns: tv(ru.ru_utime) + tv(ru.ru_stime), max_rss_kb: ru.ru_maxrss as u64 }
+    ProcUsage {
+        cpu_time_ns: tv(ru.ru_utime) + tv(ru.ru_stime),
+        max_rss_kb: ru.ru_maxrss as u64,
+    }
 }

@@ -23,11 +23,23 @@ fn histogram() -> Histogram<u64> {
 
 impl CallbackStats {
     fn new(name: &str) -> Self {
-        Self { name: name.to_owned(), proc_ns: histogram(), age_ns: histogram(), errors: 0, refused: 0 }
+        Self {
+            name: name.to_owned(),
+            proc_ns: histogram(),
+            age_ns: histogram(),
+            errors: 0,
+            refused: 0,
+        }
     }
 
     fn entry(&self) -> ProfileEntry {
-        let q = |h: &Histogram<u64>, q: f64| if h.is_empty() { 0 } else { h.value_at_quantile(q) };
+        let q = |h: &Histogram<u64>, q: f64| {
+            if h.is_empty() {
+                0
+            } else {
+                h.value_at_quantile(q)
+            }
+        };
         ProfileEntry {
             name: Name::new(&self.name),
             count: self.proc_ns.len(),
@@ -58,7 +70,10 @@ pub struct Profiler {
 
 impl Default for Profiler {
     fn default() -> Self {
-        Self { total: CallbackStats::new("total"), callbacks: Vec::new() }
+        Self {
+            total: CallbackStats::new("total"),
+            callbacks: Vec::new(),
+        }
     }
 }
 
@@ -91,7 +106,10 @@ impl Profiler {
 
     /// The summary of the callback named `name`, if registered.
     pub fn entry(&self, name: &str) -> Option<ProfileEntry> {
-        self.callbacks.iter().find(|c| c.name == name).map(CallbackStats::entry)
+        self.callbacks
+            .iter()
+            .find(|c| c.name == name)
+            .map(CallbackStats::entry)
     }
 
     /// Fills a report's statistics (the first 16 callbacks; the total covers all).
@@ -125,9 +143,17 @@ mod tests {
         let e = r.entries[0];
         assert_eq!(e.name.as_str(), "sensor/frame");
         assert_eq!((e.count, e.errors, e.refused), (100, 1, 1));
-        assert!((49_000..=51_000).contains(&e.proc_p50_ns), "{}", e.proc_p50_ns);
+        assert!(
+            (49_000..=51_000).contains(&e.proc_p50_ns),
+            "{}",
+            e.proc_p50_ns
+        );
         assert!((99_000..=100_100).contains(&e.proc_max_ns));
-        assert!((980_000..=1_001_000).contains(&e.age_p99_ns), "{}", e.age_p99_ns);
+        assert!(
+            (980_000..=1_001_000).contains(&e.age_p99_ns),
+            "{}",
+            e.age_p99_ns
+        );
         assert_eq!(r.total.count, 101);
         assert_eq!(r.entries[1].age_max_ns, 0, "a timer has no message age");
     }

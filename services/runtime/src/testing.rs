@@ -35,7 +35,10 @@ impl Drop for IsolatedEnv {
         let _ = std::fs::remove_dir_all(&self.env.root);
         if let Ok(rd) = std::fs::read_dir("/dev/shm") {
             for e in rd.filter_map(Result::ok) {
-                if e.file_name().to_str().is_some_and(|f| f.starts_with(&self.env.prefix)) {
+                if e.file_name()
+                    .to_str()
+                    .is_some_and(|f| f.starts_with(&self.env.prefix))
+                {
                     let _ = std::fs::remove_file(e.path());
                 }
             }

@@ -17,21 +17,35 @@ use seeker_runtime::{
 };
 
 fn raw(len: u64, checksum: u64) -> RawBytes {
-    RawBytes { header: MsgHeader::default(), len, checksum, sent_mono_ns: 0 }
+    RawBytes {
+        header: MsgHeader::default(),
+        len,
+        checksum,
+        sent_mono_ns: 0,
+    }
 }
 
 #[test]
 fn a_subscriber_of_another_type_is_refused_at_open_with_a_clear_error() {
     let iso = IsolatedEnv::new("rta");
     let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
-    let _p = rt.slice_publisher::<RawBytes>("t/frames", Qos::default()).unwrap();
+    let _p = rt
+        .slice_publisher::<RawBytes>("t/frames", Qos::default())
+        .unwrap();
     let rt2 = Runtime::new(RuntimeOptions::new("sub", iso.env.clone())).unwrap();
-    let err = rt2.slice_subscriber::<DepthImage>("t/frames", Qos::default()).unwrap_err();
+    let err = rt2
+        .slice_subscriber::<DepthImage>("t/frames", Qos::default())
+        .unwrap_err();
     assert!(matches!(err, PortError::IncompatibleType { .. }), "{err:?}");
     let msg = err.to_string();
-    assert!(msg.contains("t/frames") && msg.contains("DepthImage"), "{msg}");
+    assert!(
+        msg.contains("t/frames") && msg.contains("DepthImage"),
+        "{msg}"
+    );
     // Same header type, other element type: also refused.
-    let err = rt2.subscriber::<RawBytes>("t/frames", Qos::default()).unwrap_err();
+    let err = rt2
+        .subscriber::<RawBytes>("t/frames", Qos::default())
+        .unwrap_err();
     assert!(matches!(err, PortError::IncompatibleType { .. }), "{err:?}");
 }
 
@@ -39,23 +53,47 @@ fn a_subscriber_of_another_type_is_refused_at_open_with_a_clear_error() {
 fn wrong_schema_versions_and_sizes_are_refused_and_later_messages_still_arrive() {
     let iso = IsolatedEnv::new("rtb");
     let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
-    let mut p = rt.slice_publisher::<RawBytes>("t/bytes", Qos::sized(64)).unwrap();
-    let s = rt.slice_subscriber::<RawBytes>("t/bytes", Qos::default()).unwrap();
+    let mut p = rt
+        .slice_publisher::<RawBytes>("t/bytes", Qos::sized(64))
+        .unwrap();
+    let s = rt
+        .slice_subscriber::<RawBytes>("t/bytes", Qos::default())
+        .unwrap();
 
     let mut old = raw(4, 0);
     old.header.schema_version = 7;
     p.send_unvalidated(old, &[1, 2, 3, 4]).unwrap();
     match s.receive() {
-        Err(ReceiveError::Refused { refusal: Refusal::SchemaVersion { got: 7, expected: 1 }, .. }) => {}
-        other => panic!("expected a version refusal, got {:?}", other.map(|o| o.is_some())),
+        Err(ReceiveError::Refused {
+            refusal:
+                Refusal::SchemaVersion {
+                    got: 7,
+                    expected: 1,
+                },
+            ..
+        }) => {}
+        other => panic!(
+            "expected a version refusal, got {:?}",
+            other.map(|o| o.is_some())
+        ),
     }
 
     let mut short = raw(100, 0);
     short.header.schema_version = 1;
     p.send_unvalidated(short, &[0; 50]).unwrap();
     match s.receive() {
-        Err(ReceiveError::Refused { refusal: Refusal::Length { got: 50, expected: 100 }, .. }) => {}
-        other => panic!("expected a length refusal, got {:?}", other.map(|o| o.is_some())),
+        Err(ReceiveError::Refused {
+            refusal:
+                Refusal::Length {
+                    got: 50,
+                    expected: 100,
+                },
+            ..
+        }) => {}
+        other => panic!(
+            "expected a length refusal, got {:?}",
+            other.map(|o| o.is_some())
+        ),
     }
 
     p.send_slice(raw(3, 6), &[1, 2, 3]).unwrap();
@@ -73,12 +111,18 @@ fn a_fixed_message_of_another_schema_version_is_refused() {
     let iso = IsolatedEnv::new("rtc");
     let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
     let mut p = rt.publisher::<ClockTick>("t/tick", Qos::default()).unwrap();
-    let s = rt.subscriber::<ClockTick>("t/tick", Qos::default()).unwrap();
+    let s = rt
+        .subscriber::<ClockTick>("t/tick", Qos::default())
+        .unwrap();
     let mut t = ClockTick::default();
     t.header.schema_version = 2;
     p.send_unvalidated(t).unwrap();
     assert!(matches!(s.receive(), Err(ReceiveError::Refused { .. })));
-    p.send(ClockTick { sim_time_ns: 5, ..ClockTick::default() }).unwrap();
+    p.send(ClockTick {
+        sim_time_ns: 5,
+        ..ClockTick::default()
+    })
+    .unwrap();
     assert_eq!(s.receive().unwrap().unwrap().sim_time_ns, 5);
 }
 
@@ -94,13 +138,18 @@ fn spawn_counter(
     name: &str,
     mode: WaitMode,
     stop_after: usize,
-) -> (thread::JoinHandle<(StopReason, Vec<u64>)>, mpsc::Receiver<()>) {
+) -> (
+    thread::JoinHandle<(StopReason, Vec<u64>)>,
+    mpsc::Receiver<()>,
+) {
     let env = iso.env.clone();
     let name = name.to_owned();
     let (ready_tx, ready_rx) = mpsc::channel();
     let h = thread::spawn(move || {
         let rt = Runtime::new(RuntimeOptions::new(&name, env)).unwrap();
-        let sub = rt.slice_subscriber::<RawBytes>("t/in", Qos::default()).unwrap();
+        let sub = rt
+            .slice_subscriber::<RawBytes>("t/in", Qos::default())
+            .unwrap();
         let mut exec = Executor::new();
         exec.on_slice(sub, mode, |c: &mut Counter, ctx, s| {
             c.good.push(s.payload().iter().map(|&b| b as u64).sum());
@@ -109,7 +158,10 @@ fn spawn_counter(
             }
             Ok(())
         });
-        let mut state = Counter { stop_after, ..Counter::default() };
+        let mut state = Counter {
+            stop_after,
+            ..Counter::default()
+        };
         ready_tx.send(()).unwrap();
         let reason = exec.run(rt, &mut state).unwrap();
         (reason, state.good)
@@ -121,9 +173,15 @@ fn spawn_counter(
 fn the_executor_drops_refused_inputs_counts_them_and_keeps_serving() {
     let iso = IsolatedEnv::new("rtd");
     let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
-    let mut p = rt.slice_publisher::<RawBytes>("t/in", Qos::sized(16)).unwrap();
-    let profiles = rt.subscriber::<ProfileReport>(topics::PROFILE, topics::many_to_few()).unwrap();
-    let mut control = rt.publisher::<Control>(topics::CONTROL, topics::many_to_many()).unwrap();
+    let mut p = rt
+        .slice_publisher::<RawBytes>("t/in", Qos::sized(16))
+        .unwrap();
+    let profiles = rt
+        .subscriber::<ProfileReport>(topics::PROFILE, topics::many_to_few())
+        .unwrap();
+    let mut control = rt
+        .publisher::<Control>(topics::CONTROL, topics::many_to_many())
+        .unwrap();
     let (h, ready) = spawn_counter(&iso, "counter", WaitMode::Block, usize::MAX);
     ready.recv().unwrap();
     thread::sleep(Duration::from_millis(100));
@@ -150,23 +208,34 @@ fn the_executor_drops_refused_inputs_counts_them_and_keeps_serving() {
     assert_eq!((r.entries[0].count, r.entries[0].refused), (3, 3));
     assert_eq!(r.pid, std::process::id());
     control
-        .send(Control { command: control_command::SHUTDOWN, target: Name::new("*"), ..Control::default() })
+        .send(Control {
+            command: control_command::SHUTDOWN,
+            target: Name::new("*"),
+            ..Control::default()
+        })
         .unwrap();
     let (reason, good) = h.join().unwrap();
     assert_eq!(reason, StopReason::ShutdownRequested);
-    assert_eq!(good, vec![1, 2, 3], "only the valid payloads reach the callback");
+    assert_eq!(
+        good,
+        vec![1, 2, 3],
+        "only the valid payloads reach the callback"
+    );
 }
 
 #[test]
 fn low_latency_inputs_receive_every_message() {
     let iso = IsolatedEnv::new("rte");
     let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
-    let mut p = rt.slice_publisher::<RawBytes>("t/in", Qos::sized(1024)).unwrap();
+    let mut p = rt
+        .slice_publisher::<RawBytes>("t/in", Qos::sized(1024))
+        .unwrap();
     let (h, ready) = spawn_counter(&iso, "spinner", WaitMode::low_latency(), 40);
     ready.recv().unwrap();
     thread::sleep(Duration::from_millis(100));
     for i in 0..40u64 {
-        p.send_slice(raw(1024, 0), &[(i % 200) as u8; 1024]).unwrap();
+        p.send_slice(raw(1024, 0), &[(i % 200) as u8; 1024])
+            .unwrap();
         thread::sleep(Duration::from_millis(3));
     }
     let (_, good) = h.join().unwrap();
@@ -178,8 +247,12 @@ fn low_latency_inputs_receive_every_message() {
 fn a_shutdown_request_for_this_service_ends_its_loop_and_heartbeats_flow_until_then() {
     let iso = IsolatedEnv::new("rtf");
     let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
-    let mut control = rt.publisher::<Control>(topics::CONTROL, topics::many_to_many()).unwrap();
-    let beats = rt.subscriber::<Heartbeat>(topics::HEARTBEAT, topics::many_to_few()).unwrap();
+    let mut control = rt
+        .publisher::<Control>(topics::CONTROL, topics::many_to_many())
+        .unwrap();
+    let beats = rt
+        .subscriber::<Heartbeat>(topics::HEARTBEAT, topics::many_to_few())
+        .unwrap();
     let (h, ready) = spawn_counter(&iso, "worker", WaitMode::Block, usize::MAX);
     ready.recv().unwrap();
     thread::sleep(Duration::from_millis(350));
@@ -210,19 +283,25 @@ fn timers_follow_the_simulated_clock_not_the_wall() {
     let mut env = iso.env.clone();
     env.clock = ClockMode::Sim;
     let driver = Runtime::new(RuntimeOptions::new("sim", iso.env.clone())).unwrap();
-    let mut clock = driver.publisher::<ClockTick>(topics::CLOCK, topics::clock()).unwrap();
+    let mut clock = driver
+        .publisher::<ClockTick>(topics::CLOCK, topics::clock())
+        .unwrap();
     let (ready_tx, ready_rx) = mpsc::channel();
     let h = thread::spawn(move || {
         let rt = Runtime::new(RuntimeOptions::new("timed", env)).unwrap();
         let mut exec = Executor::new();
         // 100 ms of simulated time per firing.
-        exec.every("tick", Duration::from_millis(100), |fired: &mut Vec<u64>, ctx| {
-            fired.push(ctx.now_ns());
-            if fired.len() == 10 {
-                ctx.request_stop();
-            }
-            Ok(())
-        });
+        exec.every(
+            "tick",
+            Duration::from_millis(100),
+            |fired: &mut Vec<u64>, ctx| {
+                fired.push(ctx.now_ns());
+                if fired.len() == 10 {
+                    ctx.request_stop();
+                }
+                Ok(())
+            },
+        );
         let mut fired = Vec::new();
         ready_tx.send(()).unwrap();
         exec.run(rt, &mut fired).unwrap();
@@ -233,14 +312,27 @@ fn timers_follow_the_simulated_clock_not_the_wall() {
     let started = Instant::now();
     // 1.2 s of simulated time in 50 ms steps, sent as fast as the receiver keeps up.
     for step in 1..=24u64 {
-        clock.send(ClockTick { sim_time_ns: step * 50_000_000, real_time_factor: 10.0, ..Default::default() }).unwrap();
+        clock
+            .send(ClockTick {
+                sim_time_ns: step * 50_000_000,
+                real_time_factor: 10.0,
+                ..Default::default()
+            })
+            .unwrap();
         thread::sleep(Duration::from_millis(5));
     }
     let fired = h.join().unwrap();
-    assert!(started.elapsed() < Duration::from_millis(1000), "ran faster than real time");
+    assert!(
+        started.elapsed() < Duration::from_millis(1000),
+        "ran faster than real time"
+    );
     assert_eq!(fired.len(), 10);
     for (i, t) in fired.iter().enumerate() {
-        assert_eq!(*t, (i as u64 + 1) * 100_000_000, "firing {i} at sim time {t}");
+        assert_eq!(
+            *t,
+            (i as u64 + 1) * 100_000_000,
+            "firing {i} at sim time {t}"
+        );
     }
 }
 
@@ -249,10 +341,21 @@ fn a_depth_image_round_trips_zero_copy_in_place() {
     let iso = IsolatedEnv::new("rth");
     let rt = Runtime::new(RuntimeOptions::new("cam", iso.env.clone())).unwrap();
     let (w, h) = (64u32, 48u32);
-    let mut p = rt.slice_publisher::<DepthImage>("raw/depth", Qos::sized((w * h) as usize)).unwrap();
-    let s = rt.slice_subscriber::<DepthImage>("raw/depth", Qos::default()).unwrap();
+    let mut p = rt
+        .slice_publisher::<DepthImage>("raw/depth", Qos::sized((w * h) as usize))
+        .unwrap();
+    let s = rt
+        .slice_subscriber::<DepthImage>("raw/depth", Qos::default())
+        .unwrap();
     let img = DepthImage {
-        camera: CameraIntrinsics { width: w, height: h, fx_px: 50.0, fy_px: 50.0, cx_px: 32.0, cy_px: 24.0 },
+        camera: CameraIntrinsics {
+            width: w,
+            height: h,
+            fx_px: 50.0,
+            fy_px: 50.0,
+            cx_px: 32.0,
+            cy_px: 24.0,
+        },
         min_range_m: 0.5,
         max_range_m: 5.0,
         ..DepthImage::default()

@@ -33,10 +33,15 @@ impl TestRun {
     /// A fresh namespace and directory.
     pub fn new(tag: &str) -> Self {
         let iso = IsolatedEnv::new(tag);
-        let dir = std::env::temp_dir().join(format!("seeker-it-{}", iso.prefix().trim_end_matches('_')));
+        let dir =
+            std::env::temp_dir().join(format!("seeker-it-{}", iso.prefix().trim_end_matches('_')));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).expect("create the test directory");
-        Self { iso, dir, log_printed: false }
+        Self {
+            iso,
+            dir,
+            log_printed: false,
+        }
     }
 
     /// Writes `pipeline.toml` with this run's namespace and `run_extra` in `[run]`, then `services`.
@@ -71,7 +76,13 @@ impl TestRun {
     /// `seeker run --config pipeline.toml --out <dir>/out <extra…>`.
     pub fn run(&self, extra: &[&str]) -> Seeker {
         let out = self.dir.join("out");
-        let mut args = vec!["run", "--config", "pipeline.toml", "--out", out.to_str().expect("utf-8 path")];
+        let mut args = vec![
+            "run",
+            "--config",
+            "pipeline.toml",
+            "--out",
+            out.to_str().expect("utf-8 path"),
+        ];
         args.extend_from_slice(extra);
         self.start(&args)
     }
@@ -79,20 +90,29 @@ impl TestRun {
     /// The report written by [`TestRun::run`].
     pub fn report(&self) -> serde_json::Value {
         let path = self.dir.join("out/report.json");
-        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         serde_json::from_str(&text).expect("report.json is JSON")
     }
 
     /// Pids of every live process that belongs to this namespace (the services spawned for it).
     pub fn processes(&self) -> Vec<i32> {
         let needle = format!("SEEKER_IPC_PREFIX={}", self.iso.prefix());
-        let Ok(rd) = std::fs::read_dir("/proc") else { return Vec::new() };
+        let Ok(rd) = std::fs::read_dir("/proc") else {
+            return Vec::new();
+        };
         rd.filter_map(Result::ok)
             .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
             .filter(|pid| {
-                let Ok(env) = std::fs::read(format!("/proc/{pid}/environ")) else { return false };
+                let Ok(env) = std::fs::read(format!("/proc/{pid}/environ")) else {
+                    return false;
+                };
                 let zombie = std::fs::read_to_string(format!("/proc/{pid}/stat"))
-                    .map(|s| s.rsplit(')').next().is_some_and(|r| r.trim_start().starts_with('Z')))
+                    .map(|s| {
+                        s.rsplit(')')
+                            .next()
+                            .is_some_and(|r| r.trim_start().starts_with('Z'))
+                    })
                     .unwrap_or(true);
                 !zombie && env.split(|&b| b == 0).any(|v| v == needle.as_bytes())
             })
@@ -105,7 +125,8 @@ impl TestRun {
             std::fs::read(format!("/proc/{pid}/cmdline"))
                 .map(|c| {
                     let args: Vec<&[u8]> = c.split(|&b| b == 0).collect();
-                    args.windows(2).any(|w| w[0] == b"--name" && w[1] == name.as_bytes())
+                    args.windows(2)
+                        .any(|w| w[0] == b"--name" && w[1] == name.as_bytes())
                 })
                 .unwrap_or(false)
         })
@@ -116,7 +137,11 @@ impl TestRun {
         let mut out: Vec<PathBuf> = std::fs::read_dir("/dev/shm")
             .map(|rd| {
                 rd.filter_map(Result::ok)
-                    .filter(|e| e.file_name().to_str().is_some_and(|f| f.starts_with(self.iso.prefix())))
+                    .filter(|e| {
+                        e.file_name()
+                            .to_str()
+                            .is_some_and(|f| f.starts_with(self.iso.prefix()))
+                    })
                     .map(|e| e.path())
                     .collect()
             })
@@ -128,7 +153,10 @@ impl TestRun {
     /// Asserts that nothing of the run is left: no process, no shared memory, no root files.
     pub fn assert_nothing_left(&self) {
         let procs = self.processes();
-        assert!(procs.is_empty(), "processes of the run still alive: {procs:?}");
+        assert!(
+            procs.is_empty(),
+            "processes of the run still alive: {procs:?}"
+        );
         let left = self.leftovers();
         assert!(left.is_empty(), "shared memory left behind: {left:?}");
     }
@@ -140,13 +168,19 @@ impl TestRun {
 
     /// Prints the log now (and not again on drop).
     pub fn print_log(&mut self) {
-        eprintln!("----- seeker.log ({}) -----\n{}", self.dir.display(), self.log());
+        eprintln!(
+            "----- seeker.log ({}) -----\n{}",
+            self.dir.display(),
+            self.log()
+        );
         self.log_printed = true;
     }
 }
 
 fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in rd.filter_map(Result::ok) {
         let p = e.path();
         if p.is_dir() {

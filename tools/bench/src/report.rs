@@ -56,7 +56,9 @@ impl BenchReport {
                 r.p90,
                 r.p99,
                 r.max,
-                r.cpu_pct.map(|c| format!("{c:.1}")).unwrap_or_else(|| "-".into()),
+                r.cpu_pct
+                    .map(|c| format!("{c:.1}"))
+                    .unwrap_or_else(|| "-".into()),
                 r.n,
                 r.lost.map(|l| l.to_string()).unwrap_or_else(|| "-".into()),
             );
