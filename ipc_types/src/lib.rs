@@ -11,6 +11,7 @@
 //! - [`pose`]: poses and twists.
 //! - [`image`]: depth (`f32` metres) and RGB (`u8`) images with their camera model.
 //! - [`grid`]: multi-layer BEV grids (occupancy, explored) with origin and resolution.
+//! - [`detection`]: object detections and instance masks of a camera frame.
 //! - [`frontier`]: frontier candidate lists.
 //! - [`scan`]: planar LiDAR scans.
 //! - [`motion`]: odometry and velocity commands.
@@ -20,6 +21,7 @@
 //! write any bit pattern into shared memory, and an out-of-range `enum` discriminant is undefined
 //! behaviour while an unknown integer is just an unknown value.
 
+pub mod detection;
 pub mod frontier;
 pub mod grid;
 pub mod header;
@@ -30,6 +32,7 @@ pub mod pose;
 pub mod scan;
 pub mod system;
 
+pub use detection::{Detection, Detections, InstanceMask};
 pub use frontier::{Frontier, FrontierList};
 pub use grid::{GridMap, layer_kind};
 pub use header::{Message, MsgHeader, SliceMessage};

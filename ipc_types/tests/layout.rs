@@ -251,3 +251,29 @@ fn slice_lengths_follow_the_header_layout_fields() {
         720
     );
 }
+
+#[test]
+fn detection_layouts_are_pinned() {
+    pin::<Detection>(64, 4, "seeker.Detection.v1");
+    offsets!(Detection {
+        label: 0,
+        instance_id: 32,
+        confidence: 36,
+        x0_px: 40,
+        y1_px: 52,
+        mask_pixels: 56
+    });
+    pin::<Detections>(104, 8, "seeker.Detections.v1");
+    offsets!(Detections {
+        header: 0,
+        image_seq: 88,
+        count: 96
+    });
+    pin::<InstanceMask>(104, 8, "seeker.InstanceMask.v1");
+    offsets!(InstanceMask {
+        header: 0,
+        image_seq: 88,
+        width: 96,
+        height: 100
+    });
+}

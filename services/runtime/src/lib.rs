@@ -25,6 +25,7 @@ pub mod logging;
 pub mod ports;
 pub mod procstat;
 pub mod profile;
+pub mod robot;
 pub mod testing;
 pub mod topics;
 

@@ -1,0 +1,1 @@
+//! sensor_ingest: raw sensor streams in, validated, time-aligned, posed frames out.

@@ -1,0 +1,1 @@
+//! IPA room-segmentation floor plans.

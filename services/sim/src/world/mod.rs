@@ -1,0 +1,16 @@
+//! Worlds: a floor plan from one of three sources, its rooms, and the objects in them.
+//!
+//! # Layout
+//! - [`floorplan`]: the occupancy grid, room labels and doors every source produces.
+//! - [`ros_map`]: ROS map_server maps (`.yaml` + PGM/PNG).
+//! - [`ipa`]: IPA room-segmentation floor plans (`<map>.png` + `<map>_gt_segmentation.png`).
+//! - [`generate`]: seeded procedural homes and offices.
+//! - [`segment`]: rooms for plans that come without them.
+
+pub mod floorplan;
+pub mod generate;
+pub mod ipa;
+pub mod ros_map;
+pub mod segment;
+
+pub use floorplan::{Cell, Door, FloorPlan, MapError, PlanWithRooms, RoomMap};

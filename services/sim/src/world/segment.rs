@@ -1,0 +1,1 @@
+//! Rooms for plans that come without them.
