@@ -26,6 +26,11 @@ pub enum Command {
     Service(ServiceCmd),
     /// List the roles a service process can play.
     Roles,
+    /// Worlds: derive statistics, list sources, draw a world.
+    World {
+        #[command(subcommand)]
+        what: WorldCmd,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -71,6 +76,21 @@ pub struct ServiceCmd {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum WorldCmd {
+    /// Derive the committed object–room table from the HM3D votes CSV.
+    DeriveStats {
+        /// `Per_Category_Region_Per_Cat_Votes.csv`.
+        csv: PathBuf,
+        /// Output file (default: stdout).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Region votes a category needs to be kept.
+        #[arg(long, default_value_t = seeker_sim::world::stats::DEFAULT_MIN_VOTES)]
+        min_votes: u64,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum BenchCmd {
     /// One-way latency between two processes: zero-copy vs low-latency vs Unix socket.
     Ipc {
@@ -101,6 +121,7 @@ pub fn main() -> ExitCode {
             }
             0
         }
+        Command::World { what } => world(what),
         Command::Bench { what } => bench(what),
         Command::BenchPeer { args } => match seeker_bench::ipc::peer_main(&args) {
             Ok(()) => 0,
@@ -198,6 +219,40 @@ fn service(cmd: ServiceCmd) -> i32 {
     };
     let result = main(args);
     seeker_runtime::exit_code(&result)
+}
+
+fn world(what: WorldCmd) -> i32 {
+    match what {
+        WorldCmd::DeriveStats { csv, out, min_votes } => {
+            let text = match std::fs::read_to_string(&csv) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("seeker: {}: {e}", csv.display());
+                    return 2;
+                }
+            };
+            let table = match seeker_sim::world::stats::derive(&text, min_votes) {
+                Ok(t) => t,
+                Err(e) => {
+                    eprintln!("seeker: {}: {e}", csv.display());
+                    return 2;
+                }
+            };
+            match out {
+                Some(path) => match std::fs::write(&path, table) {
+                    Ok(()) => 0,
+                    Err(e) => {
+                        eprintln!("seeker: {}: {e}", path.display());
+                        2
+                    }
+                },
+                None => {
+                    print!("{table}");
+                    0
+                }
+            }
+        }
+    }
 }
 
 fn bench(what: BenchCmd) -> i32 {

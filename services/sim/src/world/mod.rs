@@ -12,5 +12,6 @@ pub mod generate;
 pub mod ipa;
 pub mod ros_map;
 pub mod segment;
+pub mod stats;
 
 pub use floorplan::{Cell, Door, FloorPlan, MapError, PlanWithRooms, RoomMap};
