@@ -7,6 +7,7 @@
 //! - [`generate`]: seeded procedural homes and offices.
 //! - [`segment`]: rooms for plans that come without them.
 
+pub mod catalogue;
 pub mod floorplan;
 pub mod generate;
 pub mod ipa;
