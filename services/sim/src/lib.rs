@@ -3,7 +3,11 @@
 //! # Layout
 //! - [`world`]: floor plans (procedural, ROS map_server, IPA benchmark), rooms and objects; a world
 //!   is reproducible from (source, seed) and saved as a file.
+//! - [`motion`]: kinematics under the embodiment limits and collisions (parry).
+//! - [`render`]: depth, RGB, instance images, LiDAR scans and the simulated detector.
 //! - [`rng`]: the seeded random generator every world and noise model draws from.
 
+pub mod motion;
+pub mod render;
 pub mod rng;
 pub mod world;
