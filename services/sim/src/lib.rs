@@ -6,8 +6,10 @@
 //! - [`motion`]: kinematics under the embodiment limits and collisions (parry).
 //! - [`render`]: depth, RGB, instance images, LiDAR scans and the simulated detector.
 //! - [`rng`]: the seeded random generator every world and noise model draws from.
+//! - [`service`]: the `sim` process: clock, motion, raw sensor topics.
 
 pub mod motion;
 pub mod render;
 pub mod rng;
+pub mod service;
 pub mod world;

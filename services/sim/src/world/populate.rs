@@ -279,11 +279,15 @@ pub fn populate(
             .collect();
         let first_in_room = objects.len();
         let mut per_kind = vec![0u8; KINDS.len()];
+        // The share against the statistics is fixed per room up front (stochastic rounding), so
+        // that harder-to-place kinds do not erode it.
+        let want_against = (n as f64 * cfg.against_stats_share + rrng.f64()).floor() as usize;
         let mut attempts = 0;
         let mut placed = 0;
-        while placed < n && attempts < n * 6 {
+        let mut placed_against = 0;
+        while placed < n && attempts < n * 8 {
             attempts += 1;
-            let against_stats = rrng.chance(cfg.against_stats_share);
+            let against_stats = placed_against < want_against;
             let weights: Vec<f64> = (0..KINDS.len())
                 .map(|k| if per_kind[k] >= KINDS[k].max_per_room { 0.0 } else if against_stats { against[k] } else { prior[k] })
                 .collect();
@@ -319,6 +323,7 @@ pub fn populate(
                     fp.mark(plan, &o, true);
                 }
                 per_kind[k] += 1;
+                placed_against += o.against_stats as usize;
                 objects.push(o);
                 placed += 1;
             }
