@@ -88,10 +88,40 @@ pub enum WorldCmd {
         #[arg(long, default_value_t = seeker_sim::world::stats::DEFAULT_MIN_VOTES)]
         min_votes: u64,
     },
+    /// Draw a world as a PNG and print its rooms.
+    Show {
+        /// `generated:<seed>`, `ros:<map.yaml>`, `ipa:<map.png>`, or a saved world file (`*.json`).
+        #[arg(long)]
+        world: String,
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed of rooms and objects.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Image scale.
+        #[arg(long, default_value_t = 40.0)]
+        px_per_m: f64,
+        /// Also save the world file here.
+        #[arg(long)]
+        save: Option<PathBuf>,
+    },
+    /// List the floor-plan sources and the shared maps found beside the project.
+    ListSources,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCmd {
+    /// Rendering cost of the simulated camera (depth + RGB + detector) and LiDAR.
+    Sim {
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "generated:1")]
+        world: String,
+        #[arg(long, default_value = "wheeled")]
+        robot: String,
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+    },
     /// One-way latency between two processes: zero-copy vs low-latency vs Unix socket.
     Ipc {
         /// Print one JSON object instead of the table.
@@ -222,7 +252,65 @@ fn service(cmd: ServiceCmd) -> i32 {
 }
 
 fn world(what: WorldCmd) -> i32 {
+    use seeker_sim::world::{World, WorldConfig, WorldSource, draw};
     match what {
+        WorldCmd::Show { world, out, seed, px_per_m, save } => {
+            let built = if world.ends_with(".json") {
+                World::load(std::path::Path::new(&world))
+            } else {
+                world
+                    .parse::<WorldSource>()
+                    .and_then(|src| World::build(&src, &WorldConfig { seed, ..WorldConfig::default() }))
+            };
+            let w = match built {
+                Ok(w) => w,
+                Err(e) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            };
+            let (iw, ih, rgb) = draw::render(&w, px_per_m.clamp(1.0, 200.0));
+            if let Err(e) = draw::write_png(&out, iw, ih, &rgb) {
+                eprintln!("seeker: {e}");
+                return 2;
+            }
+            if let Some(path) = save
+                && let Err(e) = w.save(&path)
+            {
+                eprintln!("seeker: {e}");
+                return 2;
+            }
+            print!("{}", draw::legend(&w));
+            println!("wrote {} ({iw}x{ih})", out.display());
+            0
+        }
+        WorldCmd::ListSources => {
+            println!("generated:<seed>   procedural homes and offices (3-20 rooms), the default world");
+            println!("ros:<map.yaml>     ROS map_server maps (PGM/PNG), rooms segmented from the map");
+            println!("ipa:<map.png>      IPA room-segmentation floor plans, rooms from <map>_gt_segmentation.png");
+            for (dir, kind) in [("../shared/data/ros_maps", "ros"), ("../shared/data/ipa_room_seg", "ipa")] {
+                let Ok(rd) = std::fs::read_dir(dir) else { continue };
+                let mut found: Vec<String> = Vec::new();
+                for e in rd.filter_map(Result::ok) {
+                    let p = e.path();
+                    if kind == "ros" && p.is_dir() {
+                        if let Ok(inner) = std::fs::read_dir(&p) {
+                            found.extend(inner.filter_map(Result::ok).map(|f| f.path()).filter(|f| f.extension().is_some_and(|x| x == "yaml")).map(|f| format!("ros:{}", f.display())));
+                        }
+                    } else if kind == "ipa" {
+                        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("").to_owned();
+                        if name.ends_with(".png") && !name.contains("_furnitures") && !name.contains("_gt_segmentation") {
+                            found.push(format!("ipa:{}", p.display()));
+                        }
+                    }
+                }
+                found.sort();
+                for f in found {
+                    println!("  {f}");
+                }
+            }
+            0
+        }
         WorldCmd::DeriveStats { csv, out, min_votes } => {
             let text = match std::fs::read_to_string(&csv) {
                 Ok(t) => t,
@@ -255,8 +343,29 @@ fn world(what: WorldCmd) -> i32 {
     }
 }
 
+fn print_report(r: &seeker_bench::report::BenchReport, json: bool) {
+    if json {
+        println!("{}", serde_json::to_string(r).expect("report serializes"));
+    } else {
+        print!("{}", r.table());
+    }
+}
+
 fn bench(what: BenchCmd) -> i32 {
     match what {
+        BenchCmd::Sim { json, world, robot, frames } => {
+            let opts = seeker_bench::sim::Options { world, robot, frames: frames.max(1) };
+            match seeker_bench::sim::run(&opts) {
+                Ok(r) => {
+                    print_report(&r, json);
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench sim: {e}");
+                    1
+                }
+            }
+        }
         BenchCmd::Ipc {
             json,
             count,

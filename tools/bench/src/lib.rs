@@ -4,7 +4,9 @@
 //! # Layout
 //! - [`ipc`]: one-way latency of large payloads between two real processes, zero-copy (WaitSet
 //!   wake-up and low-latency spin) against a Unix domain socket, side by side.
+//! - [`sim`]: rendering cost of the simulated camera, detector and LiDAR.
 //! - [`report`]: the common result shape.
 
 pub mod ipc;
 pub mod report;
+pub mod sim;

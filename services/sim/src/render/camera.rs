@@ -70,6 +70,16 @@ fn floor_colour(category: &str) -> [f32; 3] {
     }
 }
 
+fn wall_colour(category: &str) -> [f32; 3] {
+    match category {
+        "bathroom" => [0.8, 0.88, 0.92],
+        "kitchen" => [0.93, 0.9, 0.78],
+        "bedroom" => [0.85, 0.8, 0.9],
+        "office" => [0.86, 0.86, 0.82],
+        _ => [0.9, 0.88, 0.84],
+    }
+}
+
 fn shade(rgb: [f32; 3], k: f32) -> [u8; 3] {
     rgb.map(|c| (c * k * 255.0).clamp(0.0, 255.0) as u8)
 }
@@ -97,18 +107,27 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
         .collect();
     let colours: Vec<[f32; 3]> =
         world.objects.iter().map(|o| catalogue::rgb(&o.colour).map(|c| c as f32 / 255.0)).collect();
-    let room_cat = |px: f64, py: f64| -> &str {
+    // Per-room colours, looked up by room label (index 0 = no room).
+    let mut floor_by_label = vec![floor_colour("")];
+    let mut wall_by_label = vec![wall_colour("")];
+    for r in &world.room_info {
+        floor_by_label.push(floor_colour(&r.category));
+        wall_by_label.push(wall_colour(&r.category));
+    }
+    let label_at = |px: f64, py: f64| -> usize {
         let l = world.room_at(px, py) as usize;
-        world.room_info.get(l.wrapping_sub(1)).map(|r| r.category.as_str()).unwrap_or("")
+        if l < floor_by_label.len() { l } else { 0 }
     };
-    let mut hits: Vec<(f64, f64, usize)> = Vec::with_capacity(near.len());
+    // Pass 1, per column: the horizontal ray, its wall distance and the objects it crosses.
+    let mut columns: Vec<Column> = Vec::with_capacity(cam.width);
+    let mut hits: Vec<(f64, f64, usize)> = Vec::new();
     for u in 0..cam.width {
         let a = (u as f64 + 0.5 - cam.cx) / cam.fx;
         // forward (cos, sin) + a · right (sin, −cos)
         let (dx, dy) = (cy_ + a * sy, sy - a * cy_);
         let norm = dx.hypot(dy);
         let s_wall = wall_distance(&world.plan, cam_x, cam_y, dx / norm, dy / norm, far * norm + 0.1).map(|t| t / norm);
-        hits.clear();
+        let first = hits.len();
         for &i in &near {
             if let Some((t0, t1)) = footprint_hit(&world.objects[i], cam_x, cam_y, dx, dy)
                 && s_wall.is_none_or(|w| t0 < w)
@@ -116,38 +135,30 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
                 hits.push((t0, t1, i));
             }
         }
-        hits.sort_by(|p, q| p.0.total_cmp(&q.0));
+        hits[first..].sort_by(|p, q| p.0.total_cmp(&q.0));
         // Wall colour: the room on the camera's side of the wall.
-        let wall_rgb = s_wall.map(|s| {
-            let (wx, wy) = (cam_x + dx * (s - 0.05), cam_y + dy * (s - 0.05));
-            match room_cat(wx, wy) {
-                "bathroom" => [0.8, 0.88, 0.92],
-                "kitchen" => [0.93, 0.9, 0.78],
-                "bedroom" => [0.85, 0.8, 0.9],
-                "office" => [0.86, 0.86, 0.82],
-                _ => [0.9, 0.88, 0.84],
-            }
-        });
-        for v in 0..cam.height {
-            let b = (v as f64 + 0.5 - cam.cy) / cam.fy;
+        let wall_rgb = s_wall
+            .map(|s| wall_by_label[label_at(cam_x + dx * (s - 0.05), cam_y + dy * (s - 0.05))])
+            .unwrap_or([0.9, 0.9, 0.9]);
+        columns.push(Column { dx, dy, s_wall: s_wall.unwrap_or(f64::INFINITY), wall_rgb, hits: first..hits.len() });
+    }
+    // Pass 2, row by row (contiguous writes): each pixel intersects height intervals along its
+    // column's ray.
+    for v in 0..cam.height {
+        let b = (v as f64 + 0.5 - cam.cy) / cam.fy;
+        // Floor or ceiling along this row's rays.
+        let s_plane = if b > 1e-9 {
+            cam_z / b
+        } else if b < -1e-9 {
+            (wall_h - cam_z) / -b
+        } else {
+            f64::INFINITY
+        };
+        let plane_hit = if b > 0.0 { Hit::Floor } else { Hit::Ceiling };
+        for (u, col) in columns.iter().enumerate() {
             let i = v * cam.width + u;
-            // Floor or ceiling along this pixel's ray.
-            let s_plane = if b > 1e-9 {
-                cam_z / b
-            } else if b < -1e-9 {
-                (wall_h - cam_z) / -b
-            } else {
-                f64::INFINITY
-            };
-            let mut s_hit = s_plane;
-            let mut what = if b > 0.0 { Hit::Floor } else { Hit::Ceiling };
-            if let Some(sw) = s_wall
-                && sw < s_hit
-            {
-                s_hit = sw;
-                what = Hit::Wall;
-            }
-            for &(t0, t1, oi) in &hits {
+            let (mut s_hit, mut what) = if col.s_wall < s_plane { (col.s_wall, Hit::Wall) } else { (s_plane, plane_hit) };
+            for &(t0, t1, oi) in &hits[col.hits.clone()] {
                 if t0 >= s_hit {
                     break;
                 }
@@ -166,24 +177,23 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
                     what = if enter > t0 + 1e-9 { Hit::ObjectTop(oi) } else { Hit::ObjectSide(oi) };
                 }
             }
-            let depth = if s_hit.is_finite() && s_hit >= cam.min_depth_m && s_hit <= far { s_hit as f32 } else { f32::NAN };
-            frame.depth_m[i] = depth;
+            frame.depth_m[i] =
+                if s_hit.is_finite() && s_hit >= cam.min_depth_m && s_hit <= far { s_hit as f32 } else { f32::NAN };
             // Light falls off with distance; tops are brighter than sides.
             let fall = (1.0 / (1.0 + 0.06 * s_hit.min(20.0))) as f32;
-            let (px, py) = (cam_x + dx * s_hit.min(50.0), cam_y + dy * s_hit.min(50.0));
             let (rgb, inst) = match what {
                 Hit::Floor => {
-                    let base = floor_colour(room_cat(px, py));
+                    let (px, py) = (cam_x + col.dx * s_hit.min(50.0), cam_y + col.dy * s_hit.min(50.0));
+                    let base = floor_by_label[label_at(px, py)];
                     // A faint tile pattern gives the floor texture for a VLM.
                     let tile = if ((px * 2.0).floor() as i64 + (py * 2.0).floor() as i64) % 2 == 0 { 1.0 } else { 0.93 };
                     (shade(base, fall * tile), 0)
                 }
                 Hit::Ceiling => (shade([0.95, 0.95, 0.95], 0.9 * fall + 0.1), 0),
                 Hit::Wall => {
-                    let base = wall_rgb.unwrap_or([0.9, 0.9, 0.9]);
                     let z = cam_z - s_hit * b;
                     let skirting = if z < 0.08 { 0.7 } else { 1.0 };
-                    (shade(base, fall * skirting), 0)
+                    (shade(col.wall_rgb, fall * skirting), 0)
                 }
                 Hit::ObjectSide(oi) => (shade(colours[oi], 0.8 * fall + 0.1), oi as u16 + 1),
                 Hit::ObjectTop(oi) => (shade(colours[oi], fall + 0.15), oi as u16 + 1),
@@ -192,6 +202,14 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
             frame.instances[i] = inst;
         }
     }
+}
+
+struct Column {
+    dx: f64,
+    dy: f64,
+    s_wall: f64,
+    wall_rgb: [f32; 3],
+    hits: std::ops::Range<usize>,
 }
 
 #[derive(Clone, Copy)]

@@ -10,6 +10,7 @@
 //! - [`populate`]: room categories and object placement; [`model`]: the assembled [`World`].
 
 pub mod catalogue;
+pub mod draw;
 pub mod floorplan;
 pub mod generate;
 pub mod ipa;
