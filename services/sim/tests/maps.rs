@@ -408,18 +408,19 @@ fn a_rotated_map_is_refused() {
     assert!(e.contains("origin") && e.contains("rotated"), "{e}");
 }
 
-/// Stems of the IPA benchmark's plain maps.
-const IPA_MAPS: [&str; 10] = [
-    "Freiburg52_scan",
-    "lab_a_scan",
-    "lab_c_scan",
-    "lab_f_scan",
-    "lab_ipa",
-    "office_a",
-    "office_c",
-    "office_e",
-    "office_g",
-    "office_i",
+/// Stems of the IPA benchmark's plain maps and their ground-truth room counts (regions over
+/// 100 px, verified by [`gt_room_count`]).
+const IPA_MAPS: [(&str, usize); 10] = [
+    ("Freiburg52_scan", 10),
+    ("lab_a_scan", 46),
+    ("lab_c_scan", 17),
+    ("lab_f_scan", 63),
+    ("lab_ipa", 10),
+    ("office_a", 27),
+    ("office_c", 34),
+    ("office_e", 32),
+    ("office_g", 36),
+    ("office_i", 27),
 ];
 
 /// Ground-truth rooms counted independently: 8-connected grey ≥ 250 regions over 100 px
@@ -476,7 +477,7 @@ fn every_ipa_map_has_as_many_rooms_as_its_ground_truth_regions() {
     let Some(dir) = data("ipa_room_seg") else {
         return;
     };
-    for stem in IPA_MAPS {
+    for (stem, pinned) in IPA_MAPS {
         let t = Instant::now();
         let p = ipa::load(&dir.join(format!("{stem}.png"))).unwrap_or_else(|e| panic!("{e}"));
         let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -491,6 +492,7 @@ fn every_ipa_map_has_as_many_rooms_as_its_ground_truth_regions() {
             widths.get(widths.len() / 2).unwrap_or(&0.0),
             widths.last().unwrap_or(&0.0),
         );
+        assert_eq!(want, pinned, "{stem}: ground truth changed");
         assert_eq!(p.rooms.count as usize, want, "{stem}");
         assert_eq!(p.plan.resolution_m, 0.05);
         assert_eq!((p.plan.origin_x_m, p.plan.origin_y_m), (0.0, 0.0));
@@ -508,7 +510,7 @@ fn every_ipa_map_has_as_many_rooms_as_its_ground_truth_regions() {
                 d.rooms.0 >= 1 && d.rooms.1 <= p.rooms.count,
                 "{stem}: {d:?}"
             );
-            assert!(d.width_m > 0.0 && d.width_m < 10.0, "{stem}: {d:?}");
+            assert!(d.width_m >= 0.3 && d.width_m < 10.0, "{stem}: {d:?}");
             assert!(
                 near_label(&p, d.x_m, d.y_m, d.rooms.0, 1.0),
                 "{stem}: {d:?}"

@@ -5,7 +5,8 @@
 //! `<map>_gt_segmentation.png` is the same map with black lines closing every doorway: its rooms
 //! are the 8-connected regions of grey ≥ 250 larger than 100 px, labelled 1..N in raster order
 //! from row 0 (the image's last row). A door is a cluster of cells free in the plain map but not in
-//! the ground truth, between the two rooms it touches most; door cells carry room label 0. Without
+//! the ground truth, between the two rooms it touches most (slivers under [`MIN_DOOR_WIDTH_M`]
+//! dropped); door cells carry room label 0. Without
 //! a ground-truth file the rooms come from [`segment::segment_rooms`].
 
 use std::path::{Path, PathBuf};
@@ -20,6 +21,9 @@ pub const RESOLUTION_M: f64 = 0.05;
 pub const FREE_GREY: u8 = 250;
 /// Ground-truth regions of at most this many pixels are not rooms.
 pub const MIN_ROOM_PX: usize = 100;
+/// Closed stretches narrower than this (m) are slivers where the ground truth's lines miss the
+/// map's walls by a pixel, not doorways.
+pub const MIN_DOOR_WIDTH_M: f64 = 0.3;
 
 /// Loads an IPA map and its rooms (from the ground truth beside it, else by segmentation).
 pub fn load(map_png: &Path) -> Result<PlanWithRooms, MapError> {
@@ -146,7 +150,10 @@ fn rooms_from_ground_truth(plan: FloorPlan, gt_free: &[bool]) -> PlanWithRooms {
             .iter()
             .map(|&i| ((i % w) as i64, (i / w) as i64))
             .collect();
-        doors.push(door_from_cells(&plan, &xy, (a.min(b), a.max(b))));
+        let door = door_from_cells(&plan, &xy, (a.min(b), a.max(b)));
+        if door.width_m >= MIN_DOOR_WIDTH_M {
+            doors.push(door);
+        }
     }
     tracing::debug!(rooms = count, doors = doors.len(), "IPA ground truth read");
     PlanWithRooms {
@@ -161,13 +168,13 @@ fn rooms_from_ground_truth(plan: FloorPlan, gt_free: &[bool]) -> PlanWithRooms {
 mod tests {
     use super::*;
 
-    /// A 30 × 12 plan: two 12 × 10 rooms split by a wall at column 14–15 with a 4-cell doorway.
+    /// A 30 × 12 plan: two 13 × 10 rooms split by a wall at columns 14–15 with an 8-cell doorway.
     fn two_rooms() -> (FloorPlan, Vec<bool>) {
         let (w, h) = (30, 12);
         let mut plan = FloorPlan::new(w, h, RESOLUTION_M, Cell::Occupied);
         for row in 1..11 {
             for col in 1..29 {
-                if !(col == 14 || col == 15) || (4..8).contains(&row) {
+                if !(col == 14 || col == 15) || (2..10).contains(&row) {
                     plan.set(col, row, Cell::Free);
                 }
             }
@@ -189,7 +196,7 @@ mod tests {
         assert_eq!(p.doors.len(), 1);
         let d = p.doors[0];
         assert_eq!(d.rooms, (1, 2));
-        assert!((d.width_m - 0.2).abs() < 1e-9, "{}", d.width_m);
+        assert!((d.width_m - 0.4).abs() < 1e-9, "{}", d.width_m);
         assert!(
             (d.x_m - 0.75).abs() < 1e-9 && (d.y_m - 0.3).abs() < 1e-9,
             "{d:?}"
