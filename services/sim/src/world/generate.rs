@@ -8,9 +8,9 @@
 //! every room reaches every other; a few extra doors add loops. The layout is then mirrored and
 //! transposed at random.
 //!
-//! Geometry is planned in whole cells (walls ≈ 0.1 m, doorways ≈ 0.9 m, a 0.5 m-diameter robot
-//! passes with 0.2 m to spare), so the plan has no rounding seams. Outside the outer wall is
-//! unknown. Door cells are free and carry room label 0.
+//! Geometry is planned in whole cells (walls ≈ 0.1 m, doorways ≈ 0.9 m: a 0.5 m-diameter robot
+//! passes with 0.2 m to spare each side), so the plan has no rounding seams. Outside the outer
+//! wall is unknown. Door cells are free and carry room label 0.
 //!
 //! Every draw comes from [`Rng`] seeded by the caller: the same seed and config always give the
 //! same plan.
