@@ -135,7 +135,8 @@ pub fn assign_categories(
     let areas = room_areas(plan, rooms);
     let n = areas.len();
     let mut category: Vec<Option<&str>> = (0..n)
-        .map(|i| hints.get(i).cloned().flatten().and_then(|h| room_index(&h)).map(|k| ROOM_TYPES[k]))
+        // Hints name rooms like `living_room`; ones outside the statistics (a closet) get a category by size.
+        .map(|i| hints.get(i).cloned().flatten().and_then(|h| room_index(&h.replace('_', " "))).map(|k| ROOM_TYPES[k]))
         .collect();
     let mut free: Vec<usize> = (0..n).filter(|&i| category[i].is_none() && areas[i].0 > 0.5).collect();
     // Largest first.
