@@ -87,6 +87,21 @@ pub enum BenchCmd {
         #[arg(long, value_delimiter = ',')]
         sizes: Vec<usize>,
     },
+    /// sensor_ingest cost: per 640x480 depth + RGB frame, and CARMEN log replay speed.
+    Ingest {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Measured camera frames.
+        #[arg(long, default_value_t = 500)]
+        frames: usize,
+        /// CARMEN log to replay (skipped with a note when absent).
+        #[arg(long, default_value = seeker_bench::ingest::DEFAULT_CARMEN_LOG)]
+        carmen: PathBuf,
+        /// Measured replays of the log.
+        #[arg(long, default_value_t = 5)]
+        carmen_runs: usize,
+    },
 }
 
 /// Entry point of the binary.
@@ -237,6 +252,33 @@ fn bench(what: BenchCmd) -> i32 {
                 }
                 Err(e) => {
                     eprintln!("seeker bench ipc: {e}");
+                    1
+                }
+            }
+        }
+        BenchCmd::Ingest {
+            json,
+            frames,
+            carmen,
+            carmen_runs,
+        } => {
+            let opts = seeker_bench::ingest::Options {
+                frames: frames.max(1),
+                carmen_log: carmen,
+                carmen_runs: carmen_runs.max(1),
+                ..seeker_bench::ingest::Options::default()
+            };
+            match seeker_bench::ingest::run(&opts) {
+                Ok(r) => {
+                    if json {
+                        println!("{}", serde_json::to_string(&r).expect("report serializes"));
+                    } else {
+                        print!("{}", r.table());
+                    }
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench ingest: {e}");
                     1
                 }
             }

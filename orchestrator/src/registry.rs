@@ -5,6 +5,7 @@ use seeker_runtime::ServiceMain;
 /// Roles by name: the navigation services as they land, and the fixtures.
 pub fn roles() -> Vec<(&'static str, ServiceMain)> {
     let mut roles: Vec<(&'static str, ServiceMain)> = Vec::new();
+    roles.push(("sensor_ingest", seeker_sensor_ingest::main));
     roles.extend_from_slice(seeker_fixtures::ROLES);
     roles
 }

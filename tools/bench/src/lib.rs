@@ -4,7 +4,9 @@
 //! # Layout
 //! - [`ipc`]: one-way latency of large payloads between two real processes, zero-copy (WaitSet
 //!   wake-up and low-latency spin) against a Unix domain socket, side by side.
+//! - [`ingest`]: sensor_ingest's per-frame cost and CARMEN replay speed, without IPC.
 //! - [`report`]: the common result shape.
 
+pub mod ingest;
 pub mod ipc;
 pub mod report;
