@@ -194,7 +194,8 @@ pub fn check_odom_step(
         .map(|(a, b)| (a - b) * (a - b))
         .sum::<f64>()
         .sqrt();
-    if !(d <= max_speed_mps * dt_s + slack_m) {
+    // A NaN distance (corrupt pose) is a jump too.
+    if d.is_nan() || d > max_speed_mps * dt_s + slack_m {
         return Err(DropReason::PoseJump);
     }
     Ok(())

@@ -131,18 +131,21 @@ fn frames(
     let mut depth_dst = vec![MaybeUninit::<f32>::uninit(); pixels];
     let mut rgb_dst = vec![MaybeUninit::<u8>::uninit(); pixels * 3];
     let mut hist = histogram();
+    let odom = |stamp_ns: u64, x_m: f64, yaw_rad: f64| Odometry {
+        header: MsgHeader {
+            stamp_ns,
+            ..MsgHeader::default()
+        },
+        pose_world_base: to_pose3(&planar(x_m, 0.0, yaw_rad)),
+        ..Odometry::default()
+    };
+    // A pose before the first frame, so that every frame lies between two odometry poses.
+    ing.odom(100 * MS, &odom(50 * MS, -0.015, -0.005))?;
     for i in 0..(opts.warmup + opts.frames) as u64 {
         let stamp_ns = (i + 1) * 100 * MS;
         // Odometry ahead of the frame, so its pose is interpolated between two odometry poses.
-        let odom = Odometry {
-            header: MsgHeader {
-                stamp_ns: stamp_ns + 20 * MS,
-                ..MsgHeader::default()
-            },
-            pose_world_base: to_pose3(&planar(i as f64 * 0.03, 0.0, i as f64 * 0.01)),
-            ..Odometry::default()
-        };
-        ing.odom(stamp_ns + 50 * MS, &odom)?;
+        let next = odom(stamp_ns + 20 * MS, i as f64 * 0.03, i as f64 * 0.01);
+        ing.odom(stamp_ns + 50 * MS, &next)?;
         let header = MsgHeader {
             seq: i,
             stamp_ns,
