@@ -107,6 +107,18 @@ pub enum WorldCmd {
     },
     /// List the floor-plan sources and the shared maps found beside the project.
     ListSources,
+    /// Render what the robot's camera sees at the world's start pose (RGB and depth PNGs).
+    Camera {
+        #[arg(long)]
+        world: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, default_value = "wheeled")]
+        robot: String,
+        /// Output prefix: writes <out>_rgb.png and <out>_depth.png.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -269,13 +281,25 @@ fn service(cmd: ServiceCmd) -> i32 {
 fn world(what: WorldCmd) -> i32 {
     use seeker_sim::world::{World, WorldConfig, WorldSource, draw};
     match what {
-        WorldCmd::Show { world, out, seed, px_per_m, save } => {
+        WorldCmd::Show {
+            world,
+            out,
+            seed,
+            px_per_m,
+            save,
+        } => {
             let built = if world.ends_with(".json") {
                 World::load(std::path::Path::new(&world))
             } else {
-                world
-                    .parse::<WorldSource>()
-                    .and_then(|src| World::build(&src, &WorldConfig { seed, ..WorldConfig::default() }))
+                world.parse::<WorldSource>().and_then(|src| {
+                    World::build(
+                        &src,
+                        &WorldConfig {
+                            seed,
+                            ..WorldConfig::default()
+                        },
+                    )
+                })
             };
             let w = match built {
                 Ok(w) => w,
@@ -299,22 +323,100 @@ fn world(what: WorldCmd) -> i32 {
             println!("wrote {} ({iw}x{ih})", out.display());
             0
         }
+        WorldCmd::Camera {
+            world,
+            seed,
+            robot,
+            out,
+        } => {
+            use seeker_sim::render::{CameraFrame, CameraModel, render_camera};
+            let built = world.parse::<WorldSource>().and_then(|src| {
+                World::build(
+                    &src,
+                    &WorldConfig {
+                        seed,
+                        ..WorldConfig::default()
+                    },
+                )
+            });
+            let (w, r) = match (built, seeker_runtime::robot::resolve(&robot)) {
+                (Ok(w), Ok(r)) => (w, r),
+                (Err(e), _) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+                (_, Err(e)) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            };
+            let cam = CameraModel::from_mount(&r.camera);
+            let mut f = CameraFrame::new(&cam);
+            render_camera(&w, w.start.x_m, w.start.y_m, w.start.yaw_rad, &cam, &mut f);
+            let grey: Vec<u8> = f
+                .depth_m
+                .iter()
+                .flat_map(|d| {
+                    let g = if d.is_finite() {
+                        (255.0 - d / cam.max_depth_m as f32 * 255.0) as u8
+                    } else {
+                        0
+                    };
+                    [g, g, g]
+                })
+                .collect();
+            let (wi, hi) = (cam.width as u32, cam.height as u32);
+            let rgb_path = PathBuf::from(format!("{}_rgb.png", out.display()));
+            let depth_path = PathBuf::from(format!("{}_depth.png", out.display()));
+            for (path, data) in [(&rgb_path, &f.rgb), (&depth_path, &grey)] {
+                if let Err(e) = draw::write_png(path, wi, hi, data) {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            }
+            println!("wrote {} and {}", rgb_path.display(), depth_path.display());
+            0
+        }
         WorldCmd::ListSources => {
-            println!("generated:<seed>   procedural homes and offices (3-20 rooms), the default world");
-            println!("ros:<map.yaml>     ROS map_server maps (PGM/PNG), rooms segmented from the map");
-            println!("ipa:<map.png>      IPA room-segmentation floor plans, rooms from <map>_gt_segmentation.png");
-            for (dir, kind) in [("../shared/data/ros_maps", "ros"), ("../shared/data/ipa_room_seg", "ipa")] {
-                let Ok(rd) = std::fs::read_dir(dir) else { continue };
+            println!(
+                "generated:<seed>   procedural homes and offices (3-20 rooms), the default world"
+            );
+            println!(
+                "ros:<map.yaml>     ROS map_server maps (PGM/PNG), rooms segmented from the map"
+            );
+            println!(
+                "ipa:<map.png>      IPA room-segmentation floor plans, rooms from <map>_gt_segmentation.png"
+            );
+            for (dir, kind) in [
+                ("../shared/data/ros_maps", "ros"),
+                ("../shared/data/ipa_room_seg", "ipa"),
+            ] {
+                let Ok(rd) = std::fs::read_dir(dir) else {
+                    continue;
+                };
                 let mut found: Vec<String> = Vec::new();
                 for e in rd.filter_map(Result::ok) {
                     let p = e.path();
                     if kind == "ros" && p.is_dir() {
                         if let Ok(inner) = std::fs::read_dir(&p) {
-                            found.extend(inner.filter_map(Result::ok).map(|f| f.path()).filter(|f| f.extension().is_some_and(|x| x == "yaml")).map(|f| format!("ros:{}", f.display())));
+                            found.extend(
+                                inner
+                                    .filter_map(Result::ok)
+                                    .map(|f| f.path())
+                                    .filter(|f| f.extension().is_some_and(|x| x == "yaml"))
+                                    .map(|f| format!("ros:{}", f.display())),
+                            );
                         }
                     } else if kind == "ipa" {
-                        let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("").to_owned();
-                        if name.ends_with(".png") && !name.contains("_furnitures") && !name.contains("_gt_segmentation") {
+                        let name = p
+                            .file_name()
+                            .and_then(|n| n.to_str())
+                            .unwrap_or("")
+                            .to_owned();
+                        if name.ends_with(".png")
+                            && !name.contains("_furnitures")
+                            && !name.contains("_gt_segmentation")
+                        {
                             found.push(format!("ipa:{}", p.display()));
                         }
                     }
@@ -326,7 +428,11 @@ fn world(what: WorldCmd) -> i32 {
             }
             0
         }
-        WorldCmd::DeriveStats { csv, out, min_votes } => {
+        WorldCmd::DeriveStats {
+            csv,
+            out,
+            min_votes,
+        } => {
             let text = match std::fs::read_to_string(&csv) {
                 Ok(t) => t,
                 Err(e) => {
@@ -368,8 +474,17 @@ fn print_report(r: &seeker_bench::report::BenchReport, json: bool) {
 
 fn bench(what: BenchCmd) -> i32 {
     match what {
-        BenchCmd::Sim { json, world, robot, frames } => {
-            let opts = seeker_bench::sim::Options { world, robot, frames: frames.max(1) };
+        BenchCmd::Sim {
+            json,
+            world,
+            robot,
+            frames,
+        } => {
+            let opts = seeker_bench::sim::Options {
+                world,
+                robot,
+                frames: frames.max(1),
+            };
             match seeker_bench::sim::run(&opts) {
                 Ok(r) => {
                     print_report(&r, json);

@@ -4,8 +4,10 @@ use seeker_runtime::ServiceMain;
 
 /// Roles by name: the navigation services as they land, and the fixtures.
 pub fn roles() -> Vec<(&'static str, ServiceMain)> {
-    let mut roles: Vec<(&'static str, ServiceMain)> =
-        vec![("sim", seeker_sim::service::main), ("sensor_ingest", seeker_sensor_ingest::main)];
+    let mut roles: Vec<(&'static str, ServiceMain)> = vec![
+        ("sim", seeker_sim::service::main),
+        ("sensor_ingest", seeker_sensor_ingest::main),
+    ];
     roles.extend_from_slice(seeker_fixtures::ROLES);
     roles
 }

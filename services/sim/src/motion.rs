@@ -66,22 +66,49 @@ pub fn in_collision(world: &World, robot: &Embodiment, x: f64, y: f64) -> bool {
         }
     }
     world.objects.iter().any(|o| {
-        if o.z_m >= robot.body_height_m || (o.x_m - x).hypot(o.y_m - y) > r + o.size_m[0].max(o.size_m[1]) {
+        if o.z_m >= robot.body_height_m
+            || (o.x_m - x).hypot(o.y_m - y) > r + o.size_m[0].max(o.size_m[1])
+        {
             return false;
         }
-        let shape = Cuboid::new(Vector::new(o.size_m[1] as f32 / 2.0, o.size_m[0] as f32 / 2.0));
+        let shape = Cuboid::new(Vector::new(
+            o.size_m[1] as f32 / 2.0,
+            o.size_m[0] as f32 / 2.0,
+        ));
         let at = Pose::new(Vector::new(o.x_m as f32, o.y_m as f32), o.yaw_rad as f32);
         intersection_test(&me, &ball, &at, &shape).is_ok_and(|i| i.intersecting)
     })
 }
 
 /// Advances the robot by `dt_s` toward `cmd`, within its limits; contact stops it.
-pub fn step(world: &World, robot: &Embodiment, state: &mut RobotState, cmd: Command, dt_s: f64) -> StepOutcome {
-    let lateral_max = if robot.locomotion == Locomotion::Wheeled { 0.0 } else { robot.max_lateral_speed_mps };
-    let want_vx = if cmd.vx_mps.is_finite() { cmd.vx_mps.clamp(-robot.max_speed_mps, robot.max_speed_mps) } else { 0.0 };
-    let want_vy = if cmd.vy_mps.is_finite() { cmd.vy_mps.clamp(-lateral_max, lateral_max) } else { 0.0 };
-    let want_wz =
-        if cmd.wz_radps.is_finite() { cmd.wz_radps.clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps) } else { 0.0 };
+pub fn step(
+    world: &World,
+    robot: &Embodiment,
+    state: &mut RobotState,
+    cmd: Command,
+    dt_s: f64,
+) -> StepOutcome {
+    let lateral_max = if robot.locomotion == Locomotion::Wheeled {
+        0.0
+    } else {
+        robot.max_lateral_speed_mps
+    };
+    let want_vx = if cmd.vx_mps.is_finite() {
+        cmd.vx_mps.clamp(-robot.max_speed_mps, robot.max_speed_mps)
+    } else {
+        0.0
+    };
+    let want_vy = if cmd.vy_mps.is_finite() {
+        cmd.vy_mps.clamp(-lateral_max, lateral_max)
+    } else {
+        0.0
+    };
+    let want_wz = if cmd.wz_radps.is_finite() {
+        cmd.wz_radps
+            .clamp(-robot.max_yaw_rate_radps, robot.max_yaw_rate_radps)
+    } else {
+        0.0
+    };
     state.vx_mps = approach(state.vx_mps, want_vx, robot.max_accel_mps2 * dt_s);
     state.vy_mps = approach(state.vy_mps, want_vy, robot.max_accel_mps2 * dt_s);
     state.wz_radps = approach(state.wz_radps, want_wz, robot.max_yaw_accel_radps2 * dt_s);

@@ -8,13 +8,13 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use ipc_types::{
-    CameraIntrinsics, ClockTick, DepthImage, Detection, Detections, InstanceMask, LaserScan, MsgHeader, Name, Odometry,
-    Pose3, PoseStamped, RgbImage, Twist2, VelocityCommand,
+    CameraIntrinsics, ClockTick, DepthImage, Detection, Detections, InstanceMask, LaserScan,
+    MsgHeader, Name, Odometry, Pose3, PoseStamped, RgbImage, Twist2, VelocityCommand,
 };
 use seeker_runtime::robot::{self, Embodiment};
 use seeker_runtime::{
-    CallbackResult, ClockMode, Ctx, Executor, Publisher, Qos, Runtime, RuntimeOptions, ServiceArgs, ServiceResult,
-    SlicePublisher, load_config, topics,
+    CallbackResult, ClockMode, Ctx, Executor, Publisher, Qos, Runtime, RuntimeOptions, ServiceArgs,
+    ServiceResult, SlicePublisher, load_config, topics,
 };
 use serde::Deserialize;
 use tracing::{info, warn};
@@ -38,7 +38,11 @@ pub struct OdometryNoise {
 
 impl Default for OdometryNoise {
     fn default() -> Self {
-        Self { trans_sd_per_m: 0.01, yaw_sd_per_rad: 0.01, yaw_sd_per_m: 0.002 }
+        Self {
+            trans_sd_per_m: 0.01,
+            yaw_sd_per_rad: 0.01,
+            yaw_sd_per_m: 0.002,
+        }
     }
 }
 
@@ -63,6 +67,8 @@ pub struct Config {
     pub lidar_noise_m: f64,
     pub depth_noise_sd_m: f64,
     pub seed: u64,
+    /// End the run after this much simulated time (0 = never): the episode's time limit.
+    pub max_episode_s: f64,
     #[serde(rename = "world_config")]
     pub world_cfg: WorldConfig,
     pub detector: DetectorConfig,
@@ -83,6 +89,7 @@ impl Default for Config {
             lidar_noise_m: 0.01,
             depth_noise_sd_m: 0.0,
             seed: 1,
+            max_episode_s: 0.0,
             world_cfg: WorldConfig::default(),
             detector: DetectorConfig::default(),
             odometry: OdometryNoise::default(),
@@ -135,7 +142,14 @@ pub struct Sim {
 }
 
 fn positive(key: &'static str, v: f64) -> Result<f64, SimError> {
-    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(SimError::Config { key, message: format!("must be positive, got {v}") }) }
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(SimError::Config {
+            key,
+            message: format!("must be positive, got {v}"),
+        })
+    }
 }
 
 fn period_ns(hz: f64) -> u64 {
@@ -144,13 +158,20 @@ fn period_ns(hz: f64) -> u64 {
 
 impl Sim {
     /// Builds the world and the ports.
-    pub fn new(rt: &Runtime, cfg: Config) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
+    pub fn new(
+        rt: &Runtime,
+        cfg: Config,
+    ) -> Result<Self, Box<dyn std::error::Error + Send + Sync>> {
         positive("speed", cfg.speed)?;
         positive("physics_hz", cfg.physics_hz)?;
         positive("odom_hz", cfg.odom_hz)?;
         let robot = robot::resolve(&cfg.robot)?;
         if robot.camera.pitch_down_deg != 0.0 {
-            return Err(SimError::Config { key: "robot", message: "the simulator renders level cameras only".into() }.into());
+            return Err(SimError::Config {
+                key: "robot",
+                message: "the simulator renders level cameras only".into(),
+            }
+            .into());
         }
         let world = match &cfg.world_file {
             Some(f) => World::load(f)?,
@@ -181,10 +202,27 @@ impl Sim {
             instances: rt.slice_publisher("raw/instances", Qos::sized(n))?,
             detections: rt.slice_publisher("raw/detections", Qos::sized(64))?,
             scan: rt.slice_publisher("raw/scan", Qos::sized(lidar.beams))?,
-            odom: rt.publisher("raw/odom", Qos { buffer: 16, ..Qos::default() })?,
-            truth: rt.publisher("sim/truth_pose", Qos { buffer: 16, ..Qos::default() })?,
+            odom: rt.publisher(
+                "raw/odom",
+                Qos {
+                    buffer: 16,
+                    ..Qos::default()
+                },
+            )?,
+            truth: rt.publisher(
+                "sim/truth_pose",
+                Qos {
+                    buffer: 16,
+                    ..Qos::default()
+                },
+            )?,
         };
-        let start = RobotState { x_m: world.start.x_m, y_m: world.start.y_m, yaw_rad: world.start.yaw_rad, ..RobotState::default() };
+        let start = RobotState {
+            x_m: world.start.x_m,
+            y_m: world.start.y_m,
+            yaw_rad: world.start.yaw_rad,
+            ..RobotState::default()
+        };
         let frame = CameraFrame::new(&camera);
         Ok(Self {
             dt_ns: period_ns(cfg.physics_hz),
@@ -212,7 +250,12 @@ impl Sim {
     }
 
     fn header(&self, frame_id: &str) -> MsgHeader {
-        MsgHeader { stamp_ns: self.sim_ns, frame_id: Name::new(frame_id), robot_id: Name::new("robot0"), ..MsgHeader::default() }
+        MsgHeader {
+            stamp_ns: self.sim_ns,
+            frame_id: Name::new(frame_id),
+            robot_id: Name::new("robot0"),
+            ..MsgHeader::default()
+        }
     }
 
     /// A velocity command arrived.
@@ -221,22 +264,41 @@ impl Sim {
         if !(t.vx_mps.is_finite() && t.vy_mps.is_finite() && t.wz_radps.is_finite()) {
             return Err("velocity command with non-finite fields; ignored".into());
         }
-        self.cmd = Command { vx_mps: t.vx_mps, vy_mps: t.vy_mps, wz_radps: t.wz_radps };
+        self.cmd = Command {
+            vx_mps: t.vx_mps,
+            vy_mps: t.vy_mps,
+            wz_radps: t.wz_radps,
+        };
         self.cmd_stamp_ns = self.sim_ns;
         Ok(())
     }
 
     /// One physics step, then whatever sensors are due.
-    pub fn tick(&mut self, _ctx: &mut Ctx) -> CallbackResult {
+    pub fn tick(&mut self, ctx: &mut Ctx) -> CallbackResult {
         self.sim_ns += self.dt_ns;
+        if self.cfg.max_episode_s > 0.0 && self.sim_ns as f64 / 1e9 >= self.cfg.max_episode_s {
+            info!(
+                sim_s = self.sim_ns as f64 / 1e9,
+                collisions = self.collisions,
+                "episode time limit reached"
+            );
+            ctx.end_run(0);
+            return Ok(());
+        }
         let dt = self.dt_ns as f64 / 1e9;
-        let stale = self.sim_ns.saturating_sub(self.cmd_stamp_ns) as f64 / 1e9 > self.cfg.cmd_timeout_s;
+        let stale =
+            self.sim_ns.saturating_sub(self.cmd_stamp_ns) as f64 / 1e9 > self.cfg.cmd_timeout_s;
         let cmd = if stale { Command::default() } else { self.cmd };
         let before = self.state;
         let out = motion::step(&self.world, &self.robot, &mut self.state, cmd, dt);
         if out.blocked && !self.blocked {
             self.collisions += 1;
-            warn!(collisions = self.collisions, x = self.state.x_m, y = self.state.y_m, "robot collided and stopped");
+            warn!(
+                collisions = self.collisions,
+                x = self.state.x_m,
+                y = self.state.y_m,
+                "robot collided and stopped"
+            );
         }
         self.blocked = out.blocked;
         self.integrate_odometry(&before);
@@ -271,7 +333,8 @@ impl Sim {
         // Motion in the true base frame, re-applied to the odometry pose with noise.
         let heading = dy.atan2(dx) - before.yaw_rad;
         let t = dtrans * (1.0 + n.trans_sd_per_m * self.rng.normal());
-        let r = drot + (n.yaw_sd_per_rad * drot.abs() + n.yaw_sd_per_m * dtrans) * self.rng.normal();
+        let r =
+            drot + (n.yaw_sd_per_rad * drot.abs() + n.yaw_sd_per_m * dtrans) * self.rng.normal();
         let a = self.odom.yaw_rad + heading;
         self.odom.x_m += t * a.cos();
         self.odom.y_m += t * a.sin();
@@ -294,16 +357,31 @@ impl Sim {
         let odom = Odometry {
             header: self.header("odom"),
             pose_world_base: pose(&self.odom),
-            twist_base: Twist2 { vx_mps: self.odom.vx_mps, vy_mps: self.odom.vy_mps, wz_radps: self.odom.wz_radps },
+            twist_base: Twist2 {
+                vx_mps: self.odom.vx_mps,
+                vy_mps: self.odom.vy_mps,
+                wz_radps: self.odom.wz_radps,
+            },
         };
         self.ports.odom.send(odom)?;
-        self.ports.truth.send(PoseStamped { header: self.header("world"), pose_world_base: pose(&self.state) })?;
+        self.ports.truth.send(PoseStamped {
+            header: self.header("world"),
+            pose_world_base: pose(&self.state),
+        })?;
         Ok(())
     }
 
     fn publish_scan(&mut self) -> CallbackResult {
         let s = self.state;
-        render::render_scan(&self.world, s.x_m, s.y_m, s.yaw_rad, &self.lidar, &mut self.rng, &mut self.ranges);
+        render::render_scan(
+            &self.world,
+            s.x_m,
+            s.y_m,
+            s.yaw_rad,
+            &self.lidar,
+            &mut self.rng,
+            &mut self.ranges,
+        );
         let msg = LaserScan {
             header: self.header("lidar"),
             pose_world_sensor: Pose3::default(),
@@ -320,7 +398,14 @@ impl Sim {
 
     fn publish_camera(&mut self) -> CallbackResult {
         let s = self.state;
-        render::render_camera(&self.world, s.x_m, s.y_m, s.yaw_rad, &self.camera, &mut self.frame);
+        render::render_camera(
+            &self.world,
+            s.x_m,
+            s.y_m,
+            s.yaw_rad,
+            &self.camera,
+            &mut self.frame,
+        );
         if self.cfg.depth_noise_sd_m > 0.0 {
             for d in &mut self.frame.depth_m {
                 if d.is_finite() {
@@ -328,7 +413,14 @@ impl Sim {
                 }
             }
         }
-        let dets = render::detect(&self.world, &self.frame.instances, self.camera.width, self.camera.height, &self.cfg.detector, &mut self.rng);
+        let dets = render::detect(
+            &self.world,
+            &self.frame.instances,
+            self.camera.width,
+            self.camera.height,
+            &self.cfg.detector,
+            &mut self.rng,
+        );
         let cam = CameraIntrinsics {
             width: self.camera.width as u32,
             height: self.camera.height as u32,
@@ -347,10 +439,23 @@ impl Sim {
             max_range_m: self.camera.max_depth_m as f32,
         };
         self.ports.depth.send_slice(depth, &self.frame.depth_m)?;
-        let rgb = RgbImage { header, camera: cam, pose_world_camera: Pose3::default(), stride_bytes: cam.width * 3, _reserved: 0 };
+        let rgb = RgbImage {
+            header,
+            camera: cam,
+            pose_world_camera: Pose3::default(),
+            stride_bytes: cam.width * 3,
+            _reserved: 0,
+        };
         self.ports.rgb.send_slice(rgb, &self.frame.rgb)?;
-        let mask = InstanceMask { header, image_seq: self.frame_seq, width: cam.width, height: cam.height };
-        self.ports.instances.send_slice(mask, &self.frame.instances)?;
+        let mask = InstanceMask {
+            header,
+            image_seq: self.frame_seq,
+            width: cam.width,
+            height: cam.height,
+        };
+        self.ports
+            .instances
+            .send_slice(mask, &self.frame.instances)?;
         let list: Vec<Detection> = dets
             .iter()
             .map(|d| Detection {
@@ -365,7 +470,12 @@ impl Sim {
                 _reserved: 0,
             })
             .collect();
-        let msg = Detections { header, image_seq: self.frame_seq, count: list.len() as u32, _reserved: 0 };
+        let msg = Detections {
+            header,
+            image_seq: self.frame_seq,
+            count: list.len() as u32,
+            _reserved: 0,
+        };
         self.ports.detections.send_slice(msg, &list)?;
         self.frame_seq += 1;
         Ok(())
@@ -379,13 +489,23 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     let mut opts = RuntimeOptions::new(&args.name, args.env.clone());
     opts.clock = Some(ClockMode::Wall);
     let rt = Runtime::new(opts)?;
-    let cmd_sub = rt.subscriber::<VelocityCommand>("cmd/velocity", Qos { buffer: 4, ..Qos::default() })?;
+    let cmd_sub = rt.subscriber::<VelocityCommand>(
+        "cmd/velocity",
+        Qos {
+            buffer: 4,
+            ..Qos::default()
+        },
+    )?;
     let wall_period = Duration::from_secs_f64(1.0 / cfg.physics_hz.max(1e-3) / cfg.speed.max(1e-3));
     let mut sim = Sim::new(&rt, cfg)?;
     let mut exec = Executor::new();
     exec.on_message(cmd_sub, Sim::on_cmd);
     exec.every("step", wall_period, Sim::tick);
     let reason = exec.run(rt, &mut sim)?;
-    info!(sim_s = sim.sim_ns as f64 / 1e9, collisions = sim.collisions, "sim stopped");
+    info!(
+        sim_s = sim.sim_ns as f64 / 1e9,
+        collisions = sim.collisions,
+        "sim stopped"
+    );
     Ok(reason)
 }

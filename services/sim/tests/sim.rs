@@ -6,7 +6,9 @@ use seeker_sim::motion::{self, Command, RobotState};
 use seeker_sim::render::{self, CameraFrame, CameraModel, DetectorConfig, LidarModel};
 use seeker_sim::rng::Rng;
 use seeker_sim::world::populate::RoomInfo;
-use seeker_sim::world::{Cell, FloorPlan, Object, RoomMap, StartPose, World, WorldConfig, WorldSource};
+use seeker_sim::world::{
+    Cell, FloorPlan, Object, RoomMap, StartPose, World, WorldConfig, WorldSource,
+};
 
 /// A 6 m × 6 m room with 5 cm walls on its border (wall cells start at x = 5.95).
 fn box_world(objects: Vec<Object>) -> World {
@@ -30,9 +32,18 @@ fn box_world(objects: Vec<Object>) -> World {
         plan,
         rooms,
         doors: vec![],
-        room_info: vec![RoomInfo { label: 1, category: "living room".into(), area_m2: 34.0, centroid_m: [3.0, 3.0] }],
+        room_info: vec![RoomInfo {
+            label: 1,
+            category: "living room".into(),
+            area_m2: 34.0,
+            centroid_m: [3.0, 3.0],
+        }],
         objects,
-        start: StartPose { x_m: 1.0, y_m: 3.0, yaw_rad: 0.0 },
+        start: StartPose {
+            x_m: 1.0,
+            y_m: 3.0,
+            yaw_rad: 0.0,
+        },
     }
 }
 
@@ -67,7 +78,11 @@ fn the_depth_image_of_a_wall_at_a_known_distance_reads_that_distance() {
     let at = |f: &CameraFrame, u: usize, v: usize| f.depth_m[v * cam.width + u];
     // Depth is along the optical axis, so the whole wall (a plane facing the camera) reads 4.85 m.
     for u in [200, 320, 440] {
-        assert!((at(&f, u, 240) - 4.85).abs() < 1e-3, "u {u}: {}", at(&f, u, 240));
+        assert!(
+            (at(&f, u, 240) - 4.85).abs() < 1e-3,
+            "u {u}: {}",
+            at(&f, u, 240)
+        );
     }
     // The bottom row sees the floor at z_cam / b, b = (479.5 − 240) / f.
     let b = (479.5 - cam.cy) / cam.fy;
@@ -89,7 +104,10 @@ fn an_object_in_front_of_the_wall_is_seen_in_depth_rgb_and_instances() {
     assert!((f.depth_m[i] - 1.65).abs() < 1e-3, "{}", f.depth_m[i]);
     assert_eq!(f.instances[i], 1);
     let rgb = &f.rgb[i * 3..i * 3 + 3];
-    assert!(rgb[0] > rgb[1] && rgb[0] > rgb[2], "a red cabinet renders red: {rgb:?}");
+    assert!(
+        rgb[0] > rgb[1] && rgb[0] > rgb[2],
+        "a red cabinet renders red: {rgb:?}"
+    );
     // Above its top the wall behind shows.
     let top = 200 * cam.width + 320;
     assert!((f.depth_m[top] - 4.85).abs() < 1e-3);
@@ -115,7 +133,12 @@ fn the_lidar_measures_walls_and_tall_enough_objects() {
 fn the_detector_noise_rates_match_their_configuration() {
     let objs: Vec<Object> = (0..4)
         .map(|k| {
-            let mut o = object(["chair", "plant", "toilet", "bed"][k], 3.5, 1.8 + k as f64 * 0.8, [0.5, 0.5, 0.9]);
+            let mut o = object(
+                ["chair", "plant", "toilet", "bed"][k],
+                3.5,
+                1.8 + k as f64 * 0.8,
+                [0.5, 0.5, 0.9],
+            );
             o.id = k as u32;
             o
         })
@@ -124,10 +147,16 @@ fn the_detector_noise_rates_match_their_configuration() {
     let cam = wheeled_camera();
     let mut f = CameraFrame::new(&cam);
     render::render_camera(&w, 1.0, 3.0, 0.0, &cam, &mut f);
-    let cfg = DetectorConfig { miss_rate: 0.2, false_positive_rate: 0.1, confusion_rate: 0.3, ..DetectorConfig::default() };
+    let cfg = DetectorConfig {
+        miss_rate: 0.2,
+        false_positive_rate: 0.1,
+        confusion_rate: 0.3,
+        ..DetectorConfig::default()
+    };
     let mut rng = Rng::new(9);
     let frames = 4000;
-    let (mut true_dets, mut fps, mut confused_chairs, mut chairs) = (0usize, 0usize, 0usize, 0usize);
+    let (mut true_dets, mut fps, mut confused_chairs, mut chairs) =
+        (0usize, 0usize, 0usize, 0usize);
     for _ in 0..frames {
         for d in render::detect(&w, &f.instances, cam.width, cam.height, &cfg, &mut rng) {
             match &d.truth {
@@ -160,45 +189,95 @@ fn the_detector_noise_rates_match_their_configuration() {
 fn driving_into_a_wall_stops_the_robot_at_contact_without_tunnelling() {
     let w = box_world(vec![]);
     let r = robot::resolve("wheeled").unwrap();
-    let mut s = RobotState { x_m: 4.0, y_m: 3.0, ..RobotState::default() };
-    let cmd = Command { vx_mps: 10.0, ..Command::default() }; // clamped to the robot's limit
+    let mut s = RobotState {
+        x_m: 4.0,
+        y_m: 3.0,
+        ..RobotState::default()
+    };
+    let cmd = Command {
+        vx_mps: 10.0,
+        ..Command::default()
+    }; // clamped to the robot's limit
     let mut blocked = 0;
     for _ in 0..500 {
         if motion::step(&w, &r, &mut s, cmd, 0.02).blocked {
             blocked += 1;
         }
-        assert!(s.x_m + r.footprint_radius_m <= 5.95 + 1e-6, "inside the wall at x = {}", s.x_m);
+        assert!(
+            s.x_m + r.footprint_radius_m <= 5.95 + 1e-6,
+            "inside the wall at x = {}",
+            s.x_m
+        );
         assert!(s.vx_mps <= r.max_speed_mps + 1e-9);
     }
     assert!(blocked > 0);
-    assert!(s.x_m + r.footprint_radius_m > 5.9, "stopped at the wall, x = {}", s.x_m);
+    assert!(
+        s.x_m + r.footprint_radius_m > 5.9,
+        "stopped at the wall, x = {}",
+        s.x_m
+    );
     assert!(!motion::in_collision(&w, &r, s.x_m, s.y_m));
     // Objects stop it too.
     let w = box_world(vec![object("sofa", 3.0, 3.0, [2.0, 0.9, 0.85])]);
-    let mut s = RobotState { x_m: 1.0, y_m: 3.0, ..RobotState::default() };
+    let mut s = RobotState {
+        x_m: 1.0,
+        y_m: 3.0,
+        ..RobotState::default()
+    };
     let mut hit = false;
     for _ in 0..500 {
         hit |= motion::step(&w, &r, &mut s, cmd, 0.02).blocked;
     }
-    assert!(hit && s.x_m < 3.0 - 0.45 - r.footprint_radius_m + 0.03, "x = {}", s.x_m);
+    assert!(
+        hit && s.x_m < 3.0 - 0.45 - r.footprint_radius_m + 0.03,
+        "x = {}",
+        s.x_m
+    );
 }
 
 #[test]
 fn a_differential_drive_robot_does_not_move_sideways_and_respects_acceleration() {
     let w = box_world(vec![]);
     let r = robot::resolve("wheeled").unwrap();
-    let mut s = RobotState { x_m: 3.0, y_m: 3.0, ..RobotState::default() };
-    motion::step(&w, &r, &mut s, Command { vx_mps: 0.5, vy_mps: 0.5, wz_radps: 0.0 }, 0.1);
+    let mut s = RobotState {
+        x_m: 3.0,
+        y_m: 3.0,
+        ..RobotState::default()
+    };
+    motion::step(
+        &w,
+        &r,
+        &mut s,
+        Command {
+            vx_mps: 0.5,
+            vy_mps: 0.5,
+            wz_radps: 0.0,
+        },
+        0.1,
+    );
     assert_eq!(s.vy_mps, 0.0);
     assert!((s.vx_mps - r.max_accel_mps2 * 0.1).abs() < 1e-9);
     // NaN commands are treated as stop.
-    motion::step(&w, &r, &mut s, Command { vx_mps: f64::NAN, vy_mps: 0.0, wz_radps: f64::NAN }, 1.0);
+    motion::step(
+        &w,
+        &r,
+        &mut s,
+        Command {
+            vx_mps: f64::NAN,
+            vy_mps: 0.0,
+            wz_radps: f64::NAN,
+        },
+        1.0,
+    );
     assert_eq!(s.vx_mps, 0.0);
 }
 
 #[test]
 fn a_generated_world_is_reproducible_and_survives_a_save_and_load() {
-    let cfg = WorldConfig { seed: 4, ..WorldConfig::default() };
+    let cfg = WorldConfig {
+        seed: 4,
+        ..WorldConfig::default()
+    };
     let a = World::build(&WorldSource::Generated(7), &cfg).unwrap();
     let b = World::build(&WorldSource::Generated(7), &cfg).unwrap();
     assert!(a == b, "same source and seed, different worlds");
@@ -208,7 +287,10 @@ fn a_generated_world_is_reproducible_and_survives_a_save_and_load() {
     let path = dir.join("w.json");
     a.save(&path).unwrap();
     let c = World::load(&path).unwrap();
-    assert!(a.plan == c.plan && a.rooms == c.rooms, "plan or rooms changed");
+    assert!(
+        a.plan == c.plan && a.rooms == c.rooms,
+        "plan or rooms changed"
+    );
     assert_eq!(a.objects, c.objects);
     assert!(a == c, "the loaded world differs");
     // A truncated file is refused with its path.
@@ -225,20 +307,45 @@ fn objects_stand_in_free_space_of_their_room_and_a_share_defies_the_statistics()
     let mut total = 0;
     let wheeled = robot::resolve("wheeled").unwrap();
     for seed in 0..8 {
-        let w = World::build(&WorldSource::Generated(seed), &WorldConfig { seed, ..WorldConfig::default() }).unwrap();
+        let w = World::build(
+            &WorldSource::Generated(seed),
+            &WorldConfig {
+                seed,
+                ..WorldConfig::default()
+            },
+        )
+        .unwrap();
         for o in &w.objects {
             total += 1;
             against += o.against_stats as usize;
             if o.z_m == 0.0 {
-                assert_eq!(w.plan.at(o.x_m, o.y_m), Cell::Free, "{} stands in a wall", o.category);
+                assert_eq!(
+                    w.plan.at(o.x_m, o.y_m),
+                    Cell::Free,
+                    "{} stands in a wall",
+                    o.category
+                );
             }
             if let Some(s) = o.supported_by {
                 let sup = &w.objects[s as usize];
-                assert!((o.z_m - sup.top_m()).abs() < 1e-9, "{} floats above {}", o.category, sup.category);
+                assert!(
+                    (o.z_m - sup.top_m()).abs() < 1e-9,
+                    "{} floats above {}",
+                    o.category,
+                    sup.category
+                );
             }
         }
-        assert!(!motion::in_collision(&w, &wheeled, w.start.x_m, w.start.y_m));
+        assert!(!motion::in_collision(
+            &w,
+            &wheeled,
+            w.start.x_m,
+            w.start.y_m
+        ));
     }
     let share = against as f64 / total as f64;
-    assert!((0.1..0.3).contains(&share), "{against} of {total} against the statistics");
+    assert!(
+        (0.1..0.3).contains(&share),
+        "{against} of {total} against the statistics"
+    );
 }

@@ -48,19 +48,30 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
     let lidar = LidarModel::from_mount(&robot.lidar, 0.01);
     let mut frame = CameraFrame::new(&cam);
     let mut rng = Rng::new(11);
-    let free: Vec<usize> = (0..world.plan.cells.len()).filter(|&i| world.plan.cells[i] == Cell::Free).collect();
+    let free: Vec<usize> = (0..world.plan.cells.len())
+        .filter(|&i| world.plan.cells[i] == Cell::Free)
+        .collect();
     let (mut camera, mut detector, mut scan) = (Vec::new(), Vec::new(), Vec::new());
     let mut ranges = Vec::new();
     let det_cfg = DetectorConfig::default();
     for _ in 0..opts.frames {
         let i = free[rng.range_usize(0, free.len() - 1)];
-        let (x, y) = world.plan.center_of((i % world.plan.width) as i64, (i / world.plan.width) as i64);
+        let (x, y) = world
+            .plan
+            .center_of((i % world.plan.width) as i64, (i / world.plan.width) as i64);
         let yaw = rng.range_f64(-std::f64::consts::PI, std::f64::consts::PI);
         let t = Instant::now();
         render::render_camera(&world, x, y, yaw, &cam, &mut frame);
         camera.push(t.elapsed().as_nanos() as u64);
         let t = Instant::now();
-        let dets = render::detect(&world, &frame.instances, cam.width, cam.height, &det_cfg, &mut rng);
+        let dets = render::detect(
+            &world,
+            &frame.instances,
+            cam.width,
+            cam.height,
+            &det_cfg,
+            &mut rng,
+        );
         detector.push(t.elapsed().as_nanos() as u64);
         std::hint::black_box(dets);
         let t = Instant::now();
@@ -71,7 +82,10 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
     Ok(BenchReport {
         bench: "sim".into(),
         results: vec![
-            summarize(&format!("camera {}x{} depth+rgb+instances", cam.width, cam.height), &camera),
+            summarize(
+                &format!("camera {}x{} depth+rgb+instances", cam.width, cam.height),
+                &camera,
+            ),
             summarize("detector", &detector),
             summarize("camera+detector frame", &total),
             summarize(&format!("lidar {} beams", lidar.beams), &scan),

@@ -55,7 +55,13 @@ impl CameraFrame {
     /// A frame buffer for `cam`.
     pub fn new(cam: &CameraModel) -> Self {
         let n = cam.width * cam.height;
-        Self { width: cam.width, height: cam.height, depth_m: vec![f32::NAN; n], rgb: vec![0; n * 3], instances: vec![0; n] }
+        Self {
+            width: cam.width,
+            height: cam.height,
+            depth_m: vec![f32::NAN; n],
+            rgb: vec![0; n * 3],
+            instances: vec![0; n],
+        }
     }
 }
 
@@ -90,7 +96,14 @@ fn shade(rgb: [f32; 3], k: f32) -> [u8; 3] {
 /// camera the horizontal part of d is `forward + a·right` with a = (u − cx)/fx, so the ray
 /// parameter along that unnormalised direction *is* the depth, and the height at depth s is
 /// z(s) = z_cam − s·(v − cy)/fy.
-pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel, frame: &mut CameraFrame) {
+pub fn render_camera(
+    world: &World,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    cam: &CameraModel,
+    frame: &mut CameraFrame,
+) {
     let (sy, cy_) = yaw.sin_cos();
     let cam_x = x + cy_ * cam.mount_m[0] - sy * cam.mount_m[1];
     let cam_y = y + sy * cam.mount_m[0] + cy_ * cam.mount_m[1];
@@ -105,8 +118,11 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
             (o.x_m - cam_x).hypot(o.y_m - cam_y) < reach + o.size_m[0].max(o.size_m[1])
         })
         .collect();
-    let colours: Vec<[f32; 3]> =
-        world.objects.iter().map(|o| catalogue::rgb(&o.colour).map(|c| c as f32 / 255.0)).collect();
+    let colours: Vec<[f32; 3]> = world
+        .objects
+        .iter()
+        .map(|o| catalogue::rgb(&o.colour).map(|c| c as f32 / 255.0))
+        .collect();
     // Per-room colours, looked up by room label (index 0 = no room).
     let mut floor_by_label = vec![floor_colour("")];
     let mut wall_by_label = vec![wall_colour("")];
@@ -126,7 +142,15 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
         // forward (cos, sin) + a · right (sin, −cos)
         let (dx, dy) = (cy_ + a * sy, sy - a * cy_);
         let norm = dx.hypot(dy);
-        let s_wall = wall_distance(&world.plan, cam_x, cam_y, dx / norm, dy / norm, far * norm + 0.1).map(|t| t / norm);
+        let s_wall = wall_distance(
+            &world.plan,
+            cam_x,
+            cam_y,
+            dx / norm,
+            dy / norm,
+            far * norm + 0.1,
+        )
+        .map(|t| t / norm);
         let first = hits.len();
         for &i in &near {
             if let Some((t0, t1)) = footprint_hit(&world.objects[i], cam_x, cam_y, dx, dy)
@@ -140,7 +164,13 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
         let wall_rgb = s_wall
             .map(|s| wall_by_label[label_at(cam_x + dx * (s - 0.05), cam_y + dy * (s - 0.05))])
             .unwrap_or([0.9, 0.9, 0.9]);
-        columns.push(Column { dx, dy, s_wall: s_wall.unwrap_or(f64::INFINITY), wall_rgb, hits: first..hits.len() });
+        columns.push(Column {
+            dx,
+            dy,
+            s_wall: s_wall.unwrap_or(f64::INFINITY),
+            wall_rgb,
+            hits: first..hits.len(),
+        });
     }
     // Pass 2, row by row (contiguous writes): each pixel intersects height intervals along its
     // column's ray.
@@ -157,7 +187,11 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
         let plane_hit = if b > 0.0 { Hit::Floor } else { Hit::Ceiling };
         for (u, col) in columns.iter().enumerate() {
             let i = v * cam.width + u;
-            let (mut s_hit, mut what) = if col.s_wall < s_plane { (col.s_wall, Hit::Wall) } else { (s_plane, plane_hit) };
+            let (mut s_hit, mut what) = if col.s_wall < s_plane {
+                (col.s_wall, Hit::Wall)
+            } else {
+                (s_plane, plane_hit)
+            };
             for &(t0, t1, oi) in &hits[col.hits.clone()] {
                 if t0 >= s_hit {
                     break;
@@ -166,7 +200,11 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
                 let (z0, z1) = (o.z_m, o.top_m());
                 // Depths at which the ray's height is within the box.
                 let (lo, hi) = if b.abs() < 1e-12 {
-                    if cam_z >= z0 && cam_z <= z1 { (f64::NEG_INFINITY, f64::INFINITY) } else { continue }
+                    if cam_z >= z0 && cam_z <= z1 {
+                        (f64::NEG_INFINITY, f64::INFINITY)
+                    } else {
+                        continue;
+                    }
                 } else {
                     let (p, q) = ((cam_z - z1) / b, (cam_z - z0) / b);
                     (p.min(q), p.max(q))
@@ -174,19 +212,33 @@ pub fn render_camera(world: &World, x: f64, y: f64, yaw: f64, cam: &CameraModel,
                 let enter = t0.max(lo);
                 if enter <= t1.min(hi) && enter < s_hit {
                     s_hit = enter;
-                    what = if enter > t0 + 1e-9 { Hit::ObjectTop(oi) } else { Hit::ObjectSide(oi) };
+                    what = if enter > t0 + 1e-9 {
+                        Hit::ObjectTop(oi)
+                    } else {
+                        Hit::ObjectSide(oi)
+                    };
                 }
             }
-            frame.depth_m[i] =
-                if s_hit.is_finite() && s_hit >= cam.min_depth_m && s_hit <= far { s_hit as f32 } else { f32::NAN };
+            frame.depth_m[i] = if s_hit.is_finite() && s_hit >= cam.min_depth_m && s_hit <= far {
+                s_hit as f32
+            } else {
+                f32::NAN
+            };
             // Light falls off with distance; tops are brighter than sides.
             let fall = (1.0 / (1.0 + 0.06 * s_hit.min(20.0))) as f32;
             let (rgb, inst) = match what {
                 Hit::Floor => {
-                    let (px, py) = (cam_x + col.dx * s_hit.min(50.0), cam_y + col.dy * s_hit.min(50.0));
+                    let (px, py) = (
+                        cam_x + col.dx * s_hit.min(50.0),
+                        cam_y + col.dy * s_hit.min(50.0),
+                    );
                     let base = floor_by_label[label_at(px, py)];
                     // A faint tile pattern gives the floor texture for a VLM.
-                    let tile = if ((px * 2.0).floor() as i64 + (py * 2.0).floor() as i64) % 2 == 0 { 1.0 } else { 0.93 };
+                    let tile = if ((px * 2.0).floor() as i64 + (py * 2.0).floor() as i64) % 2 == 0 {
+                        1.0
+                    } else {
+                        0.93
+                    };
                     (shade(base, fall * tile), 0)
                 }
                 Hit::Ceiling => (shade([0.95, 0.95, 0.95], 0.9 * fall + 0.1), 0),

@@ -75,7 +75,14 @@ pub struct SimDetection {
 }
 
 /// Detections of one frame from its instance mask.
-pub fn detect(world: &World, instances: &[u16], width: usize, height: usize, cfg: &DetectorConfig, rng: &mut Rng) -> Vec<SimDetection> {
+pub fn detect(
+    world: &World,
+    instances: &[u16],
+    width: usize,
+    height: usize,
+    cfg: &DetectorConfig,
+    rng: &mut Rng,
+) -> Vec<SimDetection> {
     // Per instance: pixel count and bounding box.
     let mut seen: Vec<(u16, u32, [u32; 4])> = Vec::new();
     let mut slot = vec![usize::MAX; world.objects.len() + 1];
@@ -92,7 +99,12 @@ pub fn detect(world: &World, instances: &[u16], width: usize, height: usize, cfg
             } else {
                 let e = &mut seen[k];
                 e.1 += 1;
-                e.2 = [e.2[0].min(u as u32), e.2[1].min(v as u32), e.2[2].max(u as u32 + 1), e.2[3].max(v as u32 + 1)];
+                e.2 = [
+                    e.2[0].min(u as u32),
+                    e.2[1].min(v as u32),
+                    e.2[2].max(u as u32 + 1),
+                    e.2[3].max(v as u32 + 1),
+                ];
             }
         }
     }
@@ -110,16 +122,37 @@ pub fn detect(world: &World, instances: &[u16], width: usize, height: usize, cfg
                 label = alts[rng.range_usize(0, alts.len() - 1)].to_owned();
             }
         }
-        let confidence = (cfg.confidence_mean + cfg.confidence_sd * rng.normal()).clamp(0.3, 0.99) as f32;
-        out.push(SimDetection { label, instance_id: id, truth: Some(truth), confidence, bbox, pixels });
+        let confidence =
+            (cfg.confidence_mean + cfg.confidence_sd * rng.normal()).clamp(0.3, 0.99) as f32;
+        out.push(SimDetection {
+            label,
+            instance_id: id,
+            truth: Some(truth),
+            confidence,
+            bbox,
+            pixels,
+        });
     }
     if rng.chance(cfg.false_positive_rate) && width > 40 && height > 40 {
         let kinds = crate::world::catalogue::KINDS;
         let label = kinds[rng.range_usize(0, kinds.len() - 1)].name.to_owned();
-        let (w, h) = (rng.range_usize(20, width / 4) as u32, rng.range_usize(20, height / 4) as u32);
-        let (x0, y0) = (rng.range_usize(0, width - w as usize) as u32, rng.range_usize(0, height - h as usize) as u32);
+        let (w, h) = (
+            rng.range_usize(20, width / 4) as u32,
+            rng.range_usize(20, height / 4) as u32,
+        );
+        let (x0, y0) = (
+            rng.range_usize(0, width - w as usize) as u32,
+            rng.range_usize(0, height - h as usize) as u32,
+        );
         let confidence = rng.range_f64(0.3, 0.6) as f32;
-        out.push(SimDetection { label, instance_id: 0, truth: None, confidence, bbox: [x0, y0, x0 + w, y0 + h], pixels: 0 });
+        out.push(SimDetection {
+            label,
+            instance_id: 0,
+            truth: None,
+            confidence,
+            bbox: [x0, y0, x0 + w, y0 + h],
+            pixels: 0,
+        });
     }
     out
 }

@@ -25,7 +25,11 @@ impl LidarModel {
     pub fn from_mount(m: &LidarMount, noise_m: f64) -> Self {
         let fov = m.fov_deg.to_radians();
         let full = (m.fov_deg - 360.0).abs() < 1e-9;
-        let inc = if full { fov / m.beams as f64 } else { fov / (m.beams.max(2) - 1) as f64 };
+        let inc = if full {
+            fov / m.beams as f64
+        } else {
+            fov / (m.beams.max(2) - 1) as f64
+        };
         Self {
             beams: m.beams as usize,
             angle_min_rad: -fov / 2.0,
@@ -39,7 +43,15 @@ impl LidarModel {
 }
 
 /// Scans from a robot at (x, y, yaw) into `ranges` (NaN = no return within range).
-pub fn render_scan(world: &World, x: f64, y: f64, yaw: f64, lidar: &LidarModel, rng: &mut Rng, ranges: &mut Vec<f32>) {
+pub fn render_scan(
+    world: &World,
+    x: f64,
+    y: f64,
+    yaw: f64,
+    lidar: &LidarModel,
+    rng: &mut Rng,
+    ranges: &mut Vec<f32>,
+) {
     let (s, c) = yaw.sin_cos();
     let lx = x + c * lidar.mount_m[0] - s * lidar.mount_m[1];
     let ly = y + s * lidar.mount_m[0] + c * lidar.mount_m[1];
@@ -54,14 +66,19 @@ pub fn render_scan(world: &World, x: f64, y: f64, yaw: f64, lidar: &LidarModel, 
     for b in 0..lidar.beams {
         let a = yaw + lidar.angle_min_rad + b as f64 * lidar.angle_increment_rad;
         let (dy, dx) = a.sin_cos();
-        let mut r = wall_distance(&world.plan, lx, ly, dx, dy, lidar.max_range_m).unwrap_or(f64::INFINITY);
+        let mut r =
+            wall_distance(&world.plan, lx, ly, dx, dy, lidar.max_range_m).unwrap_or(f64::INFINITY);
         for &i in &near {
             if let Some((t0, _)) = footprint_hit(&world.objects[i], lx, ly, dx, dy) {
                 r = r.min(t0);
             }
         }
         let noisy = r + lidar.noise_m * rng.normal();
-        let v = if r.is_finite() && noisy >= lidar.min_range_m && noisy <= lidar.max_range_m { noisy as f32 } else { f32::NAN };
+        let v = if r.is_finite() && noisy >= lidar.min_range_m && noisy <= lidar.max_range_m {
+            noisy as f32
+        } else {
+            f32::NAN
+        };
         ranges.push(v);
     }
 }

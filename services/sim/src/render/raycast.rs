@@ -4,7 +4,14 @@ use crate::world::{Cell, FloorPlan, Object};
 
 /// Distance along the unit direction (dx, dy) from (x, y) to the first non-free cell, or `None`
 /// within `max_m`. Unknown cells block like walls: nothing is seen through unmapped space.
-pub fn wall_distance(plan: &FloorPlan, x: f64, y: f64, dx: f64, dy: f64, max_m: f64) -> Option<f64> {
+pub fn wall_distance(
+    plan: &FloorPlan,
+    x: f64,
+    y: f64,
+    dx: f64,
+    dy: f64,
+    max_m: f64,
+) -> Option<f64> {
     let res = plan.resolution_m;
     let gx = (x - plan.origin_x_m) / res;
     let gy = (y - plan.origin_y_m) / res;
@@ -15,10 +22,30 @@ pub fn wall_distance(plan: &FloorPlan, x: f64, y: f64, dx: f64, dy: f64, max_m: 
     let step_c = if dx > 0.0 { 1 } else { -1 };
     let step_r = if dy > 0.0 { 1 } else { -1 };
     // Ray parameter (in cells) to the next vertical / horizontal cell boundary, and per cell.
-    let t_delta_c = if dx != 0.0 { (1.0 / dx).abs() } else { f64::INFINITY };
-    let t_delta_r = if dy != 0.0 { (1.0 / dy).abs() } else { f64::INFINITY };
-    let mut t_max_c = if dx > 0.0 { (c as f64 + 1.0 - gx) * t_delta_c } else if dx < 0.0 { (gx - c as f64) * t_delta_c } else { f64::INFINITY };
-    let mut t_max_r = if dy > 0.0 { (r as f64 + 1.0 - gy) * t_delta_r } else if dy < 0.0 { (gy - r as f64) * t_delta_r } else { f64::INFINITY };
+    let t_delta_c = if dx != 0.0 {
+        (1.0 / dx).abs()
+    } else {
+        f64::INFINITY
+    };
+    let t_delta_r = if dy != 0.0 {
+        (1.0 / dy).abs()
+    } else {
+        f64::INFINITY
+    };
+    let mut t_max_c = if dx > 0.0 {
+        (c as f64 + 1.0 - gx) * t_delta_c
+    } else if dx < 0.0 {
+        (gx - c as f64) * t_delta_c
+    } else {
+        f64::INFINITY
+    };
+    let mut t_max_r = if dy > 0.0 {
+        (r as f64 + 1.0 - gy) * t_delta_r
+    } else if dy < 0.0 {
+        (gy - r as f64) * t_delta_r
+    } else {
+        f64::INFINITY
+    };
     let max_cells = max_m / res;
     loop {
         let t = if t_max_c < t_max_r {
@@ -89,7 +116,10 @@ mod tests {
         assert!((d - 1.95).abs() < 1e-9, "{d}"); // wall cell 79 starts at x = 3.95
         let diag = wall_distance(&p, 2.0, 2.0, 0.6, 0.8, 10.0).unwrap();
         assert!((1.9..2.5).contains(&diag), "{diag}");
-        assert!(wall_distance(&p, 2.0, 2.0, 1.0, 0.0, 1.0).is_none(), "beyond the range");
+        assert!(
+            wall_distance(&p, 2.0, 2.0, 1.0, 0.0, 1.0).is_none(),
+            "beyond the range"
+        );
     }
 
     #[test]
@@ -110,8 +140,14 @@ mod tests {
         };
         // Rotated 90°: the 2 m side runs along world x.
         let (t0, t1) = footprint_hit(&o, 0.0, 0.0, 1.0, 0.0).unwrap();
-        assert!((t0 - 2.0).abs() < 1e-9 && (t1 - 4.0).abs() < 1e-9, "{t0} {t1}");
+        assert!(
+            (t0 - 2.0).abs() < 1e-9 && (t1 - 4.0).abs() < 1e-9,
+            "{t0} {t1}"
+        );
         assert!(footprint_hit(&o, 0.0, 2.0, 1.0, 0.0).is_none());
-        assert!(footprint_hit(&o, 0.0, 0.0, -1.0, 0.0).is_none(), "behind the ray");
+        assert!(
+            footprint_hit(&o, 0.0, 0.0, -1.0, 0.0).is_none(),
+            "behind the ray"
+        );
     }
 }

@@ -44,7 +44,11 @@ pub fn render(world: &World, px_per_m: f64) -> (u32, u32, Vec<u8>) {
                 Cell::Unknown => [128, 128, 128],
                 Cell::Free => {
                     let l = world.room_at(x, y) as usize;
-                    world.room_info.get(l.wrapping_sub(1)).map(|r| category_tint(&r.category)).unwrap_or([255, 255, 255])
+                    world
+                        .room_info
+                        .get(l.wrapping_sub(1))
+                        .map(|r| category_tint(&r.category))
+                        .unwrap_or([255, 255, 255])
                 }
             };
             let i = ((py * w + px) * 3) as usize;
@@ -58,12 +62,21 @@ pub fn render(world: &World, px_per_m: f64) -> (u32, u32, Vec<u8>) {
         let o = &world.objects[oi];
         let fill = catalogue::rgb(&o.colour);
         let cs = o.corners();
-        let (minx, maxx) = cs.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[0]), b.max(p[0])));
-        let (miny, maxy) = cs.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[1]), b.max(p[1])));
+        let (minx, maxx) = cs
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+        let (miny, maxy) = cs
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[1]), b.max(p[1])));
         let px0 = ((minx - plan.origin_x_m) * px_per_m).floor().max(0.0) as u32;
         let px1 = (((maxx - plan.origin_x_m) * px_per_m).ceil() as u32).min(w);
-        let py0 = ((h as f64 - (maxy - plan.origin_y_m) * px_per_m).floor().max(0.0)) as u32;
-        let py1 = ((h as f64 - (miny - plan.origin_y_m) * px_per_m).ceil().max(0.0) as u32).min(h);
+        let py0 = ((h as f64 - (maxy - plan.origin_y_m) * px_per_m)
+            .floor()
+            .max(0.0)) as u32;
+        let py1 = ((h as f64 - (miny - plan.origin_y_m) * px_per_m)
+            .ceil()
+            .max(0.0) as u32)
+            .min(h);
         let edge = 1.5 / px_per_m;
         for py in py0..py1 {
             for px in px0..px1 {
@@ -71,8 +84,19 @@ pub fn render(world: &World, px_per_m: f64) -> (u32, u32, Vec<u8>) {
                 if !o.contains(x, y) {
                     continue;
                 }
-                let inner = super::populate::Object { size_m: [o.size_m[0] - 2.0 * edge, o.size_m[1] - 2.0 * edge, o.size_m[2]], ..o.clone() };
-                let rgb = if inner.contains(x, y) { fill } else { [40, 40, 40] };
+                let inner = super::populate::Object {
+                    size_m: [
+                        o.size_m[0] - 2.0 * edge,
+                        o.size_m[1] - 2.0 * edge,
+                        o.size_m[2],
+                    ],
+                    ..o.clone()
+                };
+                let rgb = if inner.contains(x, y) {
+                    fill
+                } else {
+                    [40, 40, 40]
+                };
                 let i = ((py * w + px) * 3) as usize;
                 img[i..i + 3].copy_from_slice(&rgb);
             }
@@ -94,7 +118,10 @@ pub fn render(world: &World, px_per_m: f64) -> (u32, u32, Vec<u8>) {
 
 /// Writes an RGB image as PNG.
 pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), WorldError> {
-    let err = |e: &dyn std::fmt::Display| WorldError::File { path: path.display().to_string(), message: e.to_string() };
+    let err = |e: &dyn std::fmt::Display| WorldError::File {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
     let file = std::fs::File::create(path).map_err(|e| err(&e))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
     enc.set_color(png::ColorType::Rgb);
@@ -106,7 +133,12 @@ pub fn write_png(path: &Path, w: u32, h: u32, rgb: &[u8]) -> Result<(), WorldErr
 
 /// A text legend: rooms with category, area and tint, and the object count per category.
 pub fn legend(world: &World) -> String {
-    let mut s = format!("world {} — {} rooms, {} objects\n", world.source, world.room_info.len(), world.objects.len());
+    let mut s = format!(
+        "world {} — {} rooms, {} objects\n",
+        world.source,
+        world.room_info.len(),
+        world.objects.len()
+    );
     for r in &world.room_info {
         let n = world.objects.iter().filter(|o| o.room == r.label).count();
         let t = category_tint(&r.category);

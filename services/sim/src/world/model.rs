@@ -129,7 +129,12 @@ impl World {
     pub fn build(source: &WorldSource, cfg: &WorldConfig) -> Result<Self, WorldError> {
         let pwr = match source {
             WorldSource::Generated(seed) => {
-                let g = GenConfig { kind: cfg.kind, rooms_min: cfg.rooms_min, rooms_max: cfg.rooms_max, ..GenConfig::default() };
+                let g = GenConfig {
+                    kind: cfg.kind,
+                    rooms_min: cfg.rooms_min,
+                    rooms_max: cfg.rooms_max,
+                    ..GenConfig::default()
+                };
                 generate::generate(*seed, &g)
             }
             WorldSource::Ros(yaml) => {
@@ -139,11 +144,30 @@ impl World {
             WorldSource::Ipa(png) => ipa::load(png)?,
         };
         let rng = Rng::new(cfg.seed ^ 0x5eed_5eed);
-        let room_info = populate::assign_categories(&pwr.plan, &pwr.rooms, &pwr.room_kinds, cfg.kind, &mut rng.fork(1));
+        let room_info = populate::assign_categories(
+            &pwr.plan,
+            &pwr.rooms,
+            &pwr.room_kinds,
+            cfg.kind,
+            &mut rng.fork(1),
+        );
         let stats = Stats::builtin();
-        let objects = populate::populate(&pwr.plan, &pwr.rooms, &room_info, &pwr.doors, &stats, &cfg.objects, &mut rng.fork(2));
-        let start = start_pose(&pwr.plan, &objects, cfg.objects.robot_radius_m, &mut rng.fork(3))
-            .ok_or_else(|| WorldError::NoFreeSpace(source.to_string()))?;
+        let objects = populate::populate(
+            &pwr.plan,
+            &pwr.rooms,
+            &room_info,
+            &pwr.doors,
+            &stats,
+            &cfg.objects,
+            &mut rng.fork(2),
+        );
+        let start = start_pose(
+            &pwr.plan,
+            &objects,
+            cfg.objects.robot_radius_m,
+            &mut rng.fork(3),
+        )
+        .ok_or_else(|| WorldError::NoFreeSpace(source.to_string()))?;
         Ok(Self {
             source: source.clone(),
             config: cfg.clone(),
@@ -180,22 +204,34 @@ impl World {
             objects: self.objects.clone(),
             start: self.start,
         };
-        let err = |e: &dyn std::fmt::Display| WorldError::File { path: path.display().to_string(), message: e.to_string() };
+        let err = |e: &dyn std::fmt::Display| WorldError::File {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        };
         let json = serde_json::to_string(&file).map_err(|e| err(&e))?;
         std::fs::write(path, json).map_err(|e| err(&e))
     }
 
     /// Loads a world saved by [`World::save`].
     pub fn load(path: &Path) -> Result<Self, WorldError> {
-        let err = |m: String| WorldError::File { path: path.display().to_string(), message: m };
+        let err = |m: String| WorldError::File {
+            path: path.display().to_string(),
+            message: m,
+        };
         let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
-        let f: WorldFile = serde_json::from_str(&text).map_err(|e| err(format!("not a world file: {e}")))?;
+        let f: WorldFile =
+            serde_json::from_str(&text).map_err(|e| err(format!("not a world file: {e}")))?;
         if f.format != WORLD_FORMAT {
-            return Err(err(format!("format {:?}, this build reads {WORLD_FORMAT:?}", f.format)));
+            return Err(err(format!(
+                "format {:?}, this build reads {WORLD_FORMAT:?}",
+                f.format
+            )));
         }
         let n = f.width * f.height;
-        let cells = unrle(&f.cells_rle, n).ok_or_else(|| err("cell data does not match the map size".into()))?;
-        let labels = unrle(&f.rooms_rle, n).ok_or_else(|| err("room data does not match the map size".into()))?;
+        let cells = unrle(&f.cells_rle, n)
+            .ok_or_else(|| err("cell data does not match the map size".into()))?;
+        let labels = unrle(&f.rooms_rle, n)
+            .ok_or_else(|| err("room data does not match the map size".into()))?;
         let cells = cells
             .into_iter()
             .map(|v| match v {
@@ -216,7 +252,12 @@ impl World {
         Ok(Self {
             source: f.source,
             config: f.config,
-            rooms: RoomMap { width: f.width, height: f.height, labels, count: f.room_count },
+            rooms: RoomMap {
+                width: f.width,
+                height: f.height,
+                labels,
+                count: f.room_count,
+            },
             plan,
             doors: f.doors,
             room_info: f.rooms,
@@ -270,8 +311,15 @@ fn unrle(runs: &[[u32; 2]], n: usize) -> Option<Vec<u16>> {
 }
 
 /// A start in free space with the most clearance among a few hundred samples (deterministic).
-fn start_pose(plan: &FloorPlan, objects: &[Object], radius: f64, rng: &mut Rng) -> Option<StartPose> {
-    let free: Vec<usize> = (0..plan.cells.len()).filter(|&i| plan.cells[i] == Cell::Free).collect();
+fn start_pose(
+    plan: &FloorPlan,
+    objects: &[Object],
+    radius: f64,
+    rng: &mut Rng,
+) -> Option<StartPose> {
+    let free: Vec<usize> = (0..plan.cells.len())
+        .filter(|&i| plan.cells[i] == Cell::Free)
+        .collect();
     if free.is_empty() {
         return None;
     }
@@ -307,5 +355,25 @@ fn start_pose(plan: &FloorPlan, objects: &[Object], radius: f64, rng: &mut Rng) 
         }
     }
     let (clearance, (x, y)) = best?;
-    (clearance > radius + 0.1).then(|| StartPose { x_m: x, y_m: y, yaw_rad: rng.range_f64(-std::f64::consts::PI, std::f64::consts::PI) })
+    if clearance <= radius + 0.1 {
+        return None;
+    }
+    // Face the most open of 16 directions (a random offset keeps starts varied): the first view
+    // then shows the room rather than the nearest wall.
+    let offset = rng.range_f64(0.0, std::f64::consts::TAU / 16.0);
+    let yaw = (0..16)
+        .map(|k| offset + k as f64 * std::f64::consts::TAU / 16.0)
+        .max_by(|&a, &b| {
+            let open = |t: f64| {
+                crate::render::raycast::wall_distance(plan, x, y, t.cos(), t.sin(), 20.0)
+                    .unwrap_or(20.0)
+            };
+            open(a).total_cmp(&open(b))
+        })
+        .unwrap_or(0.0);
+    Some(StartPose {
+        x_m: x,
+        y_m: y,
+        yaw_rad: crate::motion::wrap(yaw),
+    })
 }

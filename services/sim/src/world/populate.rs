@@ -136,9 +136,18 @@ pub fn assign_categories(
     let n = areas.len();
     let mut category: Vec<Option<&str>> = (0..n)
         // Hints name rooms like `living_room`; ones outside the statistics (a closet) get a category by size.
-        .map(|i| hints.get(i).cloned().flatten().and_then(|h| room_index(&h.replace('_', " "))).map(|k| ROOM_TYPES[k]))
+        .map(|i| {
+            hints
+                .get(i)
+                .cloned()
+                .flatten()
+                .and_then(|h| room_index(&h.replace('_', " ")))
+                .map(|k| ROOM_TYPES[k])
+        })
         .collect();
-    let mut free: Vec<usize> = (0..n).filter(|&i| category[i].is_none() && areas[i].0 > 0.5).collect();
+    let mut free: Vec<usize> = (0..n)
+        .filter(|&i| category[i].is_none() && areas[i].0 > 0.5)
+        .collect();
     // Largest first.
     free.sort_by(|&a, &b| areas[b].0.total_cmp(&areas[a].0).then(a.cmp(&b)));
     let required: &[&str] = match kind {
@@ -150,19 +159,36 @@ pub fn assign_categories(
             break;
         }
         // Bathrooms take the smallest room, the rest the largest left.
-        let pick = if want == "bathroom" { free.len() - 1 } else { 0 };
+        let pick = if want == "bathroom" {
+            free.len() - 1
+        } else {
+            0
+        };
         let i = free.remove(pick);
         category[i] = Some(want);
     }
     for i in free {
         let small = areas[i].0 < 8.0;
         let options: &[(&str, f64)] = match (kind, small) {
-            (BuildingKind::Home, true) => &[("bathroom", 3.0), ("laundry room", 1.5), ("office", 1.0), ("bedroom", 1.0)],
-            (BuildingKind::Home, false) => {
-                &[("bedroom", 4.0), ("dining room", 1.5), ("office", 1.0), ("rec room", 0.7), ("garage", 0.4)]
+            (BuildingKind::Home, true) => &[
+                ("bathroom", 3.0),
+                ("laundry room", 1.5),
+                ("office", 1.0),
+                ("bedroom", 1.0),
+            ],
+            (BuildingKind::Home, false) => &[
+                ("bedroom", 4.0),
+                ("dining room", 1.5),
+                ("office", 1.0),
+                ("rec room", 0.7),
+                ("garage", 0.4),
+            ],
+            (BuildingKind::Office, true) => {
+                &[("office", 3.0), ("bathroom", 1.0), ("laundry room", 0.3)]
             }
-            (BuildingKind::Office, true) => &[("office", 3.0), ("bathroom", 1.0), ("laundry room", 0.3)],
-            (BuildingKind::Office, false) => &[("office", 4.0), ("rec room", 1.0), ("dining room", 0.7)],
+            (BuildingKind::Office, false) => {
+                &[("office", 4.0), ("rec room", 1.0), ("dining room", 0.7)]
+            }
         };
         let w: Vec<f64> = options.iter().map(|o| o.1).collect();
         category[i] = Some(options[rng.weighted(&w).unwrap_or(0)].0);
@@ -193,16 +219,31 @@ impl Footprints {
         }
     }
     fn get(&self, c: i64, r: i64) -> bool {
-        c >= 0 && r >= 0 && (c as usize) < self.width && (r as usize) < self.height && self.cells[r as usize * self.width + c as usize]
+        c >= 0
+            && r >= 0
+            && (c as usize) < self.width
+            && (r as usize) < self.height
+            && self.cells[r as usize * self.width + c as usize]
     }
 }
 
 /// Cells covered by an object's footprint grown by `margin_m`.
 fn footprint_cells(plan: &FloorPlan, o: &Object, margin_m: f64) -> Vec<(i64, i64)> {
-    let grown = Object { size_m: [o.size_m[0] + 2.0 * margin_m, o.size_m[1] + 2.0 * margin_m, o.size_m[2]], ..o.clone() };
+    let grown = Object {
+        size_m: [
+            o.size_m[0] + 2.0 * margin_m,
+            o.size_m[1] + 2.0 * margin_m,
+            o.size_m[2],
+        ],
+        ..o.clone()
+    };
     let cs = grown.corners();
-    let (minx, maxx) = cs.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[0]), b.max(p[0])));
-    let (miny, maxy) = cs.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[1]), b.max(p[1])));
+    let (minx, maxx) = cs
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[0]), b.max(p[0])));
+    let (miny, maxy) = cs
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p[1]), b.max(p[1])));
     let (c0, r0) = plan.cell_of(minx, miny);
     let (c1, r1) = plan.cell_of(maxx, maxy);
     let mut out = Vec::new();
@@ -250,7 +291,11 @@ pub fn populate(
     rng: &mut Rng,
 ) -> Vec<Object> {
     let mut objects: Vec<Object> = Vec::new();
-    let mut fp = Footprints { width: plan.width, height: plan.height, cells: vec![false; plan.width * plan.height] };
+    let mut fp = Footprints {
+        width: plan.width,
+        height: plan.height,
+        cells: vec![false; plan.width * plan.height],
+    };
     let names: Vec<&str> = KINDS.iter().map(|k| k.name).collect();
     // Free cells of each room, for sampling positions.
     let mut room_cells: Vec<Vec<(i64, i64)>> = vec![Vec::new(); infos.len()];
@@ -263,12 +308,15 @@ pub fn populate(
         }
     }
     for (ri, info) in infos.iter().enumerate() {
-        let Some(room_type) = room_index(&info.category) else { continue };
+        let Some(room_type) = room_index(&info.category) else {
+            continue;
+        };
         if room_cells[ri].is_empty() {
             continue;
         }
         let mut rrng = rng.fork(info.label as u64);
-        let n = ((info.area_m2 / cfg.m2_per_object).round() as usize).clamp(cfg.min_per_room, cfg.max_per_room);
+        let n = ((info.area_m2 / cfg.m2_per_object).round() as usize)
+            .clamp(cfg.min_per_room, cfg.max_per_room);
         let prior = stats.weights_in_room(room_type, &names);
         // "Against the statistics": kinds whose share of sightings in this room type is low.
         let against: Vec<f64> = names
@@ -290,12 +338,26 @@ pub fn populate(
             attempts += 1;
             let against_stats = placed_against < want_against;
             let weights: Vec<f64> = (0..KINDS.len())
-                .map(|k| if per_kind[k] >= KINDS[k].max_per_room { 0.0 } else if against_stats { against[k] } else { prior[k] })
+                .map(|k| {
+                    if per_kind[k] >= KINDS[k].max_per_room {
+                        0.0
+                    } else if against_stats {
+                        against[k]
+                    } else {
+                        prior[k]
+                    }
+                })
                 .collect();
-            let Some(k) = rrng.weighted(&weights) else { continue };
+            let Some(k) = rrng.weighted(&weights) else {
+                continue;
+            };
             let kind = &KINDS[k];
             let jitter = |r: &mut Rng| r.range_f64(0.9, 1.1);
-            let size = [kind.size_m[0] * jitter(&mut rrng), kind.size_m[1] * jitter(&mut rrng), kind.size_m[2] * jitter(&mut rrng)];
+            let size = [
+                kind.size_m[0] * jitter(&mut rrng),
+                kind.size_m[1] * jitter(&mut rrng),
+                kind.size_m[2] * jitter(&mut rrng),
+            ];
             let (colour, material) = colour_and_material(kind, &mut rrng);
             let id = objects.len() as u32;
             let base = Object {
@@ -313,11 +375,23 @@ pub fn populate(
                 against_stats,
             };
             let obj = match kind.placement {
-                Placement::OnSurface => place_on_surface(base, &objects[first_in_room..], &mut rrng),
-                Placement::WallMounted(cm) => place_on_wall(plan, &room_cells[ri], base, cm as f64 / 100.0, &mut rrng),
-                Placement::Floor | Placement::AgainstWall => {
-                    place_on_floor(plan, rooms, &fp, &room_cells[ri], doors, cfg, base, kind.placement, &mut rrng)
+                Placement::OnSurface => {
+                    place_on_surface(base, &objects[first_in_room..], &mut rrng)
                 }
+                Placement::WallMounted(cm) => {
+                    place_on_wall(plan, &room_cells[ri], base, cm as f64 / 100.0, &mut rrng)
+                }
+                Placement::Floor | Placement::AgainstWall => place_on_floor(
+                    plan,
+                    rooms,
+                    &fp,
+                    &room_cells[ri],
+                    doors,
+                    cfg,
+                    base,
+                    kind.placement,
+                    &mut rrng,
+                ),
             };
             if let Some(o) = obj {
                 if o.z_m == 0.0 {
@@ -332,7 +406,9 @@ pub fn populate(
         // The robot must still get from every door of the room to every other and into the room:
         // drop floor objects, last first, until it can.
         while !room_passable(plan, rooms, &fp, info.label, doors, cfg.robot_radius_m) {
-            let Some(pos) = objects[first_in_room..].iter().rposition(|o| o.z_m == 0.0) else { break };
+            let Some(pos) = objects[first_in_room..].iter().rposition(|o| o.z_m == 0.0) else {
+                break;
+            };
             let removed = objects.remove(first_in_room + pos);
             fp.mark(plan, &removed, false);
             objects.retain(|o| o.supported_by != Some(removed.id));
@@ -382,13 +458,17 @@ fn place_on_floor(
             o.x_m = wall_x - dx * back;
             o.y_m = wall_y - dy * back;
         } else {
-            o.yaw_rad = rng.range_usize(0, 3) as f64 * std::f64::consts::FRAC_PI_2 + rng.range_f64(-0.2, 0.2);
+            o.yaw_rad = rng.range_usize(0, 3) as f64 * std::f64::consts::FRAC_PI_2
+                + rng.range_f64(-0.2, 0.2);
             o.x_m = cx;
             o.y_m = cy;
         }
         let ok = footprint_cells(plan, &o, 0.05).iter().all(|&(fc, fr)| {
             plan.get(fc, fr) == Cell::Free && rooms.get(fc, fr) == o.room && !fp.get(fc, fr)
-        }) && doors.iter().all(|d| (d.x_m - o.x_m).hypot(d.y_m - o.y_m) > cfg.door_keepout_m + o.size_m[0].max(o.size_m[1]) / 2.0);
+        }) && doors.iter().all(|d| {
+            (d.x_m - o.x_m).hypot(d.y_m - o.y_m)
+                > cfg.door_keepout_m + o.size_m[0].max(o.size_m[1]) / 2.0
+        });
         if ok {
             return Some(o);
         }
@@ -396,10 +476,18 @@ fn place_on_floor(
     None
 }
 
-fn place_on_wall(plan: &FloorPlan, cells: &[(i64, i64)], mut o: Object, z: f64, rng: &mut Rng) -> Option<Object> {
+fn place_on_wall(
+    plan: &FloorPlan,
+    cells: &[(i64, i64)],
+    mut o: Object,
+    z: f64,
+    rng: &mut Rng,
+) -> Option<Object> {
     for _ in 0..40 {
         let (c, r) = cells[rng.range_usize(0, cells.len() - 1)];
-        let Some((dx, dy)) = wall_direction(plan, c, r, 1) else { continue };
+        let Some((dx, dy)) = wall_direction(plan, c, r, 1) else {
+            continue;
+        };
         let (cx, cy) = plan.center_of(c, r);
         o.yaw_rad = (-dy).atan2(-dx);
         o.x_m = cx + dx * (0.5 * plan.resolution_m - o.size_m[1] / 2.0);
@@ -424,7 +512,10 @@ fn place_on_surface(mut o: Object, room_objects: &[Object], rng: &mut Rng) -> Op
         return None;
     }
     let s = supporters[rng.range_usize(0, supporters.len() - 1)];
-    let (ux, uy) = ((s.size_m[1] - o.size_m[1]) / 2.0, (s.size_m[0] - o.size_m[0]) / 2.0);
+    let (ux, uy) = (
+        (s.size_m[1] - o.size_m[1]) / 2.0,
+        (s.size_m[0] - o.size_m[0]) / 2.0,
+    );
     let (lx, ly) = (rng.range_f64(-ux, ux), rng.range_f64(-uy, uy));
     let (sn, cs) = s.yaw_rad.sin_cos();
     o.x_m = s.x_m + cs * lx - sn * ly;
@@ -436,19 +527,30 @@ fn place_on_surface(mut o: Object, room_objects: &[Object], rng: &mut Rng) -> Op
 }
 
 /// Whether a robot of `radius` can move between every door of room `label` and its interior.
-fn room_passable(plan: &FloorPlan, rooms: &RoomMap, fp: &Footprints, label: u16, doors: &[Door], radius: f64) -> bool {
+fn room_passable(
+    plan: &FloorPlan,
+    rooms: &RoomMap,
+    fp: &Footprints,
+    label: u16,
+    doors: &[Door],
+    radius: f64,
+) -> bool {
     let rad = (radius / plan.resolution_m).ceil() as i64;
     let clear = |c: i64, r: i64| {
         for dr in -rad..=rad {
             for dc in -rad..=rad {
-                if dc * dc + dr * dr <= rad * rad && (plan.get(c + dc, r + dr) == Cell::Occupied || fp.get(c + dc, r + dr)) {
+                if dc * dc + dr * dr <= rad * rad
+                    && (plan.get(c + dc, r + dr) == Cell::Occupied || fp.get(c + dc, r + dr))
+                {
                     return false;
                 }
             }
         }
         true
     };
-    let in_room = |c: i64, r: i64| rooms.get(c, r) == label || (rooms.get(c, r) == 0 && plan.get(c, r) == Cell::Free);
+    let in_room = |c: i64, r: i64| {
+        rooms.get(c, r) == label || (rooms.get(c, r) == 0 && plan.get(c, r) == Cell::Free)
+    };
     let door_cells: Vec<(i64, i64)> = doors
         .iter()
         .filter(|d| d.rooms.0 == label || d.rooms.1 == label)
@@ -467,12 +569,16 @@ fn room_passable(plan: &FloorPlan, rooms: &RoomMap, fp: &Footprints, label: u16,
         if !inside(c, r) || seen[idx(c, r)] {
             continue;
         }
-        let is_door = door_cells.iter().any(|&(dc, dr)| (dc - c).abs() <= 1 && (dr - r).abs() <= 1);
+        let is_door = door_cells
+            .iter()
+            .any(|&(dc, dr)| (dc - c).abs() <= 1 && (dr - r).abs() <= 1);
         if !is_door && !(in_room(c, r) && clear(c, r)) {
             continue;
         }
         seen[idx(c, r)] = true;
         stack.extend([(c + 1, r), (c - 1, r), (c, r + 1), (c, r - 1)]);
     }
-    door_cells.iter().all(|&(c, r)| inside(c, r) && seen[idx(c, r)])
+    door_cells
+        .iter()
+        .all(|&(c, r)| inside(c, r) && seen[idx(c, r)])
 }

@@ -69,7 +69,11 @@ impl CategoryStats {
     /// P(room type | category), from the votes.
     pub fn room_share(&self, room: usize) -> f64 {
         let t = self.total();
-        if t == 0 { 0.0 } else { self.votes[room] as f64 / t as f64 }
+        if t == 0 {
+            0.0
+        } else {
+            self.votes[room] as f64 / t as f64
+        }
     }
 }
 
@@ -118,7 +122,10 @@ pub fn derive(csv: &str, min_votes: u64) -> Result<String, StatsError> {
     };
     let cat_col = col("Category Tag")?;
     let inst_col = col("# of Instances")?;
-    let room_cols: Vec<usize> = SOURCE_COLUMNS.iter().map(|c| col(c)).collect::<Result<_, _>>()?;
+    let room_cols: Vec<usize> = SOURCE_COLUMNS
+        .iter()
+        .map(|c| col(c))
+        .collect::<Result<_, _>>()?;
     let mut rows = Vec::new();
     for (i, line) in lines.enumerate() {
         if line.trim().is_empty() {
@@ -126,21 +133,34 @@ pub fn derive(csv: &str, min_votes: u64) -> Result<String, StatsError> {
         }
         let f = csv_fields(line);
         let get = |c: usize| -> Result<u64, StatsError> {
-            let v = f.get(c).ok_or_else(|| StatsError::BadLine { line: i + 2, message: "too few fields".into() })?;
-            v.trim().parse::<f64>().map(|x| x as u64).map_err(|_| StatsError::BadLine {
+            let v = f.get(c).ok_or_else(|| StatsError::BadLine {
                 line: i + 2,
-                message: format!("not a number: {v:?}"),
-            })
+                message: "too few fields".into(),
+            })?;
+            v.trim()
+                .parse::<f64>()
+                .map(|x| x as u64)
+                .map_err(|_| StatsError::BadLine {
+                    line: i + 2,
+                    message: format!("not a number: {v:?}"),
+                })
         };
         let mut votes = [0u64; 10];
         for (k, &c) in room_cols.iter().enumerate() {
             votes[k] = get(c)?;
         }
-        let category = f.get(cat_col).map(|s| s.trim().to_lowercase()).unwrap_or_default();
+        let category = f
+            .get(cat_col)
+            .map(|s| s.trim().to_lowercase())
+            .unwrap_or_default();
         if category.is_empty() || category.contains('\t') {
             continue;
         }
-        let row = CategoryStats { category, instances: get(inst_col)?, votes };
+        let row = CategoryStats {
+            category,
+            instances: get(inst_col)?,
+            votes,
+        };
         if row.total() >= min_votes {
             rows.push(row);
         }
@@ -149,10 +169,17 @@ pub fn derive(csv: &str, min_votes: u64) -> Result<String, StatsError> {
     rows.dedup_by(|a, b| a.category == b.category);
     let mut out = String::new();
     out.push_str("# Object–room co-occurrence counts derived from HM3D-Semantics.\n");
-    out.push_str("# Source: Per_Category_Region_Per_Cat_Votes.csv of the ASCENT project (MIT licence),\n");
+    out.push_str(
+        "# Source: Per_Category_Region_Per_Cat_Votes.csv of the ASCENT project (MIT licence),\n",
+    );
     out.push_str("# computed on HM3D-Semantics (Matterport terms of use). Derived with\n");
-    let _ = writeln!(out, "# `seeker world derive-stats <csv> --min-votes {min_votes}`: categories with at least");
-    out.push_str("# that many region votes in the ten known room types. Columns: category, instances,\n");
+    let _ = writeln!(
+        out,
+        "# `seeker world derive-stats <csv> --min-votes {min_votes}`: categories with at least"
+    );
+    out.push_str(
+        "# that many region votes in the ten known room types. Columns: category, instances,\n",
+    );
     out.push_str("# then regions of each room type in which the category occurs.\n");
     out.push_str("category\tinstances");
     for r in ROOM_TYPES {
@@ -192,17 +219,26 @@ impl Stats {
             }
             let f: Vec<&str> = line.split('\t').collect();
             if f.len() != 12 {
-                return Err(StatsError::BadLine { line: i + 1, message: format!("{} fields, expected 12", f.len()) });
+                return Err(StatsError::BadLine {
+                    line: i + 1,
+                    message: format!("{} fields, expected 12", f.len()),
+                });
             }
             let num = |s: &str| {
-                s.parse::<u64>()
-                    .map_err(|_| StatsError::BadLine { line: i + 1, message: format!("not a count: {s:?}") })
+                s.parse::<u64>().map_err(|_| StatsError::BadLine {
+                    line: i + 1,
+                    message: format!("not a count: {s:?}"),
+                })
             };
             let mut votes = [0u64; 10];
             for k in 0..10 {
                 votes[k] = num(f[2 + k])?;
             }
-            categories.push(CategoryStats { category: f[0].to_owned(), instances: num(f[1])?, votes });
+            categories.push(CategoryStats {
+                category: f[0].to_owned(),
+                instances: num(f[1])?,
+                votes,
+            });
         }
         Ok(Self { categories })
     }
@@ -217,7 +253,10 @@ impl Stats {
 
     /// P(category seen | room type) over `candidates`, normalised (the placement prior).
     pub fn weights_in_room(&self, room: usize, candidates: &[&str]) -> Vec<f64> {
-        candidates.iter().map(|c| self.get(c).map(|s| s.votes[room] as f64).unwrap_or(0.0)).collect()
+        candidates
+            .iter()
+            .map(|c| self.get(c).map(|s| s.votes[room] as f64).unwrap_or(0.0))
+            .collect()
     }
 }
 
@@ -271,7 +310,11 @@ toilet,10,12,1.2,30,3.0,2.5,bathroom,2780,34,0,0,7,14,16,4,11,0,8128\n\
             eprintln!("skipping: {src} not present");
             return;
         };
-        assert_eq!(derive(&csv, DEFAULT_MIN_VOTES).unwrap(), BUILTIN_TABLE, "re-run `seeker world derive-stats`");
+        assert_eq!(
+            derive(&csv, DEFAULT_MIN_VOTES).unwrap(),
+            BUILTIN_TABLE,
+            "re-run `seeker world derive-stats`"
+        );
     }
 }
 
