@@ -572,7 +572,8 @@ fn room_passable(
         let is_door = door_cells
             .iter()
             .any(|&(dc, dr)| (dc - c).abs() <= 1 && (dr - r).abs() <= 1);
-        if !is_door && !(in_room(c, r) && clear(c, r)) {
+        let passable = is_door || (in_room(c, r) && clear(c, r));
+        if !passable {
             continue;
         }
         seen[idx(c, r)] = true;

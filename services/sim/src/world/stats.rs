@@ -36,6 +36,9 @@ const SOURCE_COLUMNS: [&str; 10] = [
     "Rec room",
 ];
 
+/// Votes a category needs to enter the committed table.
+pub const DEFAULT_MIN_VOTES: u64 = 20;
+
 /// The committed table.
 pub const BUILTIN_TABLE: &str = include_str!("../../../../configs/semantics/hm3d_object_room.tsv");
 
@@ -318,5 +321,3 @@ toilet,10,12,1.2,30,3.0,2.5,bathroom,2780,34,0,0,7,14,16,4,11,0,8128\n\
     }
 }
 
-/// Votes a category needs to enter the committed table.
-pub const DEFAULT_MIN_VOTES: u64 = 20;
