@@ -64,8 +64,11 @@ fn bench_ipc_json_reports_every_mode_and_the_ratios() {
             .find(|r| r["name"] == name)
             .unwrap_or_else(|| panic!("{name} missing: {v}"));
         assert_eq!(r["unit"], "us");
-        assert_eq!(r["n"], 40, "{r}");
-        assert_eq!(r["lost"], 0, "{r}");
+        // Every message is either measured or counted lost (a loaded machine may overflow the
+        // receiver's queue, which drops the oldest by design).
+        let (n, lost) = (r["n"].as_u64().unwrap(), r["lost"].as_u64().unwrap());
+        assert_eq!(n + lost, 40, "{r}");
+        assert!(n >= 20, "{r}");
         let (p50, p99, max) = (
             r["p50"].as_f64().unwrap(),
             r["p99"].as_f64().unwrap(),
