@@ -255,21 +255,7 @@ impl Supervisor {
             while let Ok(Some(hb)) = self.ports.heartbeats.receive() {
                 self.on_heartbeat(&hb, now);
             }
-            while let Ok(Some(p)) = self.ports.profiles.receive() {
-                if let Some(c) = self
-                    .children
-                    .iter_mut()
-                    .find(|c| c.name == p.service.as_str())
-                {
-                    let better = c
-                        .best_profile
-                        .as_ref()
-                        .is_none_or(|b| b.pid != p.pid || b.total.count <= p.total.count);
-                    if better {
-                        c.best_profile = Some(p);
-                    }
-                }
-            }
+            self.read_profiles();
             while let Ok(Some(ctl)) = self.ports.control_in.receive() {
                 if ctl.command == control_command::END_RUN {
                     let code = ctl.arg.clamp(0, 255) as i32;
@@ -328,6 +314,26 @@ impl Supervisor {
                 }
             }
             std::thread::sleep(POLL);
+        }
+    }
+
+    /// Keeps each service's latest profile; a newer process's profile replaces an older one's
+    /// (profiles are cumulative per process, so the report shows the last incarnation).
+    fn read_profiles(&mut self) {
+        while let Ok(Some(p)) = self.ports.profiles.receive() {
+            if let Some(c) = self
+                .children
+                .iter_mut()
+                .find(|c| c.name == p.service.as_str())
+            {
+                let newer = c
+                    .best_profile
+                    .as_ref()
+                    .is_none_or(|b| b.pid != p.pid || b.total.count <= p.total.count);
+                if newer {
+                    c.best_profile = Some(p);
+                }
+            }
         }
     }
 
@@ -502,21 +508,7 @@ impl Supervisor {
             c.state = State::Finished;
         }
         // Late profiles (each service sends a final one when it stops).
-        while let Ok(Some(p)) = self.ports.profiles.receive() {
-            if let Some(c) = self
-                .children
-                .iter_mut()
-                .find(|c| c.name == p.service.as_str())
-            {
-                let better = c
-                    .best_profile
-                    .as_ref()
-                    .is_none_or(|b| b.pid != p.pid || b.total.count <= p.total.count);
-                if better {
-                    c.best_profile = Some(p);
-                }
-            }
-        }
+        self.read_profiles();
     }
 
     fn wait_exit(&mut self, pid: i32, timeout: Duration) -> Option<(ExitStatus, ProcUsage)> {
