@@ -1,0 +1,309 @@
+//! Depth frames into the map (§C.2): range filter, depth-column completion, back-projection with
+//! the camera pose, height bands, and near-field floor completion.
+//!
+//! The cost is one pass over the pixels plus the cells the frame touches; nothing scales with the
+//! map size.
+
+use crate::counters::Counters;
+use crate::map::{CellBox, GlobalMap};
+use crate::pose::Rigid;
+
+/// Pinhole intrinsics in pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
+    pub width: usize,
+    pub height: usize,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+}
+
+/// Copies `src` into `dst`, keeping depths in `[min, max]` and zeroing the rest (invalid),
+/// counting NaN, infinite, negative and out-of-range samples.
+pub fn filter_depth(src: &[f32], dst: &mut Vec<f32>, min: f32, max: f32, c: &mut Counters) {
+    dst.clear();
+    dst.reserve(src.len());
+    let (mut nan, mut inf, mut neg, mut out) = (0u64, 0u64, 0u64, 0u64);
+    for &d in src {
+        let ok = d >= min && d <= max;
+        if !ok {
+            if d.is_nan() {
+                nan += 1;
+            } else if d.is_infinite() {
+                inf += 1;
+            } else if d < 0.0 {
+                neg += 1;
+            } else if d != 0.0 {
+                out += 1;
+            }
+        }
+        dst.push(if ok { d } else { 0.0 });
+    }
+    c.samples_nan += nan;
+    c.samples_infinite += inf;
+    c.samples_negative += neg;
+    c.samples_out_of_range += out;
+}
+
+/// Depth-column completion (§C.2): each column is scanned from the bottom row up to the image
+/// midpoint; where the pixel above is valid foreground (d > `fg_min`) but closer than the current
+/// pixel by more than `jump`, the contiguous run of farther pixels from here downwards is
+/// overwritten with the foreground depth, so background seen through a hole under a thin
+/// structure does not turn into false free space. Invalid pixels are 0 and end a run.
+pub fn complete_columns(depth: &mut [f32], w: usize, h: usize, fg_min: f32, jump: f32) {
+    if h < 2 {
+        return;
+    }
+    let mid = h / 2;
+    for v in (mid.max(1)..h).rev() {
+        for u in 0..w {
+            let above = depth[(v - 1) * w + u];
+            let here = depth[v * w + u];
+            if above > fg_min && here > 0.0 && above < here - jump {
+                let mut k = v;
+                while k < h {
+                    let d = &mut depth[k * w + u];
+                    if *d > above {
+                        *d = above;
+                        k += 1;
+                    } else {
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Per-frame reusable buffers.
+#[derive(Debug, Default, Clone)]
+pub struct DepthScratch {
+    depth: Vec<f32>,
+    near: Vec<f32>,
+}
+
+/// What one frame added.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct DepthStats {
+    pub floor_points: usize,
+    pub obstacle_points: usize,
+    pub near_bins_filled: usize,
+}
+
+/// Integrates one validated depth frame (`depth` already length-checked) posed by `pose`
+/// (optical frame → world), with the floor at world height `floor_z_m` (h₀).
+pub fn integrate(
+    map: &mut GlobalMap,
+    k: &Intrinsics,
+    pose: &Rigid,
+    depth: &[f32],
+    floor_z_m: f64,
+    scratch: &mut DepthScratch,
+    counters: &mut Counters,
+) -> DepthStats {
+    let p = *map.params();
+    filter_depth(
+        depth,
+        &mut scratch.depth,
+        p.depth_min_m,
+        p.depth_max_m,
+        counters,
+    );
+    let (w, h) = (k.width, k.height);
+    complete_columns(
+        &mut scratch.depth,
+        w,
+        h,
+        p.column_foreground_min_m,
+        p.column_jump_m,
+    );
+
+    // Back-projection in map-local metres (f32 keeps the hot loop narrow; local coordinates
+    // stay below 70 m, so f32 resolves well under a millimetre).
+    let (ox, oy) = map.origin_m();
+    let t = [
+        (pose.t[0] - ox) as f32,
+        (pose.t[1] - oy) as f32,
+        (pose.t[2] - floor_z_m) as f32,
+    ];
+    let col_dir: Vec<[f32; 3]> = (0..w)
+        .map(|u| {
+            let a = pose.rotate([(u as f64 + 0.5 - k.cx) / k.fx, 0.0, 0.0]);
+            [a[0] as f32, a[1] as f32, a[2] as f32]
+        })
+        .collect();
+    let inv_res = (1.0 / p.resolution_m) as f32;
+    let n = map.size();
+    let nf = n as f32;
+    let floor_top = p.floor_band_m;
+    let obst_top = p.obstacle_top_m;
+
+    // Near-field bins over the horizontal field of view, relative to the optical-axis heading.
+    let hfov = 2.0 * ((w as f64 / 2.0) / k.fx).atan();
+    let bin = (p.near_bin_deg as f64).to_radians();
+    let bins = ((hfov / bin).ceil() as usize).max(1);
+    let heading = pose.heading_of_axis(2);
+    scratch.near.clear();
+    scratch.near.resize(bins, f32::INFINITY);
+    let near2 = p.near_max_m * p.near_max_m;
+
+    let mut stats = DepthStats::default();
+    let mut bbox: Option<CellBox> = None;
+    let mut outside = 0u64;
+    let mut near_pts: Vec<(f32, f32)> = Vec::new();
+    for v in 0..h {
+        let r = pose.rotate([0.0, (v as f64 + 0.5 - k.cy) / k.fy, 1.0]);
+        let r = [r[0] as f32, r[1] as f32, r[2] as f32];
+        let row = &scratch.depth[v * w..(v + 1) * w];
+        let (mut rc0, mut rc1, mut rr0, mut rr1) = (usize::MAX, 0usize, usize::MAX, 0usize);
+        for (u, &d) in row.iter().enumerate() {
+            if d <= 0.0 {
+                continue;
+            }
+            let cd = col_dir[u];
+            let z = t[2] + d * (r[2] + cd[2]);
+            let floor = z < floor_top;
+            if !floor && z >= obst_top {
+                continue;
+            }
+            let x = t[0] + d * (r[0] + cd[0]);
+            let y = t[1] + d * (r[1] + cd[1]);
+            let (cf, rf) = (x * inv_res, y * inv_res);
+            if !(cf >= 0.0 && rf >= 0.0 && cf < nf && rf < nf) {
+                outside += 1;
+                continue;
+            }
+            let (c, rr) = (cf as usize, rf as usize);
+            if floor {
+                stats.floor_points += 1;
+                map.set_explored_raw(rr * n + c);
+                rc0 = rc0.min(c);
+                rc1 = rc1.max(c);
+                rr0 = rr0.min(rr);
+                rr1 = rr1.max(rr);
+            } else {
+                stats.obstacle_points += 1;
+                map.mark_occupied(c, rr);
+            }
+            let (dx, dy) = (x - t[0], y - t[1]);
+            if dx * dx + dy * dy <= near2 {
+                near_pts.push((dx, dy));
+            }
+        }
+        if rc0 != usize::MAX {
+            let b = CellBox {
+                c0: rc0,
+                r0: rr0,
+                c1: rc1,
+                r1: rr1,
+            };
+            bbox = Some(bbox.map_or(b, |o| o.union(b)));
+        }
+    }
+    counters.points_outside_window += outside;
+    if let Some(b) = bbox {
+        map.touch_box(b);
+    }
+
+    // Near-field floor completion (§C.2): per 3° bearing bin, the nearest floor or obstacle point
+    // within 2.0 m; the cells between the camera and it are explored. Occupancy is untouched.
+    for &(dx, dy) in &near_pts {
+        let rel = wrap((dy as f64).atan2(dx as f64) - heading) + hfov / 2.0;
+        if !(0.0..hfov).contains(&rel) {
+            continue;
+        }
+        let b = ((rel / bin) as usize).min(bins - 1);
+        let d = (dx * dx + dy * dy).sqrt();
+        if d < scratch.near[b] {
+            scratch.near[b] = d;
+        }
+    }
+    let res = p.resolution_m as f32;
+    let half_step = res * 0.5;
+    for (b, &reach) in scratch.near.iter().enumerate() {
+        if !reach.is_finite() {
+            continue;
+        }
+        stats.near_bins_filled += 1;
+        let a0 = heading - hfov / 2.0 + b as f64 * bin;
+        let a1 = (a0 + bin).min(heading + hfov / 2.0);
+        // Sub-rays close enough that neighbours are under half a cell apart at `reach`.
+        let rays = (((a1 - a0) as f32 * reach / half_step).ceil() as usize).max(1);
+        let steps = (reach / half_step) as usize;
+        for i in 0..=rays {
+            let a = a0 + (a1 - a0) * i as f64 / rays as f64;
+            let (s, c) = (a.sin() as f32, a.cos() as f32);
+            for j in 0..steps {
+                let rr = j as f32 * half_step;
+                let (cf, rf) = ((t[0] + c * rr) * inv_res, (t[1] + s * rr) * inv_res);
+                if cf >= 0.0 && rf >= 0.0 && cf < nf && rf < nf {
+                    map.mark_explored(cf as usize, rf as usize);
+                }
+            }
+        }
+    }
+    stats
+}
+
+/// An angle wrapped to (−π, π].
+pub fn wrap(a: f64) -> f64 {
+    let mut a = a % std::f64::consts::TAU;
+    if a > std::f64::consts::PI {
+        a -= std::f64::consts::TAU;
+    } else if a <= -std::f64::consts::PI {
+        a += std::f64::consts::TAU;
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_hole_under_a_foreground_edge_is_filled_with_the_foreground_depth() {
+        // One column, 8 rows, row 0 at the top. Rows 4..=7 are the lower half. Row 4 is a table
+        // edge at 1.0 m; rows 5 and 6 show the wall behind at 3.0 m; row 7 is floor at 0.9 m.
+        let mut d = vec![2.0, 2.0, 2.0, 2.0, 1.0, 3.0, 3.0, 0.9];
+        complete_columns(&mut d, 1, 8, 0.58, 0.08);
+        assert_eq!(d, vec![2.0, 2.0, 2.0, 2.0, 1.0, 1.0, 1.0, 0.9]);
+    }
+
+    #[test]
+    fn column_completion_ignores_small_steps_close_foreground_and_the_upper_half() {
+        // Step of 0.05 m (< 0.08) is kept.
+        let mut d = vec![1.0, 1.0, 1.0, 1.0, 1.0, 1.05, 1.05, 1.05];
+        let before = d.clone();
+        complete_columns(&mut d, 1, 8, 0.58, 0.08);
+        assert_eq!(d, before);
+        // Foreground at 0.5 m (not > 0.58) is not trusted.
+        let mut d = vec![1.0, 1.0, 1.0, 1.0, 0.5, 3.0, 3.0, 3.0];
+        let before = d.clone();
+        complete_columns(&mut d, 1, 8, 0.58, 0.08);
+        assert_eq!(d, before);
+        // An edge in the upper half (row 1 above row 2) is above the midpoint and not scanned.
+        let mut d = vec![3.0, 1.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0];
+        let before = d.clone();
+        complete_columns(&mut d, 1, 8, 0.58, 0.08);
+        assert_eq!(d, before);
+    }
+
+    #[test]
+    fn filtering_zeroes_and_counts_nan_infinite_negative_and_out_of_range_depths() {
+        let mut c = Counters::default();
+        let mut out = Vec::new();
+        let src = [1.0, f32::NAN, f32::INFINITY, -2.0, 0.3, 6.0, 0.0, 4.9];
+        filter_depth(&src, &mut out, 0.51, 4.9, &mut c);
+        assert_eq!(out, vec![1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 4.9]);
+        assert_eq!(
+            (
+                c.samples_nan,
+                c.samples_infinite,
+                c.samples_negative,
+                c.samples_out_of_range
+            ),
+            (1, 1, 1, 2)
+        );
+    }
+}

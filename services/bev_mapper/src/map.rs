@@ -1,0 +1,429 @@
+//! The global two-layer grid (§C.2) with a derived inflated-obstacle layer, dirty-region tracking
+//! for incremental consumers, and a tile archive so that a robot leaving the 67.2 m window moves
+//! the window instead of losing data.
+
+use std::collections::HashMap;
+
+use crate::params::MapParams;
+
+/// Inclusive cell rectangle `[c0, c1] × [r0, r1]` in window coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellBox {
+    pub c0: usize,
+    pub r0: usize,
+    pub c1: usize,
+    pub r1: usize,
+}
+
+impl CellBox {
+    /// The box covering one cell.
+    pub fn cell(c: usize, r: usize) -> Self {
+        Self {
+            c0: c,
+            r0: r,
+            c1: c,
+            r1: r,
+        }
+    }
+
+    /// The smallest box covering both.
+    pub fn union(self, o: Self) -> Self {
+        Self {
+            c0: self.c0.min(o.c0),
+            r0: self.r0.min(o.r0),
+            c1: self.c1.max(o.c1),
+            r1: self.r1.max(o.r1),
+        }
+    }
+
+    /// Grown by `m` cells on every side, clipped to a `w × h` grid.
+    pub fn grown(self, m: usize, w: usize, h: usize) -> Self {
+        Self {
+            c0: self.c0.saturating_sub(m),
+            r0: self.r0.saturating_sub(m),
+            c1: (self.c1 + m).min(w - 1),
+            r1: (self.r1 + m).min(h - 1),
+        }
+    }
+}
+
+/// One archived tile: occupancy then explored, `tile × tile` each, row-major.
+type Tile = Box<[u8]>;
+
+/// The global map window.
+#[derive(Debug, Clone)]
+pub struct GlobalMap {
+    params: MapParams,
+    n: usize,
+    /// World tile index of the window's lower-left tile (tile edge = `tile_cells` cells).
+    tile_x0: i64,
+    tile_y0: i64,
+    placed: bool,
+    occupancy: Vec<u8>,
+    explored: Vec<u8>,
+    /// Number of occupied cells within the robot radius of each cell (derived, §C.7 dilation).
+    inflated: Vec<u16>,
+    disc: Vec<(isize, isize)>,
+    archive: HashMap<(i64, i64), Tile>,
+    dirty: Option<CellBox>,
+    /// Bumped whenever cell indices change meaning (recentre, restore): incremental state resets.
+    epoch: u64,
+    occupied_count: usize,
+}
+
+impl GlobalMap {
+    /// An empty map; it is placed around the first pose it is asked to contain.
+    pub fn new(params: MapParams) -> Self {
+        let n = params.size_cells;
+        let r = (params.robot_radius_m / params.resolution_m).round() as isize;
+        let mut disc = Vec::new();
+        for dr in -r..=r {
+            for dc in -r..=r {
+                if dr * dr + dc * dc <= r * r {
+                    disc.push((dc, dr));
+                }
+            }
+        }
+        Self {
+            params,
+            n,
+            tile_x0: 0,
+            tile_y0: 0,
+            placed: false,
+            occupancy: vec![0; n * n],
+            explored: vec![0; n * n],
+            inflated: vec![0; n * n],
+            disc,
+            archive: HashMap::new(),
+            dirty: None,
+            epoch: 0,
+            occupied_count: 0,
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &MapParams {
+        &self.params
+    }
+
+    /// Cells per side.
+    pub fn size(&self) -> usize {
+        self.n
+    }
+
+    /// Cell edge in metres.
+    pub fn resolution_m(&self) -> f64 {
+        self.params.resolution_m
+    }
+
+    /// World position of the lower-left corner of cell (0, 0).
+    pub fn origin_m(&self) -> (f64, f64) {
+        let t = self.params.tile_cells as f64 * self.params.resolution_m;
+        (self.tile_x0 as f64 * t, self.tile_y0 as f64 * t)
+    }
+
+    /// Occupancy layer (1 = obstacle), row 0 = minimum y.
+    pub fn occupancy(&self) -> &[u8] {
+        &self.occupancy
+    }
+
+    /// Explored layer (1 = observed).
+    pub fn explored(&self) -> &[u8] {
+        &self.explored
+    }
+
+    /// True where an obstacle lies within the robot radius.
+    #[inline]
+    pub fn is_inflated(&self, i: usize) -> bool {
+        self.inflated[i] > 0
+    }
+
+    /// Occupied cells in the window.
+    pub fn occupied_count(&self) -> usize {
+        self.occupied_count
+    }
+
+    /// Archived tiles outside the window.
+    pub fn archived_tiles(&self) -> usize {
+        self.archive.len()
+    }
+
+    /// Changes whenever cell indices change meaning.
+    pub fn epoch(&self) -> u64 {
+        self.epoch
+    }
+
+    /// Cells written since the last call (None when nothing changed).
+    pub fn take_dirty(&mut self) -> Option<CellBox> {
+        self.dirty.take()
+    }
+
+    /// Cell (col, row) of a world point, if inside the window.
+    #[inline]
+    pub fn cell_of(&self, x_m: f64, y_m: f64) -> Option<(usize, usize)> {
+        let (ox, oy) = self.origin_m();
+        let c = ((x_m - ox) / self.params.resolution_m).floor();
+        let r = ((y_m - oy) / self.params.resolution_m).floor();
+        let n = self.n as f64;
+        (c >= 0.0 && r >= 0.0 && c < n && r < n).then_some((c as usize, r as usize))
+    }
+
+    /// World centre of cell (col, row).
+    pub fn center_of(&self, c: usize, r: usize) -> (f64, f64) {
+        let (ox, oy) = self.origin_m();
+        let res = self.params.resolution_m;
+        (ox + (c as f64 + 0.5) * res, oy + (r as f64 + 0.5) * res)
+    }
+
+    #[inline]
+    fn touch(&mut self, c: usize, r: usize) {
+        let b = CellBox::cell(c, r);
+        self.dirty = Some(self.dirty.map_or(b, |d| d.union(b)));
+    }
+
+    /// Marks a box dirty (writers that track their own bounds report them once).
+    pub(crate) fn touch_box(&mut self, b: CellBox) {
+        self.dirty = Some(self.dirty.map_or(b, |d| d.union(b)));
+    }
+
+    /// Marks cell `i` explored; returns whether it changed. Does not update the dirty box.
+    #[inline]
+    pub(crate) fn set_explored_raw(&mut self, i: usize) -> bool {
+        let was = self.explored[i];
+        self.explored[i] = 1;
+        was == 0
+    }
+
+    /// Marks cell (c, r) explored.
+    #[inline]
+    pub fn mark_explored(&mut self, c: usize, r: usize) {
+        if self.set_explored_raw(r * self.n + c) {
+            self.touch(c, r);
+        }
+    }
+
+    /// Marks cell (c, r) occupied (and explored), dilating it into the inflated layer.
+    pub fn mark_occupied(&mut self, c: usize, r: usize) {
+        let i = r * self.n + c;
+        self.explored[i] = 1;
+        if self.occupancy[i] != 0 {
+            return;
+        }
+        self.occupancy[i] = 1;
+        self.occupied_count += 1;
+        self.stamp(c, r, true);
+        let m = self.disc_radius();
+        self.touch_box(CellBox::cell(c, r).grown(m, self.n, self.n));
+    }
+
+    /// Radius of the dilation disc in cells.
+    pub fn disc_radius(&self) -> usize {
+        (self.params.robot_radius_m / self.params.resolution_m).round() as usize
+    }
+
+    fn stamp(&mut self, c: usize, r: usize, add: bool) {
+        let n = self.n as isize;
+        for &(dc, dr) in &self.disc {
+            let (cc, rr) = (c as isize + dc, r as isize + dr);
+            if cc >= 0 && rr >= 0 && cc < n && rr < n {
+                let j = (rr * n + cc) as usize;
+                self.inflated[j] = if add {
+                    self.inflated[j].saturating_add(1)
+                } else {
+                    self.inflated[j].saturating_sub(1)
+                };
+            }
+        }
+    }
+
+    /// Rebuilds the inflated layer from occupancy (after recentre / restore).
+    fn rebuild_inflated(&mut self) {
+        self.inflated.iter_mut().for_each(|v| *v = 0);
+        self.occupied_count = 0;
+        for i in 0..self.occupancy.len() {
+            if self.occupancy[i] != 0 {
+                self.occupied_count += 1;
+                self.stamp(i % self.n, i / self.n, true);
+            }
+        }
+    }
+
+    /// Makes sure `(x, y)` lies at least `margin_m` inside the window, moving the window by
+    /// whole tiles (archiving what leaves, restoring what returns) when it does not. Returns
+    /// whether the window moved. Non-finite positions are ignored.
+    pub fn ensure_contains(&mut self, x_m: f64, y_m: f64, margin_m: f64) -> bool {
+        if !(x_m.is_finite() && y_m.is_finite()) {
+            return false;
+        }
+        let t_m = self.params.tile_cells as f64 * self.params.resolution_m;
+        let tiles = (self.n / self.params.tile_cells) as i64;
+        // Window placement that puts the point in the middle tile(s).
+        let want = |p: f64| (p / t_m).floor() as i64 - tiles / 2;
+        if !self.placed {
+            self.placed = true;
+            self.tile_x0 = want(x_m);
+            self.tile_y0 = want(y_m);
+            self.epoch += 1;
+            return true;
+        }
+        let (ox, oy) = self.origin_m();
+        let size = self.params.size_m();
+        let inside = x_m - ox >= margin_m
+            && y_m - oy >= margin_m
+            && ox + size - x_m >= margin_m
+            && oy + size - y_m >= margin_m;
+        if inside {
+            return false;
+        }
+        self.shift_to(want(x_m), want(y_m));
+        true
+    }
+
+    /// Moves the window so its lower-left tile is `(tx0, ty0)`.
+    fn shift_to(&mut self, tx0: i64, ty0: i64) {
+        let t = self.params.tile_cells;
+        let tiles = (self.n / t) as i64;
+        let n = self.n;
+        // Archive every current tile that leaves the window.
+        for ty in 0..tiles {
+            for tx in 0..tiles {
+                let (gx, gy) = (self.tile_x0 + tx, self.tile_y0 + ty);
+                let stays = gx >= tx0 && gx < tx0 + tiles && gy >= ty0 && gy < ty0 + tiles;
+                if stays {
+                    continue;
+                }
+                let mut tile = vec![0u8; 2 * t * t];
+                let mut any = false;
+                for r in 0..t {
+                    let src = (ty as usize * t + r) * n + tx as usize * t;
+                    tile[r * t..(r + 1) * t].copy_from_slice(&self.occupancy[src..src + t]);
+                    tile[t * t + r * t..t * t + (r + 1) * t]
+                        .copy_from_slice(&self.explored[src..src + t]);
+                    any |= self.explored[src..src + t].iter().any(|&v| v != 0);
+                }
+                if any {
+                    self.archive.insert((gx, gy), tile.into_boxed_slice());
+                }
+            }
+        }
+        let mut occ = vec![0u8; n * n];
+        let mut exp = vec![0u8; n * n];
+        for ty in 0..tiles {
+            for tx in 0..tiles {
+                let (gx, gy) = (tx0 + tx, ty0 + ty);
+                let (ox, oy) = (gx - self.tile_x0, gy - self.tile_y0);
+                let from_window = ox >= 0 && ox < tiles && oy >= 0 && oy < tiles;
+                for r in 0..t {
+                    let dst = (ty as usize * t + r) * n + tx as usize * t;
+                    if from_window {
+                        let src = (oy as usize * t + r) * n + ox as usize * t;
+                        occ[dst..dst + t].copy_from_slice(&self.occupancy[src..src + t]);
+                        exp[dst..dst + t].copy_from_slice(&self.explored[src..src + t]);
+                    } else if let Some(tile) = self.archive.get(&(gx, gy)) {
+                        occ[dst..dst + t].copy_from_slice(&tile[r * t..(r + 1) * t]);
+                        exp[dst..dst + t]
+                            .copy_from_slice(&tile[t * t + r * t..t * t + (r + 1) * t]);
+                    }
+                }
+                if !from_window {
+                    self.archive.remove(&(gx, gy));
+                }
+            }
+        }
+        self.occupancy = occ;
+        self.explored = exp;
+        self.tile_x0 = tx0;
+        self.tile_y0 = ty0;
+        self.rebuild_inflated();
+        self.epoch += 1;
+        self.dirty = Some(CellBox {
+            c0: 0,
+            r0: 0,
+            c1: n - 1,
+            r1: n - 1,
+        });
+    }
+
+    /// World tile index of the lower-left tile and whether the window was placed (checkpoints).
+    pub(crate) fn placement(&self) -> (i64, i64, bool) {
+        (self.tile_x0, self.tile_y0, self.placed)
+    }
+
+    /// The archive (checkpoints).
+    pub(crate) fn archive(&self) -> &HashMap<(i64, i64), Tile> {
+        &self.archive
+    }
+
+    /// Replaces the whole state (checkpoint restore); sizes were checked by the caller.
+    pub(crate) fn restore(
+        &mut self,
+        placement: (i64, i64, bool),
+        occupancy: Vec<u8>,
+        explored: Vec<u8>,
+        archive: HashMap<(i64, i64), Tile>,
+    ) {
+        (self.tile_x0, self.tile_y0, self.placed) = placement;
+        self.occupancy = occupancy;
+        self.explored = explored;
+        self.archive = archive;
+        self.rebuild_inflated();
+        self.epoch += 1;
+        let n = self.n;
+        self.dirty = Some(CellBox {
+            c0: 0,
+            r0: 0,
+            c1: n - 1,
+            r1: n - 1,
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> MapParams {
+        MapParams {
+            size_cells: 40,
+            tile_cells: 10,
+            ..MapParams::default()
+        }
+    }
+
+    #[test]
+    fn the_first_pose_places_the_window_around_it() {
+        let mut m = GlobalMap::new(MapParams::default());
+        m.ensure_contains(3.0, -2.0, 12.0);
+        let (c, r) = m.cell_of(3.0, -2.0).unwrap();
+        assert!((c as i64 - 672).abs() <= 224 && (r as i64 - 672).abs() <= 224);
+    }
+
+    #[test]
+    fn an_occupied_cell_inflates_its_robot_radius_disc() {
+        let mut m = GlobalMap::new(MapParams::default());
+        m.ensure_contains(0.0, 0.0, 1.0);
+        m.mark_occupied(600, 600);
+        let n = m.size();
+        assert!(m.is_inflated(600 * n + 604));
+        assert!(!m.is_inflated(600 * n + 605));
+        assert_eq!(m.explored()[600 * n + 600], 1);
+    }
+
+    #[test]
+    fn leaving_the_window_archives_the_old_tiles_and_returning_restores_them() {
+        let mut m = GlobalMap::new(small());
+        m.ensure_contains(0.0, 0.0, 0.5);
+        let (c, r) = m.cell_of(0.1, 0.1).unwrap();
+        m.mark_occupied(c, r);
+        m.mark_explored(c + 1, r);
+        // 40 cells = 2 m window; drive 5 m away, then come back.
+        assert!(m.ensure_contains(5.0, 0.0, 0.5));
+        assert!(m.cell_of(0.1, 0.1).is_none());
+        assert!(m.archived_tiles() >= 1);
+        assert!(m.ensure_contains(0.0, 0.0, 0.5));
+        let (c, r) = m.cell_of(0.1, 0.1).unwrap();
+        let n = m.size();
+        assert_eq!(m.occupancy()[r * n + c], 1);
+        assert_eq!(m.explored()[r * n + c + 1], 1);
+    }
+}
