@@ -134,6 +134,20 @@ pub enum BenchCmd {
         #[arg(long, default_value_t = 200)]
         frames: usize,
     },
+    /// bev_mapper cost: depth and scan updates, frontiers, crop, against a naive full-map pass.
+    Mapping {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "generated:1")]
+        world: String,
+        /// Measured frames.
+        #[arg(long, default_value_t = 100)]
+        frames: usize,
+        /// Beams per measured scan.
+        #[arg(long, default_value_t = 20_000)]
+        scan_beams: usize,
+    },
     /// One-way latency between two processes: zero-copy vs low-latency vs Unix socket.
     Ipc {
         /// Print one JSON object instead of the table.
@@ -492,6 +506,28 @@ fn bench(what: BenchCmd) -> i32 {
                 }
                 Err(e) => {
                     eprintln!("seeker bench sim: {e}");
+                    1
+                }
+            }
+        }
+        BenchCmd::Mapping {
+            json,
+            world,
+            frames,
+            scan_beams,
+        } => {
+            let opts = seeker_bench::mapping::Options {
+                world,
+                frames: frames.max(1),
+                scan_beams: scan_beams.max(1),
+            };
+            match seeker_bench::mapping::run(&opts) {
+                Ok(r) => {
+                    print_report(&r, json);
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench mapping: {e}");
                     1
                 }
             }

@@ -12,11 +12,14 @@
 //! - [`scan`]: LiDAR scans (height band, hierarchical ray casting).
 //! - [`mapper`]: input checks and the robot pose / trajectory around the map.
 //! - [`frontiers`]: incremental and full frontier extraction and filtering.
+//! - [`crop`]: the 448×448 BEV crop image.
 //! - [`counters`]: drop reasons and counts.
+//! - [`service`]: the thin process adapter ([`main`]), its config and topics.
 //! - [`checkpoint`]: saving and restoring the map.
 
 pub mod checkpoint;
 pub mod counters;
+pub mod crop;
 pub mod depth;
 pub mod frontiers;
 pub mod map;
@@ -24,9 +27,11 @@ pub mod mapper;
 pub mod params;
 pub mod pose;
 pub mod scan;
+pub mod service;
 
 pub use counters::{Counters, FrameError};
 pub use frontiers::{FrontierParams, Frontiers};
 pub use map::GlobalMap;
 pub use mapper::{Mapper, RobotPose};
 pub use params::MapParams;
+pub use service::main;

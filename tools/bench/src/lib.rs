@@ -10,5 +10,6 @@
 
 pub mod ingest;
 pub mod ipc;
+pub mod mapping;
 pub mod report;
 pub mod sim;

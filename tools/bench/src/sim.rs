@@ -19,7 +19,7 @@ pub struct Options {
     pub frames: usize,
 }
 
-fn summarize(name: &str, samples_ns: &[u64]) -> BenchResult {
+pub(crate) fn summarize(name: &str, samples_ns: &[u64]) -> BenchResult {
     let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
     for &s in samples_ns {
         h.saturating_record(s.max(1));

@@ -1,0 +1,184 @@
+//! The BEV crop image (§C.2: 448×448 cells = 22.4 m, centred on the robot) in the §C.6 colours:
+//! free white, occupied black, unexplored gray, frontier candidates green dots, robot pose red
+//! arrow, trajectory blue line, camera field of view yellow cone, detected goal orange.
+//!
+//! North-up: image row 0 is the crop's maximum y, column 0 its minimum x.
+
+use ipc_types::Frontier;
+
+use crate::map::GlobalMap;
+use crate::mapper::RobotPose;
+
+/// Crop edge in pixels (one pixel per cell).
+pub const CROP_PX: usize = 448;
+
+const FREE: [u8; 3] = [255, 255, 255];
+const OCCUPIED: [u8; 3] = [0, 0, 0];
+const UNKNOWN: [u8; 3] = [128, 128, 128];
+const FRONTIER: [u8; 3] = [0, 200, 0];
+const ROBOT: [u8; 3] = [230, 0, 0];
+const TRAJECTORY: [u8; 3] = [0, 0, 255];
+const FOV: [u8; 3] = [255, 220, 0];
+const GOAL: [u8; 3] = [255, 140, 0];
+
+/// What is drawn over the map.
+#[derive(Debug, Clone, Copy)]
+pub struct Overlay<'a> {
+    pub robot: RobotPose,
+    pub frontiers: &'a [Frontier],
+    pub trajectory: &'a [[f64; 2]],
+    /// Camera horizontal field of view; None draws no cone.
+    pub hfov_rad: Option<f64>,
+    pub goal: Option<[f64; 2]>,
+}
+
+struct Canvas<'a> {
+    px: &'a mut [u8],
+    x0: f64,
+    y1: f64,
+    inv_res: f64,
+}
+
+impl Canvas<'_> {
+    fn put(&mut self, c: i64, r: i64, rgb: [u8; 3]) {
+        if c >= 0 && r >= 0 && (c as usize) < CROP_PX && (r as usize) < CROP_PX {
+            let i = (r as usize * CROP_PX + c as usize) * 3;
+            self.px[i..i + 3].copy_from_slice(&rgb);
+        }
+    }
+    fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
+        ((x - self.x0) * self.inv_res, (self.y1 - y) * self.inv_res)
+    }
+    fn line(&mut self, a: [f64; 2], b: [f64; 2], rgb: [u8; 3]) {
+        let (ax, ay) = self.to_px(a[0], a[1]);
+        let (bx, by) = self.to_px(b[0], b[1]);
+        let steps = ((bx - ax).abs().max((by - ay).abs()).ceil() as usize).clamp(1, 4 * CROP_PX);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            self.put(
+                (ax + (bx - ax) * t) as i64,
+                (ay + (by - ay) * t) as i64,
+                rgb,
+            );
+        }
+    }
+    fn dot(&mut self, p: [f64; 2], radius: i64, rgb: [u8; 3]) {
+        let (cx, cy) = self.to_px(p[0], p[1]);
+        for dr in -radius..=radius {
+            for dc in -radius..=radius {
+                if dr * dr + dc * dc <= radius * radius {
+                    self.put(cx as i64 + dc, cy as i64 + dr, rgb);
+                }
+            }
+        }
+    }
+}
+
+/// Renders the crop into `px` (`CROP_PX² · 3` bytes, packed RGB rows).
+pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
+    let n = map.size() as i64;
+    let res = map.resolution_m();
+    let half = CROP_PX as f64 / 2.0 * res;
+    let (ox, oy) = map.origin_m();
+    // Crop cell grid aligned with the map's cells.
+    let c0 = ((o.robot.x_m - half - ox) / res).round() as i64;
+    let r0 = ((o.robot.y_m - half - oy) / res).round() as i64;
+    let occ = map.occupancy();
+    let exp = map.explored();
+    for row in 0..CROP_PX {
+        let mr = r0 + (CROP_PX - 1 - row) as i64;
+        let line = &mut px[row * CROP_PX * 3..(row + 1) * CROP_PX * 3];
+        if mr < 0 || mr >= n {
+            line.chunks_exact_mut(3)
+                .for_each(|p| p.copy_from_slice(&UNKNOWN));
+            continue;
+        }
+        let base = mr as usize * n as usize;
+        for (col, p) in line.chunks_exact_mut(3).enumerate() {
+            let mc = c0 + col as i64;
+            let rgb = if mc < 0 || mc >= n {
+                UNKNOWN
+            } else {
+                let i = base + mc as usize;
+                if occ[i] != 0 {
+                    OCCUPIED
+                } else if exp[i] != 0 {
+                    FREE
+                } else {
+                    UNKNOWN
+                }
+            };
+            p.copy_from_slice(&rgb);
+        }
+    }
+    let mut cv = Canvas {
+        px,
+        x0: ox + c0 as f64 * res,
+        y1: oy + (r0 + CROP_PX as i64) as f64 * res,
+        inv_res: 1.0 / res,
+    };
+    for w in o.trajectory.windows(2) {
+        cv.line(w[0], w[1], TRAJECTORY);
+    }
+    let r = [o.robot.x_m, o.robot.y_m];
+    if let Some(fov) = o.hfov_rad {
+        for s in [-0.5, 0.5] {
+            let a = o.robot.yaw_rad + s * fov;
+            cv.line(r, [r[0] + 2.0 * a.cos(), r[1] + 2.0 * a.sin()], FOV);
+        }
+    }
+    for f in o.frontiers {
+        cv.dot([f.center_x_m, f.center_y_m], 3, FRONTIER);
+    }
+    if let Some(g) = o.goal {
+        cv.dot(g, 4, GOAL);
+    }
+    // Arrow: shaft along the heading and two barbs.
+    let (s, c) = o.robot.yaw_rad.sin_cos();
+    let tip = [r[0] + 0.6 * c, r[1] + 0.6 * s];
+    cv.line(r, tip, ROBOT);
+    for b in [2.6f64, -2.6] {
+        let a = o.robot.yaw_rad + b;
+        cv.line(
+            tip,
+            [tip[0] + 0.25 * a.cos(), tip[1] + 0.25 * a.sin()],
+            ROBOT,
+        );
+    }
+    cv.dot(r, 3, ROBOT);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::MapParams;
+
+    #[test]
+    fn the_crop_shows_free_occupied_unknown_and_the_robot_in_their_colours() {
+        let mut m = GlobalMap::new(MapParams::default());
+        m.ensure_contains(0.0, 0.0, 1.0);
+        let (c, r) = m.cell_of(3.0, 0.0).unwrap();
+        m.mark_occupied(c, r);
+        let (c, r) = m.cell_of(-3.0, 0.0).unwrap();
+        m.mark_explored(c, r);
+        let mut px = vec![0u8; CROP_PX * CROP_PX * 3];
+        let o = Overlay {
+            robot: RobotPose::default(),
+            frontiers: &[],
+            trajectory: &[],
+            hfov_rad: None,
+            goal: None,
+        };
+        render(&m, &o, &mut px);
+        let at = |x: f64, y: f64| {
+            let col = (x / 0.05 + 224.0) as usize;
+            let row = (224.0 - y / 0.05 - 1.0) as usize + 1;
+            let i = (row.min(447) * CROP_PX + col) * 3;
+            [px[i], px[i + 1], px[i + 2]]
+        };
+        assert_eq!(at(3.01, 0.01), OCCUPIED);
+        assert_eq!(at(-2.99, 0.01), FREE);
+        assert_eq!(at(5.0, 5.0), UNKNOWN);
+        assert_eq!(at(0.0, 0.0), ROBOT);
+    }
+}

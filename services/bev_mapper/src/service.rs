@@ -1,0 +1,342 @@
+//! The process adapter: `sensor/depth`, `sensor/scan`, `sensor/odom` in; `map/bev`, `map/frontiers`,
+//! `map/crop` out, zero-copy. Every decision is delegated to [`Mapper`] and [`Frontiers`].
+//!
+//! Dropped frames are counted in [`Mapper::counters`] and summarised at WARN at most every few
+//! seconds, never once per frame.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use ipc_types::{
+    CameraIntrinsics, DepthImage, FrontierList, GridMap, LaserScan, Odometry, RgbImage, layer_kind,
+};
+use seeker_runtime::ports::PortError;
+use seeker_runtime::{
+    CallbackResult, ConfigError, Ctx, Executor, Qos, Runtime, RuntimeError, RuntimeOptions,
+    ServiceArgs, ServiceResult, SlicePublisher, SliceSample, StopReason, WaitMode, load_config,
+    robot,
+};
+use serde::Deserialize;
+use tracing::{info, warn};
+
+use crate::checkpoint;
+use crate::crop::{self, CROP_PX, Overlay};
+use crate::frontiers::{FrontierParams, Frontiers};
+use crate::mapper::Mapper;
+use crate::params::MapParams;
+
+/// Posed depth frames in.
+pub const SENSOR_DEPTH: &str = "sensor/depth";
+/// Posed scans in.
+pub const SENSOR_SCAN: &str = "sensor/scan";
+/// Odometry in.
+pub const SENSOR_ODOM: &str = "sensor/odom";
+/// The global map: `GridMap` with layers occupancy, explored.
+pub const MAP_BEV: &str = "map/bev";
+/// Frontier candidates.
+pub const MAP_FRONTIERS: &str = "map/frontiers";
+/// The BEV crop image.
+pub const MAP_CROP: &str = "map/crop";
+
+/// The service config (`[services.bev_mapper] settings`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Robot description (footprint radius for the obstacle dilation).
+    pub robot: String,
+    /// Period of the full `map/bev` publication.
+    pub map_period_ms: u64,
+    /// Full frontier recompute every this many updates (catches components split by obstacles).
+    pub full_recompute_every: u32,
+    /// Smallest frontier piece, in cells.
+    pub frontier_min_cells: usize,
+    /// Keep only LiDAR beams within this sector around the heading; 0 keeps all (§C.7: 79°).
+    pub scan_sector_deg: f32,
+    /// Map checkpoint file; empty disables checkpoints. Restored at start when it exists.
+    pub checkpoint_path: String,
+    /// Period of checkpoint writes.
+    pub checkpoint_period_s: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            robot: "wheeled".into(),
+            map_period_ms: 1000,
+            full_recompute_every: 20,
+            frontier_min_cells: FrontierParams::default().min_size_cells,
+            scan_sector_deg: 0.0,
+            checkpoint_path: String::new(),
+            checkpoint_period_s: 10.0,
+        }
+    }
+}
+
+impl Config {
+    /// Checks value ranges; `file` names the config in errors.
+    pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
+        let bad = |key: &str, message: &str| ConfigError::Invalid {
+            file: file.to_owned(),
+            key: key.to_owned(),
+            message: message.to_owned(),
+        };
+        if self.map_period_ms == 0 {
+            return Err(bad("map_period_ms", "must be positive"));
+        }
+        if self.full_recompute_every == 0 {
+            return Err(bad("full_recompute_every", "must be at least 1"));
+        }
+        if !(0.0..=360.0).contains(&self.scan_sector_deg) {
+            return Err(bad("scan_sector_deg", "must lie in [0, 360]"));
+        }
+        if !(self.checkpoint_period_s.is_finite() && self.checkpoint_period_s > 0.0) {
+            return Err(bad("checkpoint_period_s", "must be a positive number"));
+        }
+        Ok(())
+    }
+}
+
+/// Why the service could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServiceError {
+    /// The config or robot description is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The runtime could not start.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    /// A port could not be created.
+    #[error(transparent)]
+    Port(#[from] PortError),
+}
+
+struct Service {
+    mapper: Mapper,
+    frontiers: Frontiers,
+    current: Vec<ipc_types::Frontier>,
+    updates: u32,
+    full_every: u32,
+    bev: SlicePublisher<GridMap>,
+    list: SlicePublisher<FrontierList>,
+    crop: SlicePublisher<RgbImage>,
+    checkpoint: Option<PathBuf>,
+    reported_drops: u64,
+    crop_buf: Vec<u8>,
+}
+
+impl Service {
+    fn on_odom(&mut self, _ctx: &mut Ctx, o: &Odometry) -> CallbackResult {
+        let _ = self.mapper.on_odometry(o);
+        Ok(())
+    }
+
+    fn on_depth(&mut self, ctx: &mut Ctx, s: &SliceSample<DepthImage>) -> CallbackResult {
+        if self.mapper.on_depth(s.header(), s.payload()).is_ok() {
+            self.after_update(ctx)?;
+        }
+        Ok(())
+    }
+
+    fn on_scan(&mut self, ctx: &mut Ctx, s: &SliceSample<LaserScan>) -> CallbackResult {
+        if self.mapper.on_scan(s.header(), s.payload()).is_ok() {
+            self.after_update(ctx)?;
+        }
+        Ok(())
+    }
+
+    fn after_update(&mut self, ctx: &mut Ctx) -> CallbackResult {
+        let Some(robot) = self.mapper.robot() else {
+            return Ok(());
+        };
+        let seq = self.mapper.last_frame_seq;
+        self.updates += 1;
+        self.current = if self.updates % self.full_every == 0 {
+            self.frontiers.recompute(&mut self.mapper.map, &robot, seq)
+        } else {
+            self.frontiers.update(&mut self.mapper.map, &robot, seq)
+        };
+        let header = FrontierList {
+            header: ctx.header("world"),
+            count: self.current.len() as u32,
+            _reserved: 0,
+        };
+        let mut loan = self.list.loan(header)?;
+        loan.write_from_slice(&self.current);
+        loan.send()?;
+
+        let img = RgbImage {
+            header: ctx.header("world"),
+            camera: CameraIntrinsics {
+                width: CROP_PX as u32,
+                height: CROP_PX as u32,
+                ..CameraIntrinsics::default()
+            },
+            stride_bytes: (CROP_PX * 3) as u32,
+            ..RgbImage::default()
+        };
+        let mut loan = self.crop.loan(img)?;
+        let overlay = Overlay {
+            robot,
+            frontiers: &self.current,
+            trajectory: self.mapper.trajectory(),
+            hfov_rad: self.mapper.last_hfov_rad,
+            goal: None,
+        };
+        // Rendered into a reused buffer, then copied once into the loan (the loan exposes only
+        // uninitialised memory).
+        crop::render(&self.mapper.map, &overlay, &mut self.crop_buf);
+        loan.write_from_slice(&self.crop_buf);
+        loan.send()?;
+        Ok(())
+    }
+
+    fn on_map(&mut self, ctx: &mut Ctx) -> CallbackResult {
+        let m = &self.mapper.map;
+        let n = m.size();
+        let (ox, oy) = m.origin_m();
+        let mut kinds = [layer_kind::UNUSED; ipc_types::grid::GRID_MAX_LAYERS];
+        kinds[0] = layer_kind::OCCUPANCY;
+        kinds[1] = layer_kind::EXPLORED;
+        let header = GridMap {
+            header: ctx.header("world"),
+            width: n as u32,
+            height: n as u32,
+            layer_count: 2,
+            _reserved: 0,
+            resolution_m: m.resolution_m(),
+            origin_x_m: ox,
+            origin_y_m: oy,
+            layer_kinds: kinds,
+        };
+        let (occ, exp) = (m.occupancy(), m.explored());
+        let mut loan = self.bev.loan(header)?;
+        let cells = n * n;
+        loan.fill_with(|i| if i < cells { occ[i] } else { exp[i - cells] });
+        loan.send()?;
+        let drops =
+            self.mapper.counters.frames_dropped() + self.mapper.counters.samples_malformed();
+        if drops != self.reported_drops {
+            let c = &self.mapper.counters;
+            warn!(
+                frames_dropped = c.frames_dropped(),
+                size_mismatch = c.frames_size_mismatch,
+                bad_pose = c.frames_bad_pose,
+                pose_jump = c.frames_pose_jump,
+                samples_infinite = c.samples_infinite,
+                samples_negative = c.samples_negative,
+                "bad input dropped"
+            );
+            self.reported_drops = drops;
+        }
+        Ok(())
+    }
+
+    fn on_checkpoint(&mut self, _ctx: &mut Ctx) -> CallbackResult {
+        if let Some(p) = &self.checkpoint
+            && let Err(e) = checkpoint::save(&self.mapper.map, p)
+        {
+            warn!(error = %e, "map checkpoint not written");
+        }
+        Ok(())
+    }
+}
+
+/// Runs bev_mapper on `rt` until it is stopped.
+pub fn run(
+    rt: Runtime,
+    cfg: &Config,
+    robot_radius_m: f64,
+) -> Result<(StopReason, Mapper), ServiceError> {
+    let params = MapParams {
+        robot_radius_m,
+        scan_sector_deg: cfg.scan_sector_deg,
+        ..MapParams::default()
+    };
+    let mut mapper = Mapper::new(params);
+    let checkpoint = (!cfg.checkpoint_path.is_empty()).then(|| PathBuf::from(&cfg.checkpoint_path));
+    if let Some(p) = checkpoint.as_deref().filter(|p| p.exists()) {
+        match checkpoint::restore(&mut mapper.map, p) {
+            Ok(()) => info!(path = %p.display(), "map restored from checkpoint"),
+            Err(e) => warn!(error = %e, "checkpoint not restored; starting empty"),
+        }
+    }
+    let n = params.size_cells;
+    let fparams = FrontierParams {
+        min_size_cells: cfg.frontier_min_cells,
+        ..FrontierParams::default()
+    };
+    let mut state = Service {
+        frontiers: Frontiers::new(fparams, n),
+        mapper,
+        current: Vec::new(),
+        updates: 0,
+        full_every: cfg.full_recompute_every,
+        bev: rt.slice_publisher(MAP_BEV, Qos::sized(2 * n * n))?,
+        list: rt.slice_publisher(MAP_FRONTIERS, Qos::sized(fparams.max_candidates))?,
+        crop: rt.slice_publisher(MAP_CROP, Qos::sized(CROP_PX * CROP_PX * 3))?,
+        checkpoint,
+        reported_drops: 0,
+        crop_buf: vec![0; CROP_PX * CROP_PX * 3],
+    };
+    let q = Qos::sized(1);
+    let mut exec = Executor::new();
+    exec.on_message(rt.subscriber(SENSOR_ODOM, q)?, Service::on_odom)
+        .on_slice(
+            rt.slice_subscriber(SENSOR_DEPTH, q)?,
+            WaitMode::Block,
+            Service::on_depth,
+        )
+        .on_slice(
+            rt.slice_subscriber(SENSOR_SCAN, q)?,
+            WaitMode::Block,
+            Service::on_scan,
+        )
+        .every(
+            "map",
+            Duration::from_millis(cfg.map_period_ms),
+            Service::on_map,
+        );
+    if state.checkpoint.is_some() {
+        exec.every(
+            "checkpoint",
+            Duration::from_secs_f64(cfg.checkpoint_period_s),
+            Service::on_checkpoint,
+        );
+    }
+    info!(robot = cfg.robot, "bev_mapper starting");
+    let reason = exec.run(rt, &mut state)?;
+    state.on_checkpoint_final();
+    let c = state.mapper.counters;
+    info!(
+        depth_frames = c.depth_frames,
+        scan_frames = c.scan_frames,
+        frames_dropped = c.frames_dropped(),
+        recentres = c.recentres,
+        "bev_mapper stopped"
+    );
+    Ok((reason, state.mapper))
+}
+
+impl Service {
+    fn on_checkpoint_final(&mut self) {
+        if let Some(p) = &self.checkpoint
+            && let Err(e) = checkpoint::save(&self.mapper.map, p)
+        {
+            warn!(error = %e, "final map checkpoint not written");
+        }
+    }
+}
+
+/// Entry point of `seeker service bev_mapper`.
+pub fn main(args: ServiceArgs) -> ServiceResult {
+    let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
+    let file = args
+        .config
+        .as_deref()
+        .unwrap_or_else(|| Path::new("<defaults>"));
+    cfg.validate(file)?;
+    let robot = robot::resolve(&cfg.robot)?;
+    let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
+    Ok(run(rt, &cfg, robot.footprint_radius_m)?.0)
+}
