@@ -151,7 +151,7 @@ impl Service {
         };
         let seq = self.mapper.last_frame_seq;
         self.updates += 1;
-        self.current = if self.updates % self.full_every == 0 {
+        self.current = if self.updates.is_multiple_of(self.full_every) {
             self.frontiers.recompute(&mut self.mapper.map, &robot, seq)
         } else {
             self.frontiers.update(&mut self.mapper.map, &robot, seq)
