@@ -493,8 +493,10 @@ fn no_more_than_32_candidates_are_kept_and_they_are_the_nearest_of_equal_size() 
     let mut f = Frontiers::new(FrontierParams::default(), m.map.size());
     let robot = m.robot().unwrap();
     let all = {
-        let mut p = FrontierParams::default();
-        p.max_candidates = 1000;
+        let p = FrontierParams {
+            max_candidates: 1000,
+            ..FrontierParams::default()
+        };
         let mut g = Frontiers::new(p, m.map.size());
         g.recompute(&mut m.map.clone(), &robot, 1)
     };

@@ -131,10 +131,7 @@ fn naive_frontiers(map: &GlobalMap, robot: &RobotPose) -> usize {
     let (occ, exp) = (map.occupancy(), map.explored());
     let rad = map.disc_radius() as isize;
     let mut blocked = vec![0u8; n * n];
-    for i in 0..n * n {
-        if occ[i] == 0 {
-            continue;
-        }
+    for (i, _) in occ.iter().enumerate().filter(|(_, v)| **v != 0) {
         let (c, r) = ((i % n) as isize, (i / n) as isize);
         for dr in -rad..=rad {
             for dc in -rad..=rad {
