@@ -151,7 +151,10 @@ pub fn integrate(
     let mut stats = DepthStats::default();
     let mut bbox: Option<CellBox> = None;
     let mut outside = 0u64;
-    let mut near_pts: Vec<(f32, f32)> = Vec::new();
+    // Nearest point per image column; binned by bearing once per column below (an atan2 per
+    // near pixel would cost more than the back-projection itself). A bin's nearest point is its
+    // column's nearest unless that column straddles a bin edge.
+    let mut near_pts: Vec<(f32, f32, f32)> = vec![(f32::INFINITY, 0.0, 0.0); w];
     for v in 0..h {
         let r = pose.rotate([0.0, (v as f64 + 0.5 - k.cy) / k.fy, 1.0]);
         let r = [r[0] as f32, r[1] as f32, r[2] as f32];
@@ -187,8 +190,9 @@ pub fn integrate(
                 map.mark_occupied(c, rr);
             }
             let (dx, dy) = (x - t[0], y - t[1]);
-            if dx * dx + dy * dy <= near2 {
-                near_pts.push((dx, dy));
+            let d2 = dx * dx + dy * dy;
+            if d2 <= near2 && d2 < near_pts[u].0 {
+                near_pts[u] = (d2, dx, dy);
             }
         }
         if rc0 != usize::MAX {
@@ -208,13 +212,16 @@ pub fn integrate(
 
     // Near-field floor completion (§C.2): per 3° bearing bin, the nearest floor or obstacle point
     // within 2.0 m; the cells between the camera and it are explored. Occupancy is untouched.
-    for &(dx, dy) in &near_pts {
+    for &(d2, dx, dy) in &near_pts {
+        if !d2.is_finite() {
+            continue;
+        }
         let rel = wrap((dy as f64).atan2(dx as f64) - heading) + hfov / 2.0;
         if !(0.0..hfov).contains(&rel) {
             continue;
         }
         let b = ((rel / bin) as usize).min(bins - 1);
-        let d = (dx * dx + dy * dy).sqrt();
+        let d = d2.sqrt();
         if d < scratch.near[b] {
             scratch.near[b] = d;
         }
