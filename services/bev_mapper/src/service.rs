@@ -340,3 +340,38 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
     Ok(run(rt, &cfg, robot.footprint_radius_m)?.0)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seeker_runtime::config::parse_config;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        let c: Config = parse_config(Path::new("bev.toml"), text, &[])?;
+        c.validate(Path::new("bev.toml"))?;
+        Ok(c)
+    }
+
+    #[test]
+    fn an_empty_config_gives_valid_defaults() {
+        assert_eq!(parse("").unwrap(), Config::default());
+    }
+
+    #[test]
+    fn out_of_range_and_unknown_keys_are_refused_naming_the_key() {
+        for (text, key) in [
+            ("map_period_ms = 0", "map_period_ms"),
+            ("full_recompute_every = 0", "full_recompute_every"),
+            ("scan_sector_deg = 400.0", "scan_sector_deg"),
+        ] {
+            match parse(text) {
+                Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),
+                other => panic!("{text}: expected Invalid, got {other:?}"),
+            }
+        }
+        assert!(matches!(
+            parse("map_period = 5"),
+            Err(ConfigError::Key { .. })
+        ));
+    }
+}
