@@ -263,6 +263,7 @@ impl Stats {
     }
 }
 
+
 #[cfg(test)]
 mod tests {
     use super::*;
