@@ -31,6 +31,11 @@ pub enum Command {
         #[command(subcommand)]
         what: WorldCmd,
     },
+    /// MCAP recordings: inspect, recover.
+    Mcap {
+        #[command(subcommand)]
+        what: McapCmd,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -122,6 +127,19 @@ pub enum WorldCmd {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum McapCmd {
+    /// Channels, schemas, message counts and time range of a recording.
+    Info {
+        file: PathBuf,
+        /// Also read every message and check the summary's counts against them.
+        #[arg(long)]
+        validate: bool,
+    },
+    /// Turn a `.mcap.part` a crash left (or a damaged file) into a valid, indexed recording.
+    Recover { file: PathBuf },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum BenchCmd {
     /// Rendering cost of the simulated camera (depth + RGB + detector) and LiDAR.
     Sim {
@@ -148,6 +166,18 @@ pub enum BenchCmd {
         /// Payload sizes in bytes (default: 921600 1806336 3612672 8388608).
         #[arg(long, value_delimiter = ',')]
         sizes: Vec<usize>,
+    },
+    /// Recorder cost: every default topic at the default rates, as a share of one core.
+    Record {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Seconds of robot time recorded.
+        #[arg(long, default_value_t = 30)]
+        seconds: u64,
+        /// Depth decimation (as the recorder's `depth_decimation`).
+        #[arg(long, default_value_t = 2)]
+        depth_decimation: u32,
     },
     /// sensor_ingest cost: per 640x480 depth + RGB frame, and CARMEN log replay speed.
     Ingest {
@@ -179,6 +209,7 @@ pub fn main() -> ExitCode {
             0
         }
         Command::World { what } => world(what),
+        Command::Mcap { what } => mcap(what),
         Command::Bench { what } => bench(what),
         Command::BenchPeer { args } => match seeker_bench::ipc::peer_main(&args) {
             Ok(()) => 0,
@@ -464,6 +495,47 @@ fn world(what: WorldCmd) -> i32 {
     }
 }
 
+fn mcap(what: McapCmd) -> i32 {
+    use seeker_recorder::read;
+    match what {
+        McapCmd::Info { file, validate } => {
+            let r = if validate {
+                read::validate(&file)
+            } else {
+                read::info(&file)
+            };
+            match r {
+                Ok(info) => {
+                    print!("{}", info.table());
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker mcap info: {e}");
+                    1
+                }
+            }
+        }
+        McapCmd::Recover { file } => match read::recover(&file) {
+            Ok(r) => {
+                println!(
+                    "recovered {} messages on {} channels into {}",
+                    r.messages,
+                    r.channels,
+                    r.output.display()
+                );
+                if let Some(why) = &r.truncated {
+                    println!("the input ended in a damaged record (dropped): {why}");
+                }
+                0
+            }
+            Err(e) => {
+                eprintln!("seeker mcap recover: {e}");
+                1
+            }
+        },
+    }
+}
+
 fn print_report(r: &seeker_bench::report::BenchReport, json: bool) {
     if json {
         println!("{}", serde_json::to_string(r).expect("report serializes"));
@@ -531,6 +603,27 @@ fn bench(what: BenchCmd) -> i32 {
                 }
                 Err(e) => {
                     eprintln!("seeker bench ipc: {e}");
+                    1
+                }
+            }
+        }
+        BenchCmd::Record {
+            json,
+            seconds,
+            depth_decimation,
+        } => {
+            let opts = seeker_bench::record::Options {
+                seconds: seconds.max(1),
+                depth_decimation: depth_decimation.max(1),
+                ..seeker_bench::record::Options::default()
+            };
+            match seeker_bench::record::run(&opts) {
+                Ok(r) => {
+                    print_report(&r, json);
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench record: {e}");
                     1
                 }
             }

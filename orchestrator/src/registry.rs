@@ -7,6 +7,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
     let mut roles: Vec<(&'static str, ServiceMain)> = vec![
         ("sim", seeker_sim::service::main),
         ("sensor_ingest", seeker_sensor_ingest::main),
+        ("recorder", seeker_recorder::main),
     ];
     roles.extend_from_slice(seeker_fixtures::ROLES);
     roles

@@ -1,0 +1,173 @@
+//! Which seeker topics the recorder knows, what they carry, and the MCAP channel and schema each
+//! becomes: Foxglove's protobuf schemas where one fits, JSON with a JSON schema otherwise.
+
+use std::borrow::Cow;
+
+use foxglove::Encode;
+use seeker_runtime::{Qos, topics};
+
+/// What a recorded topic carries, and therefore how it is subscribed and encoded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TopicKind {
+    /// `DepthImage` + `[f32]` → `foxglove.RawImage` (`32FC1`, decimated).
+    Depth,
+    /// `RgbImage` + `[u8]` → `foxglove.RawImage` (`rgb8`).
+    Rgb,
+    /// `LaserScan` + `[f32]` → `foxglove.LaserScan`.
+    Scan,
+    /// `Odometry` → `foxglove.FrameTransform` (world → child frame).
+    Odometry,
+    /// `PoseStamped` → `foxglove.PosesInFrame`.
+    Pose,
+    /// `GridMap` + `[u8]` → `foxglove.Grid`, one `uint8` field per layer.
+    Grid,
+    /// `Detections` + `[Detection]` → JSON.
+    Detections,
+    /// `ClockTick` → JSON.
+    Clock,
+    /// `ProfileReport` → JSON.
+    Profile,
+    /// `Heartbeat` → JSON.
+    Heartbeat,
+}
+
+/// The kind of a topic the recorder knows, by name.
+pub fn kind_of(topic: &str) -> Option<TopicKind> {
+    use TopicKind::*;
+    Some(match topic {
+        "raw/depth" | "sensor/depth" => Depth,
+        "raw/rgb" | "sensor/rgb" | "map/crop" => Rgb,
+        "raw/scan" | "sensor/scan" => Scan,
+        "raw/odom" | "sensor/odom" => Odometry,
+        "sim/truth_pose" | "sensor/pose" => Pose,
+        "map/bev" => Grid,
+        "raw/detections" | "sensor/detections" => Detections,
+        topics::CLOCK => Clock,
+        topics::PROFILE => Profile,
+        topics::HEARTBEAT => Heartbeat,
+        _ => return None,
+    })
+}
+
+/// The QoS to open `topic` with: the same its publishers use, since iceoryx2 treats QoS on open as
+/// minimum requirements and the first opener fixes them.
+pub fn qos_of(topic: &str) -> Qos {
+    match topic {
+        topics::HEARTBEAT | topics::PROFILE => topics::many_to_few(),
+        topics::CLOCK => topics::clock(),
+        "raw/odom" | "sim/truth_pose" => Qos {
+            buffer: 16,
+            ..Qos::default()
+        },
+        _ => Qos::default(),
+    }
+}
+
+/// The child frame an odometry topic's transform moves, so that raw and filtered odometry do not
+/// fight over one frame in the viewer's transform tree.
+pub fn odom_child_frame(topic: &str) -> &'static str {
+    match topic {
+        "raw/odom" => "base_raw_odom",
+        _ => "base",
+    }
+}
+
+/// An MCAP schema: name, encoding and the schema data.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SchemaSpec {
+    pub name: Cow<'static, str>,
+    pub encoding: &'static str,
+    pub data: Cow<'static, [u8]>,
+}
+
+/// An MCAP channel: topic, message encoding and schema.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChannelSpec {
+    pub topic: String,
+    pub message_encoding: &'static str,
+    pub schema: SchemaSpec,
+}
+
+fn foxglove_schema<T: Encode>() -> SchemaSpec {
+    // Every Foxglove well-known message carries its descriptor; `None` would be a crate bug.
+    let s = T::get_schema().expect("foxglove well-known messages have a schema");
+    let data = match s.data {
+        Cow::Borrowed(b) => Cow::Borrowed(b),
+        Cow::Owned(v) => Cow::Owned(v),
+    };
+    SchemaSpec {
+        name: Cow::Owned(s.name),
+        encoding: "protobuf",
+        data,
+    }
+}
+
+fn json_schema(name: &'static str, schema: &'static str) -> SchemaSpec {
+    SchemaSpec {
+        name: Cow::Borrowed(name),
+        encoding: "jsonschema",
+        data: Cow::Borrowed(schema.as_bytes()),
+    }
+}
+
+/// The channel `topic` of `kind` is recorded on.
+pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
+    use foxglove::messages as fg;
+    let (message_encoding, schema) = match kind {
+        TopicKind::Depth | TopicKind::Rgb => ("protobuf", foxglove_schema::<fg::RawImage>()),
+        TopicKind::Scan => ("protobuf", foxglove_schema::<fg::LaserScan>()),
+        TopicKind::Odometry => ("protobuf", foxglove_schema::<fg::FrameTransform>()),
+        TopicKind::Pose => ("protobuf", foxglove_schema::<fg::PosesInFrame>()),
+        TopicKind::Grid => ("protobuf", foxglove_schema::<fg::Grid>()),
+        TopicKind::Detections => ("json", json_schema("seeker.Detections", DETECTIONS_SCHEMA)),
+        TopicKind::Clock => ("json", json_schema("seeker.ClockTick", CLOCK_SCHEMA)),
+        TopicKind::Profile => ("json", json_schema("seeker.ProfileReport", PROFILE_SCHEMA)),
+        TopicKind::Heartbeat => ("json", json_schema("seeker.Heartbeat", HEARTBEAT_SCHEMA)),
+    };
+    ChannelSpec {
+        topic: topic.to_owned(),
+        message_encoding,
+        schema,
+    }
+}
+
+const HEARTBEAT_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.Heartbeat","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"state":{"type":"string","enum":["starting","running","stopping","unknown"]},"uptime_ns":{"type":"integer"}},"required":["stamp_ns","seq","service","pid","state","uptime_ns"]}"##;
+
+const CLOCK_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.ClockTick","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"sim_time_ns":{"type":"integer"},"real_time_factor":{"type":"number"}},"required":["stamp_ns","seq","sim_time_ns","real_time_factor"]}"##;
+
+const PROFILE_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.ProfileReport","type":"object","$defs":{"entry":{"type":"object","properties":{"name":{"type":"string"},"count":{"type":"integer"},"errors":{"type":"integer"},"refused":{"type":"integer"},"proc_p50_ns":{"type":"integer"},"proc_p90_ns":{"type":"integer"},"proc_p99_ns":{"type":"integer"},"proc_max_ns":{"type":"integer"},"age_p50_ns":{"type":"integer"},"age_p90_ns":{"type":"integer"},"age_p99_ns":{"type":"integer"},"age_max_ns":{"type":"integer"}}}},"properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"cpu_time_ns":{"type":"integer"},"max_rss_kb":{"type":"integer"},"total":{"$ref":"#/$defs/entry"},"entries":{"type":"array","items":{"$ref":"#/$defs/entry"}}},"required":["stamp_ns","service","pid","total","entries"]}"##;
+
+const DETECTIONS_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.Detections","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"frame_id":{"type":"string"},"image_seq":{"type":"integer"},"detections":{"type":"array","items":{"type":"object","properties":{"label":{"type":"string"},"instance_id":{"type":"integer"},"confidence":{"type":"number"},"x0_px":{"type":"integer"},"y0_px":{"type":"integer"},"x1_px":{"type":"integer"},"y1_px":{"type":"integer"},"mask_pixels":{"type":"integer"}}}}},"required":["stamp_ns","image_seq","detections"]}"##;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_default_topic_has_a_kind_and_a_schema() {
+        for t in crate::config::DEFAULT_TOPICS {
+            let kind = kind_of(t).unwrap_or_else(|| panic!("{t} has no kind"));
+            let spec = channel_spec(t, kind);
+            assert!(!spec.schema.data.is_empty(), "{t}");
+        }
+    }
+
+    #[test]
+    fn json_schemas_are_json() {
+        for s in [
+            HEARTBEAT_SCHEMA,
+            CLOCK_SCHEMA,
+            PROFILE_SCHEMA,
+            DETECTIONS_SCHEMA,
+        ] {
+            serde_json::from_str::<serde_json::Value>(s).unwrap();
+        }
+    }
+
+    #[test]
+    fn images_use_the_foxglove_raw_image_schema() {
+        let s = channel_spec("sensor/depth", TopicKind::Depth).schema;
+        assert_eq!(s.name, "foxglove.RawImage");
+        assert_eq!(s.encoding, "protobuf");
+    }
+}

@@ -1,0 +1,174 @@
+//! The recorder's TOML configuration, validated once into [`Resolved`] values.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use seeker_runtime::ConfigError;
+use serde::Deserialize;
+
+use crate::channels::{TopicKind, kind_of};
+
+/// Recorder configuration (`[services.recorder.settings]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Directory the recordings go to; created if missing. Relative paths are relative to the
+    /// working directory of the run.
+    pub out_dir: PathBuf,
+    /// File name stem: the recording is `<out_dir>/<name>.mcap` (`<name>-1.mcap`, … if taken).
+    pub name: String,
+    /// Topics to record; each must be one the recorder knows a schema for (see `channels`).
+    pub topics: Vec<String>,
+    /// Depth images keep every n-th pixel of every n-th row (1 = full resolution).
+    pub depth_decimation: u32,
+    /// Longest time written data may sit in memory before it is flushed to the file.
+    pub flush_period_ms: u64,
+    /// Also `fsync` on every flush, so a power cut (not only a crash) loses at most one period.
+    pub fsync: bool,
+    /// Messages queued between the subscribers and the writer thread; beyond it they are dropped.
+    pub queue_capacity: usize,
+    /// Uncompressed size at which a chunk is closed even before the flush period.
+    pub chunk_size_bytes: u64,
+    /// zstd level (1 = fastest; the recorder must stay a small share of one core).
+    pub zstd_level: u32,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            out_dir: PathBuf::from("recordings"),
+            name: "seeker".into(),
+            topics: DEFAULT_TOPICS.iter().map(|t| (*t).to_owned()).collect(),
+            depth_decimation: 2,
+            flush_period_ms: 500,
+            fsync: false,
+            queue_capacity: 256,
+            chunk_size_bytes: 4 * 1024 * 1024,
+            zstd_level: 1,
+        }
+    }
+}
+
+/// What the recorder records when its config names no topics: the validated sensor streams, the
+/// simulator's ground truth, the clock and the system topics.
+pub const DEFAULT_TOPICS: &[&str] = &[
+    "sensor/depth",
+    "sensor/rgb",
+    "sensor/scan",
+    "sensor/odom",
+    "sensor/detections",
+    "sim/truth_pose",
+    "sys/clock",
+    "sys/profile",
+    "sys/heartbeat",
+];
+
+/// A validated configuration.
+#[derive(Debug, Clone)]
+pub struct Resolved {
+    pub out_dir: PathBuf,
+    pub name: String,
+    pub topics: Vec<(String, TopicKind)>,
+    pub depth_decimation: u32,
+    pub flush_period: Duration,
+    pub fsync: bool,
+    pub queue_capacity: usize,
+    pub chunk_size_bytes: u64,
+    pub zstd_level: u32,
+}
+
+impl Config {
+    /// Checks every rule; errors name `file` and the key.
+    pub fn resolve(&self, file: &Path) -> Result<Resolved, ConfigError> {
+        let invalid = |key: &str, message: String| ConfigError::Invalid {
+            file: file.to_owned(),
+            key: key.to_owned(),
+            message,
+        };
+        if self.name.is_empty() || self.name.contains('/') {
+            return Err(invalid(
+                "name",
+                format!("{:?}: must be a non-empty file name without `/`", self.name),
+            ));
+        }
+        let mut topics = Vec::with_capacity(self.topics.len());
+        for (i, t) in self.topics.iter().enumerate() {
+            let Some(kind) = kind_of(t) else {
+                return Err(invalid(
+                    &format!("topics.{i}"),
+                    format!("{t:?}: no schema known for this topic"),
+                ));
+            };
+            if topics.iter().any(|(seen, _)| seen == t) {
+                return Err(invalid(
+                    &format!("topics.{i}"),
+                    format!("{t:?}: listed twice"),
+                ));
+            }
+            topics.push((t.clone(), kind));
+        }
+        if self.depth_decimation == 0 {
+            return Err(invalid("depth_decimation", "must be at least 1".into()));
+        }
+        // A flush period over a second would break the promise of losing at most one second.
+        if !(10..=1000).contains(&self.flush_period_ms) {
+            return Err(invalid(
+                "flush_period_ms",
+                format!("{}: must be within 10..=1000", self.flush_period_ms),
+            ));
+        }
+        if self.queue_capacity == 0 {
+            return Err(invalid("queue_capacity", "must be at least 1".into()));
+        }
+        if !(1..=22).contains(&self.zstd_level) {
+            return Err(invalid(
+                "zstd_level",
+                format!("{}: must be within 1..=22", self.zstd_level),
+            ));
+        }
+        Ok(Resolved {
+            out_dir: self.out_dir.clone(),
+            name: self.name.clone(),
+            topics,
+            depth_decimation: self.depth_decimation,
+            flush_period: Duration::from_millis(self.flush_period_ms),
+            fsync: self.fsync,
+            queue_capacity: self.queue_capacity,
+            chunk_size_bytes: self.chunk_size_bytes.max(1024),
+            zstd_level: self.zstd_level,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seeker_runtime::config::parse_config;
+
+    #[test]
+    fn the_default_config_resolves_to_the_default_topics() {
+        let r = Config::default().resolve(Path::new("x.toml")).unwrap();
+        assert_eq!(r.topics.len(), DEFAULT_TOPICS.len());
+    }
+
+    #[test]
+    fn an_unknown_topic_is_refused_naming_its_key() {
+        let cfg: Config = parse_config(
+            Path::new("rec.toml"),
+            "topics = [\"sensor/odom\", \"no/such\"]",
+            &[],
+        )
+        .unwrap();
+        let msg = cfg.resolve(Path::new("rec.toml")).unwrap_err().to_string();
+        assert!(msg.contains("topics.1") && msg.contains("no/such"), "{msg}");
+    }
+
+    #[test]
+    fn a_flush_period_over_a_second_is_refused() {
+        let cfg = Config {
+            flush_period_ms: 5000,
+            ..Config::default()
+        };
+        assert!(cfg.resolve(Path::new("rec.toml")).is_err());
+    }
+}
