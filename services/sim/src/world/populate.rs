@@ -572,7 +572,7 @@ fn room_passable(
         let is_door = door_cells
             .iter()
             .any(|&(dc, dr)| (dc - c).abs() <= 1 && (dr - r).abs() <= 1);
-        if !is_door && !(in_room(c, r) && clear(c, r)) {
+        if !(is_door || (in_room(c, r) && clear(c, r))) {
             continue;
         }
         seen[idx(c, r)] = true;

@@ -260,6 +260,9 @@ impl Stats {
     }
 }
 
+/// Votes a category needs to enter the committed table.
+pub const DEFAULT_MIN_VOTES: u64 = 20;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -317,6 +320,3 @@ toilet,10,12,1.2,30,3.0,2.5,bathroom,2780,34,0,0,7,14,16,4,11,0,8128\n\
         );
     }
 }
-
-/// Votes a category needs to enter the committed table.
-pub const DEFAULT_MIN_VOTES: u64 = 20;
