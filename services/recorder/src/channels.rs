@@ -91,14 +91,10 @@ pub struct ChannelSpec {
 fn foxglove_schema<T: Encode>() -> SchemaSpec {
     // Every Foxglove well-known message carries its descriptor; `None` would be a crate bug.
     let s = T::get_schema().expect("foxglove well-known messages have a schema");
-    let data = match s.data {
-        Cow::Borrowed(b) => Cow::Borrowed(b),
-        Cow::Owned(v) => Cow::Owned(v),
-    };
     SchemaSpec {
         name: Cow::Owned(s.name),
         encoding: "protobuf",
-        data,
+        data: s.data,
     }
 }
 

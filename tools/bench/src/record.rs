@@ -164,7 +164,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             t,
             encode::clock(&tick).map_err(err)?,
         )?;
-        if t % 100_000_000 == 0 {
+        if t.is_multiple_of(100_000_000) {
             let f = &frames[frame_no % frames.len()];
             frame_no += 1;
             header.seq = frame_no as u64;
@@ -243,7 +243,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 encode::scan(&sh, &ranges).map_err(err)?,
             )?;
         }
-        if t % 1_000_000_000 == 0 {
+        if t.is_multiple_of(1_000_000_000) {
             for s in services {
                 let p = ProfileReport {
                     header,
