@@ -257,7 +257,11 @@ fn run(args: RunArgs) -> i32 {
             return 2;
         }
     };
-    match supervisor::run(supervisor::RunOptions { pipeline, exe }) {
+    let out = args.out.as_ref().map(|d| {
+        // Services run in this working directory too, but an absolute path survives a `cd`.
+        std::path::absolute(d).unwrap_or_else(|_| d.clone())
+    });
+    match supervisor::run(supervisor::RunOptions { pipeline, exe, out }) {
         Ok(report) => {
             if let Some(dir) = &args.out {
                 match report.write(dir) {

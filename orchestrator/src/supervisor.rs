@@ -63,6 +63,8 @@ pub struct RunOptions {
     pub pipeline: Pipeline,
     /// Binary that serves `service <role>` (normally the running `seeker` itself).
     pub exe: PathBuf,
+    /// The run's output directory (`--out`), handed to every service as `SEEKER_RUN_OUT`.
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug)]
@@ -140,7 +142,7 @@ fn open_ports(env: &RunEnv) -> Result<Ports, SupervisorError> {
 
 /// Runs the pipeline until its mission ends, the duration cap, a signal, or a service given up on.
 pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
-    let RunOptions { pipeline, exe } = opts;
+    let RunOptions { pipeline, exe, out } = opts;
     let env = pipeline.env();
     install_signal_handlers();
 
@@ -167,6 +169,7 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
     let mut sup = Supervisor {
         env: env.clone(),
         exe,
+        out,
         run: pipeline.run.clone(),
         children: pipeline
             .services
@@ -214,6 +217,7 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
 struct Supervisor {
     env: RunEnv,
     exe: PathBuf,
+    out: Option<PathBuf>,
     run: crate::pipeline::RunConfig,
     children: Vec<Child>,
     ports: Ports,
@@ -440,7 +444,10 @@ impl Supervisor {
                 args.push("--set".into());
                 args.push(ov);
             }
-            let vars = self.env.to_vars();
+            let mut vars = self.env.to_vars().to_vec();
+            if let Some(out) = &self.out {
+                vars.push((seeker_runtime::env::ENV_RUN_OUT, out.display().to_string()));
+            }
             match process::spawn(&self.exe, &args, &vars) {
                 Ok(pid) => {
                     if restart {

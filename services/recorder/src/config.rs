@@ -12,8 +12,8 @@ use crate::channels::{TopicKind, kind_of};
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
-    /// Directory the recordings go to; created if missing. Relative paths are relative to the
-    /// working directory of the run.
+    /// Directory the recordings go to; created if missing. A relative path is inside the run's
+    /// output directory (`seeker run --out`) when it has one, else in the working directory.
     pub out_dir: PathBuf,
     /// File name stem: the recording is `<out_dir>/<name>.mcap` (`<name>-1.mcap`, … if taken).
     pub name: String,

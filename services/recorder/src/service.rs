@@ -184,7 +184,14 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         .config
         .clone()
         .unwrap_or_else(|| PathBuf::from("<defaults>"));
-    let r = cfg.resolve(&file)?;
+    let mut r = cfg.resolve(&file)?;
+    // A relative `out_dir` lives in the run's output directory when the run has one (`seeker run
+    // --out DIR` → `DIR/recordings`), beside its report; otherwise in the working directory.
+    if r.out_dir.is_relative()
+        && let Some(base) = std::env::var_os(seeker_runtime::env::ENV_RUN_OUT)
+    {
+        r.out_dir = PathBuf::from(base).join(&r.out_dir);
+    }
 
     for done in recover_leftovers(&r.out_dir) {
         info!(output = %done.output.display(), messages = done.messages, "recovered a recording an earlier crash left");

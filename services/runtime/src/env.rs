@@ -10,6 +10,9 @@ pub const ENV_PREFIX: &str = "SEEKER_IPC_PREFIX";
 pub const ENV_ROOT: &str = "SEEKER_IPC_ROOT";
 /// Environment variable selecting the clock: `wall` or `sim`.
 pub const ENV_CLOCK: &str = "SEEKER_CLOCK";
+/// Environment variable carrying the run's output directory (`seeker run --out DIR`), where
+/// services put the run's artefacts (recordings); unset when the run has none.
+pub const ENV_RUN_OUT: &str = "SEEKER_RUN_OUT";
 
 /// Where a service reads time from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, serde::Serialize)]
