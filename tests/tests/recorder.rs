@@ -107,3 +107,33 @@ restart = {{ policy = "never" }}
         "{listing}"
     );
 }
+
+#[test]
+fn a_run_with_an_out_directory_ends_with_a_finished_recording_inside_it() {
+    let t = TestRun::new("itrec2");
+    let services = r#"
+[services.talker]
+role = "fixture.talker"
+settings = { topic = "t/data", payload_bytes = 64, rate_hz = 50.0 }
+
+[services.recorder]
+role = "recorder"
+after = ["talker"]
+settings = { name = "run", topics = ["sys/heartbeat"] }
+"#;
+    t.pipeline("max_duration_s = 3.0", services);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(60)), 0, "{}", t.log());
+    let dir = t.dir.join("out/recordings");
+    let file = dir.join("run.mcap");
+    assert!(
+        !dir.join("run.mcap.part").exists(),
+        "a cooperative stop renames the .part"
+    );
+    let info =
+        seeker_recorder::read::validate(&file).unwrap_or_else(|e| panic!("{e}\n{}", t.log()));
+    assert!(info.from_summary);
+    assert_eq!(info.channels.len(), 1);
+    assert!(info.messages >= 10, "{} heartbeats", info.messages);
+    t.assert_nothing_left();
+}
