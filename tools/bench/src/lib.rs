@@ -5,11 +5,14 @@
 //! - [`ipc`]: one-way latency of large payloads between two real processes, zero-copy (WaitSet
 //!   wake-up and low-latency spin) against a Unix domain socket, side by side.
 //! - [`ingest`]: sensor_ingest's per-frame cost and CARMEN replay speed, without IPC.
+//! - [`record`]: the recorder's cost of recording the default topics, as a share of one core.
+//! - [`mapping`]: bev_mapper update, frontier and crop costs against the thesis and a naive baseline.
 //! - [`sim`]: rendering cost of the simulated camera, detector and LiDAR.
 //! - [`report`]: the common result shape.
 
 pub mod ingest;
 pub mod ipc;
 pub mod mapping;
+pub mod record;
 pub mod report;
 pub mod sim;

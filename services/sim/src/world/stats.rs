@@ -263,7 +263,6 @@ impl Stats {
     }
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
