@@ -61,22 +61,6 @@ pub enum IngestBenchError {
 
 const MS: u64 = 1_000_000;
 
-fn summarize(name: &str, unit: &str, scale: f64, h: &Histogram<u64>) -> BenchResult {
-    let q = |q: f64| h.value_at_quantile(q) as f64 / scale;
-    BenchResult {
-        name: name.to_owned(),
-        unit: unit.to_owned(),
-        p50: q(0.5),
-        p90: q(0.9),
-        p99: q(0.99),
-        max: h.max() as f64 / scale,
-        mean: h.mean() / scale,
-        n: h.len(),
-        cpu_pct: None,
-        lost: None,
-    }
-}
-
 fn histogram() -> Histogram<u64> {
     Histogram::<u64>::new_with_bounds(1, 600_000_000_000, 3).expect("static bounds")
 }
@@ -174,7 +158,11 @@ fn frames(
             hist.saturating_record(ns.max(1));
         }
     }
-    Ok(summarize("frame 640x480 depth+rgb", "us", 1e3, &hist))
+    Ok(BenchResult::from_histogram(
+        "frame 640x480 depth+rgb",
+        "us",
+        &hist,
+    ))
 }
 
 fn carmen_replay(opts: &Options, report: &mut BenchReport) -> Result<(), IngestBenchError> {
@@ -218,7 +206,7 @@ fn carmen_replay(opts: &Options, report: &mut BenchReport) -> Result<(), IngestB
         hist.saturating_record((started.elapsed().as_nanos() as u64).max(1));
         last = Some(ing);
     }
-    let r = summarize("carmen_intel replay", "ms", 1e6, &hist);
+    let r = BenchResult::from_histogram("carmen_intel replay", "ms", &hist);
     let factor = if r.p50 > 0.0 {
         duration_s / (r.p50 / 1e3)
     } else {

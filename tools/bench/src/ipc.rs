@@ -18,7 +18,6 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use hdrhistogram::Histogram;
 use ipc_types::{MsgHeader, RawBytes};
 use seeker_runtime::checksum::{sum64, uniform_sum64};
 use seeker_runtime::clock::mono_now_ns;
@@ -193,29 +192,10 @@ fn run_in(opts: &Options, env: &RunEnv) -> Result<BenchReport, BenchError> {
 }
 
 fn summarize(name: &str, peer: &PeerResult) -> BenchResult {
-    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
-    for &l in &peer.latencies_ns {
-        h.saturating_record(l.max(1));
-    }
-    let us = |ns: u64| ns as f64 / 1e3;
-    let q = |q: f64| {
-        if h.is_empty() {
-            0.0
-        } else {
-            us(h.value_at_quantile(q))
-        }
-    };
     BenchResult {
-        name: name.to_owned(),
-        unit: "us".into(),
-        p50: q(0.5),
-        p90: q(0.9),
-        p99: q(0.99),
-        max: us(h.max()),
-        mean: h.mean() / 1e3,
-        n: h.len(),
         cpu_pct: (peer.wall_ns > 0).then(|| peer.cpu_ns as f64 / peer.wall_ns as f64 * 100.0),
         lost: Some(peer.lost),
+        ..BenchResult::from_ns(name, "us", &peer.latencies_ns)
     }
 }
 

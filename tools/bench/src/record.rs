@@ -7,7 +7,6 @@
 
 use std::time::{Duration, Instant};
 
-use hdrhistogram::Histogram;
 use ipc_types::{
     CameraIntrinsics, ClockTick, DepthImage, Detection, Detections, Heartbeat, LaserScan, Name,
     Odometry, PoseStamped, ProfileReport, RgbImage, service_state,
@@ -44,22 +43,9 @@ impl Default for Options {
 }
 
 fn summarize(name: &str, samples_ns: &[u64], cpu_pct: Option<f64>) -> BenchResult {
-    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
-    for &s in samples_ns {
-        h.saturating_record(s.max(1));
-    }
-    let ms = |ns: u64| ns as f64 / 1e6;
     BenchResult {
-        name: name.to_owned(),
-        unit: "ms".into(),
-        p50: ms(h.value_at_quantile(0.5)),
-        p90: ms(h.value_at_quantile(0.9)),
-        p99: ms(h.value_at_quantile(0.99)),
-        max: ms(h.max()),
-        mean: h.mean() / 1e6,
-        n: h.len(),
         cpu_pct,
-        lost: None,
+        ..BenchResult::from_ns(name, "ms", samples_ns)
     }
 }
 

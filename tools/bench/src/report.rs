@@ -1,5 +1,6 @@
 //! The result shape every benchmark prints.
 
+use hdrhistogram::Histogram;
 use serde::Serialize;
 
 /// One measured series.
@@ -20,6 +21,43 @@ pub struct BenchResult {
     /// Messages lost or failing verification.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lost: Option<u64>,
+}
+
+impl BenchResult {
+    /// Percentiles of a histogram of nanoseconds, reported in `unit` (`"us"` or `"ms"`); an empty
+    /// histogram reports zeros.
+    pub fn from_histogram(name: &str, unit: &str, h: &Histogram<u64>) -> Self {
+        let scale = if unit == "us" { 1e3 } else { 1e6 };
+        let q = |q: f64| {
+            if h.is_empty() {
+                0.0
+            } else {
+                h.value_at_quantile(q) as f64 / scale
+            }
+        };
+        Self {
+            name: name.to_owned(),
+            unit: unit.to_owned(),
+            p50: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            max: h.max() as f64 / scale,
+            mean: h.mean() / scale,
+            n: h.len(),
+            cpu_pct: None,
+            lost: None,
+        }
+    }
+
+    /// Percentiles of samples in nanoseconds, reported in `unit` (`"us"` or `"ms"`).
+    pub fn from_ns(name: &str, unit: &str, samples_ns: &[u64]) -> Self {
+        let mut h =
+            Histogram::<u64>::new_with_bounds(1, 600_000_000_000, 3).expect("static bounds");
+        for &s in samples_ns {
+            h.saturating_record(s.max(1));
+        }
+        Self::from_histogram(name, unit, &h)
+    }
 }
 
 /// A ratio between two series measured in the same run.

@@ -3,7 +3,6 @@
 
 use std::time::Instant;
 
-use hdrhistogram::Histogram;
 use seeker_runtime::robot;
 use seeker_sim::render::{self, CameraFrame, CameraModel, DetectorConfig, LidarModel};
 use seeker_sim::rng::Rng;
@@ -11,32 +10,17 @@ use seeker_sim::world::{Cell, World, WorldConfig, WorldSource};
 
 use crate::report::{BenchReport, BenchResult};
 
+/// Percentiles in milliseconds of samples in nanoseconds.
+pub(crate) fn summarize(name: &str, samples_ns: &[u64]) -> BenchResult {
+    BenchResult::from_ns(name, "ms", samples_ns)
+}
+
 /// Options of [`run`].
 #[derive(Debug, Clone)]
 pub struct Options {
     pub world: String,
     pub robot: String,
     pub frames: usize,
-}
-
-pub(crate) fn summarize(name: &str, samples_ns: &[u64]) -> BenchResult {
-    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("static bounds");
-    for &s in samples_ns {
-        h.saturating_record(s.max(1));
-    }
-    let ms = |ns: u64| ns as f64 / 1e6;
-    BenchResult {
-        name: name.to_owned(),
-        unit: "ms".into(),
-        p50: ms(h.value_at_quantile(0.5)),
-        p90: ms(h.value_at_quantile(0.9)),
-        p99: ms(h.value_at_quantile(0.99)),
-        max: ms(h.max()),
-        mean: h.mean() / 1e6,
-        n: h.len(),
-        cpu_pct: None,
-        lost: None,
-    }
 }
 
 /// Runs the benchmark.
