@@ -15,6 +15,9 @@
 //! - [`frontier`]: frontier candidate lists.
 //! - [`scan`]: planar LiDAR scans.
 //! - [`motion`]: odometry and velocity commands.
+//! - [`graph`]: the scene graph (rooms, viewpoints, objects, edges) and its events.
+//! - [`vlm`]: VLM queries and answers.
+//! - [`mission`]: the task, waypoint decisions and the planner's state.
 //! - [`system`]: heartbeats, control requests, the simulation clock and profiles.
 //!
 //! Enumerations are carried as integer constants, never as Rust `enum`s: a corrupt or newer peer can
@@ -23,27 +26,37 @@
 
 pub mod detection;
 pub mod frontier;
+pub mod graph;
 pub mod grid;
 pub mod header;
 pub mod image;
+pub mod mission;
 pub mod motion;
 pub mod name;
 pub mod pose;
 pub mod scan;
 pub mod system;
+pub mod vlm;
 
 pub use detection::{Detection, Detections, InstanceMask};
 pub use frontier::{Frontier, FrontierList};
+pub use graph::{
+    SceneElement, SceneEvent, SceneGraph, edge_kind, scene_event, scene_flag, scene_kind,
+};
 pub use grid::{GridMap, layer_kind};
 pub use header::{Message, MsgHeader, SliceMessage};
 pub use image::{CameraIntrinsics, DepthImage, RgbImage};
+pub use mission::{MissionStatus, Task, Waypoint, planner_state, waypoint_kind};
 pub use motion::{Odometry, VelocityCommand};
-pub use name::Name;
+pub use name::{Name, Text};
 pub use pose::{Pose3, PoseStamped, Twist2};
 pub use scan::LaserScan;
 pub use system::{
     ClockTick, Control, Heartbeat, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport, RawBytes,
     control_command, service_state,
+};
+pub use vlm::{
+    VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_kind, vlm_flag, vlm_kind,
 };
 
 /// Implements [`Message`] for a struct whose first field is `header: MsgHeader`.

@@ -277,3 +277,131 @@ fn detection_layouts_are_pinned() {
         height: 100
     });
 }
+
+#[test]
+fn the_graph_vlm_and_mission_layouts_are_pinned() {
+    pin::<Text>(256, 1, "seeker.Text.v1");
+    pin::<SceneElement>(120, 8, "seeker.SceneElement.v1");
+    offsets!(SceneElement {
+        kind: 0,
+        flags: 4,
+        id: 8,
+        parent: 12,
+        edge_kind: 16,
+        count: 20,
+        label: 24,
+        confidence: 56,
+        area_m2: 60,
+        center_m: 64,
+        min_m: 76,
+        max_m: 88,
+        best_view_seq: 104,
+        first_seen_ns: 112
+    });
+    pin::<SceneGraph>(120, 8, "seeker.SceneGraph.v1");
+    offsets!(SceneGraph {
+        header: 0,
+        revision: 88,
+        count: 96,
+        room_count: 100,
+        viewpoint_count: 104,
+        object_count: 108,
+        edge_count: 112,
+        current_room: 116
+    });
+    pin::<SceneEvent>(152, 8, "seeker.SceneEvent.v1");
+    offsets!(SceneEvent {
+        header: 0,
+        kind: 88,
+        id: 92,
+        label: 96,
+        position_m: 128,
+        confidence: 140,
+        revision: 144
+    });
+    pin::<VlmCandidate>(48, 8, "seeker.VlmCandidate.v1");
+    offsets!(VlmCandidate {
+        id: 0,
+        kind: 4,
+        ref_id: 8,
+        x_m: 16,
+        y_m: 20,
+        geometry: 24,
+        distance_m: 36,
+        birth_frame_seq: 40
+    });
+    pin::<VlmRequest>(536, 8, "seeker.VlmRequest.v1");
+    offsets!(VlmRequest {
+        header: 0,
+        request_id: 88,
+        kind: 96,
+        flags: 100,
+        graph_revision: 104,
+        image_seq: 112,
+        target: 120,
+        attribute: 152,
+        relation: 184,
+        relation_object: 216,
+        instruction: 248,
+        subject_id: 504,
+        current_room: 508,
+        robot_x_m: 512,
+        robot_y_m: 516,
+        robot_yaw_rad: 520,
+        elapsed_s: 524,
+        deadline_ms: 528,
+        count: 532
+    });
+    pin::<VlmAnswer>(424, 8, "seeker.VlmAnswer.v1");
+    offsets!(VlmAnswer {
+        header: 0,
+        request_id: 88,
+        kind: 96,
+        status: 100,
+        choice: 104,
+        pixel_x: 108,
+        pixel_y: 112,
+        prefetched: 116,
+        latency_ms: 120,
+        confidence: 124,
+        prompt_tokens: 128,
+        completion_tokens: 132,
+        backend: 136,
+        reason: 168
+    });
+    pin::<Task>(488, 8, "seeker.Task.v1");
+    offsets!(Task {
+        header: 0,
+        episode_id: 88,
+        target: 96,
+        attribute: 128,
+        relation: 160,
+        relation_object: 192,
+        instruction: 224,
+        max_time_s: 480,
+        max_steps: 484
+    });
+    pin::<Waypoint>(192, 8, "seeker.Waypoint.v1");
+    offsets!(Waypoint {
+        header: 0,
+        decision_id: 88,
+        kind: 96,
+        ref_id: 100,
+        x_m: 104,
+        y_m: 112,
+        tolerance_m: 120,
+        yaw_rad: 124,
+        policy: 128,
+        source: 160
+    });
+    pin::<MissionStatus>(120, 8, "seeker.MissionStatus.v1");
+    offsets!(MissionStatus {
+        header: 0,
+        state: 88,
+        decision_id: 96,
+        remaining_m: 104,
+        travelled_m: 108,
+        map_age_ms: 112,
+        pose_age_ms: 116
+    });
+}
