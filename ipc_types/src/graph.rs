@@ -87,12 +87,16 @@ pub struct SceneElement {
     /// Axis-aligned bounds: objects in 3D, rooms and viewpoints in 2D (z = 0).
     pub min_m: [f32; 3],
     pub max_m: [f32; 3],
-    pub _reserved: u32,
+    /// Objects: frames in which it should have been visible (in view, not occluded) but was not
+    /// detected since it was last seen (the persistence check of §C.4).
+    pub missed: u32,
     /// Objects: camera frame of the best view (largest visible box); rooms: representative image;
     /// viewpoints: the frame taken there. 0 = none.
     pub best_view_seq: u64,
     /// Run time the node was first observed.
     pub first_seen_ns: u64,
+    /// Run time of the latest observation (objects: latest detection).
+    pub last_seen_ns: u64,
 }
 
 /// Header of the compact scene graph (`graph/scene`); payload: `count` [`SceneElement`]s, all

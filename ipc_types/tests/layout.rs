@@ -281,7 +281,7 @@ fn detection_layouts_are_pinned() {
 #[test]
 fn the_graph_vlm_and_mission_layouts_are_pinned() {
     pin::<Text>(256, 1, "seeker.Text.v1");
-    pin::<SceneElement>(120, 8, "seeker.SceneElement.v1");
+    pin::<SceneElement>(128, 8, "seeker.SceneElement.v1");
     offsets!(SceneElement {
         kind: 0,
         flags: 4,
