@@ -53,7 +53,7 @@ pub use pose::{Pose3, PoseStamped, Twist2};
 pub use scan::LaserScan;
 pub use system::{
     ClockTick, Control, Heartbeat, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport, RawBytes,
-    control_command, service_state,
+    SPAN_BATCH_MAX, Span, SpanBatch, control_command, service_state, span_flag,
 };
 pub use vlm::{
     VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_kind, vlm_flag, vlm_kind,

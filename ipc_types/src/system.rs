@@ -138,3 +138,51 @@ impl SliceMessage for RawBytes {
         self.len as usize
     }
 }
+
+/// Most spans one [`SpanBatch`] carries; a service running more callbacks per second drops the
+/// excess and counts it in [`SpanBatch::dropped`].
+pub const SPAN_BATCH_MAX: usize = 4096;
+
+/// Bits of [`Span::flags`].
+pub mod span_flag {
+    /// The callback returned an error.
+    pub const FAILED: u16 = 1;
+}
+
+/// One callback run: when it started and how long it took (for traces and exact histograms).
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.Span.v1")]
+pub struct Span {
+    /// Start, wall clock, nanoseconds since the Unix epoch (comparable across processes).
+    pub start_ns: u64,
+    pub dur_ns: u32,
+    /// Index of the callback in the service's [`ProfileReport::entries`] (timers and inputs in
+    /// registration order).
+    pub entry: u16,
+    /// [`span_flag`] bits.
+    pub flags: u16,
+}
+
+/// The spans of one service since its previous batch (`sys/trace`, once a second); payload:
+/// `count` [`Span`]s.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.SpanBatch.v1")]
+pub struct SpanBatch {
+    pub header: MsgHeader,
+    pub service: Name,
+    pub pid: u32,
+    pub count: u32,
+    /// Spans not carried because the batch was full.
+    pub dropped: u32,
+    pub _reserved: u32,
+}
+impl_message!(SpanBatch, 1);
+
+impl SliceMessage for SpanBatch {
+    type Element = Span;
+    fn expected_len(&self) -> usize {
+        self.count as usize
+    }
+}

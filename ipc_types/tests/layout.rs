@@ -405,3 +405,23 @@ fn the_graph_vlm_and_mission_layouts_are_pinned() {
         pose_age_ms: 116
     });
 }
+
+#[test]
+fn the_trace_layouts_are_pinned() {
+    pin::<Span>(16, 8, "seeker.Span.v1");
+    offsets!(Span {
+        start_ns: 0,
+        dur_ns: 8,
+        entry: 12,
+        flags: 14
+    });
+    pin::<SpanBatch>(136, 8, "seeker.SpanBatch.v1");
+    offsets!(SpanBatch {
+        header: 0,
+        service: 88,
+        pid: 120,
+        count: 124,
+        dropped: 128
+    });
+    assert_eq!(SPAN_BATCH_MAX, 4096);
+}

@@ -36,6 +36,14 @@ pub enum Command {
         #[command(subcommand)]
         what: McapCmd,
     },
+    /// Per-service profile of a recording: report, latency/CPU/timeline plots, Perfetto trace.
+    Profile {
+        /// The recording (`sys/profile` and `sys/trace` are recorded by default).
+        file: PathBuf,
+        /// Output directory: profile.md, latency.png, cpu.png, timeline.png, trace.json.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -224,6 +232,7 @@ pub fn main() -> ExitCode {
         }
         Command::World { what } => world(what),
         Command::Mcap { what } => mcap(what),
+        Command::Profile { file, out } => profile(&file, &out),
         Command::Bench { what } => bench(what),
         Command::BenchPeer { args } => match seeker_bench::ipc::peer_main(&args) {
             Ok(()) => 0,
@@ -509,6 +518,31 @@ fn world(what: WorldCmd) -> i32 {
                     0
                 }
             }
+        }
+    }
+}
+
+fn profile(file: &std::path::Path, out: &std::path::Path) -> i32 {
+    let written = seeker_profile::load(file).and_then(|rec| {
+        let w = seeker_profile::write_all(&rec, out)?;
+        let spans = rec.spans().count();
+        println!(
+            "{} services, {spans} callback runs from {}",
+            rec.services.len(),
+            file.display()
+        );
+        Ok(w)
+    });
+    match written {
+        Ok(paths) => {
+            for p in paths {
+                println!("wrote {}", p.display());
+            }
+            0
+        }
+        Err(e) => {
+            eprintln!("seeker profile: {e}");
+            1
         }
     }
 }

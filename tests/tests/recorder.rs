@@ -137,3 +137,100 @@ settings = { name = "run", topics = ["sys/heartbeat"] }
     assert!(info.messages >= 10, "{} heartbeats", info.messages);
     t.assert_nothing_left();
 }
+
+#[test]
+fn a_recorded_run_profiles_into_a_report_plots_and_a_perfetto_trace() {
+    let t = TestRun::new("itprof");
+    let services = r#"
+[services.talker]
+role = "fixture.talker"
+settings = { topic = "t/data", payload_bytes = 64, rate_hz = 50.0 }
+
+[services.recorder]
+role = "recorder"
+after = ["talker"]
+settings = { name = "run", topics = ["sys/profile", "sys/trace"] }
+"#;
+    t.pipeline("max_duration_s = 3.0", services);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(60)), 0, "{}", t.log());
+    let file = t.dir.join("out/recordings/run.mcap");
+    let out = t.dir.join("profile");
+    let o = std::process::Command::new(SEEKER)
+        .arg("profile")
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("seeker profile runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let md = std::fs::read_to_string(out.join("profile.md")).unwrap();
+    assert!(
+        md.contains("## talker") && md.contains("## recorder"),
+        "{md}"
+    );
+    // The talker's publish timer ran about 50 times a second for ~2 s; its spans are counted.
+    let trace: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("trace.json")).unwrap()).unwrap();
+    let events = trace["traceEvents"].as_array().unwrap();
+    let talker_runs = events
+        .iter()
+        .filter(|e| e["ph"] == "X" && e["cat"] == "talker")
+        .count();
+    assert!(talker_runs >= 40, "{talker_runs} talker spans");
+    assert!(
+        events
+            .iter()
+            .filter(|e| e["ph"] == "X")
+            .all(|e| e["dur"].as_f64().unwrap() >= 0.0 && e["ts"].as_f64().unwrap() >= 0.0)
+    );
+    for png in ["latency.png", "cpu.png", "timeline.png"] {
+        let bytes = std::fs::read(out.join(png)).unwrap();
+        assert!(bytes.starts_with(b"\x89PNG"), "{png}");
+    }
+    t.assert_nothing_left();
+}
+
+#[test]
+fn profiling_a_file_that_is_not_a_recording_fails_with_the_reason() {
+    let dir = std::env::temp_dir().join(format!("seeker-prof-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.mcap");
+    std::fs::write(&bad, b"\x89MCAP0\r\n garbage that is not a record").unwrap();
+    let text = dir.join("notes.mcap");
+    std::fs::write(&text, b"hello").unwrap();
+    for f in [&bad, &text] {
+        let o = std::process::Command::new(SEEKER)
+            .arg("profile")
+            .arg(f)
+            .arg("--out")
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(
+            err.contains("seeker profile:") && !err.contains("panicked"),
+            "{err}"
+        );
+    }
+    // A valid MCAP without profiles (another tool's file) is refused as such.
+    let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/mcap/mcap_crate_testdata/compressed.mcap");
+    if shared.exists() {
+        let o = std::process::Command::new(SEEKER)
+            .arg("profile")
+            .arg(&shared)
+            .arg("--out")
+            .arg(dir.join("out2"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains("no sys/profile"), "{err}");
+    } else {
+        eprintln!("skipping the foreign-file case: ../shared/data is absent");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

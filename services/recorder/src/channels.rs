@@ -29,6 +29,8 @@ pub enum TopicKind {
     Profile,
     /// `Heartbeat` → JSON.
     Heartbeat,
+    /// `SpanBatch` + `[Span]` → JSON (`spans` as `[start_ns, dur_ns, entry, flags]` rows).
+    Trace,
 }
 
 /// The kind of a topic the recorder knows, by name.
@@ -45,6 +47,7 @@ pub fn kind_of(topic: &str) -> Option<TopicKind> {
         topics::CLOCK => Clock,
         topics::PROFILE => Profile,
         topics::HEARTBEAT => Heartbeat,
+        topics::TRACE => Trace,
         _ => return None,
     })
 }
@@ -55,6 +58,7 @@ pub fn qos_of(topic: &str) -> Qos {
     match topic {
         topics::HEARTBEAT | topics::PROFILE => topics::many_to_few(),
         topics::CLOCK => topics::clock(),
+        topics::TRACE => topics::trace(),
         "raw/odom" | "sim/truth_pose" => Qos {
             buffer: 16,
             ..Qos::default()
@@ -119,6 +123,7 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
         TopicKind::Clock => ("json", json_schema("seeker.ClockTick", CLOCK_SCHEMA)),
         TopicKind::Profile => ("json", json_schema("seeker.ProfileReport", PROFILE_SCHEMA)),
         TopicKind::Heartbeat => ("json", json_schema("seeker.Heartbeat", HEARTBEAT_SCHEMA)),
+        TopicKind::Trace => ("json", json_schema("seeker.SpanBatch", TRACE_SCHEMA)),
     };
     ChannelSpec {
         topic: topic.to_owned(),
@@ -128,6 +133,8 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
 }
 
 const HEARTBEAT_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.Heartbeat","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"state":{"type":"string","enum":["starting","running","stopping","unknown"]},"uptime_ns":{"type":"integer"}},"required":["stamp_ns","seq","service","pid","state","uptime_ns"]}"##;
+
+const TRACE_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.SpanBatch","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"dropped":{"type":"integer"},"spans":{"type":"array","description":"[start_ns (wall, Unix epoch), dur_ns, entry index into the service's profile entries, flags (1 = failed)]","items":{"type":"array","items":{"type":"integer"},"minItems":4,"maxItems":4}}},"required":["stamp_ns","service","pid","spans"]}"##;
 
 const CLOCK_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.ClockTick","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"sim_time_ns":{"type":"integer"},"real_time_factor":{"type":"number"}},"required":["stamp_ns","seq","sim_time_ns","real_time_factor"]}"##;
 
@@ -154,6 +161,7 @@ mod tests {
             HEARTBEAT_SCHEMA,
             CLOCK_SCHEMA,
             PROFILE_SCHEMA,
+            TRACE_SCHEMA,
             DETECTIONS_SCHEMA,
         ] {
             serde_json::from_str::<serde_json::Value>(s).unwrap();

@@ -60,6 +60,7 @@ pub const DEFAULT_TOPICS: &[&str] = &[
     "sim/truth_pose",
     "sys/clock",
     "sys/profile",
+    "sys/trace",
     "sys/heartbeat",
 ];
 

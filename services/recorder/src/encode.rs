@@ -5,7 +5,8 @@ use foxglove::Encode;
 use foxglove::messages as fg;
 use ipc_types::{
     ClockTick, DepthImage, Detection, Detections, GridMap, Heartbeat, LaserScan, MsgHeader,
-    Odometry, Pose3, PoseStamped, ProfileEntry, ProfileReport, RgbImage, layer_kind, service_state,
+    Odometry, Pose3, PoseStamped, ProfileEntry, ProfileReport, RgbImage, Span, SpanBatch,
+    layer_kind, service_state,
 };
 use serde::Serialize;
 
@@ -221,6 +222,31 @@ pub fn heartbeat(m: &Heartbeat) -> Result<Vec<u8>, EncodeError> {
         pid: m.pid,
         state,
         uptime_ns: m.uptime_ns,
+    })?)
+}
+
+#[derive(Serialize)]
+struct TraceJson<'a> {
+    stamp_ns: u64,
+    seq: u64,
+    service: &'a str,
+    pid: u32,
+    dropped: u32,
+    spans: Vec<[u64; 4]>,
+}
+
+/// A batch of spans as JSON, one `[start_ns, dur_ns, entry, flags]` row per span.
+pub fn trace(h: &SpanBatch, spans: &[Span]) -> Result<Vec<u8>, EncodeError> {
+    Ok(serde_json::to_vec(&TraceJson {
+        stamp_ns: h.header.stamp_ns,
+        seq: h.header.seq,
+        service: h.service.as_str(),
+        pid: h.pid,
+        dropped: h.dropped,
+        spans: spans
+            .iter()
+            .map(|s| [s.start_ns, s.dur_ns.into(), s.entry.into(), s.flags.into()])
+            .collect(),
     })?)
 }
 

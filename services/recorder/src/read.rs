@@ -289,6 +289,38 @@ fn scan(path: &Path, buf: &[u8]) -> Result<Scan, ReadError> {
     Ok(out)
 }
 
+/// Calls `f(topic, log_time_ns, data)` for every message of `path` on one of `topics` (all topics
+/// when empty), in file order. A file that is not MCAP, truncated or corrupt is refused with the
+/// reason after the messages before the damage were delivered; the reader never panics.
+pub fn for_each_message(
+    path: &Path,
+    topics: &[&str],
+    mut f: impl FnMut(&str, u64, &[u8]),
+) -> Result<u64, ReadError> {
+    let buf = read_file(path)?;
+    guarded(path, || {
+        check_magic(path, &buf)?;
+        let stream = mcap::MessageStream::new(&buf).map_err(|e| ReadError::Malformed {
+            path: path.to_owned(),
+            messages: 0,
+            detail: e.to_string(),
+        })?;
+        let mut n = 0u64;
+        for m in stream {
+            let m = m.map_err(|e| ReadError::Malformed {
+                path: path.to_owned(),
+                messages: n,
+                detail: e.to_string(),
+            })?;
+            n += 1;
+            if topics.is_empty() || topics.contains(&m.channel.topic.as_str()) {
+                f(&m.channel.topic, m.log_time, &m.data);
+            }
+        }
+        Ok(n)
+    })
+}
+
 /// Reads every message of `path`, decompressing every chunk, and checks the summary's counts:
 /// the file is either fully readable or refused with the reason.
 pub fn validate(path: &Path) -> Result<FileInfo, ReadError> {

@@ -7,7 +7,7 @@ use std::sync::atomic::Ordering;
 
 use ipc_types::{
     ClockTick, DepthImage, Detections, GridMap, Heartbeat, LaserScan, Odometry, PoseStamped,
-    ProfileReport, RgbImage,
+    ProfileReport, RgbImage, SpanBatch,
 };
 use seeker_runtime::{
     CallbackResult, Ctx, Executor, Runtime, RuntimeOptions, ServiceArgs, ServiceResult, StopReason,
@@ -172,6 +172,21 @@ fn subscribe(
             exec.on_message(rt.subscriber::<Heartbeat>(topic, q)?, move |s, ctx, m| {
                 s.push(ctx, channel, m.header.stamp_ns, encode::heartbeat(m))
             });
+        }
+        TopicKind::Trace => {
+            exec.on_slice(
+                rt.slice_subscriber::<SpanBatch>(topic, q)?,
+                w,
+                move |s, ctx, x| {
+                    let h = x.header();
+                    s.push(
+                        ctx,
+                        channel,
+                        h.header.stamp_ns,
+                        encode::trace(h, x.payload()),
+                    )
+                },
+            );
         }
     }
     Ok(())

@@ -8,14 +8,15 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::{
     ClockTick, Control, Heartbeat, Message, MsgHeader, Name, ProfileReport, SliceMessage,
-    control_command, service_state,
+    SpanBatch, control_command, service_state,
 };
 use tracing::{debug, info, warn};
 
 use crate::clock::Clock;
 use crate::env::{ClockMode, EnvError, RunEnv};
 use crate::ports::{
-    PortError, Publisher, Qos, ReceiveError, SliceSample, SliceSubscriber, Subscriber,
+    PortError, Publisher, Qos, ReceiveError, SlicePublisher, SliceSample, SliceSubscriber,
+    Subscriber,
 };
 use crate::procstat::self_usage;
 use crate::profile::{CallbackId, Profiler};
@@ -163,6 +164,7 @@ pub struct Runtime {
     ctx: Ctx,
     heartbeat: Publisher<Heartbeat>,
     profile: Publisher<ProfileReport>,
+    trace: SlicePublisher<SpanBatch>,
     control: Subscriber<Control>,
     clock: Option<Subscriber<ClockTick>>,
 }
@@ -184,6 +186,7 @@ impl Runtime {
             })?;
         let heartbeat = Publisher::create(&node, topics::HEARTBEAT, topics::many_to_few())?;
         let profile = Publisher::create(&node, topics::PROFILE, topics::many_to_few())?;
+        let trace = SlicePublisher::create(&node, topics::TRACE, topics::trace())?;
         let control = Subscriber::create(&node, topics::CONTROL, topics::many_to_many())?;
         let control_pub = Publisher::create(&node, topics::CONTROL, topics::many_to_many())?;
         let mode = opts.clock.unwrap_or(opts.env.clock);
@@ -207,6 +210,7 @@ impl Runtime {
             ctx,
             heartbeat,
             profile,
+            trace,
             control,
             clock: clock_sub,
         })
@@ -267,7 +271,7 @@ impl Runtime {
         }
     }
 
-    fn send_profile(&mut self, profiler: &Profiler) {
+    fn send_profile(&mut self, profiler: &mut Profiler) {
         let usage = self_usage();
         let mut report = ProfileReport {
             header: self.ctx.header("none"),
@@ -281,6 +285,23 @@ impl Runtime {
         if let Err(e) = self.profile.send(report) {
             debug!(error = %e, "profile not sent");
         }
+        let batch = SpanBatch {
+            header: self.ctx.header("none"),
+            service: Name::new(&self.ctx.service),
+            pid: std::process::id(),
+            ..SpanBatch::default()
+        };
+        let trace = &mut self.trace;
+        profiler.drain_spans(|spans, dropped| {
+            let batch = SpanBatch {
+                count: spans.len() as u32,
+                dropped,
+                ..batch
+            };
+            if let Err(e) = trace.send_slice(batch, spans) {
+                debug!(error = %e, "trace not sent");
+            }
+        });
     }
 }
 
@@ -398,8 +419,9 @@ fn record(
     if let Err(e) = result {
         warn!(topic, error = %e, "callback failed; input dropped");
     }
-    profiler.record(
+    profiler.record_span(
         id,
+        started,
         started.elapsed().as_nanos() as u64,
         age,
         result.is_err(),
@@ -727,7 +749,7 @@ impl<S: 'static> Executor<S> {
                 next_heartbeat = now + HEARTBEAT_PERIOD;
             }
             if now >= next_profile {
-                rt.send_profile(&profiler);
+                rt.send_profile(&mut profiler);
                 next_profile = now + PROFILE_PERIOD;
             }
             if let Some(reason) = rt.ctx.stop.take() {
@@ -735,7 +757,7 @@ impl<S: 'static> Executor<S> {
             }
         };
 
-        rt.send_profile(&profiler);
+        rt.send_profile(&mut profiler);
         rt.send_heartbeat(service_state::STOPPING);
         info!(?reason, "stopped");
         Ok(reason)

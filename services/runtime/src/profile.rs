@@ -1,8 +1,12 @@
 //! Per-callback processing time and message age, as HDR histograms, summarised into
-//! [`ProfileReport`]s for `sys/profile`.
+//! [`ProfileReport`]s for `sys/profile`; and every callback run as a [`Span`] for `sys/trace`.
+
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use hdrhistogram::Histogram;
-use ipc_types::{Name, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport};
+use ipc_types::{
+    Name, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport, SPAN_BATCH_MAX, Span, span_flag,
+};
 
 /// Largest value a histogram tracks (60 s); larger ones are clamped.
 const MAX_TRACKED_NS: u64 = 60_000_000_000;
@@ -66,13 +70,25 @@ pub struct CallbackId(usize);
 pub struct Profiler {
     total: CallbackStats,
     callbacks: Vec<CallbackStats>,
+    /// Spans since the last [`Profiler::take_spans`], at most [`SPAN_BATCH_MAX`].
+    spans: Vec<Span>,
+    spans_dropped: u32,
+    /// A monotonic instant and the wall clock at that instant: spans are timed monotonically and
+    /// stamped in wall time, so traces of different processes line up.
+    epoch: (Instant, u64),
 }
 
 impl Default for Profiler {
     fn default() -> Self {
+        let wall_ns = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
         Self {
             total: CallbackStats::new("total"),
             callbacks: Vec::new(),
+            spans: Vec::with_capacity(SPAN_BATCH_MAX),
+            spans_dropped: 0,
+            epoch: (Instant::now(), wall_ns),
         }
     }
 }
@@ -96,6 +112,38 @@ impl Profiler {
                 s.errors += 1;
             }
         }
+    }
+
+    /// Records one callback run that started at `started`: its statistics and its span.
+    pub fn record_span(
+        &mut self,
+        id: CallbackId,
+        started: Instant,
+        proc_ns: u64,
+        age_ns: Option<u64>,
+        failed: bool,
+    ) {
+        self.record(id, proc_ns, age_ns, failed);
+        if self.spans.len() >= SPAN_BATCH_MAX {
+            self.spans_dropped = self.spans_dropped.saturating_add(1);
+            return;
+        }
+        let since_epoch = started.saturating_duration_since(self.epoch.0).as_nanos() as u64;
+        self.spans.push(Span {
+            start_ns: self.epoch.1 + since_epoch,
+            dur_ns: proc_ns.min(u32::MAX as u64) as u32,
+            entry: id.0.min(u16::MAX as usize) as u16,
+            flags: if failed { span_flag::FAILED } else { 0 },
+        });
+    }
+
+    /// Hands the spans recorded since the previous call, and how many did not fit, to `f`; then
+    /// starts a new batch.
+    pub fn drain_spans<R>(&mut self, f: impl FnOnce(&[Span], u32) -> R) -> R {
+        let r = f(&self.spans, self.spans_dropped);
+        self.spans.clear();
+        self.spans_dropped = 0;
+        r
     }
 
     /// Counts a message refused before its callback.
@@ -126,6 +174,44 @@ impl Profiler {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spans_carry_wall_start_duration_and_entry_and_the_excess_is_counted() {
+        let mut p = Profiler::default();
+        let a = p.register("a");
+        let b = p.register("b");
+        let t0 = Instant::now();
+        p.record_span(a, t0, 1_000, None, false);
+        p.record_span(
+            b,
+            t0 + std::time::Duration::from_micros(5),
+            2_000,
+            Some(10),
+            true,
+        );
+        p.drain_spans(|spans, dropped| {
+            assert_eq!(dropped, 0);
+            assert_eq!(spans.len(), 2);
+            assert_eq!(
+                (spans[0].entry, spans[0].dur_ns, spans[0].flags),
+                (0, 1_000, 0)
+            );
+            assert_eq!((spans[1].entry, spans[1].flags), (1, span_flag::FAILED));
+            assert_eq!(spans[1].start_ns - spans[0].start_ns, 5_000);
+            // Wall-clock stamps: after 2020-01-01.
+            assert!(spans[0].start_ns > 1_577_836_800_000_000_000);
+        });
+        for _ in 0..SPAN_BATCH_MAX + 3 {
+            p.record_span(a, t0, 1, None, false);
+        }
+        p.drain_spans(|spans, dropped| {
+            assert_eq!(spans.len(), SPAN_BATCH_MAX);
+            assert_eq!(dropped, 3);
+        });
+        p.drain_spans(|spans, dropped| assert_eq!((spans.len(), dropped), (0, 0)));
+        // Statistics still count every run.
+        assert_eq!(p.entry("a").unwrap().count, 1 + SPAN_BATCH_MAX as u64 + 3);
+    }
 
     #[test]
     fn percentiles_and_counts_reach_the_report() {

@@ -12,6 +12,9 @@ pub const PROFILE: &str = "sys/profile";
 /// The simulator's clock.
 pub const CLOCK: &str = "sys/clock";
 
+/// Every callback run of every service as spans, once a second (`SpanBatch`).
+pub const TRACE: &str = "sys/trace";
+
 /// Most processes in one run (services plus orchestrator and tools).
 pub const MAX_PROCESSES: usize = 48;
 
@@ -48,6 +51,20 @@ pub fn clock() -> Qos {
         buffer: 4,
         history: 1,
         max_nodes: MAX_PROCESSES + 4,
+        ..Qos::default()
+    }
+}
+
+/// QoS of `sys/trace`: every process publishes a batch of spans once a second, the recorder and
+/// tools listen. A short queue: a batch is up to 64 KiB and a slow reader only loses old batches.
+pub fn trace() -> Qos {
+    Qos {
+        max_publishers: MAX_PROCESSES,
+        max_subscribers: 4,
+        buffer: 4,
+        history: 0,
+        max_nodes: MAX_PROCESSES + 4,
+        initial_max_len: 512,
         ..Qos::default()
     }
 }

@@ -22,6 +22,37 @@ use seeker_sim::world::{World, WorldConfig, WorldSource};
 
 use crate::report::{BenchReport, BenchResult, Ratio};
 
+/// What the runtime adds to every callback: two clock reads, two HDR histogram records (the
+/// callback's and the total) and one span. Samples are the mean of 1000 consecutive callbacks.
+fn profiling_overhead_ns() -> Vec<u64> {
+    use seeker_runtime::profile::Profiler;
+    const BATCH: u64 = 1000;
+    let mut p = Profiler::default();
+    let ids: Vec<_> = (0..8).map(|i| p.register(&format!("cb{i}"))).collect();
+    (0..300)
+        .map(|k| {
+            let t0 = Instant::now();
+            for i in 0..BATCH {
+                let started = Instant::now();
+                let proc_ns = started.elapsed().as_nanos() as u64;
+                p.record_span(
+                    ids[(i % 8) as usize],
+                    started,
+                    proc_ns,
+                    Some(1_000 + i),
+                    false,
+                );
+            }
+            let per = t0.elapsed().as_nanos() as u64 / BATCH;
+            // A new span batch every 4 samples, as the runtime sends one every second.
+            if k % 4 == 0 {
+                p.drain_spans(|s, _| s.len());
+            }
+            per
+        })
+        .collect()
+}
+
 /// Options of [`run`].
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -260,9 +291,15 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
     let _ = std::fs::remove_dir_all(&dir);
     let recorded = Duration::from_nanos(end_ns);
     let cpu_pct = cpu_ns as f64 / recorded.as_nanos() as f64 * 100.0;
+    let profiling_ns = profiling_overhead_ns();
     Ok(BenchReport {
         bench: "record".into(),
         results: vec![
+            BenchResult::from_ns(
+                "profiling per callback (timing + histograms + span)",
+                "us",
+                &profiling_ns,
+            ),
             summarize(
                 &format!("depth {w}x{h}/{} encode+write", opts.depth_decimation),
                 &depth_ns,
