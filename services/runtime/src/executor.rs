@@ -98,9 +98,28 @@ pub struct Ctx {
     clock: Clock,
     stop: Option<StopReason>,
     control: Publisher<Control>,
+    /// Stages timed inside the current callback, handed to the profiler after it returns.
+    stages: Vec<(&'static str, Instant, u64)>,
 }
 
 impl Ctx {
+    /// Times `f` as the stage `name` of the current callback. Stages are profiled like callbacks
+    /// (`stage:<name>` in `sys/profile`, spans on `sys/trace`), so one callback that does several
+    /// things — map update, frontier extraction, rendering (thesis Table 5.4) — reports each.
+    pub fn stage<R>(&mut self, name: &'static str, f: impl FnOnce() -> R) -> R {
+        let started = Instant::now();
+        let r = f();
+        self.record_stage(name, started);
+        r
+    }
+
+    /// Records the stage `name` that ran from `started` until now, for stages whose code needs
+    /// the context itself.
+    pub fn record_stage(&mut self, name: &'static str, started: Instant) {
+        let dur = started.elapsed().as_nanos() as u64;
+        self.stages.push((name, started, dur));
+    }
+
     /// Service instance name.
     pub fn service(&self) -> &str {
         &self.service
@@ -203,6 +222,7 @@ impl Runtime {
             clock,
             stop: None,
             control: control_pub,
+            stages: Vec::new(),
         };
         Ok(Self {
             node,
@@ -410,6 +430,7 @@ fn age_of(now_ns: u64, stamp_ns: u64) -> Option<u64> {
 
 fn record(
     profiler: &mut Profiler,
+    ctx: &mut Ctx,
     id: CallbackId,
     started: Instant,
     age: Option<u64>,
@@ -426,6 +447,10 @@ fn record(
         age,
         result.is_err(),
     );
+    for (name, at, dur) in ctx.stages.drain(..) {
+        let sid = profiler.stage(name);
+        profiler.record_span(sid, at, dur, None, false);
+    }
 }
 
 impl<S: 'static> Executor<S> {
@@ -456,7 +481,7 @@ impl<S: 'static> Executor<S> {
                         let started = Instant::now();
                         let age = age_of(ctx.now_ns(), msg.header().stamp_ns);
                         let r = f(state, ctx, &msg);
-                        record(profiler, id, started, age, &r, sub.topic());
+                        record(profiler, ctx, id, started, age, &r, sub.topic());
                         handled += 1;
                     }
                     Ok(None) => break,
@@ -508,7 +533,7 @@ impl<S: 'static> Executor<S> {
                         let age = age_of(ctx.now_ns(), sample.header().header().stamp_ns);
                         let r = f(state, ctx, &sample);
                         drop(sample);
-                        record(profiler, id, started, age, &r, sub.topic());
+                        record(profiler, ctx, id, started, age, &r, sub.topic());
                         handled += 1;
                     }
                     Ok(None) => break,
@@ -735,7 +760,7 @@ impl<S: 'static> Executor<S> {
                     if now_ns >= t.next_ns {
                         let started = Instant::now();
                         let r = (t.f)(state, &mut rt.ctx);
-                        record(&mut profiler, t.id, started, None, &r, "timer");
+                        record(&mut profiler, &mut rt.ctx, t.id, started, None, &r, "timer");
                         // Skip missed periods instead of bursting to catch up.
                         let missed = (now_ns - t.next_ns) / t.period_ns;
                         t.next_ns += (missed + 1) * t.period_ns;

@@ -100,6 +100,18 @@ impl Profiler {
         CallbackId(self.callbacks.len() - 1)
     }
 
+    /// The entry of stage `name` (`stage:<name>`), registered on first use.
+    pub fn stage(&mut self, name: &str) -> CallbackId {
+        let known = self
+            .callbacks
+            .iter()
+            .position(|c| c.name.strip_prefix("stage:") == Some(name));
+        match known {
+            Some(i) => CallbackId(i),
+            None => self.register(&format!("stage:{name}")),
+        }
+    }
+
     /// Records one callback run; `age_ns` is the message age at receipt, if it has one.
     pub fn record(&mut self, id: CallbackId, proc_ns: u64, age_ns: Option<u64>, failed: bool) {
         let proc_ns = proc_ns.clamp(1, MAX_TRACKED_NS);

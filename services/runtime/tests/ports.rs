@@ -369,3 +369,75 @@ fn a_depth_image_round_trips_zero_copy_in_place() {
     assert_eq!(got.payload()[100], 0.1);
     assert_eq!(got.header().camera.width, w);
 }
+
+#[test]
+fn stages_inside_a_callback_are_profiled_and_traced_as_their_own_entries() {
+    use ipc_types::{ProfileReport, Span, SpanBatch};
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let iso = IsolatedEnv::new("rtst");
+    let watcher = Runtime::new(RuntimeOptions::new("watcher", iso.env.clone())).unwrap();
+    let profiles = watcher
+        .subscriber::<ProfileReport>(topics::PROFILE, topics::many_to_few())
+        .unwrap();
+    let traces = watcher
+        .slice_subscriber::<SpanBatch>(topics::TRACE, topics::trace())
+        .unwrap();
+    let env = iso.env.clone();
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_flag = stop.clone();
+    let h = thread::spawn(move || {
+        let rt = Runtime::new(RuntimeOptions::new("staged", env)).unwrap();
+        let mut exec = Executor::new();
+        exec.every("work", Duration::from_millis(20), move |_: &mut (), ctx| {
+            ctx.stage("inner", || thread::sleep(Duration::from_millis(2)));
+            if stop_flag.load(Ordering::Relaxed) {
+                ctx.request_stop();
+            }
+            Ok(())
+        });
+        exec.run(rt, &mut ()).unwrap();
+    });
+    // Samples of a publisher that is gone cannot be read: collect while the service runs.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let mut profile = None;
+    let mut spans: Vec<Span> = Vec::new();
+    while Instant::now() < deadline && (profile.is_none() || spans.is_empty()) {
+        while let Ok(Some(p)) = profiles.receive() {
+            if p.service.as_str() == "staged" {
+                profile = Some(p);
+            }
+        }
+        while let Ok(Some(b)) = traces.receive() {
+            if b.header().service.as_str() == "staged" {
+                spans.extend_from_slice(b.payload());
+            }
+        }
+        thread::sleep(Duration::from_millis(50));
+    }
+    stop.store(true, Ordering::Relaxed);
+    h.join().unwrap();
+    let p = profile.expect("a profile within 10 s");
+    let entries = &p.entries[..p.entry_count as usize];
+    let work = entries
+        .iter()
+        .position(|e| e.name.as_str() == "work")
+        .unwrap();
+    let inner = entries
+        .iter()
+        .position(|e| e.name.as_str() == "stage:inner")
+        .expect("the stage has its own entry");
+    assert!(entries[inner].count >= 10, "{:?}", entries[inner]);
+    assert!(entries[inner].proc_p50_ns >= 2_000_000);
+    // The stage is part of the callback that ran it.
+    assert!(entries[work].proc_p50_ns >= entries[inner].proc_p50_ns);
+    let inner_spans: Vec<_> = spans.iter().filter(|s| s.entry as usize == inner).collect();
+    let work_spans: Vec<_> = spans.iter().filter(|s| s.entry as usize == work).collect();
+    assert!(!inner_spans.is_empty());
+    assert_eq!(inner_spans.len(), work_spans.len());
+    // Each stage span lies inside the span of the callback that ran it.
+    for (i, w) in inner_spans.iter().zip(&work_spans) {
+        assert!(i.start_ns >= w.start_ns);
+        assert!(i.start_ns + u64::from(i.dur_ns) <= w.start_ns + u64::from(w.dur_ns) + 1_000);
+    }
+}
