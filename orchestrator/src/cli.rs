@@ -295,6 +295,7 @@ fn run(args: RunArgs) -> i32 {
                     }
                 }
             }
+            eprint!("{}", crate::budget::table(&report.latency_budget));
             eprintln!(
                 "seeker: run {:?}: {}",
                 report.run.outcome.expect("finished"),

@@ -9,6 +9,7 @@
 //! - [`report`]: the run's `report.json`.
 //! - [`registry`]: the roles a service process can play.
 
+pub mod budget;
 pub mod cli;
 pub mod pipeline;
 pub mod process;

@@ -133,6 +133,8 @@ pub struct RunSummary {
 pub struct Report {
     pub run: RunSummary,
     pub services: BTreeMap<String, ServiceReport>,
+    /// Table 5.4 of the thesis beside this run's figures (filled when the run finishes).
+    pub latency_budget: Vec<crate::budget::BudgetRow>,
 }
 
 impl Report {
@@ -148,6 +150,7 @@ impl Report {
                 duration_s: 0.0,
             },
             services: BTreeMap::new(),
+            latency_budget: Vec::new(),
         }
     }
 
@@ -156,6 +159,7 @@ impl Report {
         self.run.reason = reason;
         self.run.exit_code = exit_code;
         self.run.duration_s = took.as_secs_f64();
+        self.latency_budget = crate::budget::budget(&self.services);
     }
 
     /// Writes `dir/report.json`, creating `dir`.
