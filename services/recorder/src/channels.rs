@@ -31,6 +31,22 @@ pub enum TopicKind {
     Heartbeat,
     /// `SpanBatch` + `[Span]` → JSON (`spans` as `[start_ns, dur_ns, entry, flags]` rows).
     Trace,
+    /// `SceneGraph` + `[SceneElement]` → `foxglove.SceneUpdate` (rooms, objects, viewpoints, edges).
+    Scene,
+    /// `FrontierList` + `[Frontier]` → `foxglove.SceneUpdate` (candidate spheres).
+    Frontiers,
+    /// `VlmRequest` + `[VlmCandidate]` → JSON.
+    VlmRequest,
+    /// `VlmAnswer` → JSON.
+    VlmAnswer,
+    /// `Waypoint` → JSON.
+    Waypoint,
+    /// `MissionStatus` → JSON.
+    MissionStatus,
+    /// `Task` → JSON.
+    Task,
+    /// `SceneEvent` → JSON.
+    SceneEvent,
 }
 
 /// The kind of a topic the recorder knows, by name.
@@ -41,8 +57,16 @@ pub fn kind_of(topic: &str) -> Option<TopicKind> {
         "raw/rgb" | "sensor/rgb" | "map/crop" => Rgb,
         "raw/scan" | "sensor/scan" => Scan,
         "raw/odom" | "sensor/odom" => Odometry,
-        "sim/truth_pose" | "sensor/pose" => Pose,
-        "map/bev" => Grid,
+        "sim/truth_pose" | "sensor/pose" | "decision/goal" => Pose,
+        "map/bev" | "graph/rooms" => Grid,
+        "graph/scene" => Scene,
+        "map/frontiers" => Frontiers,
+        "vlm/request" => VlmRequest,
+        "vlm/answer" => VlmAnswer,
+        "decision/waypoint" => Waypoint,
+        "mission/status" => MissionStatus,
+        "mission/task" => Task,
+        "graph/events" => SceneEvent,
         "raw/detections" | "sensor/detections" => Detections,
         topics::CLOCK => Clock,
         topics::PROFILE => Profile,
@@ -124,6 +148,18 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
         TopicKind::Profile => ("json", json_schema("seeker.ProfileReport", PROFILE_SCHEMA)),
         TopicKind::Heartbeat => ("json", json_schema("seeker.Heartbeat", HEARTBEAT_SCHEMA)),
         TopicKind::Trace => ("json", json_schema("seeker.SpanBatch", TRACE_SCHEMA)),
+        TopicKind::Scene | TopicKind::Frontiers => {
+            ("protobuf", foxglove_schema::<fg::SceneUpdate>())
+        }
+        TopicKind::VlmRequest => ("json", json_schema("seeker.VlmRequest", VLM_REQUEST_SCHEMA)),
+        TopicKind::VlmAnswer => ("json", json_schema("seeker.VlmAnswer", VLM_ANSWER_SCHEMA)),
+        TopicKind::Waypoint => ("json", json_schema("seeker.Waypoint", WAYPOINT_SCHEMA)),
+        TopicKind::MissionStatus => (
+            "json",
+            json_schema("seeker.MissionStatus", MISSION_STATUS_SCHEMA),
+        ),
+        TopicKind::Task => ("json", json_schema("seeker.Task", TASK_SCHEMA)),
+        TopicKind::SceneEvent => ("json", json_schema("seeker.SceneEvent", SCENE_EVENT_SCHEMA)),
     };
     ChannelSpec {
         topic: topic.to_owned(),
@@ -135,6 +171,18 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
 const HEARTBEAT_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.Heartbeat","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"state":{"type":"string","enum":["starting","running","stopping","unknown"]},"uptime_ns":{"type":"integer"}},"required":["stamp_ns","seq","service","pid","state","uptime_ns"]}"##;
 
 const TRACE_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.SpanBatch","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"dropped":{"type":"integer"},"spans":{"type":"array","description":"[start_ns (wall, Unix epoch), dur_ns, entry index into the service's profile entries, flags (1 = failed)]","items":{"type":"array","items":{"type":"integer"},"minItems":4,"maxItems":4}}},"required":["stamp_ns","service","pid","spans"]}"##;
+
+const VLM_REQUEST_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.VlmRequest","type":"object","properties":{"stamp_ns":{"type":"integer"},"request_id":{"type":"integer"},"kind":{"type":"integer","description":"1 next-room, 2 early-stop, 3 verify-target, 4 select-candidate, 5 pixel-goal"},"flags":{"type":"integer"},"graph_revision":{"type":"integer"},"image_seq":{"type":"integer"},"target":{"type":"string"},"attribute":{"type":"string"},"relation":{"type":"string"},"relation_object":{"type":"string"},"instruction":{"type":"string"},"subject_id":{"type":"integer"},"current_room":{"type":"integer"},"robot":{"type":"array","items":{"type":"number"}},"elapsed_s":{"type":"number"},"deadline_ms":{"type":"integer"},"candidates":{"type":"array","items":{"type":"object","properties":{"id":{"type":"integer"},"kind":{"type":"integer"},"ref_id":{"type":"integer"},"x_m":{"type":"number"},"y_m":{"type":"number"},"geometry":{"type":"array","items":{"type":"number"}},"distance_m":{"type":"number"},"birth_frame_seq":{"type":"integer"}}}}},"required":["stamp_ns","request_id","kind","candidates"]}"##;
+
+const VLM_ANSWER_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.VlmAnswer","type":"object","properties":{"stamp_ns":{"type":"integer"},"request_id":{"type":"integer"},"kind":{"type":"integer"},"status":{"type":"integer","description":"1 ok, 2 invalid, 3 timeout, 4 backend error, 5 stale, 6 unsupported, 7 busy"},"choice":{"type":"integer"},"pixel":{"type":"array","items":{"type":"integer"}},"prefetched":{"type":"boolean"},"latency_ms":{"type":"number"},"confidence":{"type":"number"},"prompt_tokens":{"type":"integer"},"completion_tokens":{"type":"integer"},"backend":{"type":"string"},"reason":{"type":"string"}},"required":["stamp_ns","request_id","kind","status","choice"]}"##;
+
+const WAYPOINT_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.Waypoint","type":"object","properties":{"stamp_ns":{"type":"integer"},"decision_id":{"type":"integer"},"kind":{"type":"integer","description":"1 explore, 2 approach target, 3 stop at target, 4 hold"},"ref_id":{"type":"integer"},"x_m":{"type":"number"},"y_m":{"type":"number"},"tolerance_m":{"type":"number"},"yaw_rad":{"type":["number","null"]},"policy":{"type":"string"},"source":{"type":"string"}},"required":["stamp_ns","decision_id","kind","x_m","y_m"]}"##;
+
+const MISSION_STATUS_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.MissionStatus","type":"object","properties":{"stamp_ns":{"type":"integer"},"state":{"type":"integer","description":"1 idle, 2 driving, 3 arrived, 4 stopped at target, 5 stale input, 6 no path"},"decision_id":{"type":"integer"},"remaining_m":{"type":["number","null"]},"travelled_m":{"type":["number","null"]},"map_age_ms":{"type":["number","null"]},"pose_age_ms":{"type":["number","null"]}},"required":["stamp_ns","state"]}"##;
+
+const TASK_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.Task","type":"object","properties":{"stamp_ns":{"type":"integer"},"episode_id":{"type":"integer"},"target":{"type":"string"},"attribute":{"type":"string"},"relation":{"type":"string"},"relation_object":{"type":"string"},"instruction":{"type":"string"},"max_time_s":{"type":"number"},"max_steps":{"type":"integer"}},"required":["stamp_ns","episode_id","target"]}"##;
+
+const SCENE_EVENT_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.SceneEvent","type":"object","properties":{"stamp_ns":{"type":"integer"},"kind":{"type":"integer","description":"1 room finished, 2 new room, 3 target candidate"},"id":{"type":"integer"},"label":{"type":"string"},"position_m":{"type":"array","items":{"type":"number"}},"confidence":{"type":"number"},"revision":{"type":"integer"}},"required":["stamp_ns","kind","id"]}"##;
 
 const CLOCK_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.ClockTick","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"sim_time_ns":{"type":"integer"},"real_time_factor":{"type":"number"}},"required":["stamp_ns","seq","sim_time_ns","real_time_factor"]}"##;
 
@@ -162,6 +210,12 @@ mod tests {
             CLOCK_SCHEMA,
             PROFILE_SCHEMA,
             TRACE_SCHEMA,
+            VLM_REQUEST_SCHEMA,
+            VLM_ANSWER_SCHEMA,
+            WAYPOINT_SCHEMA,
+            MISSION_STATUS_SCHEMA,
+            TASK_SCHEMA,
+            SCENE_EVENT_SCHEMA,
             DETECTIONS_SCHEMA,
         ] {
             serde_json::from_str::<serde_json::Value>(s).unwrap();

@@ -25,7 +25,7 @@ pub enum EncodeError {
     Json(#[from] serde_json::Error),
 }
 
-fn timestamp(stamp_ns: u64) -> fg::Timestamp {
+pub(crate) fn timestamp(stamp_ns: u64) -> fg::Timestamp {
     let sec = u32::try_from(stamp_ns / 1_000_000_000).unwrap_or(u32::MAX);
     fg::Timestamp::new(sec, (stamp_ns % 1_000_000_000) as u32)
 }
@@ -46,7 +46,7 @@ fn pose(p: &Pose3) -> fg::Pose {
     }
 }
 
-fn protobuf<T: Encode>(msg: &T) -> Result<Vec<u8>, EncodeError> {
+pub(crate) fn protobuf<T: Encode>(msg: &T) -> Result<Vec<u8>, EncodeError> {
     let mut buf = Vec::with_capacity(msg.encoded_len().unwrap_or(64));
     msg.encode(&mut buf).map_err(|e| EncodeError::Protobuf {
         detail: e.to_string(),
@@ -54,7 +54,7 @@ fn protobuf<T: Encode>(msg: &T) -> Result<Vec<u8>, EncodeError> {
     Ok(buf)
 }
 
-fn check_len(got: usize, expected: usize) -> Result<(), EncodeError> {
+pub(crate) fn check_len(got: usize, expected: usize) -> Result<(), EncodeError> {
     if got < expected {
         return Err(EncodeError::Length { got, expected });
     }

@@ -14,6 +14,7 @@
 pub mod channels;
 pub mod config;
 pub mod encode;
+pub mod encode_nav;
 pub mod read;
 pub mod service;
 pub mod writer;

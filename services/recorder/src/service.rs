@@ -6,8 +6,9 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use ipc_types::{
-    ClockTick, DepthImage, Detections, GridMap, Heartbeat, LaserScan, Odometry, PoseStamped,
-    ProfileReport, RgbImage, SpanBatch,
+    ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, LaserScan, MissionStatus,
+    Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent, SceneGraph, SpanBatch, Task,
+    VlmAnswer, VlmRequest, Waypoint,
 };
 use seeker_runtime::{
     CallbackResult, Ctx, Executor, Runtime, RuntimeOptions, ServiceArgs, ServiceResult, StopReason,
@@ -18,6 +19,7 @@ use tracing::{error, info, warn};
 use crate::channels::{ChannelSpec, TopicKind, channel_spec, odom_child_frame, qos_of};
 use crate::config::{Config, Resolved};
 use crate::encode::{self, EncodeError};
+use crate::encode_nav;
 use crate::read::recover_leftovers;
 use crate::writer::{
     Record, RecordQueue, Recording, Stats, WriterOptions, free_path, spawn_writer,
@@ -171,6 +173,76 @@ fn subscribe(
         TopicKind::Heartbeat => {
             exec.on_message(rt.subscriber::<Heartbeat>(topic, q)?, move |s, ctx, m| {
                 s.push(ctx, channel, m.header.stamp_ns, encode::heartbeat(m))
+            });
+        }
+        TopicKind::Scene => {
+            exec.on_slice(
+                rt.slice_subscriber::<SceneGraph>(topic, q)?,
+                w,
+                move |s, ctx, x| {
+                    let h = x.header();
+                    s.push(
+                        ctx,
+                        channel,
+                        h.header.stamp_ns,
+                        encode_nav::scene(h, x.payload()),
+                    )
+                },
+            );
+        }
+        TopicKind::Frontiers => {
+            exec.on_slice(
+                rt.slice_subscriber::<FrontierList>(topic, q)?,
+                w,
+                move |s, ctx, x| {
+                    let h = x.header();
+                    let bytes = encode_nav::frontiers(h, x.payload());
+                    s.push(ctx, channel, h.header.stamp_ns, bytes)
+                },
+            );
+        }
+        TopicKind::VlmRequest => {
+            exec.on_slice(
+                rt.slice_subscriber::<VlmRequest>(topic, q)?,
+                w,
+                move |s, ctx, x| {
+                    let h = x.header();
+                    let bytes = encode_nav::vlm_request(h, x.payload());
+                    s.push(ctx, channel, h.header.stamp_ns, bytes)
+                },
+            );
+        }
+        TopicKind::VlmAnswer => {
+            exec.on_message(rt.subscriber::<VlmAnswer>(topic, q)?, move |s, ctx, m| {
+                s.push(ctx, channel, m.header.stamp_ns, encode_nav::vlm_answer(m))
+            });
+        }
+        TopicKind::Waypoint => {
+            exec.on_message(rt.subscriber::<Waypoint>(topic, q)?, move |s, ctx, m| {
+                s.push(ctx, channel, m.header.stamp_ns, encode_nav::waypoint(m))
+            });
+        }
+        TopicKind::MissionStatus => {
+            exec.on_message(
+                rt.subscriber::<MissionStatus>(topic, q)?,
+                move |s, ctx, m| {
+                    s.push(
+                        ctx,
+                        channel,
+                        m.header.stamp_ns,
+                        encode_nav::mission_status(m),
+                    )
+                },
+            );
+        }
+        TopicKind::Task => {
+            exec.on_message(rt.subscriber::<Task>(topic, q)?, move |s, ctx, m| {
+                s.push(ctx, channel, m.header.stamp_ns, encode_nav::task(m))
+            });
+        }
+        TopicKind::SceneEvent => {
+            exec.on_message(rt.subscriber::<SceneEvent>(topic, q)?, move |s, ctx, m| {
+                s.push(ctx, channel, m.header.stamp_ns, encode_nav::scene_event(m))
             });
         }
         TopicKind::Trace => {
