@@ -96,6 +96,11 @@ restart = {{ policy = "never" }}
         lost_ns / 1_000_000
     );
 
+    // The reference Python reader opens the recovered file too, and counts match.
+    if let Some(counts) = python_counts(&file) {
+        assert_eq!(counts.get("sys/heartbeat"), Some(&heartbeats), "{counts:?}");
+    }
+
     let info_out = Command::new(SEEKER)
         .args(["mcap", "info", file.to_str().expect("utf-8 path")])
         .output()
@@ -233,4 +238,93 @@ fn profiling_a_file_that_is_not_a_recording_fails_with_the_reason() {
         eprintln!("skipping the foreign-file case: ../shared/data is absent");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Decodes every message of `file` with the Python `mcap` reader and `mcap-protobuf-support`
+/// (`tests/python/read_mcap.py`) and returns the messages per topic; `None`, with a message, where
+/// no Python with both packages is available (`.ci/run` installs them in a venv and sets
+/// `SEEKER_PYTHON`).
+fn python_counts(file: &std::path::Path) -> Option<std::collections::BTreeMap<String, u64>> {
+    let python = std::env::var("SEEKER_PYTHON").unwrap_or_else(|_| "python3".into());
+    let probe = Command::new(&python)
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        eprintln!(
+            "skipping the Python MCAP check: {python} with the mcap and mcap-protobuf-support \
+             packages is unavailable (set SEEKER_PYTHON)"
+        );
+        return None;
+    }
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("python/read_mcap.py");
+    let out = Command::new(&python)
+        .arg(script)
+        .arg(file)
+        .output()
+        .expect("run the Python reader");
+    assert!(
+        out.status.success(),
+        "the Python MCAP reader refused {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("the reader prints JSON");
+    Some(
+        v["counts"]
+            .as_object()
+            .expect("counts")
+            .iter()
+            .map(|(k, n)| (k.clone(), n.as_u64().expect("count")))
+            .collect(),
+    )
+}
+
+#[test]
+fn a_recording_of_the_sensor_pipeline_decodes_in_the_python_reader_with_matching_counts() {
+    let t = TestRun::new("itrecpy");
+    let services = r#"
+[services.sim]
+role = "sim"
+settings = { world = "generated:1", robot = "wheeled", speed = 1.0, max_episode_s = 3.0 }
+
+[services.sensor_ingest]
+role = "sensor_ingest"
+after = ["sim"]
+settings = { robot = "wheeled" }
+
+[services.recorder]
+role = "recorder"
+after = ["sensor_ingest"]
+settings = { name = "py" }
+"#;
+    t.pipeline("max_duration_s = 30.0\nclock = \"sim\"", services);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(60)), 0, "{}", t.log());
+    let file = t.dir.join("out/recordings/py.mcap");
+    let info = seeker_recorder::read::validate(&file).unwrap_or_else(|e| panic!("{e}"));
+    let Some(counts) = python_counts(&file) else {
+        return;
+    };
+    for c in &info.channels {
+        assert_eq!(
+            counts.get(&c.topic),
+            Some(&c.messages),
+            "{}: {counts:?}",
+            c.topic
+        );
+    }
+    // Foxglove protobuf channels (images, scans, transforms, poses) were among them.
+    for topic in [
+        "sensor/depth",
+        "sensor/rgb",
+        "sensor/scan",
+        "sensor/odom",
+        "sim/truth_pose",
+    ] {
+        assert!(
+            counts.get(topic).is_some_and(|&n| n > 0),
+            "{topic}: {counts:?}"
+        );
+    }
+    t.assert_nothing_left();
 }
