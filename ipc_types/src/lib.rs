@@ -52,8 +52,9 @@ pub use name::{Name, Text};
 pub use pose::{Pose3, PoseStamped, Twist2};
 pub use scan::LaserScan;
 pub use system::{
-    ClockTick, Control, Heartbeat, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport, RawBytes,
-    SPAN_BATCH_MAX, Span, SpanBatch, control_command, service_state, span_flag,
+    ClockTick, Control, Heartbeat, LogRecord, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport,
+    RawBytes, SPAN_BATCH_MAX, Span, SpanBatch, control_command, log_level, service_state,
+    span_flag,
 };
 pub use vlm::{
     VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_kind, vlm_flag, vlm_kind,

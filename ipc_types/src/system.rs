@@ -6,7 +6,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use crate::{
     header::{MsgHeader, SliceMessage},
     impl_message,
-    name::Name,
+    name::{Name, Text},
 };
 
 /// Values of [`Heartbeat::state`].
@@ -186,3 +186,30 @@ impl SliceMessage for SpanBatch {
         self.count as usize
     }
 }
+
+/// Values of [`LogRecord::level`] (the `foxglove.Log` levels).
+pub mod log_level {
+    pub const DEBUG: u32 = 1;
+    pub const INFO: u32 = 2;
+    pub const WARN: u32 = 3;
+    pub const ERROR: u32 = 4;
+}
+
+/// One log event of a service (`sys/log`), for recordings and remote viewers; the service's
+/// stderr keeps the full text.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.LogRecord.v1")]
+pub struct LogRecord {
+    pub header: MsgHeader,
+    /// A [`log_level`] value.
+    pub level: u32,
+    /// Source line of the event (0 = unknown).
+    pub line: u32,
+    pub service: Name,
+    /// Module that logged, truncated to 32 bytes.
+    pub target: Name,
+    /// Message and fields (`"frame dropped reason=NaN depth"`), truncated to 256 bytes.
+    pub message: Text,
+}
+impl_message!(LogRecord, 1);

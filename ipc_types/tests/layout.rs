@@ -425,3 +425,16 @@ fn the_trace_layouts_are_pinned() {
     });
     assert_eq!(SPAN_BATCH_MAX, 4096);
 }
+
+#[test]
+fn the_log_layout_is_pinned() {
+    pin::<LogRecord>(416, 8, "seeker.LogRecord.v1");
+    offsets!(LogRecord {
+        header: 0,
+        level: 88,
+        line: 92,
+        service: 96,
+        target: 128,
+        message: 160
+    });
+}

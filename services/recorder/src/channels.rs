@@ -47,6 +47,8 @@ pub enum TopicKind {
     Task,
     /// `SceneEvent` → JSON.
     SceneEvent,
+    /// `LogRecord` → `foxglove.Log`.
+    Log,
 }
 
 /// The kind of a topic the recorder knows, by name.
@@ -72,6 +74,7 @@ pub fn kind_of(topic: &str) -> Option<TopicKind> {
         topics::PROFILE => Profile,
         topics::HEARTBEAT => Heartbeat,
         topics::TRACE => Trace,
+        topics::LOG => Log,
         _ => return None,
     })
 }
@@ -80,7 +83,7 @@ pub fn kind_of(topic: &str) -> Option<TopicKind> {
 /// minimum requirements and the first opener fixes them.
 pub fn qos_of(topic: &str) -> Qos {
     match topic {
-        topics::HEARTBEAT | topics::PROFILE => topics::many_to_few(),
+        topics::HEARTBEAT | topics::PROFILE | topics::LOG => topics::many_to_few(),
         topics::CLOCK => topics::clock(),
         topics::TRACE => topics::trace(),
         "raw/odom" | "sim/truth_pose" => Qos {
@@ -148,6 +151,7 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
         TopicKind::Profile => ("json", json_schema("seeker.ProfileReport", PROFILE_SCHEMA)),
         TopicKind::Heartbeat => ("json", json_schema("seeker.Heartbeat", HEARTBEAT_SCHEMA)),
         TopicKind::Trace => ("json", json_schema("seeker.SpanBatch", TRACE_SCHEMA)),
+        TopicKind::Log => ("protobuf", foxglove_schema::<fg::Log>()),
         TopicKind::Scene | TopicKind::Frontiers => {
             ("protobuf", foxglove_schema::<fg::SceneUpdate>())
         }

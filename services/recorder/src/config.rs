@@ -61,6 +61,7 @@ pub const DEFAULT_TOPICS: &[&str] = &[
     "sys/clock",
     "sys/profile",
     "sys/trace",
+    "sys/log",
     "sys/heartbeat",
 ];
 

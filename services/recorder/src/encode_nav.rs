@@ -4,8 +4,8 @@
 
 use foxglove::messages as fg;
 use ipc_types::{
-    Frontier, FrontierList, MissionStatus, SceneElement, SceneEvent, SceneGraph, Task, VlmAnswer,
-    VlmCandidate, VlmRequest, Waypoint, edge_kind, scene_flag, scene_kind,
+    Frontier, FrontierList, LogRecord, MissionStatus, SceneElement, SceneEvent, SceneGraph, Task,
+    VlmAnswer, VlmCandidate, VlmRequest, Waypoint, edge_kind, log_level, scene_flag, scene_kind,
 };
 use serde::Serialize;
 use serde_json::json;
@@ -234,6 +234,25 @@ pub fn frontiers(h: &FrontierList, list: &[Frontier]) -> Result<Vec<u8>, EncodeE
     })
 }
 
+/// A service's log event as `foxglove.Log` (name = service, file = module).
+pub fn log(r: &LogRecord) -> Result<Vec<u8>, EncodeError> {
+    let level = match r.level {
+        log_level::DEBUG => fg::log::Level::Debug,
+        log_level::INFO => fg::log::Level::Info,
+        log_level::WARN => fg::log::Level::Warning,
+        log_level::ERROR => fg::log::Level::Error,
+        _ => fg::log::Level::Unknown,
+    };
+    protobuf(&fg::Log {
+        timestamp: Some(timestamp(r.header.stamp_ns)),
+        level: level as i32,
+        message: r.message.as_str().to_owned(),
+        name: r.service.as_str().to_owned(),
+        file: r.target.as_str().to_owned(),
+        line: r.line,
+    })
+}
+
 #[derive(Serialize)]
 struct CandidateJson {
     id: u32,
@@ -415,6 +434,23 @@ mod tests {
             ..SceneGraph::default()
         };
         assert!(matches!(scene(&bad, &els), Err(EncodeError::Length { .. })));
+    }
+
+    #[test]
+    fn a_log_record_becomes_a_foxglove_log() {
+        let r = LogRecord {
+            level: log_level::WARN,
+            line: 12,
+            service: Name::new("bev_mapper"),
+            target: Name::new("seeker_bev_mapper::service"),
+            message: ipc_types::Text::new("frame dropped reason=NaN depth"),
+            ..LogRecord::default()
+        };
+        let l = fg::Log::decode(log(&r).unwrap().as_slice()).unwrap();
+        assert_eq!(l.level, fg::log::Level::Warning as i32);
+        assert_eq!(l.name, "bev_mapper");
+        assert_eq!(l.message, "frame dropped reason=NaN depth");
+        assert_eq!(l.line, 12);
     }
 
     #[test]

@@ -6,9 +6,9 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use ipc_types::{
-    ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, LaserScan, MissionStatus,
-    Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent, SceneGraph, SpanBatch, Task,
-    VlmAnswer, VlmRequest, Waypoint,
+    ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, LaserScan, LogRecord,
+    MissionStatus, Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent, SceneGraph,
+    SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
 };
 use seeker_runtime::{
     CallbackResult, Ctx, Executor, Runtime, RuntimeOptions, ServiceArgs, ServiceResult, StopReason,
@@ -243,6 +243,11 @@ fn subscribe(
         TopicKind::SceneEvent => {
             exec.on_message(rt.subscriber::<SceneEvent>(topic, q)?, move |s, ctx, m| {
                 s.push(ctx, channel, m.header.stamp_ns, encode_nav::scene_event(m))
+            });
+        }
+        TopicKind::Log => {
+            exec.on_message(rt.subscriber::<LogRecord>(topic, q)?, move |s, ctx, m| {
+                s.push(ctx, channel, m.header.stamp_ns, encode_nav::log(m))
             });
         }
         TopicKind::Trace => {

@@ -7,8 +7,8 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::{
-    ClockTick, Control, Heartbeat, Message, MsgHeader, Name, ProfileReport, SliceMessage,
-    SpanBatch, control_command, service_state,
+    ClockTick, Control, Heartbeat, LogRecord, Message, MsgHeader, Name, ProfileReport,
+    SliceMessage, SpanBatch, control_command, service_state,
 };
 use tracing::{debug, info, warn};
 
@@ -184,6 +184,9 @@ pub struct Runtime {
     heartbeat: Publisher<Heartbeat>,
     profile: Publisher<ProfileReport>,
     trace: SlicePublisher<SpanBatch>,
+    log: Publisher<LogRecord>,
+    /// Log records dropped because the queue or the topic was full, reported once per burst.
+    logs_dropped: u64,
     control: Subscriber<Control>,
     clock: Option<Subscriber<ClockTick>>,
 }
@@ -206,6 +209,7 @@ impl Runtime {
         let heartbeat = Publisher::create(&node, topics::HEARTBEAT, topics::many_to_few())?;
         let profile = Publisher::create(&node, topics::PROFILE, topics::many_to_few())?;
         let trace = SlicePublisher::create(&node, topics::TRACE, topics::trace())?;
+        let log = Publisher::create(&node, topics::LOG, topics::many_to_few())?;
         let control = Subscriber::create(&node, topics::CONTROL, topics::many_to_many())?;
         let control_pub = Publisher::create(&node, topics::CONTROL, topics::many_to_many())?;
         let mode = opts.clock.unwrap_or(opts.env.clock);
@@ -231,6 +235,8 @@ impl Runtime {
             heartbeat,
             profile,
             trace,
+            log,
+            logs_dropped: 0,
             control,
             clock: clock_sub,
         })
@@ -288,6 +294,23 @@ impl Runtime {
         };
         if let Err(e) = self.heartbeat.send(hb) {
             debug!(error = %e, "heartbeat not sent");
+        }
+    }
+
+    /// Publishes the log records queued since the last call on `sys/log`.
+    fn send_logs(&mut self) {
+        let header = self.ctx.header("none");
+        let log = &mut self.log;
+        let mut failed = 0;
+        let dropped = crate::logging::drain_records(|mut r| {
+            r.header = header;
+            if log.send(r).is_err() {
+                failed += 1;
+            }
+        });
+        if dropped + failed > 0 {
+            self.logs_dropped += dropped + failed;
+            debug!(total = self.logs_dropped, "log records dropped");
         }
     }
 
@@ -770,6 +793,7 @@ impl<S: 'static> Executor<S> {
 
             let now = Instant::now();
             if now >= next_heartbeat {
+                rt.send_logs();
                 rt.send_heartbeat(service_state::RUNNING);
                 next_heartbeat = now + HEARTBEAT_PERIOD;
             }
@@ -785,6 +809,7 @@ impl<S: 'static> Executor<S> {
         rt.send_profile(&mut profiler);
         rt.send_heartbeat(service_state::STOPPING);
         info!(?reason, "stopped");
+        rt.send_logs();
         Ok(reason)
     }
 }

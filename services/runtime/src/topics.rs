@@ -15,6 +15,9 @@ pub const CLOCK: &str = "sys/clock";
 /// Every callback run of every service as spans, once a second (`SpanBatch`).
 pub const TRACE: &str = "sys/trace";
 
+/// Every service's log events at INFO and above (`LogRecord`), published every 100 ms.
+pub const LOG: &str = "sys/log";
+
 /// Most processes in one run (services plus orchestrator and tools).
 pub const MAX_PROCESSES: usize = 48;
 
