@@ -12,9 +12,11 @@ use crate::mapper::RobotPose;
 /// Crop edge in pixels (one pixel per cell).
 pub const CROP_PX: usize = 448;
 
-const FREE: [u8; 3] = [255, 255, 255];
-const OCCUPIED: [u8; 3] = [0, 0, 0];
-const UNKNOWN: [u8; 3] = [128, 128, 128];
+pub(crate) const FREE: [u8; 3] = [255, 255, 255];
+pub(crate) const OCCUPIED: [u8; 3] = [0, 0, 0];
+pub(crate) const UNKNOWN: [u8; 3] = [128, 128, 128];
+/// Colour by `(occupied << 1) | explored`.
+const CELL_RGB: [[u8; 3]; 4] = [UNKNOWN, FREE, OCCUPIED, OCCUPIED];
 const FRONTIER: [u8; 3] = [0, 200, 0];
 const ROBOT: [u8; 3] = [230, 0, 0];
 const TRAJECTORY: [u8; 3] = [0, 0, 255];
@@ -74,49 +76,75 @@ impl Canvas<'_> {
     }
 }
 
-/// Renders the crop into `px` (`CROP_PX² · 3` bytes, packed RGB rows).
-pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
-    let n = map.size() as i64;
+/// Lowest map column and row of the crop around `robot` (the crop grid is aligned with the
+/// map's cells).
+fn crop_origin(map: &GlobalMap, robot: &RobotPose) -> (i64, i64) {
     let res = map.resolution_m();
     let half = CROP_PX as f64 / 2.0 * res;
     let (ox, oy) = map.origin_m();
-    // Crop cell grid aligned with the map's cells.
-    let c0 = ((o.robot.x_m - half - ox) / res).round() as i64;
-    let r0 = ((o.robot.y_m - half - oy) / res).round() as i64;
-    let occ = map.occupancy();
-    let exp = map.explored();
-    for row in 0..CROP_PX {
-        let mr = r0 + (CROP_PX - 1 - row) as i64;
-        let line = &mut px[row * CROP_PX * 3..(row + 1) * CROP_PX * 3];
-        if mr < 0 || mr >= n {
-            line.chunks_exact_mut(3)
-                .for_each(|p| p.copy_from_slice(&UNKNOWN));
-            continue;
-        }
-        let base = mr as usize * n as usize;
-        for (col, p) in line.chunks_exact_mut(3).enumerate() {
-            let mc = c0 + col as i64;
-            let rgb = if mc < 0 || mc >= n {
-                UNKNOWN
-            } else {
-                let i = base + mc as usize;
-                if occ[i] != 0 {
-                    OCCUPIED
-                } else if exp[i] != 0 {
-                    FREE
-                } else {
-                    UNKNOWN
-                }
-            };
-            p.copy_from_slice(&rgb);
-        }
-    }
+    (
+        ((robot.x_m - half - ox) / res).round() as i64,
+        ((robot.y_m - half - oy) / res).round() as i64,
+    )
+}
+
+/// Renders the crop into `px` (`CROP_PX² · 3` bytes, packed RGB rows).
+pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
+    render_map_layer(map, &o.robot, px);
+    let res = map.resolution_m();
+    let (ox, oy) = map.origin_m();
+    let (c0, r0) = crop_origin(map, &o.robot);
     let mut cv = Canvas {
         px,
         x0: ox + c0 as f64 * res,
         y1: oy + (r0 + CROP_PX as i64) as f64 * res,
         inv_res: 1.0 / res,
     };
+    draw_overlay(&mut cv, o);
+}
+
+/// The crop's map layer alone: free, occupied and unknown cells around `robot`.
+///
+/// Drawn row by row through a four-entry colour table; the crop columns outside the window are
+/// found once, not per pixel.
+pub fn render_map_layer(map: &GlobalMap, robot: &RobotPose, px: &mut [u8]) {
+    let n = map.size() as i64;
+    let (c0, r0) = crop_origin(map, robot);
+    let occ = map.occupancy();
+    let exp = map.explored();
+    // Columns of the crop that fall inside the map; the rest of each row is unknown.
+    let col_lo = (-c0).clamp(0, CROP_PX as i64) as usize;
+    let col_hi = (n - c0).clamp(col_lo as i64, CROP_PX as i64) as usize;
+    for (row, line) in px[..CROP_PX * CROP_PX * 3]
+        .chunks_exact_mut(CROP_PX * 3)
+        .enumerate()
+    {
+        let mr = r0 + (CROP_PX - 1 - row) as i64;
+        if mr < 0 || mr >= n || col_lo == col_hi {
+            line.chunks_exact_mut(3)
+                .for_each(|p| p.copy_from_slice(&UNKNOWN));
+            continue;
+        }
+        let (left, rest) = line.split_at_mut(col_lo * 3);
+        let (mid, right) = rest.split_at_mut((col_hi - col_lo) * 3);
+        for p in left.chunks_exact_mut(3).chain(right.chunks_exact_mut(3)) {
+            p.copy_from_slice(&UNKNOWN);
+        }
+        let base = mr as usize * n as usize;
+        let m0 = (c0 + col_lo as i64) as usize;
+        let m1 = (c0 + col_hi as i64) as usize;
+        let cells = occ[base + m0..base + m1]
+            .iter()
+            .zip(&exp[base + m0..base + m1]);
+        for (p, (&o, &e)) in mid.chunks_exact_mut(3).zip(cells) {
+            let k = (((o != 0) as usize) << 1) | (e != 0) as usize;
+            p.copy_from_slice(&CELL_RGB[k]);
+        }
+    }
+}
+
+/// Trajectory, field of view, frontiers, goal and robot over the map layer.
+fn draw_overlay(cv: &mut Canvas<'_>, o: &Overlay<'_>) {
     for w in o.trajectory.windows(2) {
         cv.line(w[0], w[1], TRAJECTORY);
     }

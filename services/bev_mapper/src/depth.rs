@@ -23,22 +23,25 @@ pub struct Intrinsics {
 /// counting NaN, infinite, negative and out-of-range samples.
 pub fn filter_depth(src: &[f32], dst: &mut Vec<f32>, min: f32, max: f32, c: &mut Counters) {
     dst.clear();
-    dst.reserve(src.len());
+    dst.resize(src.len(), 0.0);
     let (mut nan, mut inf, mut neg, mut out) = (0u64, 0u64, 0u64, 0u64);
-    for &d in src {
-        let ok = d >= min && d <= max;
-        if !ok {
-            if d.is_nan() {
-                nan += 1;
-            } else if d.is_infinite() {
-                inf += 1;
-            } else if d < 0.0 {
-                neg += 1;
-            } else if d != 0.0 {
-                out += 1;
-            }
+    // Branch-free in chunks (the classification vectorises); per-chunk u32 counts cannot
+    // overflow.
+    for (s, o) in src.chunks(4096).zip(dst.chunks_mut(4096)) {
+        let (mut n1, mut n2, mut n3, mut n4) = (0u32, 0u32, 0u32, 0u32);
+        for (&d, o) in s.iter().zip(o.iter_mut()) {
+            let ok = d >= min && d <= max;
+            *o = if ok { d } else { 0.0 };
+            let finite = d.is_finite();
+            n1 += d.is_nan() as u32;
+            n2 += d.is_infinite() as u32;
+            n3 += (finite && d < 0.0) as u32;
+            n4 += (!ok && finite && d > 0.0) as u32;
         }
-        dst.push(if ok { d } else { 0.0 });
+        nan += n1 as u64;
+        inf += n2 as u64;
+        neg += n3 as u64;
+        out += n4 as u64;
     }
     c.samples_nan += nan;
     c.samples_infinite += inf;
@@ -52,11 +55,20 @@ pub fn filter_depth(src: &[f32], dst: &mut Vec<f32>, min: f32, max: f32, c: &mut
 /// overwritten with the foreground depth, so background seen through a hole under a thin
 /// structure does not turn into false free space. Invalid pixels are 0 and end a run.
 pub fn complete_columns(depth: &mut [f32], w: usize, h: usize, fg_min: f32, jump: f32) {
-    if h < 2 {
+    if h < 2 || w == 0 {
         return;
     }
     let mid = h / 2;
     for v in (mid.max(1)..h).rev() {
+        // Edges are rare: find them with a branch-light pass over the two rows, fill runs after.
+        let (upper, lower) = depth[(v - 1) * w..(v + 1) * w].split_at(w);
+        let any = upper
+            .iter()
+            .zip(lower)
+            .any(|(&above, &here)| above > fg_min && here > 0.0 && above < here - jump);
+        if !any {
+            continue;
+        }
         for u in 0..w {
             let above = depth[(v - 1) * w + u];
             let here = depth[v * w + u];
@@ -81,6 +93,15 @@ pub fn complete_columns(depth: &mut [f32], w: usize, h: usize, fg_min: f32, jump
 pub struct DepthScratch {
     depth: Vec<f32>,
     near: Vec<f32>,
+    /// Per image column: the rotated column offset of the viewing ray (x, y, z).
+    col_x: Vec<f32>,
+    col_y: Vec<f32>,
+    col_z: Vec<f32>,
+    /// Per image column: the nearest in-window point within the near-field reach (squared
+    /// horizontal distance, offset from the camera).
+    near_d2: Vec<f32>,
+    near_dx: Vec<f32>,
+    near_dy: Vec<f32>,
 }
 
 /// What one frame added.
@@ -91,8 +112,19 @@ pub struct DepthStats {
     pub near_bins_filled: usize,
 }
 
+/// Row code before the first written pixel of a row.
+const SKIP: u32 = u32::MAX;
+/// Row code flag of an obstacle pixel (cell indices stay below 2³¹: windows up to 46 340²).
+const OBSTACLE_BIT: u32 = 1 << 31;
+
 /// Integrates one validated depth frame (`depth` already length-checked) posed by `pose`
 /// (optical frame → world), with the floor at world height `floor_z_m` (h₀).
+///
+/// Column rays are rotated once per frame and the buffers are reused, so a frame allocates
+/// nothing. A pixel whose cell and class equal the last written pixel's in its row writes
+/// nothing: at 0.05 m cells and at most 4.9 m range a 640-pixel, 79° row puts 4 to 20
+/// neighbouring pixels into one cell. Marking a cell is idempotent, so the map is exactly the
+/// one the per-pixel update gives ([`crate::reference::depth_integrate`], checked by the tests).
 pub fn integrate(
     map: &mut GlobalMap,
     k: &Intrinsics,
@@ -127,12 +159,22 @@ pub fn integrate(
         (pose.t[1] - oy) as f32,
         (pose.t[2] - floor_z_m) as f32,
     ];
-    let col_dir: Vec<[f32; 3]> = (0..w)
-        .map(|u| {
-            let a = pose.rotate([(u as f64 + 0.5 - k.cx) / k.fx, 0.0, 0.0]);
-            [a[0] as f32, a[1] as f32, a[2] as f32]
-        })
-        .collect();
+    let s = &mut *scratch;
+    s.col_x.clear();
+    s.col_y.clear();
+    s.col_z.clear();
+    for u in 0..w {
+        let a = pose.rotate([(u as f64 + 0.5 - k.cx) / k.fx, 0.0, 0.0]);
+        s.col_x.push(a[0] as f32);
+        s.col_y.push(a[1] as f32);
+        s.col_z.push(a[2] as f32);
+    }
+    s.near_d2.clear();
+    s.near_d2.resize(w, f32::INFINITY);
+    s.near_dx.clear();
+    s.near_dx.resize(w, 0.0);
+    s.near_dy.clear();
+    s.near_dy.resize(w, 0.0);
     let inv_res = (1.0 / p.resolution_m) as f32;
     let n = map.size();
     let nf = n as f32;
@@ -144,55 +186,68 @@ pub fn integrate(
     let bin = (p.near_bin_deg as f64).to_radians();
     let bins = ((hfov / bin).ceil() as usize).max(1);
     let heading = pose.heading_of_axis(2);
-    scratch.near.clear();
-    scratch.near.resize(bins, f32::INFINITY);
+    s.near.clear();
+    s.near.resize(bins, f32::INFINITY);
     let near2 = p.near_max_m * p.near_max_m;
 
     let mut stats = DepthStats::default();
     let mut bbox: Option<CellBox> = None;
     let mut outside = 0u64;
-    // Nearest point per image column; binned by bearing once per column below (an atan2 per
-    // near pixel would cost more than the back-projection itself). A bin's nearest point is its
-    // column's nearest unless that column straddles a bin edge.
-    let mut near_pts: Vec<(f32, f32, f32)> = vec![(f32::INFINITY, 0.0, 0.0); w];
     for v in 0..h {
         let r = pose.rotate([0.0, (v as f64 + 0.5 - k.cy) / k.fy, 1.0]);
         let r = [r[0] as f32, r[1] as f32, r[2] as f32];
-        let row = &scratch.depth[v * w..(v + 1) * w];
+        let row = &s.depth[v * w..(v + 1) * w];
+        let (cx, cy, cz) = (&s.col_x[..w], &s.col_y[..w], &s.col_z[..w]);
+        let (nd2, ndx, ndy) = (
+            &mut s.near_d2[..w],
+            &mut s.near_dx[..w],
+            &mut s.near_dy[..w],
+        );
         let (mut rc0, mut rc1, mut rr0, mut rr1) = (usize::MAX, 0usize, usize::MAX, 0usize);
-        for (u, &d) in row.iter().enumerate() {
+        let mut last = SKIP;
+        for u in 0..w {
+            let d = row[u];
             if d <= 0.0 {
                 continue;
             }
-            let cd = col_dir[u];
-            let z = t[2] + d * (r[2] + cd[2]);
+            let z = t[2] + d * (r[2] + cz[u]);
             let floor = z < floor_top;
             if !floor && z >= obst_top {
                 continue;
             }
-            let x = t[0] + d * (r[0] + cd[0]);
-            let y = t[1] + d * (r[1] + cd[1]);
+            let x = t[0] + d * (r[0] + cx[u]);
+            let y = t[1] + d * (r[1] + cy[u]);
             let (cf, rf) = (x * inv_res, y * inv_res);
             if !(cf >= 0.0 && rf >= 0.0 && cf < nf && rf < nf) {
                 outside += 1;
                 continue;
             }
             let (c, rr) = (cf as usize, rf as usize);
+            let code = (rr * n + c) as u32 | if floor { 0 } else { OBSTACLE_BIT };
             if floor {
                 stats.floor_points += 1;
-                map.set_explored_raw(rr * n + c);
-                rc0 = rc0.min(c);
-                rc1 = rc1.max(c);
-                rr0 = rr0.min(rr);
-                rr1 = rr1.max(rr);
             } else {
                 stats.obstacle_points += 1;
-                map.mark_occupied(c, rr);
+            }
+            // Runs of pixels in one cell write it once.
+            if code != last {
+                last = code;
+                if floor {
+                    map.set_explored_raw(rr * n + c);
+                    rc0 = rc0.min(c);
+                    rc1 = rc1.max(c);
+                    rr0 = rr0.min(rr);
+                    rr1 = rr1.max(rr);
+                } else {
+                    map.mark_occupied(c, rr);
+                }
             }
             let (dx, dy) = (x - t[0], y - t[1]);
             let d2 = dx * dx + dy * dy;
-            if d2 <= near2 && d2 < near_pts[u].0 {
-                near_pts[u] = (d2, dx, dy);
+            if d2 <= near2 && d2 < nd2[u] {
+                nd2[u] = d2;
+                ndx[u] = dx;
+                ndy[u] = dy;
             }
         }
         if rc0 != usize::MAX {
@@ -212,7 +267,10 @@ pub fn integrate(
 
     // Near-field floor completion (§C.2): per 3° bearing bin, the nearest floor or obstacle point
     // within 2.0 m; the cells between the camera and it are explored. Occupancy is untouched.
-    for &(d2, dx, dy) in &near_pts {
+    // Binned by bearing once per column (an atan2 per near pixel would cost more than the
+    // back-projection itself); a bin's nearest point is its column's nearest unless that column
+    // straddles a bin edge.
+    for ((&d2, &dx), &dy) in s.near_d2.iter().zip(&s.near_dx).zip(&s.near_dy) {
         if !d2.is_finite() {
             continue;
         }
@@ -222,13 +280,13 @@ pub fn integrate(
         }
         let b = ((rel / bin) as usize).min(bins - 1);
         let d = d2.sqrt();
-        if d < scratch.near[b] {
-            scratch.near[b] = d;
+        if d < s.near[b] {
+            s.near[b] = d;
         }
     }
     let res = p.resolution_m as f32;
     let half_step = res * 0.5;
-    for (b, &reach) in scratch.near.iter().enumerate() {
+    for (b, &reach) in s.near.iter().enumerate() {
         if !reach.is_finite() {
             continue;
         }

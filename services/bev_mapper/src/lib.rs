@@ -16,6 +16,7 @@
 //! - [`counters`]: drop reasons and counts.
 //! - [`service`]: the thin process adapter ([`main`]), its config and topics.
 //! - [`checkpoint`]: saving and restoring the map.
+//! - [`reference`]: straightforward per-pixel / per-sample updates, the baseline of tests and benches.
 
 pub mod checkpoint;
 pub mod counters;
@@ -26,6 +27,7 @@ pub mod map;
 pub mod mapper;
 pub mod params;
 pub mod pose;
+pub mod reference;
 pub mod scan;
 pub mod service;
 

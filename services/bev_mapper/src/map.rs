@@ -194,6 +194,13 @@ impl GlobalMap {
         was == 0
     }
 
+    /// Occupancy (read-only) and explored (writable) layers at once, for writers that mark
+    /// explored cells in bulk and report their bounds with [`GlobalMap::touch_box`].
+    #[inline]
+    pub(crate) fn layers_mut(&mut self) -> (&[u8], &mut [u8]) {
+        (&self.occupancy, &mut self.explored)
+    }
+
     /// Marks cell (c, r) explored.
     #[inline]
     pub fn mark_explored(&mut self, c: usize, r: usize) {

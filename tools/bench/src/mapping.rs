@@ -1,7 +1,9 @@
 //! `seeker bench mapping`: bev_mapper costs on one core — depth frame update (completions and
 //! explored marking included), 20 000-beam scan update, frontier extraction (incremental after
 //! each frame, and a full recompute), crop render — beside a naive full-map recompute of each
-//! measured in the same run, and the thesis Table 5.4 numbers.
+//! measured in the same run, the straightforward per-pixel / per-sample versions
+//! ([`seeker_bev_mapper::reference`]) on a second map fed the same frames, and the thesis
+//! Table 5.4 numbers.
 //!
 //! Frames are rendered by the simulator at free poses of a generated world, visited in a random
 //! walk so the map grows as it does during exploration.
@@ -9,9 +11,12 @@
 use std::time::Instant;
 
 use ipc_types::{CameraIntrinsics, DepthImage, LaserScan, MsgHeader, Pose3};
+use seeker_bev_mapper::depth::Intrinsics;
 use seeker_bev_mapper::frontiers::{self, FrontierParams, Frontiers};
 use seeker_bev_mapper::map::GlobalMap;
-use seeker_bev_mapper::{MapParams, Mapper, RobotPose, crop};
+use seeker_bev_mapper::pose::Rigid;
+use seeker_bev_mapper::scan::ScanGeometry;
+use seeker_bev_mapper::{Counters, MapParams, Mapper, RobotPose, crop, reference};
 use seeker_runtime::robot;
 use seeker_sim::render::{self, CameraFrame, CameraModel, LidarModel};
 use seeker_sim::rng::Rng;
@@ -227,6 +232,9 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
     let mut mapper = Mapper::new(params);
     let mut fr = Frontiers::new(FrontierParams::default(), params.size_cells);
     let mut naive_map: Option<(Vec<u8>, Vec<u8>)> = None;
+    let mut ref_map = GlobalMap::new(params);
+    let mut ref_counters = Counters::default();
+    let (mut t_ref_depth, mut t_ref_scan, mut t_ref_crop) = (vec![], vec![], vec![]);
     let (
         mut t_depth,
         mut t_naive_depth,
@@ -306,6 +314,26 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         let t = Instant::now();
         naive_depth(occ, exp, n, mapper.map.origin_m(), &img, &frame.depth_m);
         t_naive_depth.push(ns(t));
+        let cam_pose = Rigid::from_pose3(&img.pose_world_camera).ok_or("bad camera pose")?;
+        let k_px = Intrinsics {
+            width: cam.width,
+            height: cam.height,
+            fx: cam.fx,
+            fy: cam.fy,
+            cx: cam.cx,
+            cy: cam.cy,
+        };
+        ref_map.ensure_contains(x, y, seeker_bev_mapper::mapper::RECENTRE_MARGIN_M);
+        let t = Instant::now();
+        reference::depth_integrate(
+            &mut ref_map,
+            &k_px,
+            &cam_pose,
+            &frame.depth_m,
+            0.0,
+            &mut ref_counters,
+        );
+        t_ref_depth.push(ns(t));
 
         render::render_scan(&world, x, y, yaw, &lidar, &mut rng, &mut ranges);
         let scan = LaserScan {
@@ -332,6 +360,24 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         let t = Instant::now();
         mapper.on_scan(&scan, &ranges).map_err(|e| e.to_string())?;
         t_scan.push(ns(t));
+        let scan_pose = Rigid::from_pose3(&scan.pose_world_sensor).ok_or("bad scan pose")?;
+        let g = ScanGeometry {
+            angle_min_rad: scan.angle_min_rad,
+            angle_increment_rad: scan.angle_increment_rad,
+            range_min_m: scan.range_min_m,
+            range_max_m: scan.range_max_m,
+        };
+        let t = Instant::now();
+        reference::scan_integrate(
+            &mut ref_map,
+            &g,
+            &scan_pose,
+            &ranges,
+            0.0,
+            yaw,
+            &mut ref_counters,
+        );
+        t_ref_scan.push(ns(t));
 
         let rp = mapper.robot().unwrap_or_default();
         let t = Instant::now();
@@ -362,6 +408,9 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             &mut px,
         );
         t_crop.push(ns(t));
+        let t = Instant::now();
+        reference::crop_map_layer(&ref_map, rp.x_m, rp.y_m, &mut px);
+        t_ref_crop.push(ns(t));
     }
     let results = vec![
         summarize("depth frame update", &t_depth),
@@ -371,6 +420,9 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         summarize("frontiers full recompute", &t_full),
         summarize("frontiers naive full-map", &t_naive_f),
         summarize("crop render 448x448", &t_crop),
+        summarize("depth per-pixel reference", &t_ref_depth),
+        summarize("scan per-sample reference", &t_ref_scan),
+        summarize("crop per-pixel reference (map only)", &t_ref_crop),
     ];
     let p50 = |i: usize| results[i].p50.max(1e-6);
     let explored = mapper.map.explored().iter().filter(|&&v| v != 0).count();
@@ -386,6 +438,18 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         Ratio {
             name: "naive depth / depth update".into(),
             value: p50(1) / p50(0),
+        },
+        Ratio {
+            name: "per-pixel reference / depth update".into(),
+            value: p50(7) / p50(0),
+        },
+        Ratio {
+            name: "per-sample reference / scan update".into(),
+            value: p50(8) / p50(2),
+        },
+        Ratio {
+            name: "per-pixel reference map / crop render".into(),
+            value: p50(9) / p50(6),
         },
         Ratio {
             name: "thesis frontiers / incremental".into(),
