@@ -36,6 +36,11 @@ pub enum Command {
         #[command(subcommand)]
         what: McapCmd,
     },
+    /// Maps: build one from a laser log.
+    Map {
+        #[command(subcommand)]
+        what: MapCmd,
+    },
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
@@ -140,6 +145,23 @@ pub enum McapCmd {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum MapCmd {
+    /// Build a map from a CARMEN laser log with the bev_mapper scan update and write a PNG
+    /// (free white, occupied black, unknown gray, north up, 0.05 m per pixel).
+    Build {
+        /// CARMEN log (`*.log` or `*.log.gz`), e.g. ../shared/data/carmen/intel-corrected.log.gz.
+        #[arg(long)]
+        carmen: PathBuf,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+        /// Ranges beyond this are no return.
+        #[arg(long, default_value_t = crate::map_build::BuildOptions::default().range_max_m)]
+        range_max_m: f32,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum BenchCmd {
     /// Rendering cost of the simulated camera (depth + RGB + detector) and LiDAR.
     Sim {
@@ -224,6 +246,7 @@ pub fn main() -> ExitCode {
         }
         Command::World { what } => world(what),
         Command::Mcap { what } => mcap(what),
+        Command::Map { what } => map(what),
         Command::Bench { what } => bench(what),
         Command::BenchPeer { args } => match seeker_bench::ipc::peer_main(&args) {
             Ok(()) => 0,
@@ -509,6 +532,46 @@ fn world(what: WorldCmd) -> i32 {
                     0
                 }
             }
+        }
+    }
+}
+
+fn map(what: MapCmd) -> i32 {
+    use crate::map_build::{self, BuildOptions};
+    match what {
+        MapCmd::Build {
+            carmen,
+            out,
+            range_max_m,
+        } => {
+            let opts = BuildOptions { range_max_m };
+            let built = match map_build::build_file(&carmen, &opts) {
+                Ok(b) => b,
+                Err(e) => {
+                    eprintln!("seeker map build: {e}");
+                    return 1;
+                }
+            };
+            let whole = built.mapper.map.whole();
+            if let Err(e) = map_build::write_png(&whole, &out) {
+                eprintln!("seeker map build: {e}");
+                return 1;
+            }
+            let res = whole.resolution_m;
+            println!(
+                "{}: {} scans ({} refused), {}x{} cells ({:.1} x {:.1} m), {} free, {} occupied, {} window recentres",
+                out.display(),
+                built.scans,
+                built.refused,
+                whole.width,
+                whole.height,
+                whole.width as f64 * res,
+                whole.height as f64 * res,
+                whole.count(seeker_bev_mapper::WholeMap::FREE),
+                whole.count(seeker_bev_mapper::WholeMap::OCCUPIED),
+                built.mapper.counters.recentres,
+            );
+            0
         }
     }
 }

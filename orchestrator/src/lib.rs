@@ -1,7 +1,8 @@
 //! The `seeker` binary's library: the CLI, the pipeline config, the supervisor and its report.
 //!
 //! # Layout
-//! - [`cli`]: `seeker run | service | bench | roles`.
+//! - [`cli`]: `seeker run | service | bench | roles | map`.
+//! - [`map_build`]: `seeker map build`, a map PNG from a CARMEN log.
 //! - [`pipeline`]: typed `configs/pipeline.toml`.
 //! - [`supervisor`]: bring-up, supervision, restarts, ordered shutdown.
 //! - [`process`]: process groups, signals, reaping with resource usage.
@@ -10,6 +11,7 @@
 //! - [`registry`]: the roles a service process can play.
 
 pub mod cli;
+pub mod map_build;
 pub mod pipeline;
 pub mod process;
 pub mod registry;

@@ -33,7 +33,7 @@ pub mod service;
 
 pub use counters::{Counters, FrameError};
 pub use frontiers::{FrontierParams, Frontiers};
-pub use map::GlobalMap;
+pub use map::{GlobalMap, WholeMap};
 pub use mapper::{Mapper, RobotPose};
 pub use params::MapParams;
 pub use service::main;

@@ -50,6 +50,33 @@ impl CellBox {
 /// One archived tile: occupancy then explored, `tile × tile` each, row-major.
 type Tile = Box<[u8]>;
 
+/// The window and every archived tile as one grid: everything the map ever saw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WholeMap {
+    pub width: usize,
+    pub height: usize,
+    pub resolution_m: f64,
+    /// World position of the lower-left corner of cell (0, 0).
+    pub origin_x_m: f64,
+    pub origin_y_m: f64,
+    /// [`WholeMap::UNKNOWN`], [`WholeMap::FREE`] or [`WholeMap::OCCUPIED`]; row 0 = minimum y.
+    pub cells: Vec<u8>,
+}
+
+impl WholeMap {
+    /// Never observed.
+    pub const UNKNOWN: u8 = 0;
+    /// Explored and not occupied.
+    pub const FREE: u8 = 1;
+    /// Occupied.
+    pub const OCCUPIED: u8 = 2;
+
+    /// Cells in state `state`.
+    pub fn count(&self, state: u8) -> usize {
+        self.cells.iter().filter(|&&v| v == state).count()
+    }
+}
+
 /// The global map window.
 #[derive(Debug, Clone)]
 pub struct GlobalMap {
@@ -351,6 +378,68 @@ impl GlobalMap {
         });
     }
 
+    /// The window and the archive stitched into one grid over the tiles that hold data (the
+    /// window's tiles always count). A map that outgrew the window loses nothing here.
+    pub fn whole(&self) -> WholeMap {
+        let t = self.params.tile_cells;
+        let tiles = (self.n / t) as i64;
+        let (mut gx0, mut gy0) = (self.tile_x0, self.tile_y0);
+        let (mut gx1, mut gy1) = (self.tile_x0 + tiles - 1, self.tile_y0 + tiles - 1);
+        for &(gx, gy) in self.archive.keys() {
+            (gx0, gy0, gx1, gy1) = (gx0.min(gx), gy0.min(gy), gx1.max(gx), gy1.max(gy));
+        }
+        let (tw, th) = ((gx1 - gx0 + 1) as usize, (gy1 - gy0 + 1) as usize);
+        let (width, height) = (tw * t, th * t);
+        let mut cells = vec![WholeMap::UNKNOWN; width * height];
+        let state = |o: u8, e: u8| {
+            if o != 0 {
+                WholeMap::OCCUPIED
+            } else if e != 0 {
+                WholeMap::FREE
+            } else {
+                WholeMap::UNKNOWN
+            }
+        };
+        for gy in gy0..=gy1 {
+            for gx in gx0..=gx1 {
+                let (wx, wy) = (gx - self.tile_x0, gy - self.tile_y0);
+                let in_window = wx >= 0 && wx < tiles && wy >= 0 && wy < tiles;
+                let tile = self.archive.get(&(gx, gy));
+                if !in_window && tile.is_none() {
+                    continue;
+                }
+                for r in 0..t {
+                    let dst = ((gy - gy0) as usize * t + r) * width + (gx - gx0) as usize * t;
+                    let out = &mut cells[dst..dst + t];
+                    if in_window {
+                        let src = (wy as usize * t + r) * self.n + wx as usize * t;
+                        let (o, e) = (&self.occupancy[src..src + t], &self.explored[src..src + t]);
+                        for ((c, &o), &e) in out.iter_mut().zip(o).zip(e) {
+                            *c = state(o, e);
+                        }
+                    } else if let Some(tile) = tile {
+                        let (o, e) = (
+                            &tile[r * t..(r + 1) * t],
+                            &tile[t * t + r * t..t * t + (r + 1) * t],
+                        );
+                        for ((c, &o), &e) in out.iter_mut().zip(o).zip(e) {
+                            *c = state(o, e);
+                        }
+                    }
+                }
+            }
+        }
+        let tm = t as f64 * self.params.resolution_m;
+        WholeMap {
+            width,
+            height,
+            resolution_m: self.params.resolution_m,
+            origin_x_m: gx0 as f64 * tm,
+            origin_y_m: gy0 as f64 * tm,
+            cells,
+        }
+    }
+
     /// World tile index of the lower-left tile and whether the window was placed (checkpoints).
     pub(crate) fn placement(&self) -> (i64, i64, bool) {
         (self.tile_x0, self.tile_y0, self.placed)
@@ -432,5 +521,30 @@ mod tests {
         let n = m.size();
         assert_eq!(m.occupancy()[r * n + c], 1);
         assert_eq!(m.explored()[r * n + c + 1], 1);
+    }
+
+    #[test]
+    fn the_whole_map_stitches_archived_tiles_beside_the_window() {
+        let mut m = GlobalMap::new(small());
+        m.ensure_contains(0.0, 0.0, 0.5);
+        let (c, r) = m.cell_of(0.1, 0.1).unwrap();
+        m.mark_occupied(c, r);
+        m.ensure_contains(5.0, 0.0, 0.5);
+        let (c, r) = m.cell_of(5.0, 0.1).unwrap();
+        m.mark_explored(c, r);
+        let w = m.whole();
+        // 2 m window now around x = 5 m plus the archived tile at the origin.
+        assert!(w.width as f64 * w.resolution_m >= 5.5);
+        let at = |x: f64, y: f64| {
+            let c = ((x - w.origin_x_m) / w.resolution_m).floor() as usize;
+            let r = ((y - w.origin_y_m) / w.resolution_m).floor() as usize;
+            w.cells[r * w.width + c]
+        };
+        assert_eq!(at(0.1, 0.1), WholeMap::OCCUPIED);
+        assert_eq!(at(5.0, 0.1), WholeMap::FREE);
+        assert_eq!(
+            (w.count(WholeMap::OCCUPIED), w.count(WholeMap::FREE)),
+            (1, 1)
+        );
     }
 }
