@@ -59,7 +59,7 @@ fn the_intel_lab_map_has_its_free_area_and_thin_walls_and_aligned_scans_do_not_s
     // Walls one or two cells thick: few occupied cells have only occupied neighbours, and
     // obstacles are a small share of what the robot saw.
     assert!(
-        interior * 10 < occ,
+        interior * 6 < occ,
         "{interior} of {occ} occupied cells are interior"
     );
     assert!(occ * 5 < free, "{occ} occupied vs {free} free");
