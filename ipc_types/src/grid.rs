@@ -17,6 +17,10 @@ pub mod layer_kind {
     pub const EXPLORED: u8 = 2;
     /// Any other 8-bit cost or label layer (e.g. room ids), meaning given by the topic.
     pub const LABELS: u8 = 3;
+    /// 1 = under the robot's footprint (thesis §C.2 crop channel 3).
+    pub const FOOTPRINT: u8 = 4;
+    /// 1 = on the robot's past path (thesis §C.2 crop channel 4).
+    pub const TRAJECTORY: u8 = 5;
 }
 
 /// Most layers one grid message carries.

@@ -176,6 +176,83 @@ fn draw_overlay(cv: &mut Canvas<'_>, o: &Overlay<'_>) {
     cv.dot(r, 3, ROBOT);
 }
 
+/// Layers of [`render_layers`], in order (§C.2: occupancy, explored, footprint, trajectory).
+pub const LAYERS: usize = 4;
+
+/// World position of the lower-left corner of the crop around `robot`.
+pub fn crop_origin_m(map: &GlobalMap, robot: &RobotPose) -> (f64, f64) {
+    let res = map.resolution_m();
+    let (ox, oy) = map.origin_m();
+    let (c0, r0) = crop_origin(map, robot);
+    (ox + c0 as f64 * res, oy + r0 as f64 * res)
+}
+
+/// Renders the four-channel crop of §C.2 into `out` (`LAYERS · CROP_PX²` bytes, layer-major,
+/// row 0 = minimum y as in `GridMap`): occupancy and explored (1 = set), the robot footprint
+/// disc of `footprint_radius_m`, and the trajectory polyline.
+pub fn render_layers(
+    map: &GlobalMap,
+    robot: &RobotPose,
+    trajectory: &[[f64; 2]],
+    footprint_radius_m: f64,
+    out: &mut [u8],
+) {
+    let plane = CROP_PX * CROP_PX;
+    let out = &mut out[..LAYERS * plane];
+    out.fill(0);
+    let n = map.size() as i64;
+    let (c0, r0) = crop_origin(map, robot);
+    let (occ_l, rest) = out.split_at_mut(plane);
+    let (exp_l, rest) = rest.split_at_mut(plane);
+    let (foot_l, traj_l) = rest.split_at_mut(plane);
+    let (occ, exp) = (map.occupancy(), map.explored());
+    let col_lo = (-c0).clamp(0, CROP_PX as i64) as usize;
+    let col_hi = (n - c0).clamp(col_lo as i64, CROP_PX as i64) as usize;
+    for row in 0..CROP_PX {
+        let mr = r0 + row as i64;
+        if mr < 0 || mr >= n || col_lo == col_hi {
+            continue;
+        }
+        let base = mr as usize * n as usize;
+        let (m0, m1) = (
+            base + (c0 + col_lo as i64) as usize,
+            base + (c0 + col_hi as i64) as usize,
+        );
+        let dst = row * CROP_PX;
+        occ_l[dst + col_lo..dst + col_hi].copy_from_slice(&occ[m0..m1]);
+        exp_l[dst + col_lo..dst + col_hi].copy_from_slice(&exp[m0..m1]);
+    }
+    let res = map.resolution_m();
+    let (x0, y0) = crop_origin_m(map, robot);
+    let to_cell = |x: f64, y: f64| (((x - x0) / res).floor(), ((y - y0) / res).floor());
+    let put = |layer: &mut [u8], c: f64, r: f64| {
+        if c >= 0.0 && r >= 0.0 && c < CROP_PX as f64 && r < CROP_PX as f64 {
+            layer[r as usize * CROP_PX + c as usize] = 1;
+        }
+    };
+    let (rc, rr) = to_cell(robot.x_m, robot.y_m);
+    let rad = (footprint_radius_m / res).round().max(0.0) as i64;
+    for dr in -rad..=rad {
+        for dc in -rad..=rad {
+            if dr * dr + dc * dc <= rad * rad {
+                put(foot_l, rc + dc as f64, rr + dr as f64);
+            }
+        }
+    }
+    for w in trajectory.windows(2) {
+        let (a, b) = (to_cell(w[0][0], w[0][1]), to_cell(w[1][0], w[1][1]));
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as usize).clamp(1, 4 * CROP_PX);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            put(
+                traj_l,
+                (a.0 + (b.0 - a.0) * t).round(),
+                (a.1 + (b.1 - a.1) * t).round(),
+            );
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -208,5 +285,30 @@ mod tests {
         assert_eq!(at(-2.99, 0.01), FREE);
         assert_eq!(at(5.0, 5.0), UNKNOWN);
         assert_eq!(at(0.0, 0.0), ROBOT);
+    }
+
+    #[test]
+    fn the_four_channel_crop_holds_occupancy_explored_footprint_and_trajectory() {
+        let mut m = GlobalMap::new(MapParams::default());
+        m.ensure_contains(0.0, 0.0, 1.0);
+        let (c, r) = m.cell_of(3.0, 1.0).unwrap();
+        m.mark_occupied(c, r);
+        let (c, r) = m.cell_of(-3.0, -1.0).unwrap();
+        m.mark_explored(c, r);
+        let robot = RobotPose::default();
+        let mut out = vec![9u8; LAYERS * CROP_PX * CROP_PX];
+        render_layers(&m, &robot, &[[-1.975, -2.0], [-1.975, 2.0]], 0.2, &mut out);
+        let (x0, y0) = crop_origin_m(&m, &robot);
+        let at = |layer: usize, x: f64, y: f64| {
+            let (c, r) = (((x - x0) / 0.05) as usize, ((y - y0) / 0.05) as usize);
+            out[layer * CROP_PX * CROP_PX + r * CROP_PX + c]
+        };
+        assert_eq!((at(0, 3.01, 1.01), at(1, 3.01, 1.01)), (1, 1));
+        assert_eq!((at(0, -2.99, -0.99), at(1, -2.99, -0.99)), (0, 1));
+        assert_eq!((at(0, 5.0, 5.0), at(1, 5.0, 5.0)), (0, 0));
+        assert_eq!((at(2, 0.01, 0.01), at(2, 0.3, 0.0)), (1, 0));
+        assert_eq!((at(3, -1.975, 0.51), at(3, 0.0, 0.5)), (1, 0));
+        let total: usize = out.iter().map(|&v| v as usize).sum();
+        assert!(out.iter().all(|&v| v <= 1) && total > 80);
     }
 }

@@ -1,5 +1,5 @@
-//! The process adapter: `sensor/depth`, `sensor/scan`, `sensor/odom` in; `map/bev`, `map/frontiers`,
-//! `map/crop` out, zero-copy. Every decision is delegated to [`Mapper`] and [`Frontiers`].
+//! The process adapter: `sensor/depth`, `sensor/scan`, `sensor/odom` and the optional
+//! `decision/goal` in; `map/bev`, `map/frontiers`, `map/crop`, `map/crop_layers` out, zero-copy. Every decision is delegated to [`Mapper`] and [`Frontiers`].
 //!
 //! Dropped frames are counted in [`Mapper::counters`] and summarised at WARN at most every few
 //! seconds, never once per frame.
@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use ipc_types::{
-    CameraIntrinsics, DepthImage, FrontierList, GridMap, LaserScan, Odometry, RgbImage, layer_kind,
+    CameraIntrinsics, DepthImage, FrontierList, GridMap, LaserScan, Odometry, PoseStamped,
+    RgbImage, layer_kind,
 };
 use seeker_runtime::ports::PortError;
 use seeker_runtime::{
@@ -37,6 +38,12 @@ pub const MAP_BEV: &str = "map/bev";
 pub const MAP_FRONTIERS: &str = "map/frontiers";
 /// The BEV crop image.
 pub const MAP_CROP: &str = "map/crop";
+/// The four-channel crop of §C.2 beside the image: `GridMap` with layers occupancy, explored,
+/// footprint, trajectory, 448² cells around the robot.
+pub const MAP_CROP_LAYERS: &str = "map/crop_layers";
+/// The detected goal (optional publisher): drawn orange in the crop image; none drawn until one
+/// arrives.
+pub const DECISION_GOAL: &str = "decision/goal";
 
 /// The service config (`[services.bev_mapper] settings`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -120,6 +127,10 @@ struct Service {
     bev: SlicePublisher<GridMap>,
     list: SlicePublisher<FrontierList>,
     crop: SlicePublisher<RgbImage>,
+    crop_layers: SlicePublisher<GridMap>,
+    goal: Option<[f64; 2]>,
+    footprint_radius_m: f64,
+    layers_buf: Vec<u8>,
     checkpoint: Option<PathBuf>,
     reported_drops: u64,
     crop_buf: Vec<u8>,
@@ -128,6 +139,12 @@ struct Service {
 impl Service {
     fn on_odom(&mut self, _ctx: &mut Ctx, o: &Odometry) -> CallbackResult {
         let _ = self.mapper.on_odometry(o);
+        Ok(())
+    }
+
+    fn on_goal(&mut self, _ctx: &mut Ctx, g: &PoseStamped) -> CallbackResult {
+        let p = &g.pose_world_base;
+        self.goal = (p.x_m.is_finite() && p.y_m.is_finite()).then_some([p.x_m, p.y_m]);
         Ok(())
     }
 
@@ -181,12 +198,42 @@ impl Service {
             frontiers: &self.current,
             trajectory: self.mapper.trajectory(),
             hfov_rad: self.mapper.last_hfov_rad,
-            goal: None,
+            goal: self.goal,
         };
         // Rendered into a reused buffer, then copied once into the loan (the loan exposes only
         // uninitialised memory).
         crop::render(&self.mapper.map, &overlay, &mut self.crop_buf);
         loan.write_from_slice(&self.crop_buf);
+        loan.send()?;
+
+        crop::render_layers(
+            &self.mapper.map,
+            &robot,
+            self.mapper.trajectory(),
+            self.footprint_radius_m,
+            &mut self.layers_buf,
+        );
+        let (x0, y0) = crop::crop_origin_m(&self.mapper.map, &robot);
+        let mut kinds = [layer_kind::UNUSED; ipc_types::grid::GRID_MAX_LAYERS];
+        kinds[..crop::LAYERS].copy_from_slice(&[
+            layer_kind::OCCUPANCY,
+            layer_kind::EXPLORED,
+            layer_kind::FOOTPRINT,
+            layer_kind::TRAJECTORY,
+        ]);
+        let header = GridMap {
+            header: ctx.header("world"),
+            width: CROP_PX as u32,
+            height: CROP_PX as u32,
+            layer_count: crop::LAYERS as u32,
+            _reserved: 0,
+            resolution_m: self.mapper.map.resolution_m(),
+            origin_x_m: x0,
+            origin_y_m: y0,
+            layer_kinds: kinds,
+        };
+        let mut loan = self.crop_layers.loan(header)?;
+        loan.write_from_slice(&self.layers_buf);
         loan.send()?;
         Ok(())
     }
@@ -275,6 +322,13 @@ pub fn run(
         bev: rt.slice_publisher(MAP_BEV, Qos::sized(2 * n * n))?,
         list: rt.slice_publisher(MAP_FRONTIERS, Qos::sized(fparams.max_candidates))?,
         crop: rt.slice_publisher(MAP_CROP, Qos::sized(CROP_PX * CROP_PX * 3))?,
+        crop_layers: rt.slice_publisher(
+            MAP_CROP_LAYERS,
+            Qos::sized(crop::LAYERS * CROP_PX * CROP_PX),
+        )?,
+        goal: None,
+        footprint_radius_m: robot_radius_m,
+        layers_buf: vec![0; crop::LAYERS * CROP_PX * CROP_PX],
         checkpoint,
         reported_drops: 0,
         crop_buf: vec![0; CROP_PX * CROP_PX * 3],
@@ -282,6 +336,7 @@ pub fn run(
     let q = Qos::sized(1);
     let mut exec = Executor::new();
     exec.on_message(rt.subscriber(SENSOR_ODOM, q)?, Service::on_odom)
+        .on_message(rt.subscriber(DECISION_GOAL, q)?, Service::on_goal)
         .on_slice(
             rt.slice_subscriber(SENSOR_DEPTH, q)?,
             WaitMode::Block,
