@@ -12,9 +12,11 @@ use crate::mapper::RobotPose;
 /// Crop edge in pixels (one pixel per cell).
 pub const CROP_PX: usize = 448;
 
-const FREE: [u8; 3] = [255, 255, 255];
-const OCCUPIED: [u8; 3] = [0, 0, 0];
-const UNKNOWN: [u8; 3] = [128, 128, 128];
+pub(crate) const FREE: [u8; 3] = [255, 255, 255];
+pub(crate) const OCCUPIED: [u8; 3] = [0, 0, 0];
+pub(crate) const UNKNOWN: [u8; 3] = [128, 128, 128];
+/// Colour by `(occupied << 1) | explored`.
+const CELL_RGB: [[u8; 3]; 4] = [UNKNOWN, FREE, OCCUPIED, OCCUPIED];
 const FRONTIER: [u8; 3] = [0, 200, 0];
 const ROBOT: [u8; 3] = [230, 0, 0];
 const TRAJECTORY: [u8; 3] = [0, 0, 255];
@@ -74,49 +76,75 @@ impl Canvas<'_> {
     }
 }
 
-/// Renders the crop into `px` (`CROP_PX² · 3` bytes, packed RGB rows).
-pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
-    let n = map.size() as i64;
+/// Lowest map column and row of the crop around `robot` (the crop grid is aligned with the
+/// map's cells).
+fn crop_origin(map: &GlobalMap, robot: &RobotPose) -> (i64, i64) {
     let res = map.resolution_m();
     let half = CROP_PX as f64 / 2.0 * res;
     let (ox, oy) = map.origin_m();
-    // Crop cell grid aligned with the map's cells.
-    let c0 = ((o.robot.x_m - half - ox) / res).round() as i64;
-    let r0 = ((o.robot.y_m - half - oy) / res).round() as i64;
-    let occ = map.occupancy();
-    let exp = map.explored();
-    for row in 0..CROP_PX {
-        let mr = r0 + (CROP_PX - 1 - row) as i64;
-        let line = &mut px[row * CROP_PX * 3..(row + 1) * CROP_PX * 3];
-        if mr < 0 || mr >= n {
-            line.chunks_exact_mut(3)
-                .for_each(|p| p.copy_from_slice(&UNKNOWN));
-            continue;
-        }
-        let base = mr as usize * n as usize;
-        for (col, p) in line.chunks_exact_mut(3).enumerate() {
-            let mc = c0 + col as i64;
-            let rgb = if mc < 0 || mc >= n {
-                UNKNOWN
-            } else {
-                let i = base + mc as usize;
-                if occ[i] != 0 {
-                    OCCUPIED
-                } else if exp[i] != 0 {
-                    FREE
-                } else {
-                    UNKNOWN
-                }
-            };
-            p.copy_from_slice(&rgb);
-        }
-    }
+    (
+        ((robot.x_m - half - ox) / res).round() as i64,
+        ((robot.y_m - half - oy) / res).round() as i64,
+    )
+}
+
+/// Renders the crop into `px` (`CROP_PX² · 3` bytes, packed RGB rows).
+pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
+    render_map_layer(map, &o.robot, px);
+    let res = map.resolution_m();
+    let (ox, oy) = map.origin_m();
+    let (c0, r0) = crop_origin(map, &o.robot);
     let mut cv = Canvas {
         px,
         x0: ox + c0 as f64 * res,
         y1: oy + (r0 + CROP_PX as i64) as f64 * res,
         inv_res: 1.0 / res,
     };
+    draw_overlay(&mut cv, o);
+}
+
+/// The crop's map layer alone: free, occupied and unknown cells around `robot`.
+///
+/// Drawn row by row through a four-entry colour table; the crop columns outside the window are
+/// found once, not per pixel.
+pub fn render_map_layer(map: &GlobalMap, robot: &RobotPose, px: &mut [u8]) {
+    let n = map.size() as i64;
+    let (c0, r0) = crop_origin(map, robot);
+    let occ = map.occupancy();
+    let exp = map.explored();
+    // Columns of the crop that fall inside the map; the rest of each row is unknown.
+    let col_lo = (-c0).clamp(0, CROP_PX as i64) as usize;
+    let col_hi = (n - c0).clamp(col_lo as i64, CROP_PX as i64) as usize;
+    for (row, line) in px[..CROP_PX * CROP_PX * 3]
+        .chunks_exact_mut(CROP_PX * 3)
+        .enumerate()
+    {
+        let mr = r0 + (CROP_PX - 1 - row) as i64;
+        if mr < 0 || mr >= n || col_lo == col_hi {
+            line.chunks_exact_mut(3)
+                .for_each(|p| p.copy_from_slice(&UNKNOWN));
+            continue;
+        }
+        let (left, rest) = line.split_at_mut(col_lo * 3);
+        let (mid, right) = rest.split_at_mut((col_hi - col_lo) * 3);
+        for p in left.chunks_exact_mut(3).chain(right.chunks_exact_mut(3)) {
+            p.copy_from_slice(&UNKNOWN);
+        }
+        let base = mr as usize * n as usize;
+        let m0 = (c0 + col_lo as i64) as usize;
+        let m1 = (c0 + col_hi as i64) as usize;
+        let cells = occ[base + m0..base + m1]
+            .iter()
+            .zip(&exp[base + m0..base + m1]);
+        for (p, (&o, &e)) in mid.chunks_exact_mut(3).zip(cells) {
+            let k = (((o != 0) as usize) << 1) | (e != 0) as usize;
+            p.copy_from_slice(&CELL_RGB[k]);
+        }
+    }
+}
+
+/// Trajectory, field of view, frontiers, goal and robot over the map layer.
+fn draw_overlay(cv: &mut Canvas<'_>, o: &Overlay<'_>) {
     for w in o.trajectory.windows(2) {
         cv.line(w[0], w[1], TRAJECTORY);
     }
@@ -146,6 +174,83 @@ pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
         );
     }
     cv.dot(r, 3, ROBOT);
+}
+
+/// Layers of [`render_layers`], in order (§C.2: occupancy, explored, footprint, trajectory).
+pub const LAYERS: usize = 4;
+
+/// World position of the lower-left corner of the crop around `robot`.
+pub fn crop_origin_m(map: &GlobalMap, robot: &RobotPose) -> (f64, f64) {
+    let res = map.resolution_m();
+    let (ox, oy) = map.origin_m();
+    let (c0, r0) = crop_origin(map, robot);
+    (ox + c0 as f64 * res, oy + r0 as f64 * res)
+}
+
+/// Renders the four-channel crop of §C.2 into `out` (`LAYERS · CROP_PX²` bytes, layer-major,
+/// row 0 = minimum y as in `GridMap`): occupancy and explored (1 = set), the robot footprint
+/// disc of `footprint_radius_m`, and the trajectory polyline.
+pub fn render_layers(
+    map: &GlobalMap,
+    robot: &RobotPose,
+    trajectory: &[[f64; 2]],
+    footprint_radius_m: f64,
+    out: &mut [u8],
+) {
+    let plane = CROP_PX * CROP_PX;
+    let out = &mut out[..LAYERS * plane];
+    out.fill(0);
+    let n = map.size() as i64;
+    let (c0, r0) = crop_origin(map, robot);
+    let (occ_l, rest) = out.split_at_mut(plane);
+    let (exp_l, rest) = rest.split_at_mut(plane);
+    let (foot_l, traj_l) = rest.split_at_mut(plane);
+    let (occ, exp) = (map.occupancy(), map.explored());
+    let col_lo = (-c0).clamp(0, CROP_PX as i64) as usize;
+    let col_hi = (n - c0).clamp(col_lo as i64, CROP_PX as i64) as usize;
+    for row in 0..CROP_PX {
+        let mr = r0 + row as i64;
+        if mr < 0 || mr >= n || col_lo == col_hi {
+            continue;
+        }
+        let base = mr as usize * n as usize;
+        let (m0, m1) = (
+            base + (c0 + col_lo as i64) as usize,
+            base + (c0 + col_hi as i64) as usize,
+        );
+        let dst = row * CROP_PX;
+        occ_l[dst + col_lo..dst + col_hi].copy_from_slice(&occ[m0..m1]);
+        exp_l[dst + col_lo..dst + col_hi].copy_from_slice(&exp[m0..m1]);
+    }
+    let res = map.resolution_m();
+    let (x0, y0) = crop_origin_m(map, robot);
+    let to_cell = |x: f64, y: f64| (((x - x0) / res).floor(), ((y - y0) / res).floor());
+    let put = |layer: &mut [u8], c: f64, r: f64| {
+        if c >= 0.0 && r >= 0.0 && c < CROP_PX as f64 && r < CROP_PX as f64 {
+            layer[r as usize * CROP_PX + c as usize] = 1;
+        }
+    };
+    let (rc, rr) = to_cell(robot.x_m, robot.y_m);
+    let rad = (footprint_radius_m / res).round().max(0.0) as i64;
+    for dr in -rad..=rad {
+        for dc in -rad..=rad {
+            if dr * dr + dc * dc <= rad * rad {
+                put(foot_l, rc + dc as f64, rr + dr as f64);
+            }
+        }
+    }
+    for w in trajectory.windows(2) {
+        let (a, b) = (to_cell(w[0][0], w[0][1]), to_cell(w[1][0], w[1][1]));
+        let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()) as usize).clamp(1, 4 * CROP_PX);
+        for s in 0..=steps {
+            let t = s as f64 / steps as f64;
+            put(
+                traj_l,
+                (a.0 + (b.0 - a.0) * t).round(),
+                (a.1 + (b.1 - a.1) * t).round(),
+            );
+        }
+    }
 }
 
 #[cfg(test)]
@@ -180,5 +285,30 @@ mod tests {
         assert_eq!(at(-2.99, 0.01), FREE);
         assert_eq!(at(5.0, 5.0), UNKNOWN);
         assert_eq!(at(0.0, 0.0), ROBOT);
+    }
+
+    #[test]
+    fn the_four_channel_crop_holds_occupancy_explored_footprint_and_trajectory() {
+        let mut m = GlobalMap::new(MapParams::default());
+        m.ensure_contains(0.0, 0.0, 1.0);
+        let (c, r) = m.cell_of(3.0, 1.0).unwrap();
+        m.mark_occupied(c, r);
+        let (c, r) = m.cell_of(-3.0, -1.0).unwrap();
+        m.mark_explored(c, r);
+        let robot = RobotPose::default();
+        let mut out = vec![9u8; LAYERS * CROP_PX * CROP_PX];
+        render_layers(&m, &robot, &[[-1.975, -2.0], [-1.975, 2.0]], 0.2, &mut out);
+        let (x0, y0) = crop_origin_m(&m, &robot);
+        let at = |layer: usize, x: f64, y: f64| {
+            let (c, r) = (((x - x0) / 0.05) as usize, ((y - y0) / 0.05) as usize);
+            out[layer * CROP_PX * CROP_PX + r * CROP_PX + c]
+        };
+        assert_eq!((at(0, 3.01, 1.01), at(1, 3.01, 1.01)), (1, 1));
+        assert_eq!((at(0, -2.99, -0.99), at(1, -2.99, -0.99)), (0, 1));
+        assert_eq!((at(0, 5.0, 5.0), at(1, 5.0, 5.0)), (0, 0));
+        assert_eq!((at(2, 0.01, 0.01), at(2, 0.3, 0.0)), (1, 0));
+        assert_eq!((at(3, -1.975, 0.51), at(3, 0.0, 0.5)), (1, 0));
+        let total: usize = out.iter().map(|&v| v as usize).sum();
+        assert!(out.iter().all(|&v| v <= 1) && total > 80);
     }
 }
