@@ -1,0 +1,284 @@
+//! The service config (`[services.candidate_ranker] settings`), validated once into
+//! [`RankerParams`] and a policy.
+
+use std::path::Path;
+
+use seeker_runtime::ConfigError;
+use serde::Deserialize;
+
+use crate::grid::FieldParams;
+use crate::policy::{IntentNav, NearestFrontier, Policy, RandomFrontier};
+use crate::ranker::RankerParams;
+use crate::targets::TargetParams;
+
+/// Which policy decides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PolicyKind {
+    /// Classical frontier exploration: the nearest frontier by path distance.
+    NearestFrontier,
+    /// A seeded random frontier.
+    RandomFrontier,
+    /// IntentNav: the VLM picks a candidate id (§5.2).
+    Intentnav,
+    /// SysNav: rooms as decision units, in-room coverage (§4.2.2).
+    Sysnav,
+    /// STRIVE: room selection with penalized distance, viewpoint exploration (§3.3.2).
+    Strive,
+}
+
+/// SysNav in-room coverage settings (§4.2.2).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SysNavConfig {
+    /// Pose candidates sampled per room.
+    pub samples: usize,
+    /// A pose candidate is kept while it would uncover at least this many cells (δ).
+    pub min_gain_cells: u32,
+    /// Sensor range and field of view the coverage score ray-casts with.
+    pub view_range_m: f32,
+    pub hfov_deg: f32,
+    /// Stochastic sampling + TSP restarts, the shortest tour kept (§4.2.2: K = 5).
+    pub restarts: usize,
+    /// Prefetch NEXT_ROOM when at most this many viewpoints remain in the room (§B.4).
+    pub prefetch_below_viewpoints: usize,
+}
+
+impl Default for SysNavConfig {
+    fn default() -> Self {
+        Self {
+            samples: 60,
+            min_gain_cells: 40,
+            view_range_m: 3.0,
+            hfov_deg: 79.0,
+            restarts: 5,
+            prefetch_below_viewpoints: 1,
+        }
+    }
+}
+
+/// STRIVE settings (§3.3.2).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StriveConfig {
+    /// T_max of eq. 3.1 when the task has no time budget, seconds.
+    pub default_budget_s: f32,
+    /// A viewpoint this close to the path counts as crossed (n_j of eq. 3.1): d_cover / 2.
+    pub path_viewpoint_radius_m: f32,
+}
+
+impl Default for StriveConfig {
+    fn default() -> Self {
+        Self {
+            default_budget_s: 300.0,
+            path_viewpoint_radius_m: 0.75,
+        }
+    }
+}
+
+/// The candidate_ranker config.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub policy: PolicyKind,
+    /// Seed of the random policies and of SysNav's sampling.
+    pub seed: u64,
+    /// Robot description (footprint radius dilates obstacles for path distances).
+    pub robot: String,
+    pub trigger_remaining_m: f32,
+    pub requery_period_s: f32,
+    pub vlm_timeout_ms: u64,
+    pub max_idle_wait_ms: u64,
+    pub vlm_absent_after: u32,
+    pub explore_tolerance_m: f32,
+    pub approach_tolerance_m: f32,
+    /// Nearest-frontier hysteresis: the current frontier is kept while at most this much farther.
+    pub hysteresis_m: f32,
+    /// Path distances: period, window edge around the robot, cost of unknown cells.
+    pub distance_period_ms: u64,
+    pub distance_window_m: f32,
+    pub unknown_cost: f32,
+    pub unreachable_block_s: f32,
+    /// Detection buffer (§C.4: 2 of 3), persistence (N_miss), fallback commit confidence.
+    pub detection_window: usize,
+    pub detection_required: usize,
+    pub max_missed: u32,
+    pub fallback_confidence: f32,
+    /// Period of the decision timer (deadlines, the 5 s trigger).
+    pub tick_ms: u64,
+    pub sysnav: SysNavConfig,
+    pub strive: StriveConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        let r = RankerParams::default();
+        let t = TargetParams::default();
+        Self {
+            policy: PolicyKind::Intentnav,
+            seed: 1,
+            robot: "wheeled".into(),
+            trigger_remaining_m: r.trigger_remaining_m,
+            requery_period_s: r.requery_period_s,
+            vlm_timeout_ms: r.vlm_timeout_ms,
+            max_idle_wait_ms: r.max_idle_wait_ms,
+            vlm_absent_after: r.vlm_absent_after,
+            explore_tolerance_m: r.explore_tolerance_m,
+            approach_tolerance_m: r.approach_tolerance_m,
+            hysteresis_m: 1.0,
+            distance_period_ms: r.distance_period_ms,
+            distance_window_m: 24.0,
+            unknown_cost: r.field.unknown_cost,
+            unreachable_block_s: r.unreachable_block_s,
+            detection_window: t.window,
+            detection_required: t.required,
+            max_missed: t.max_missed,
+            fallback_confidence: t.fallback_confidence,
+            tick_ms: 100,
+            sysnav: SysNavConfig::default(),
+            strive: StriveConfig::default(),
+        }
+    }
+}
+
+impl Config {
+    /// Checks ranges and relations; `file` names the config in errors.
+    pub fn validate(&self, file: &Path) -> Result<(), ConfigError> {
+        let bad = |key: &str, message: &str| {
+            Err(ConfigError::Invalid {
+                file: file.to_owned(),
+                key: key.to_owned(),
+                message: message.to_owned(),
+            })
+        };
+        let positive = |v: f32| v.is_finite() && v > 0.0;
+        for (key, v) in [
+            ("trigger_remaining_m", self.trigger_remaining_m),
+            ("requery_period_s", self.requery_period_s),
+            ("explore_tolerance_m", self.explore_tolerance_m),
+            ("approach_tolerance_m", self.approach_tolerance_m),
+            ("distance_window_m", self.distance_window_m),
+            ("sysnav.view_range_m", self.sysnav.view_range_m),
+            ("strive.default_budget_s", self.strive.default_budget_s),
+        ] {
+            if !positive(v) {
+                return bad(key, "must be a positive number");
+            }
+        }
+        if !(self.hysteresis_m.is_finite() && self.hysteresis_m >= 0.0) {
+            return bad("hysteresis_m", "must be zero or positive");
+        }
+        if !(self.unknown_cost.is_finite() && self.unknown_cost >= 1.0) {
+            return bad("unknown_cost", "must be at least 1 (the cost of a free cell)");
+        }
+        if self.vlm_timeout_ms == 0 || self.tick_ms == 0 || self.distance_period_ms == 0 {
+            return bad("vlm_timeout_ms", "vlm_timeout_ms, tick_ms and distance_period_ms must be positive");
+        }
+        if self.detection_window == 0 || self.detection_required == 0 || self.detection_required > self.detection_window {
+            return bad("detection_required", "must lie in 1..=detection_window");
+        }
+        if !(0.0..=1.0).contains(&self.fallback_confidence) {
+            return bad("fallback_confidence", "must lie in [0, 1]");
+        }
+        if self.max_missed == 0 {
+            return bad("max_missed", "must be at least 1");
+        }
+        if !(self.sysnav.hfov_deg > 0.0 && self.sysnav.hfov_deg <= 360.0) {
+            return bad("sysnav.hfov_deg", "must lie in (0, 360]");
+        }
+        if self.sysnav.restarts == 0 || self.sysnav.samples == 0 {
+            return bad("sysnav.restarts", "sysnav.restarts and sysnav.samples must be at least 1");
+        }
+        Ok(())
+    }
+
+    /// The decision-cycle parameters.
+    pub fn params(&self) -> RankerParams {
+        RankerParams {
+            trigger_remaining_m: self.trigger_remaining_m,
+            requery_period_s: self.requery_period_s,
+            vlm_timeout_ms: self.vlm_timeout_ms,
+            max_idle_wait_ms: self.max_idle_wait_ms,
+            vlm_absent_after: self.vlm_absent_after,
+            explore_tolerance_m: self.explore_tolerance_m,
+            approach_tolerance_m: self.approach_tolerance_m,
+            distance_period_ms: self.distance_period_ms,
+            unreachable_block_s: self.unreachable_block_s,
+            field: FieldParams {
+                unknown_cost: self.unknown_cost,
+                ..FieldParams::default()
+            },
+            target: TargetParams {
+                window: self.detection_window,
+                required: self.detection_required,
+                max_missed: self.max_missed,
+                fallback_confidence: self.fallback_confidence,
+                ..TargetParams::default()
+            },
+            ..RankerParams::default()
+        }
+    }
+
+    /// The configured policy.
+    pub fn build_policy(&self) -> Box<dyn Policy> {
+        match self.policy {
+            PolicyKind::NearestFrontier => Box::new(NearestFrontier::new(self.hysteresis_m)),
+            PolicyKind::RandomFrontier => Box::new(RandomFrontier::new(self.seed)),
+            PolicyKind::Intentnav => Box::new(IntentNav::new(self.hysteresis_m)),
+            PolicyKind::Sysnav | PolicyKind::Strive => Box::new(IntentNav::new(self.hysteresis_m)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seeker_runtime::config::parse_config;
+
+    fn parse(text: &str) -> Result<Config, ConfigError> {
+        let c: Config = parse_config(Path::new("ranker.toml"), text, &[])?;
+        c.validate(Path::new("ranker.toml"))?;
+        Ok(c)
+    }
+
+    #[test]
+    fn an_empty_config_is_intentnav_with_the_seed_parameters() {
+        let c = parse("").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(c.policy, PolicyKind::Intentnav);
+        assert_eq!((c.trigger_remaining_m, c.requery_period_s), (0.5, 5.0));
+        assert_eq!((c.detection_window, c.detection_required), (3, 2));
+        assert_eq!(c.build_policy().name(), "intentnav");
+    }
+
+    #[test]
+    fn every_policy_name_parses_and_unknown_ones_and_keys_are_refused() {
+        for (name, kind) in [
+            ("nearest_frontier", PolicyKind::NearestFrontier),
+            ("random_frontier", PolicyKind::RandomFrontier),
+            ("sysnav", PolicyKind::Sysnav),
+            ("strive", PolicyKind::Strive),
+        ] {
+            assert_eq!(parse(&format!("policy = \"{name}\"")).unwrap().policy, kind);
+        }
+        assert!(matches!(parse("policy = \"greedy\""), Err(ConfigError::Key { .. })));
+        assert!(matches!(parse("trigger_m = 0.5"), Err(ConfigError::Key { .. })));
+        assert!(matches!(parse("[sysnav]\nk = 5"), Err(ConfigError::Key { .. })));
+    }
+
+    #[test]
+    fn out_of_range_values_are_refused_naming_the_key() {
+        for (text, key) in [
+            ("trigger_remaining_m = 0.0", "trigger_remaining_m"),
+            ("unknown_cost = 0.5", "unknown_cost"),
+            ("detection_required = 4", "detection_required"),
+            ("fallback_confidence = 1.5", "fallback_confidence"),
+            ("[sysnav]\nhfov_deg = 0.0", "sysnav.hfov_deg"),
+        ] {
+            match parse(text) {
+                Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),
+                other => panic!("{text}: expected Invalid, got {other:?}"),
+            }
+        }
+    }
+}

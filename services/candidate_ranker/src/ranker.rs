@@ -1,0 +1,931 @@
+//! The ranker's decision cycle, free of ports: inputs go in as plain values with the run time,
+//! decisions come out as messages ([`Out`]). It owns what every policy shares: when a decision is
+//! due (IntentNav trigger: 0.5 m to the goal or 5 s), the VLM bookkeeping (request ids, deadlines,
+//! late and unknown answers, an absent VLM), target handling (§C.4, §A.9–A.10), and the counters.
+
+use std::cell::Cell as StdCell;
+use std::collections::VecDeque;
+
+use ipc_types::{
+    Frontier, MissionStatus, Name, Task, VlmAnswer, VlmCandidate, VlmRequest, Waypoint,
+    answer_status, planner_state, vlm_flag, vlm_kind, waypoint_kind,
+};
+use tracing::{debug, info, warn};
+
+use crate::candidates::{self, Candidate, distance_to};
+use crate::geometry::Pose2;
+use crate::grid::{DistanceField, FieldParams, NavGrid};
+use crate::policy::{Choice, Plan, Policy, Query, Source, World};
+use crate::scene::SceneView;
+use crate::stats::Stats;
+use crate::targets::{Stage, TargetParams, TargetTracker};
+
+/// Parameters of the decision cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RankerParams {
+    /// Decide again when the planner reports less than this to the goal (§5.3.4: 0.5 m).
+    pub trigger_remaining_m: f32,
+    /// ... or this long after the last decision (§5.3.4: 5 s).
+    pub requery_period_s: f32,
+    /// A VLM answer later than this is given up on.
+    pub vlm_timeout_ms: u64,
+    /// With nothing to drive, wait at most this long for an answer before taking the fallback.
+    pub max_idle_wait_ms: u64,
+    /// After this many consecutive timeouts the VLM counts as absent: fallbacks are taken at once
+    /// (requests are still sent; any answer makes it present again).
+    pub vlm_absent_after: u32,
+    /// Goal tolerance of EXPLORE waypoints.
+    pub explore_tolerance_m: f32,
+    /// Goal tolerance of APPROACH_TARGET waypoints.
+    pub approach_tolerance_m: f32,
+    /// Least time between two distance fields.
+    pub distance_period_ms: u64,
+    /// The field is recomputed when the robot moved this far (or a new map arrived).
+    pub distance_move_m: f32,
+    /// A frontier the planner found no path to is not chosen again for this long.
+    pub unreachable_block_s: f32,
+    pub field: FieldParams,
+    pub target: TargetParams,
+}
+
+impl Default for RankerParams {
+    fn default() -> Self {
+        Self {
+            trigger_remaining_m: 0.5,
+            requery_period_s: 5.0,
+            vlm_timeout_ms: 3000,
+            max_idle_wait_ms: 1500,
+            vlm_absent_after: 2,
+            explore_tolerance_m: 0.25,
+            approach_tolerance_m: 0.3,
+            distance_period_ms: 500,
+            distance_move_m: 0.5,
+            unreachable_block_s: 20.0,
+            field: FieldParams::default(),
+            target: TargetParams::default(),
+        }
+    }
+}
+
+/// A message the ranker wants sent (the adapter stamps headers).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Out {
+    Waypoint(Waypoint),
+    Request(VlmRequest, Vec<VlmCandidate>),
+    /// The detected goal (`decision/goal`), world frame.
+    Goal { x_m: f32, y_m: f32 },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Owner {
+    Policy,
+    /// Verification stage 1 or 2 of an object.
+    Target { object: u32, stage: u8 },
+}
+
+#[derive(Debug, Clone)]
+struct Pending {
+    query: Query,
+    owner: Owner,
+    issued_ns: u64,
+    /// None: a held prefetch, no deadline until committed.
+    deadline_ns: Option<u64>,
+    fallback: Option<Choice>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Current {
+    decision_id: u64,
+    kind: u32,
+    ref_id: u32,
+    x_m: f32,
+    y_m: f32,
+    tolerance_m: f32,
+}
+
+const MS: u64 = 1_000_000;
+const S: f64 = 1e9;
+/// Request ids remembered after they were given up on, to tell late answers from unknown ones.
+const EXPIRED_MEMORY: usize = 256;
+
+/// The candidate ranker.
+pub struct Ranker {
+    p: RankerParams,
+    policy: Box<dyn Policy>,
+    policy_name: &'static str,
+    tracker: TargetTracker,
+    task: Option<Task>,
+    episode_start_ns: u64,
+    robot: Option<Pose2>,
+    frontiers: Vec<Frontier>,
+    grid: Option<NavGrid>,
+    grid_fresh: bool,
+    field: Option<DistanceField>,
+    field_ns: u64,
+    field_at: (f32, f32),
+    scene: SceneView,
+    status: Option<MissionStatus>,
+    current: Option<Current>,
+    triggered_for: u64,
+    last_plan_ns: u64,
+    force_decision: bool,
+    pending: Vec<Pending>,
+    expired: VecDeque<u64>,
+    /// Requests given up on before their deadline: if no answer comes by then, they count as
+    /// timeouts (evidence that the VLM is absent).
+    watch: Vec<(u64, u64)>,
+    ids: StdCell<u64>,
+    next_decision: u64,
+    vlm_available: bool,
+    consecutive_timeouts: u32,
+    idle_since: Option<u64>,
+    last_publish_ns: u64,
+    arrived_for: u64,
+    blocked: Vec<(u32, u64)>,
+    pursuing: Option<u32>,
+    stopped: bool,
+    out: Vec<Out>,
+    pub stats: Stats,
+}
+
+impl Ranker {
+    /// A ranker deciding with `policy`.
+    pub fn new(p: RankerParams, policy: Box<dyn Policy>) -> Self {
+        let policy_name = policy.name();
+        Self {
+            p,
+            policy,
+            policy_name,
+            tracker: TargetTracker::new(p.target),
+            task: None,
+            episode_start_ns: 0,
+            robot: None,
+            frontiers: Vec::new(),
+            grid: None,
+            grid_fresh: false,
+            field: None,
+            field_ns: 0,
+            field_at: (f32::NAN, f32::NAN),
+            scene: SceneView::default(),
+            status: None,
+            current: None,
+            triggered_for: 0,
+            last_plan_ns: 0,
+            force_decision: false,
+            pending: Vec::new(),
+            expired: VecDeque::new(),
+            watch: Vec::new(),
+            ids: StdCell::new(0),
+            next_decision: 0,
+            vlm_available: true,
+            consecutive_timeouts: 0,
+            idle_since: None,
+            last_publish_ns: 0,
+            arrived_for: 0,
+            blocked: Vec::new(),
+            pursuing: None,
+            stopped: false,
+            out: Vec::new(),
+            stats: Stats {
+                policy: policy_name.to_owned(),
+                ..Stats::default()
+            },
+        }
+    }
+
+    /// Messages produced since the last call.
+    pub fn take_out(&mut self) -> Vec<Out> {
+        std::mem::take(&mut self.out)
+    }
+
+    /// The summary for `ranker.json`.
+    pub fn summary(&self) -> serde_json::Value {
+        let mut s = self.stats.clone();
+        s.targets_dropped = u64::from(self.tracker.dropped);
+        s.summary()
+    }
+
+    /// The robot pose, once a valid one arrived.
+    pub fn robot(&self) -> Option<Pose2> {
+        self.robot
+    }
+
+    // ----- inputs -----
+
+    /// A task; a new episode id resets every decision state.
+    pub fn on_task(&mut self, t: &Task, now_ns: u64) {
+        if self.task.is_some_and(|old| old.episode_id == t.episode_id) {
+            self.task = Some(*t);
+            return;
+        }
+        info!(episode = t.episode_id, target = %t.target, instruction = %t.instruction, "new task");
+        self.task = Some(*t);
+        self.episode_start_ns = now_ns;
+        self.tracker.clear();
+        self.policy.reset();
+        for pend in std::mem::take(&mut self.pending) {
+            self.remember_expired(pend.query.request_id);
+        }
+        self.watch.clear();
+        self.current = None;
+        self.pursuing = None;
+        self.stopped = false;
+        self.blocked.clear();
+        self.idle_since = None;
+        self.force_decision = true;
+        self.step(now_ns);
+    }
+
+    /// Odometry; non-finite poses are ignored.
+    pub fn on_pose(&mut self, pose: Option<Pose2>, now_ns: u64) {
+        match pose {
+            Some(p) => self.robot = Some(p),
+            None => debug!("non-finite pose ignored"),
+        }
+        self.step(now_ns);
+    }
+
+    /// A frontier list.
+    pub fn on_frontiers(&mut self, f: &[Frontier], now_ns: u64) {
+        self.frontiers.clear();
+        self.frontiers.extend_from_slice(f);
+        self.step(now_ns);
+    }
+
+    /// A navigation grid window of the latest map.
+    pub fn on_grid(&mut self, g: NavGrid, now_ns: u64) {
+        self.grid = Some(g);
+        self.grid_fresh = true;
+        self.step(now_ns);
+    }
+
+    /// A scene-graph revision.
+    pub fn on_scene(&mut self, scene: SceneView, now_ns: u64) {
+        if scene.revision < self.scene.revision && self.scene.revision != 0 {
+            debug!(got = scene.revision, have = self.scene.revision, "older graph revision ignored");
+            return;
+        }
+        self.scene = scene;
+        if let Some(robot) = self.robot {
+            let before: Vec<(u32, Stage)> =
+                self.tracker.all().iter().map(|h| (h.id, h.stage)).collect();
+            self.tracker
+                .observe(&self.scene, &robot, self.grid.as_ref(), self.field.as_ref());
+            for h in self.tracker.all() {
+                let was = before.iter().find(|(id, _)| *id == h.id).map(|(_, s)| *s);
+                if h.stage == Stage::Accepted && was != Some(Stage::Accepted) {
+                    self.stats.targets_accepted += 1;
+                    info!(object = h.id, label = %h.label, "target hypothesis accepted");
+                }
+            }
+        }
+        if self.task.is_some() && self.robot.is_some() && self.pursuing.is_none() && !self.stopped {
+            if let Some(plan) = self.with_world(now_ns, |p, w| p.on_scene(w)) {
+                self.apply(plan, now_ns);
+            }
+        }
+        self.step(now_ns);
+    }
+
+    /// The planner's state.
+    pub fn on_status(&mut self, s: &MissionStatus, now_ns: u64) {
+        if let Some(cur) = self.current
+            && s.decision_id == cur.decision_id
+        {
+            if s.state == planner_state::NO_PATH && cur.kind == waypoint_kind::EXPLORE {
+                let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
+                self.blocked.push((cur.ref_id, until));
+                self.force_decision = true;
+            }
+            if s.state == planner_state::STOPPED_AT_TARGET && !self.stopped {
+                self.stopped = true;
+                self.stats.stopped_at_object = Some(cur.ref_id);
+                info!(object = cur.ref_id, "stopped at the target");
+            }
+        }
+        self.status = Some(*s);
+        self.step(now_ns);
+    }
+
+    /// A VLM answer; unknown, late and malformed answers are counted and never acted on.
+    pub fn on_answer(&mut self, a: &VlmAnswer, now_ns: u64) {
+        let Some(i) = self.pending.iter().position(|p| p.query.request_id == a.request_id) else {
+            if self.expired.contains(&a.request_id) {
+                self.stats.vlm_answers_late += 1;
+                self.watch.retain(|(id, _)| *id != a.request_id);
+                self.vlm_available = true;
+                self.consecutive_timeouts = 0;
+                debug!(request = a.request_id, "late VLM answer ignored");
+            } else {
+                self.stats.vlm_answers_unknown += 1;
+                debug!(request = a.request_id, "answer to an unknown request ignored");
+            }
+            return;
+        };
+        if !self.vlm_available {
+            info!("VLM answers again");
+        }
+        self.vlm_available = true;
+        self.consecutive_timeouts = 0;
+        let pend = self.pending.remove(i);
+        self.remember_expired(pend.query.request_id);
+        let choice = if a.kind != pend.query.kind {
+            self.stats.vlm_answers_invalid += 1;
+            warn!(request = a.request_id, kind = a.kind, "answer of another kind; fallback");
+            None
+        } else if a.status == answer_status::OK {
+            self.stats.vlm_answers_ok += 1;
+            Some(a.choice)
+        } else {
+            *self
+                .stats
+                .vlm_answers_not_ok
+                .entry(status_name(a.status).to_owned())
+                .or_default() += 1;
+            debug!(request = a.request_id, status = status_name(a.status), reason = %a.reason, "VLM gave no usable answer");
+            None
+        };
+        self.resolve(pend, choice, a.prefetched != 0, now_ns);
+        self.step(now_ns);
+    }
+
+    /// Time passes (the adapter's timer): deadlines, the 5 s trigger.
+    pub fn tick(&mut self, now_ns: u64) {
+        self.step(now_ns);
+    }
+
+    // ----- the cycle -----
+
+    fn step(&mut self, now_ns: u64) {
+        self.blocked.retain(|(_, until)| *until > now_ns);
+        self.update_field(now_ns);
+        self.expire(now_ns);
+        if self.task.is_none() || self.robot.is_none() {
+            return;
+        }
+        if self.target_step(now_ns) {
+            return;
+        }
+        let idle = self.idle();
+        if idle && let Some(cur) = self.current {
+            self.note_arrival(cur, now_ns);
+        }
+        let waiting = self.policy_query_in_flight();
+        if idle && waiting && self.idle_since.is_none() {
+            self.idle_since = Some(now_ns);
+        }
+        if self.decision_due(now_ns, idle, waiting) {
+            self.force_decision = false;
+            self.last_plan_ns = now_ns;
+            let plan = self.with_world(now_ns, |p, w| p.plan(w));
+            self.apply(plan, now_ns);
+        }
+    }
+
+    fn update_field(&mut self, now_ns: u64) {
+        let (Some(robot), Some(grid)) = (self.robot, self.grid.as_ref()) else {
+            return;
+        };
+        let moved = (robot.x_m - self.field_at.0).hypot(robot.y_m - self.field_at.1);
+        let due = self.field.is_none()
+            || now_ns.saturating_sub(self.field_ns) >= self.p.distance_period_ms * MS;
+        if due && (self.grid_fresh || !(moved < self.p.distance_move_m)) {
+            self.field = Some(DistanceField::compute(
+                grid.clone(),
+                self.p.field,
+                robot.x_m,
+                robot.y_m,
+            ));
+            self.field_ns = now_ns;
+            self.field_at = (robot.x_m, robot.y_m);
+            self.grid_fresh = false;
+            self.stats.distance_fields += 1;
+        }
+    }
+
+    /// A reached frontier is not chosen again for a while: the mapper may keep it when the
+    /// space behind it cannot be seen from there.
+    fn note_arrival(&mut self, cur: Current, now_ns: u64) {
+        if cur.kind != waypoint_kind::EXPLORE || self.arrived_for == cur.decision_id {
+            return;
+        }
+        self.arrived_for = cur.decision_id;
+        let at_frontier = self.frontiers.iter().any(|f| {
+            f.id == cur.ref_id
+                && (f.center_x_m as f32 - cur.x_m).hypot(f.center_y_m as f32 - cur.y_m) < 0.5
+        });
+        if at_frontier {
+            let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
+            self.blocked.push((cur.ref_id, until));
+        }
+    }
+
+    fn policy_query_in_flight(&self) -> bool {
+        self.pending
+            .iter()
+            .any(|p| p.owner == Owner::Policy && p.deadline_ns.is_some())
+    }
+
+    /// True when the robot has nothing to drive: no goal, or the goal is reached or unreachable.
+    fn idle(&self) -> bool {
+        let Some(cur) = self.current else {
+            return true;
+        };
+        if cur.kind == waypoint_kind::HOLD {
+            return true;
+        }
+        if let Some(s) = self.status
+            && s.decision_id == cur.decision_id
+            && matches!(
+                s.state,
+                planner_state::ARRIVED | planner_state::NO_PATH | planner_state::STOPPED_AT_TARGET
+            )
+        {
+            return true;
+        }
+        self.robot
+            .is_some_and(|r| r.dist_to(cur.x_m, cur.y_m) <= cur.tolerance_m)
+    }
+
+    fn decision_due(&mut self, now_ns: u64, idle: bool, waiting: bool) -> bool {
+        if self.stopped || waiting {
+            return false;
+        }
+        if idle || self.force_decision {
+            return true;
+        }
+        if let (Some(cur), Some(s)) = (self.current, self.status)
+            && s.decision_id == cur.decision_id
+            && s.remaining_m.is_finite()
+            && s.remaining_m < self.p.trigger_remaining_m
+            && self.triggered_for != cur.decision_id
+        {
+            self.triggered_for = cur.decision_id;
+            return true;
+        }
+        now_ns.saturating_sub(self.last_plan_ns) as f64 >= self.p.requery_period_s as f64 * S
+    }
+
+    fn candidates(&self) -> Vec<Candidate> {
+        let Some(robot) = self.robot else {
+            return Vec::new();
+        };
+        let frontiers: Vec<Frontier> = self
+            .frontiers
+            .iter()
+            .filter(|f| !self.blocked.iter().any(|(id, _)| *id == f.id))
+            .copied()
+            .collect();
+        candidates::build(&robot, self.field.as_ref(), &frontiers, &self.tracker.options())
+    }
+
+    fn with_world<R>(&mut self, now_ns: u64, f: impl FnOnce(&mut dyn Policy, &World) -> R) -> R {
+        let cands = self.candidates();
+        self.stats.candidates_offered_max = self.stats.candidates_offered_max.max(cands.len() as u64);
+        let arrived = self.idle();
+        let robot = self.robot.unwrap_or(Pose2 {
+            x_m: 0.0,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        });
+        let w = World {
+            now_ns,
+            robot,
+            candidates: &cands,
+            field: self.field.as_ref(),
+            scene: &self.scene,
+            elapsed_s: (now_ns.saturating_sub(self.episode_start_ns) as f64 / S) as f32,
+            budget_s: self.task.map_or(0.0, |t| t.max_time_s),
+            arrived,
+            current_ref: self.current.map(|c| c.ref_id),
+            ids: &self.ids,
+        };
+        f(self.policy.as_mut(), &w)
+    }
+
+    fn apply(&mut self, plan: Plan, now_ns: u64) {
+        if self.pursuing.is_some() || self.stopped {
+            // A target is being handled; exploration decisions wait.
+            return;
+        }
+        match plan {
+            Plan::Go(c) => self.publish(c, now_ns),
+            Plan::Ask { query, fallback } => {
+                let prefetch = query.flags & vlm_flag::PREFETCH != 0;
+                self.send(query, Owner::Policy, fallback, now_ns);
+                if !prefetch && self.idle() && !self.vlm_available {
+                    // The VLM is absent: do not keep the robot standing; the answer may still come.
+                    if let Some(fb) = fallback {
+                        self.stats.fallbacks += 1;
+                        self.publish(fb, now_ns);
+                    }
+                }
+            }
+            Plan::Control { query, then } => {
+                let id = query.request_id;
+                if query.flags & vlm_flag::DISCARD != 0 {
+                    self.pending.retain(|p| p.query.request_id != id);
+                    self.remember_expired(id);
+                } else if let Some(p) = self.pending.iter_mut().find(|p| p.query.request_id == id) {
+                    p.deadline_ns = Some(now_ns + self.p.vlm_timeout_ms * MS);
+                    p.issued_ns = now_ns;
+                }
+                let (req, cands) = self.request(&query, 0);
+                self.out.push(Out::Request(req, cands));
+                self.apply(*then, now_ns);
+            }
+            Plan::Keep => {}
+            Plan::Hold => {
+                if self.idle() && self.current.is_none_or(|c| c.kind != waypoint_kind::HOLD) {
+                    let r = self.robot.expect("decisions need a pose");
+                    self.publish(
+                        Choice {
+                            x_m: r.x_m,
+                            y_m: r.y_m,
+                            kind: waypoint_kind::HOLD,
+                            ref_id: 0,
+                            source: Source::Geometric,
+                            why: "no candidate left",
+                        },
+                        now_ns,
+                    );
+                }
+            }
+        }
+    }
+
+    fn request(&self, q: &Query, image_seq: u64) -> (VlmRequest, Vec<VlmCandidate>) {
+        let t = self.task.unwrap_or_default();
+        let r = self.robot.unwrap_or(Pose2 {
+            x_m: f32::NAN,
+            y_m: f32::NAN,
+            yaw_rad: f32::NAN,
+        });
+        let cands: Vec<VlmCandidate> = q.candidates.iter().map(Candidate::to_wire).collect();
+        let req = VlmRequest {
+            request_id: q.request_id,
+            kind: q.kind,
+            flags: q.flags,
+            graph_revision: self.scene.revision,
+            image_seq,
+            target: t.target,
+            attribute: t.attribute,
+            relation: t.relation,
+            relation_object: t.relation_object,
+            instruction: t.instruction,
+            subject_id: q.subject_id,
+            current_room: self.scene.current_room,
+            robot_x_m: r.x_m,
+            robot_y_m: r.y_m,
+            robot_yaw_rad: r.yaw_rad,
+            elapsed_s: 0.0,
+            deadline_ms: self.p.vlm_timeout_ms as u32,
+            count: cands.len() as u32,
+            ..VlmRequest::default()
+        };
+        (req, cands)
+    }
+
+    fn send(&mut self, query: Query, owner: Owner, fallback: Option<Choice>, now_ns: u64) {
+        let image_seq = match owner {
+            Owner::Target { object, .. } => self.tracker.get(object).map_or(0, |h| h.best_view_seq),
+            Owner::Policy => 0,
+        };
+        let (mut req, cands) = self.request(&query, image_seq);
+        req.elapsed_s = (now_ns.saturating_sub(self.episode_start_ns) as f64 / S) as f32;
+        *self
+            .stats
+            .vlm_requests
+            .entry(kind_name(query.kind).to_owned())
+            .or_default() += 1;
+        debug!(request = query.request_id, kind = kind_name(query.kind), candidates = cands.len(), "VLM request");
+        self.out.push(Out::Request(req, cands));
+        let deadline = (query.flags & vlm_flag::PREFETCH == 0).then(|| now_ns + self.p.vlm_timeout_ms * MS);
+        if owner == Owner::Policy && deadline.is_some() && self.idle_since.is_none() && self.idle() {
+            self.idle_since = Some(now_ns);
+        }
+        self.pending.push(Pending {
+            query,
+            owner,
+            issued_ns: now_ns,
+            deadline_ns: deadline,
+            fallback,
+        });
+    }
+
+    fn remember_expired(&mut self, id: u64) {
+        self.expired.push_back(id);
+        while self.expired.len() > EXPIRED_MEMORY {
+            self.expired.pop_front();
+        }
+    }
+
+    /// Gives up on requests past their deadline, or on policy requests the idle robot has waited
+    /// for long enough.
+    fn expire(&mut self, now_ns: u64) {
+        let idle = self.current.is_none() || self.idle();
+        let before = self.watch.len();
+        self.watch.retain(|(_, deadline)| *deadline > now_ns);
+        for _ in self.watch.len()..before {
+            self.note_timeout();
+        }
+        let mut i = 0;
+        while i < self.pending.len() {
+            let p = &self.pending[i];
+            let timed_out = p.deadline_ns.is_some_and(|d| now_ns >= d);
+            let impatient = p.deadline_ns.is_some()
+                && idle
+                && match p.owner {
+                    Owner::Policy => {
+                        p.fallback.is_some()
+                            && (!self.vlm_available
+                                || now_ns.saturating_sub(p.issued_ns) >= self.p.max_idle_wait_ms * MS)
+                    }
+                    Owner::Target { .. } => !self.vlm_available,
+                };
+            if !(timed_out || impatient) {
+                i += 1;
+                continue;
+            }
+            let pend = self.pending.remove(i);
+            self.remember_expired(pend.query.request_id);
+            if timed_out {
+                self.note_timeout();
+            } else if let Some(d) = pend.deadline_ns {
+                self.watch.push((pend.query.request_id, d));
+            }
+            debug!(request = pend.query.request_id, timed_out, "VLM request given up");
+            self.resolve(pend, None, false, now_ns);
+        }
+    }
+
+    fn note_timeout(&mut self) {
+        self.stats.vlm_timeouts += 1;
+        self.consecutive_timeouts += 1;
+        if self.vlm_available && self.consecutive_timeouts >= self.p.vlm_absent_after {
+            warn!(
+                timeouts = self.consecutive_timeouts,
+                "no VLM answers; deciding geometrically until one comes"
+            );
+            self.vlm_available = false;
+        }
+    }
+
+    fn resolve(&mut self, pend: Pending, choice: Option<i32>, prefetched: bool, now_ns: u64) {
+        match pend.owner {
+            Owner::Policy => {
+                if self.pursuing.is_some() || self.stopped {
+                    return;
+                }
+                let mut plan = self.with_world(now_ns, |p, w| p.on_answer(w, &pend.query, choice));
+                if let Plan::Go(c) = &mut plan {
+                    if c.source == Source::Fallback {
+                        self.stats.fallbacks += 1;
+                    }
+                    if prefetched && c.source == Source::Vlm {
+                        c.source = Source::Prefetch;
+                    }
+                }
+                self.apply(plan, now_ns);
+            }
+            Owner::Target { object, stage } => self.verdict(object, stage, choice, now_ns),
+        }
+    }
+
+    // ----- targets -----
+
+    /// Drives target handling; true while a target owns the robot.
+    fn target_step(&mut self, now_ns: u64) -> bool {
+        if self.stopped {
+            return true;
+        }
+        let robot = self.robot.expect("checked by step");
+        let field = self.field.as_ref();
+        let Some(id) = self
+            .tracker
+            .pursuit(now_ns, |x, y| distance_to(&robot, field, x, y))
+        else {
+            if self.pursuing.take().is_some() {
+                self.force_decision = true;
+            }
+            return false;
+        };
+        let h = self.tracker.get(id).expect("pursued hypotheses exist").clone();
+        if self.pursuing != Some(id) {
+            self.pursuing = Some(id);
+            info!(object = id, label = %h.label, stage = ?h.stage, "pursuing target hypothesis");
+            self.out.push(Out::Goal {
+                x_m: h.raw.0,
+                y_m: h.raw.1,
+            });
+        }
+        let goal = h.goal.expect("pursued hypotheses are localised");
+        let viewpoint = h.viewpoint.unwrap_or(goal);
+        let approach = Choice {
+            x_m: viewpoint.0,
+            y_m: viewpoint.1,
+            kind: waypoint_kind::APPROACH_TARGET,
+            ref_id: id,
+            source: Source::Geometric,
+            why: "approach the target to verify it",
+        };
+        match h.stage {
+            Stage::Accepted => {
+                self.verify(id, 1, now_ns);
+                self.publish(approach, now_ns);
+            }
+            Stage::Verifying(1) => self.publish(approach, now_ns),
+            Stage::Verifying(_) => {}
+            Stage::Verified => {
+                let there = robot.dist_to(viewpoint.0, viewpoint.1) <= self.p.approach_tolerance_m + 0.2
+                    || (self.idle() && self.current.is_some_and(|c| c.ref_id == id));
+                if there {
+                    self.verify(id, 2, now_ns);
+                } else {
+                    self.publish(approach, now_ns);
+                }
+            }
+            Stage::Confirmed => {
+                let tol = (self.p.target.success_radius_m - 0.15 - (goal.0 - h.near.0).hypot(goal.1 - h.near.1))
+                    .clamp(0.1, 0.5);
+                let source = if h.committed_by_fallback { Source::Fallback } else { Source::Vlm };
+                self.publish_with_tolerance(
+                    Choice {
+                        x_m: goal.0,
+                        y_m: goal.1,
+                        kind: waypoint_kind::STOP_AT_TARGET,
+                        ref_id: id,
+                        source,
+                        why: "verified target",
+                    },
+                    tol,
+                    now_ns,
+                );
+            }
+            Stage::Buffering | Stage::Rejected => return false,
+        }
+        true
+    }
+
+    fn verify(&mut self, object: u32, stage: u8, now_ns: u64) {
+        if let Some(h) = self.tracker.get_mut(object) {
+            h.stage = Stage::Verifying(stage);
+        }
+        let q = Query {
+            request_id: self.ids.get() + 1,
+            kind: vlm_kind::VERIFY_TARGET,
+            flags: 0,
+            subject_id: object,
+            candidates: Vec::new(),
+        };
+        self.ids.set(q.request_id);
+        self.send(q, Owner::Target { object, stage }, None, now_ns);
+        if !self.vlm_available {
+            // Resolved at once by `expire` on the next step; keep the order of events simple.
+            self.expire(now_ns);
+        }
+    }
+
+    fn verdict(&mut self, object: u32, stage: u8, choice: Option<i32>, now_ns: u64) {
+        let p = self.p.target;
+        let Some(h) = self.tracker.get_mut(object) else {
+            return;
+        };
+        if h.stage != Stage::Verifying(stage) {
+            return;
+        }
+        let advance = |h: &mut crate::targets::Hypothesis| {
+            h.stage = if stage == 1 { Stage::Verified } else { Stage::Confirmed };
+        };
+        match choice {
+            Some(1) => {
+                advance(h);
+                info!(object, stage, "target verified by the VLM");
+                if stage == 2 {
+                    self.stats.targets_verified += 1;
+                }
+            }
+            Some(0) => {
+                h.stage = Stage::Rejected;
+                self.stats.targets_rejected += 1;
+                info!(object, stage, "target rejected by the VLM");
+            }
+            other => {
+                if other.is_some() {
+                    self.stats.vlm_answers_invalid += 1;
+                }
+                if h.confidence >= p.fallback_confidence {
+                    advance(h);
+                    if stage == 2 {
+                        h.committed_by_fallback = true;
+                        self.stats.targets_committed_by_fallback += 1;
+                        warn!(object, confidence = h.confidence, "no VLM verdict; committing on detection buffer and confidence");
+                    }
+                } else {
+                    h.stage = Stage::Accepted;
+                    h.retry_at_ns = now_ns + (p.retry_s as f64 * S) as u64;
+                    debug!(object, confidence = h.confidence, "no VLM verdict and low confidence; retry later");
+                }
+            }
+        }
+    }
+
+    // ----- publishing -----
+
+    fn publish(&mut self, c: Choice, now_ns: u64) {
+        let tol = match c.kind {
+            waypoint_kind::APPROACH_TARGET => self.p.approach_tolerance_m,
+            waypoint_kind::HOLD => 0.0,
+            _ => self.p.explore_tolerance_m,
+        };
+        self.publish_with_tolerance(c, tol, now_ns);
+    }
+
+    fn publish_with_tolerance(&mut self, c: Choice, tolerance_m: f32, now_ns: u64) {
+        if !(c.x_m.is_finite() && c.y_m.is_finite()) {
+            warn!(?c, "non-finite goal not published");
+            return;
+        }
+        if let Some(cur) = self.current
+            && cur.kind == c.kind
+            && cur.ref_id == c.ref_id
+            && (cur.x_m - c.x_m).hypot(cur.y_m - c.y_m) < 0.3
+            && !(self.idle()
+                && cur.kind == waypoint_kind::EXPLORE
+                && now_ns.saturating_sub(self.last_publish_ns) as f64
+                    >= self.p.requery_period_s as f64 * S)
+        {
+            // The same goal: keep the planner's decision id.
+            return;
+        }
+        self.next_decision += 1;
+        let id = self.next_decision;
+        let w = Waypoint {
+            decision_id: id,
+            kind: c.kind,
+            ref_id: c.ref_id,
+            x_m: f64::from(c.x_m),
+            y_m: f64::from(c.y_m),
+            tolerance_m,
+            yaw_rad: f32::NAN,
+            policy: Name::new(self.policy_name),
+            source: Name::new(c.source.as_str()),
+            ..Waypoint::default()
+        };
+        debug!(decision = id, kind = kind_label(c.kind), ref_id = c.ref_id, x = c.x_m, y = c.y_m, source = c.source.as_str(), why = c.why, "decision");
+        self.stats.decisions += 1;
+        *self.stats.by_source.entry(c.source.as_str().to_owned()).or_default() += 1;
+        *self.stats.by_kind.entry(kind_label(c.kind).to_owned()).or_default() += 1;
+        if let Some(since) = self.idle_since.take() {
+            self.stats.wait(now_ns.saturating_sub(since) as f64 / S);
+        }
+        self.current = Some(Current {
+            decision_id: id,
+            kind: c.kind,
+            ref_id: c.ref_id,
+            x_m: c.x_m,
+            y_m: c.y_m,
+            tolerance_m,
+        });
+        self.last_publish_ns = now_ns;
+        self.out.push(Out::Waypoint(w));
+    }
+
+}
+
+fn kind_label(kind: u32) -> &'static str {
+    match kind {
+        waypoint_kind::EXPLORE => "explore",
+        waypoint_kind::APPROACH_TARGET => "approach_target",
+        waypoint_kind::STOP_AT_TARGET => "stop_at_target",
+        waypoint_kind::HOLD => "hold",
+        _ => "unknown",
+    }
+}
+
+fn kind_name(kind: u32) -> &'static str {
+    match kind {
+        vlm_kind::NEXT_ROOM => "next_room",
+        vlm_kind::EARLY_STOP => "early_stop",
+        vlm_kind::VERIFY_TARGET => "verify_target",
+        vlm_kind::SELECT_CANDIDATE => "select_candidate",
+        vlm_kind::PIXEL_GOAL => "pixel_goal",
+        _ => "unknown",
+    }
+}
+
+fn status_name(status: u32) -> &'static str {
+    match status {
+        answer_status::OK => "ok",
+        answer_status::INVALID => "invalid",
+        answer_status::TIMEOUT => "timeout",
+        answer_status::BACKEND_ERROR => "backend_error",
+        answer_status::STALE => "stale",
+        answer_status::UNSUPPORTED => "unsupported",
+        answer_status::BUSY => "busy",
+        _ => "unknown_status",
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,412 @@
+use super::*;
+use crate::policy::{IntentNav, NearestFrontier};
+use crate::scene::tests::object_element;
+use ipc_types::{SceneElement, SceneGraph, candidate_kind, scene_flag};
+
+const SEC: u64 = 1_000_000_000;
+
+fn task() -> Task {
+    Task {
+        episode_id: 1,
+        target: Name::new("chair"),
+        attribute: Name::new("red"),
+        instruction: ipc_types::Text::new("find a red chair"),
+        max_time_s: 120.0,
+        ..Task::default()
+    }
+}
+
+fn pose(x: f32, y: f32) -> Option<Pose2> {
+    Some(Pose2 {
+        x_m: x,
+        y_m: y,
+        yaw_rad: 0.0,
+    })
+}
+
+fn frontier(id: u32, x: f64, y: f64) -> Frontier {
+    Frontier {
+        id,
+        size_cells: 20,
+        center_x_m: x,
+        center_y_m: y,
+        birth_frame_seq: 10 * id as u64,
+    }
+}
+
+fn answer(request_id: u64, kind: u32, status: u32, choice: i32) -> VlmAnswer {
+    VlmAnswer {
+        request_id,
+        kind,
+        status,
+        choice,
+        ..VlmAnswer::default()
+    }
+}
+
+fn waypoints(out: &[Out]) -> Vec<Waypoint> {
+    out.iter()
+        .filter_map(|o| match o {
+            Out::Waypoint(w) => Some(*w),
+            _ => None,
+        })
+        .collect()
+}
+
+fn requests(out: &[Out]) -> Vec<(VlmRequest, Vec<VlmCandidate>)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Out::Request(r, c) => Some((*r, c.clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+fn started(policy: Box<dyn Policy>) -> Ranker {
+    let mut r = Ranker::new(RankerParams::default(), policy);
+    r.on_task(&task(), 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    r
+}
+
+fn status(decision_id: u64, state: u32, remaining_m: f32) -> MissionStatus {
+    MissionStatus {
+        decision_id,
+        state,
+        remaining_m,
+        ..MissionStatus::default()
+    }
+}
+
+#[test]
+fn nothing_is_decided_before_a_task_and_a_pose() {
+    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    assert!(r.take_out().is_empty());
+    r.on_task(&task(), 1);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.len(), 1);
+    assert_eq!((w[0].ref_id, w[0].kind), (1, waypoint_kind::EXPLORE));
+    assert_eq!(w[0].source.as_str(), "geometric");
+    assert_eq!(w[0].policy.as_str(), "nearest_frontier");
+}
+
+#[test]
+fn nearest_frontier_goes_to_the_nearest_and_moves_on_after_arrival() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, 5.0, 0.0), frontier(2, 2.0, 0.0)], 0);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.last().unwrap().ref_id, 2);
+    let id = w.last().unwrap().decision_id;
+    // Frontier lists at 10 Hz with the same answer publish nothing new.
+    r.on_frontiers(&[frontier(1, 5.0, 0.0), frontier(2, 2.0, 0.0)], SEC / 10);
+    assert!(waypoints(&r.take_out()).is_empty());
+    r.on_pose(pose(2.0, 0.0), SEC);
+    r.on_status(&status(id, planner_state::ARRIVED, 0.0), SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.last().unwrap().ref_id, 1, "a reached frontier is not chosen again");
+}
+
+#[test]
+fn a_frontier_without_a_path_is_left_for_the_next() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, 5.0, 0.0), frontier(2, 2.0, 0.0)], 0);
+    let id = waypoints(&r.take_out()).last().unwrap().decision_id;
+    r.on_status(&status(id, planner_state::NO_PATH, f32::NAN), SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.last().unwrap().ref_id, 1);
+}
+
+#[test]
+fn non_finite_poses_are_ignored() {
+    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_pose(Pose2::from_pose3(&Pose3Nan::pose()), 0);
+    assert!(r.take_out().is_empty(), "no pose, no decision");
+    r.on_pose(pose(0.0, 0.0), 0);
+    let w = waypoints(&r.take_out());
+    assert!(w[0].x_m.is_finite());
+}
+
+struct Pose3Nan;
+impl Pose3Nan {
+    fn pose() -> ipc_types::Pose3 {
+        ipc_types::Pose3 {
+            x_m: f64::NAN,
+            ..ipc_types::Pose3::default()
+        }
+    }
+}
+
+#[test]
+fn intentnav_asks_and_drives_the_vlm_choice() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
+    let out = r.take_out();
+    let reqs = requests(&out);
+    assert_eq!(reqs.len(), 1);
+    let (req, cands) = &reqs[0];
+    assert_eq!(req.kind, vlm_kind::SELECT_CANDIDATE);
+    assert_eq!(req.count, 2);
+    assert_eq!(req.attribute.as_str(), "red");
+    assert_eq!(cands[1].ref_id, 2);
+    assert_eq!(cands[1].birth_frame_seq, 20);
+    assert!((cands[1].geometry[1] - 1.0).abs() < 1e-5, "bearing +90°");
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 1), SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.len(), 1);
+    assert_eq!((w[0].ref_id, w[0].source.as_str()), (2, "vlm"));
+    assert_eq!(r.stats.vlm_answers_ok, 1);
+}
+
+#[test]
+fn a_refused_answer_falls_back_to_the_nearest_frontier() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::INVALID, -1), SEC / 2);
+    let w = waypoints(&r.take_out());
+    assert_eq!((w[0].ref_id, w[0].source.as_str()), (1, "fallback"));
+    assert_eq!(r.stats.fallbacks, 1);
+    assert_eq!(r.stats.vlm_answers_not_ok["invalid"], 1);
+}
+
+#[test]
+fn an_ok_answer_with_an_out_of_range_id_or_another_kind_falls_back() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 17), SEC / 2);
+    assert_eq!(waypoints(&r.take_out())[0].source.as_str(), "fallback");
+    // The next decision, answered with the wrong kind.
+    r.tick(6 * SEC);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    r.on_answer(&answer(req.request_id, vlm_kind::NEXT_ROOM, answer_status::OK, 1), 6 * SEC + 1);
+    assert_eq!(r.stats.vlm_answers_invalid, 1);
+}
+
+#[test]
+fn late_and_unknown_answers_are_counted_and_never_acted_on() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    // Nothing to drive: after the idle wait the fallback is taken.
+    r.tick(2 * SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!((w[0].ref_id, w[0].source.as_str()), (1, "fallback"));
+    assert!(r.stats.waits_s[0] >= 1.5, "{:?}", r.stats.waits_s);
+    // The answer comes after all: too late.
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 1), 3 * SEC);
+    assert!(waypoints(&r.take_out()).is_empty());
+    assert_eq!(r.stats.vlm_answers_late, 1);
+    r.on_answer(&answer(999, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), 3 * SEC);
+    assert_eq!(r.stats.vlm_answers_unknown, 1);
+    assert!(r.take_out().is_empty());
+}
+
+#[test]
+fn while_driving_the_trigger_requeries_and_the_robot_keeps_its_goal() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), SEC);
+    let id = waypoints(&r.take_out())[0].decision_id;
+    r.on_status(&status(id, planner_state::DRIVING, 1.5), SEC);
+    assert!(r.take_out().is_empty());
+    r.on_status(&status(id, planner_state::DRIVING, 0.4), 2 * SEC);
+    let out = r.take_out();
+    assert_eq!(requests(&out).len(), 1, "0.5 m trigger");
+    assert!(waypoints(&out).is_empty(), "keeps driving while the query is in flight");
+    // Still in flight at the next status: no second request.
+    r.on_status(&status(id, planner_state::DRIVING, 0.35), 2 * SEC + SEC / 10);
+    assert!(r.take_out().is_empty());
+}
+
+#[test]
+fn the_five_second_timer_requeries_while_driving() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 8.0, 0.0), frontier(2, 0.0, 9.0)], 0);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), SEC);
+    let id = waypoints(&r.take_out())[0].decision_id;
+    r.on_status(&status(id, planner_state::DRIVING, 7.0), 2 * SEC);
+    r.tick(4 * SEC);
+    assert!(requests(&r.take_out()).is_empty());
+    r.tick(5 * SEC + 1);
+    assert_eq!(requests(&r.take_out()).len(), 1);
+}
+
+#[test]
+fn with_no_vlm_at_all_the_robot_soon_decides_geometrically_at_once() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    let mut t = 0;
+    let mut waits = 0;
+    for round in 0..6 {
+        r.on_frontiers(&[frontier(10 + round, 2.0 + round as f64, 0.0)], t);
+        let mut published = waypoints(&r.take_out());
+        while published.is_empty() {
+            t += SEC / 10;
+            r.tick(t);
+            published = waypoints(&r.take_out());
+            assert!(t < 60 * SEC, "never decided");
+        }
+        let id = published[0].decision_id;
+        r.on_status(&status(id, planner_state::ARRIVED, 0.0), t);
+        waits = r.stats.waits_s.iter().filter(|w| **w > 0.1).count();
+        let _ = r.take_out();
+    }
+    assert!(r.stats.vlm_timeouts >= 1);
+    assert!(waits <= 3, "only the first decisions wait: {:?}", r.stats.waits_s);
+    assert!(r.stats.fallbacks >= 5);
+}
+
+// ----- targets -----
+
+fn chair(last_seen: u64, conf: f32) -> SceneElement {
+    let mut e = object_element(7, "chair", scene_flag::TARGET, (4.0, 0.0));
+    e.last_seen_ns = last_seen;
+    e.confidence = conf;
+    e.best_view_seq = 55;
+    e
+}
+
+fn graph(revision: u64, e: &[SceneElement]) -> SceneView {
+    SceneView::decode(
+        &SceneGraph {
+            revision,
+            count: e.len() as u32,
+            ..SceneGraph::default()
+        },
+        e,
+    )
+}
+
+/// Runs the chair through the detection buffer; returns the first verification request.
+fn accept_chair(r: &mut Ranker, conf: f32) -> Vec<Out> {
+    r.on_scene(graph(1, &[chair(10, conf)]), SEC);
+    assert!(!requests(&r.take_out())
+        .iter()
+        .any(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET), "one frame is not enough");
+    r.on_scene(graph(2, &[chair(20, conf)]), SEC + 1);
+    r.take_out()
+}
+
+#[test]
+fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
+    let _ = r.take_out();
+    let out = accept_chair(&mut r, 0.9);
+    let v1 = requests(&out)
+        .into_iter()
+        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
+        .expect("first verification");
+    assert_eq!((v1.0.subject_id, v1.0.image_seq), (7, 55));
+    assert_eq!(v1.0.attribute.as_str(), "red", "the task's constraint goes along");
+    assert!(out.iter().any(|o| matches!(o, Out::Goal { .. })));
+    let w = waypoints(&out);
+    assert_eq!((w[0].kind, w[0].ref_id), (waypoint_kind::APPROACH_TARGET, 7));
+    r.on_answer(&answer(v1.0.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 1), 2 * SEC);
+    let _ = r.take_out();
+    // Drive to the viewpoint; the second verification is asked there.
+    let (vx, vy) = (w[0].x_m as f32, w[0].y_m as f32);
+    r.on_pose(pose(vx, vy), 4 * SEC);
+    let v2 = requests(&r.take_out())
+        .into_iter()
+        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
+        .expect("re-verification");
+    assert_ne!(v2.0.request_id, v1.0.request_id);
+    r.on_answer(&answer(v2.0.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 1), 5 * SEC);
+    let w = waypoints(&r.take_out());
+    let stop = w.last().unwrap();
+    assert_eq!((stop.kind, stop.ref_id, stop.source.as_str()), (waypoint_kind::STOP_AT_TARGET, 7, "vlm"));
+    // The chair's box spans x ∈ [3.75, 4.25]: the worst stop point is within 1 m of it.
+    let worst = (3.75 - stop.x_m).abs() as f32 + stop.tolerance_m;
+    assert!(worst <= 1.0, "stop at {} ± {}", stop.x_m, stop.tolerance_m);
+    let id = stop.decision_id;
+    r.on_status(&status(id, planner_state::STOPPED_AT_TARGET, 0.0), 6 * SEC);
+    assert_eq!(r.stats.stopped_at_object, Some(7));
+    assert_eq!(r.stats.targets_verified, 1);
+    // Exploration never takes over after the stop.
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 20 * SEC);
+    r.tick(30 * SEC);
+    assert!(waypoints(&r.take_out()).is_empty());
+}
+
+#[test]
+fn a_target_the_vlm_rejects_is_dropped_and_exploration_resumes() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
+    let _ = r.take_out();
+    let out = accept_chair(&mut r, 0.9);
+    let (v1, _) = requests(&out)[0].clone();
+    r.on_answer(&answer(v1.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 0), 2 * SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!((w[0].kind, w[0].ref_id), (waypoint_kind::EXPLORE, 1));
+    assert_eq!(r.stats.targets_rejected, 1);
+    // Seen again: never offered again.
+    r.on_scene(graph(3, &[chair(30, 0.9)]), 3 * SEC);
+    assert!(requests(&r.take_out()).is_empty());
+}
+
+#[test]
+fn without_a_vlm_a_confident_target_is_committed_on_the_buffer() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    let mut out = accept_chair(&mut r, 0.8);
+    let mut t = 2 * SEC;
+    let mut stop = None;
+    while stop.is_none() && t < 30 * SEC {
+        for w in waypoints(&out) {
+            if w.kind == waypoint_kind::APPROACH_TARGET {
+                r.on_pose(pose(w.x_m as f32, w.y_m as f32), t);
+            }
+            if w.kind == waypoint_kind::STOP_AT_TARGET {
+                stop = Some(w);
+            }
+        }
+        t += SEC / 10;
+        r.tick(t);
+        out = r.take_out();
+    }
+    let stop = stop.expect("committed");
+    assert_eq!(stop.source.as_str(), "fallback");
+    assert_eq!(r.stats.targets_committed_by_fallback, 1);
+}
+
+#[test]
+fn without_a_vlm_a_doubtful_target_is_not_committed() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
+    let _ = r.take_out();
+    let _ = accept_chair(&mut r, 0.2);
+    for k in 0..100 {
+        r.tick(2 * SEC + k * SEC / 10);
+        assert!(waypoints(&r.take_out())
+            .iter()
+            .all(|w| w.kind != waypoint_kind::STOP_AT_TARGET));
+    }
+}
+
+#[test]
+fn target_candidates_are_offered_to_the_vlm_beside_frontiers() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    let _ = accept_chair(&mut r, 0.9);
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 2 * SEC);
+    let cands = r.candidates();
+    assert_eq!(cands[0].kind, candidate_kind::TARGET);
+    assert_eq!(cands[0].ref_id, 7);
+    assert_eq!(cands[1].kind, candidate_kind::FRONTIER);
+}
+
+#[test]
+fn a_new_episode_forgets_the_old_one() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    let (req, _) = requests(&r.take_out())[0].clone();
+    r.on_task(&Task { episode_id: 2, ..task() }, SEC);
+    let _ = r.take_out();
+    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), SEC);
+    assert_eq!(r.stats.vlm_answers_late, 1, "an answer from the old episode is late");
+}

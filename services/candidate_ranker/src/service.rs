@@ -1,0 +1,307 @@
+//! The process adapter: map, frontiers, graph, odometry, task, planner status and VLM answers in;
+//! waypoints, VLM requests and the detected goal out. Every decision is delegated to [`Ranker`].
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use ipc_types::{
+    FrontierList, GridMap, MissionStatus, Odometry, Pose3, PoseStamped, SceneGraph, Task, VlmAnswer,
+    VlmRequest, Waypoint, layer_kind,
+};
+use seeker_runtime::ports::PortError;
+use seeker_runtime::{
+    CallbackResult, ConfigError, Ctx, Executor, Publisher, Qos, Runtime, RuntimeError,
+    RuntimeOptions, ServiceArgs, ServiceResult, SlicePublisher, SliceSample, StopReason, WaitMode,
+    load_config, robot,
+};
+use tracing::{info, warn};
+
+use crate::candidates::MAX_CANDIDATES;
+use crate::config::Config;
+use crate::geometry::Pose2;
+use crate::grid::NavGrid;
+use crate::ranker::{Out, Ranker};
+use crate::scene::SceneView;
+
+/// Odometry in.
+pub const SENSOR_ODOM: &str = "sensor/odom";
+/// The global map (occupancy + explored layers) in.
+pub const MAP_BEV: &str = "map/bev";
+/// Frontier candidates in.
+pub const MAP_FRONTIERS: &str = "map/frontiers";
+/// The scene graph in.
+pub const GRAPH_SCENE: &str = "graph/scene";
+/// The task in.
+pub const MISSION_TASK: &str = "mission/task";
+/// The planner's state in.
+pub const MISSION_STATUS: &str = "mission/status";
+/// VLM answers in.
+pub const VLM_ANSWER: &str = "vlm/answer";
+/// Decisions out.
+pub const DECISION_WAYPOINT: &str = "decision/waypoint";
+/// The detected goal out (drawn in the BEV crop).
+pub const DECISION_GOAL: &str = "decision/goal";
+/// VLM requests out.
+pub const VLM_REQUEST: &str = "vlm/request";
+/// File name of the summary in the run's output directory.
+pub const SUMMARY_FILE: &str = "ranker.json";
+
+/// Most scene elements the graph subscriber sizes for up front (the publisher grows it).
+const GRAPH_ELEMENTS: usize = 1024;
+
+/// Why the service could not start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServiceError {
+    /// The config or robot description is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The runtime could not start.
+    #[error(transparent)]
+    Runtime(#[from] RuntimeError),
+    /// A port could not be created.
+    #[error(transparent)]
+    Port(#[from] PortError),
+}
+
+struct Service {
+    ranker: Ranker,
+    window_m: f32,
+    inflate_m: f32,
+    waypoint: Publisher<Waypoint>,
+    goal: Publisher<PoseStamped>,
+    request: SlicePublisher<VlmRequest>,
+}
+
+/// The window of `map/bev` around the robot as a navigation grid, or `None` when the map has no
+/// occupancy or explored layer or a bad geometry.
+pub fn grid_window(
+    m: &GridMap,
+    cells: &[u8],
+    robot: Option<Pose2>,
+    window_m: f32,
+    inflate_m: f32,
+) -> Option<NavGrid> {
+    let (w, h) = (m.width as usize, m.height as usize);
+    let res = m.resolution_m as f32;
+    if w == 0 || h == 0 || !(res.is_finite() && res > 0.0) {
+        return None;
+    }
+    let layer = |kind| {
+        let l = m.layer_kinds[..(m.layer_count as usize).min(m.layer_kinds.len())]
+            .iter()
+            .position(|k| *k == kind)?;
+        cells.get(l * w * h..(l + 1) * w * h)
+    };
+    let (occ, exp) = (layer(layer_kind::OCCUPANCY)?, layer(layer_kind::EXPLORED)?);
+    let origin = (m.origin_x_m as f32, m.origin_y_m as f32);
+    let half = (window_m / 2.0 / res).ceil() as isize;
+    let (rc, rr) = match robot {
+        Some(r) => (
+            ((r.x_m - origin.0) / res).floor() as isize,
+            ((r.y_m - origin.1) / res).floor() as isize,
+        ),
+        None => (w as isize / 2, h as isize / 2),
+    };
+    let c0 = (rc - half).clamp(0, w as isize) as usize;
+    let r0 = (rr - half).clamp(0, h as isize) as usize;
+    let c1 = (rc + half).clamp(0, w as isize) as usize;
+    let r1 = (rr + half).clamp(0, h as isize) as usize;
+    if c1 <= c0 || r1 <= r0 {
+        return None;
+    }
+    let inflate = (inflate_m / res).round().max(0.0) as usize;
+    Some(NavGrid::from_layers(occ, exp, w, (c0, r0, c1 - c0, r1 - r0), res, origin, inflate))
+}
+
+impl Service {
+    fn flush(&mut self, ctx: &mut Ctx) -> CallbackResult {
+        for out in self.ranker.take_out() {
+            match out {
+                Out::Waypoint(mut w) => {
+                    w.header = ctx.header("world");
+                    self.waypoint.send(w)?;
+                }
+                Out::Request(mut r, cands) => {
+                    r.header = ctx.header("world");
+                    self.request.send_slice(r, &cands)?;
+                }
+                Out::Goal { x_m, y_m } => {
+                    let g = PoseStamped {
+                        header: ctx.header("world"),
+                        pose_world_base: Pose3 {
+                            x_m: f64::from(x_m),
+                            y_m: f64::from(y_m),
+                            ..Pose3::default()
+                        },
+                    };
+                    self.goal.send(g)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn on_odom(&mut self, ctx: &mut Ctx, o: &Odometry) -> CallbackResult {
+        self.ranker.on_pose(Pose2::from_pose3(&o.pose_world_base), ctx.now_ns());
+        self.flush(ctx)
+    }
+
+    fn on_task(&mut self, ctx: &mut Ctx, t: &Task) -> CallbackResult {
+        self.ranker.on_task(t, ctx.now_ns());
+        self.flush(ctx)
+    }
+
+    fn on_status(&mut self, ctx: &mut Ctx, s: &MissionStatus) -> CallbackResult {
+        self.ranker.on_status(s, ctx.now_ns());
+        self.flush(ctx)
+    }
+
+    fn on_answer(&mut self, ctx: &mut Ctx, a: &VlmAnswer) -> CallbackResult {
+        self.ranker.on_answer(a, ctx.now_ns());
+        self.flush(ctx)
+    }
+
+    fn on_frontiers(&mut self, ctx: &mut Ctx, s: &SliceSample<FrontierList>) -> CallbackResult {
+        self.ranker.on_frontiers(s.payload(), ctx.now_ns());
+        self.flush(ctx)
+    }
+
+    fn on_map(&mut self, ctx: &mut Ctx, s: &SliceSample<GridMap>) -> CallbackResult {
+        match grid_window(s.header(), s.payload(), self.ranker.robot(), self.window_m, self.inflate_m) {
+            Some(g) => self.ranker.on_grid(g, ctx.now_ns()),
+            None => warn!("map without occupancy and explored layers ignored"),
+        }
+        self.flush(ctx)
+    }
+
+    fn on_graph(&mut self, ctx: &mut Ctx, s: &SliceSample<SceneGraph>) -> CallbackResult {
+        self.ranker
+            .on_scene(SceneView::decode(s.header(), s.payload()), ctx.now_ns());
+        self.flush(ctx)
+    }
+
+    fn on_tick(&mut self, ctx: &mut Ctx) -> CallbackResult {
+        self.ranker.tick(ctx.now_ns());
+        self.flush(ctx)
+    }
+}
+
+/// Runs the ranker on `rt` until it is stopped; returns why and the final summary.
+pub fn run(
+    rt: Runtime,
+    cfg: &Config,
+    robot_radius_m: f32,
+) -> Result<(StopReason, serde_json::Value), ServiceError> {
+    let ranker = Ranker::new(cfg.params(), cfg.build_policy());
+    let q = Qos::default();
+    let mut state = Service {
+        ranker,
+        window_m: cfg.distance_window_m,
+        inflate_m: robot_radius_m,
+        waypoint: rt.publisher(DECISION_WAYPOINT, q)?,
+        goal: rt.publisher(DECISION_GOAL, q)?,
+        request: rt.slice_publisher(VLM_REQUEST, Qos::sized(MAX_CANDIDATES))?,
+    };
+    let mut exec = Executor::new();
+    exec.on_message(rt.subscriber(SENSOR_ODOM, q)?, Service::on_odom)
+        .on_message(rt.subscriber(MISSION_TASK, q)?, Service::on_task)
+        .on_message(rt.subscriber(MISSION_STATUS, q)?, Service::on_status)
+        .on_message(rt.subscriber(VLM_ANSWER, q)?, Service::on_answer)
+        .on_slice(
+            rt.slice_subscriber(MAP_FRONTIERS, Qos::sized(MAX_CANDIDATES))?,
+            WaitMode::Block,
+            Service::on_frontiers,
+        )
+        .on_slice(rt.slice_subscriber(MAP_BEV, Qos::sized(1))?, WaitMode::Block, Service::on_map)
+        .on_slice(
+            rt.slice_subscriber(GRAPH_SCENE, Qos::sized(GRAPH_ELEMENTS))?,
+            WaitMode::Block,
+            Service::on_graph,
+        )
+        .every("decide", Duration::from_millis(cfg.tick_ms), Service::on_tick);
+    info!(policy = ?cfg.policy, "candidate_ranker starting");
+    let reason = exec.run(rt, &mut state)?;
+    let summary = state.ranker.summary();
+    info!(
+        decisions = state.ranker.stats.decisions,
+        fallbacks = state.ranker.stats.fallbacks,
+        "candidate_ranker stopped"
+    );
+    Ok((reason, summary))
+}
+
+/// Writes the summary into the run's output directory (`SEEKER_RUN_OUT`), when the run has one.
+pub fn write_summary(summary: &serde_json::Value) -> Option<PathBuf> {
+    let dir = PathBuf::from(std::env::var_os(seeker_runtime::env::ENV_RUN_OUT)?);
+    let path = dir.join(SUMMARY_FILE);
+    let text = serde_json::to_string_pretty(summary).unwrap_or_default();
+    match std::fs::create_dir_all(&dir).and_then(|()| std::fs::write(&path, text)) {
+        Ok(()) => Some(path),
+        Err(e) => {
+            warn!(error = %e, path = %path.display(), "ranker summary not written");
+            None
+        }
+    }
+}
+
+/// Entry point of `seeker service candidate_ranker`.
+pub fn main(args: ServiceArgs) -> ServiceResult {
+    let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
+    let file = args
+        .config
+        .as_deref()
+        .unwrap_or_else(|| Path::new("<defaults>"));
+    cfg.validate(file)?;
+    let robot = robot::resolve(&cfg.robot)?;
+    let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
+    let (reason, summary) = run(rt, &cfg, robot.footprint_radius_m as f32)?;
+    if let Some(p) = write_summary(&summary) {
+        info!(path = %p.display(), "ranker summary written");
+    }
+    Ok(reason)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::grid::GRID_MAX_LAYERS;
+
+    #[test]
+    fn the_map_window_is_cut_around_the_robot_from_the_named_layers() {
+        let n = 100;
+        let mut kinds = [layer_kind::UNUSED; GRID_MAX_LAYERS];
+        // Explored first, occupancy second: the window finds layers by kind, not position.
+        kinds[0] = layer_kind::EXPLORED;
+        kinds[1] = layer_kind::OCCUPANCY;
+        let m = GridMap {
+            width: n,
+            height: n,
+            layer_count: 2,
+            resolution_m: 0.1,
+            origin_x_m: -5.0,
+            origin_y_m: -5.0,
+            layer_kinds: kinds,
+            ..GridMap::default()
+        };
+        let mut cells = vec![1u8; 2 * (n * n) as usize];
+        cells[(n * n) as usize..].fill(0);
+        cells[(n * n + 50 * n + 60) as usize] = 1; // obstacle at (1.0, 0.0)
+        let robot = Pose2 {
+            x_m: 0.0,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        let g = grid_window(&m, &cells, Some(robot), 4.0, 0.0).unwrap();
+        assert_eq!((g.width, g.height), (40, 40));
+        assert!((g.origin_x_m + 2.0).abs() < 1e-5);
+        assert_eq!(g.at(1.05, 0.05), crate::grid::Cell::Occupied);
+        assert_eq!(g.at(0.05, 0.05), crate::grid::Cell::Free);
+        let no_layers = GridMap {
+            layer_count: 0,
+            ..m
+        };
+        assert!(grid_window(&no_layers, &cells, Some(robot), 4.0, 0.0).is_none());
+        assert!(grid_window(&m, &cells[..10], Some(robot), 4.0, 0.0).is_none());
+    }
+}
