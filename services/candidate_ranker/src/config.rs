@@ -7,7 +7,8 @@ use seeker_runtime::ConfigError;
 use serde::Deserialize;
 
 use crate::grid::FieldParams;
-use crate::policy::{IntentNav, NearestFrontier, Policy, RandomFrontier};
+use crate::coverage::CoverageParams;
+use crate::policy::{IntentNav, NearestFrontier, Policy, RandomFrontier, Strive, SysNav};
 use crate::ranker::RankerParams;
 use crate::targets::TargetParams;
 
@@ -225,7 +226,23 @@ impl Config {
             PolicyKind::NearestFrontier => Box::new(NearestFrontier::new(self.hysteresis_m)),
             PolicyKind::RandomFrontier => Box::new(RandomFrontier::new(self.seed)),
             PolicyKind::Intentnav => Box::new(IntentNav::new(self.hysteresis_m)),
-            PolicyKind::Sysnav | PolicyKind::Strive => Box::new(IntentNav::new(self.hysteresis_m)),
+            PolicyKind::Sysnav => Box::new(SysNav::new(
+                CoverageParams {
+                    samples: self.sysnav.samples,
+                    min_gain_cells: self.sysnav.min_gain_cells,
+                    range_m: self.sysnav.view_range_m,
+                    hfov_rad: self.sysnav.hfov_deg.to_radians(),
+                    restarts: self.sysnav.restarts,
+                },
+                self.sysnav.prefetch_below_viewpoints,
+                self.seed,
+                self.hysteresis_m,
+            )),
+            PolicyKind::Strive => Box::new(Strive::new(
+                self.strive.default_budget_s,
+                self.strive.path_viewpoint_radius_m,
+                self.hysteresis_m,
+            )),
         }
     }
 }
@@ -259,7 +276,9 @@ mod tests {
             ("sysnav", PolicyKind::Sysnav),
             ("strive", PolicyKind::Strive),
         ] {
-            assert_eq!(parse(&format!("policy = \"{name}\"")).unwrap().policy, kind);
+            let c = parse(&format!("policy = \"{name}\"")).unwrap();
+            assert_eq!(c.policy, kind);
+            assert_eq!(c.build_policy().name(), name);
         }
         assert!(matches!(parse("policy = \"greedy\""), Err(ConfigError::Key { .. })));
         assert!(matches!(parse("trigger_m = 0.5"), Err(ConfigError::Key { .. })));

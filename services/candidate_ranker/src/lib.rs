@@ -13,6 +13,7 @@
 //! - [`grid`]: the navigation window of `map/bev` and the path-distance field.
 //! - [`scene`]: rooms, viewpoints and objects decoded from `graph/scene`.
 //! - [`candidates`]: the ≤ 32 candidates of one decision.
+//! - [`coverage`]: SysNav in-room coverage: ray-cast gains, stochastic selection, TSP.
 //! - [`policy`]: the [`policy::Policy`] trait and the five policies.
 //! - [`targets`]: detection buffer, localisation, retreat, persistence, verification stages.
 //! - [`ranker`]: the decision cycle: triggers, VLM bookkeeping, target handling.
@@ -22,6 +23,7 @@
 
 pub mod candidates;
 pub mod config;
+pub mod coverage;
 pub mod geometry;
 pub mod grid;
 pub mod policy;

@@ -513,7 +513,12 @@ impl Ranker {
             Plan::Ask { query, fallback } => {
                 let prefetch = query.flags & vlm_flag::PREFETCH != 0;
                 self.send(query, Owner::Policy, fallback, now_ns);
-                if !prefetch && self.idle() && !self.vlm_available {
+                if prefetch {
+                    // Asked ahead of need: the robot goes on with the geometric plan meanwhile.
+                    if let Some(go) = fallback {
+                        self.publish(go, now_ns);
+                    }
+                } else if self.idle() && !self.vlm_available {
                     // The VLM is absent: do not keep the robot standing; the answer may still come.
                     if let Some(fb) = fallback {
                         self.stats.fallbacks += 1;

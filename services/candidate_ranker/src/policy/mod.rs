@@ -15,10 +15,15 @@ use crate::scene::SceneView;
 pub mod intentnav;
 pub mod nearest;
 pub mod random;
+pub mod rooms;
+pub mod strive;
+pub mod sysnav;
 
 pub use intentnav::IntentNav;
 pub use nearest::NearestFrontier;
 pub use random::RandomFrontier;
+pub use strive::Strive;
+pub use sysnav::SysNav;
 
 /// How a decision was reached (`Waypoint::source`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
