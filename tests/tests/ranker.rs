@@ -36,14 +36,20 @@ fn the_ranker_alone_sends_the_robot_to_the_nearest_frontier_when_no_vlm_answers(
     t.pipeline("max_duration_s = 60.0", SERVICES);
     let mut run = t.run(&[]);
     assert!(
-        wait_until(Duration::from_secs(30), || t.log().contains("service is up")),
+        wait_until(Duration::from_secs(30), || t
+            .log()
+            .contains("service is up")),
         "{}",
         t.log()
     );
 
     let rt = Runtime::new(RuntimeOptions::new("episode", t.iso.env.clone())).unwrap();
-    let mut odom = rt.publisher::<Odometry>("sensor/odom", Qos::default()).unwrap();
-    let mut task = rt.publisher::<Task>("mission/task", Qos::default()).unwrap();
+    let mut odom = rt
+        .publisher::<Odometry>("sensor/odom", Qos::default())
+        .unwrap();
+    let mut task = rt
+        .publisher::<Task>("mission/task", Qos::default())
+        .unwrap();
     let mut frontiers = rt
         .slice_publisher::<FrontierList>("map/frontiers", Qos::sized(32))
         .unwrap();
@@ -54,7 +60,11 @@ fn the_ranker_alone_sends_the_robot_to_the_nearest_frontier_when_no_vlm_answers(
         .slice_subscriber::<VlmRequest>("vlm/request", Qos::sized(32))
         .unwrap();
 
-    let list = [frontier(3, 6.0, 2.0), frontier(8, 1.0, -2.0), frontier(5, -4.0, 4.0)];
+    let list = [
+        frontier(3, 6.0, 2.0),
+        frontier(8, 1.0, -2.0),
+        frontier(5, -4.0, 4.0),
+    ];
     let mut got: Option<Waypoint> = None;
     let mut asked = false;
     let until = Instant::now() + Duration::from_secs(20);
@@ -105,16 +115,29 @@ fn the_ranker_alone_sends_the_robot_to_the_nearest_frontier_when_no_vlm_answers(
     drop((odom, task, frontiers, waypoints, requests, rt));
 
     run.signal(libc::SIGINT);
-    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
+    assert!(
+        run.wait_timeout(Duration::from_secs(20)).is_some(),
+        "{}",
+        t.log()
+    );
     let path = t.dir.join("out/ranker.json");
     let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}\n{}", path.display(), t.log())),
+        &std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}\n{}", path.display(), t.log())),
     )
     .unwrap();
     assert_eq!(summary["policy"], "intentnav");
     assert!(summary["decisions"].as_u64().unwrap() >= 1, "{summary}");
     assert!(summary["fallbacks"].as_u64().unwrap() >= 1, "{summary}");
-    assert!(summary["vlm_requests"]["select_candidate"].as_u64().unwrap() >= 1);
-    assert!(summary["waits_over_100ms"].as_u64().unwrap() >= 1, "the first decision waited");
+    assert!(
+        summary["vlm_requests"]["select_candidate"]
+            .as_u64()
+            .unwrap()
+            >= 1
+    );
+    assert!(
+        summary["waits_over_100ms"].as_u64().unwrap() >= 1,
+        "the first decision waited"
+    );
     t.assert_nothing_left();
 }

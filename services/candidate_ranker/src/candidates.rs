@@ -57,7 +57,12 @@ pub struct TargetOption {
 
 /// Distance from the robot to a point: path distance on the field when there is one (`None` when
 /// unreachable), else Euclidean.
-pub fn distance_to(robot: &Pose2, field: Option<&DistanceField>, x_m: f32, y_m: f32) -> Option<f32> {
+pub fn distance_to(
+    robot: &Pose2,
+    field: Option<&DistanceField>,
+    x_m: f32,
+    y_m: f32,
+) -> Option<f32> {
     match field {
         Some(f) if f.grid().cell_of(x_m, y_m).is_some() => f.distance_m(x_m, y_m),
         _ => Some(robot.dist_to(x_m, y_m)),
@@ -92,7 +97,14 @@ pub fn build(
         });
     };
     for t in targets {
-        push(candidate_kind::TARGET, t.object_id, t.x_m, t.y_m, t.birth_frame_seq, &mut out);
+        push(
+            candidate_kind::TARGET,
+            t.object_id,
+            t.x_m,
+            t.y_m,
+            t.birth_frame_seq,
+            &mut out,
+        );
     }
     let n_targets = out.len();
     for f in frontiers {
@@ -146,7 +158,10 @@ mod tests {
         }];
         let c = build(&robot, Some(&field), &fs, &ts);
         assert_eq!(c.len(), 3);
-        assert_eq!((c[0].kind, c[0].ref_id, c[0].id), (candidate_kind::TARGET, 9, 0));
+        assert_eq!(
+            (c[0].kind, c[0].ref_id, c[0].id),
+            (candidate_kind::TARGET, 9, 0)
+        );
         assert_eq!((c[1].ref_id, c[1].id), (2, 1));
         assert_eq!(c[2].ref_id, 1);
         assert!(c[2].distance_m > 14.0);

@@ -6,8 +6,8 @@ use std::path::Path;
 use seeker_runtime::ConfigError;
 use serde::Deserialize;
 
-use crate::grid::FieldParams;
 use crate::coverage::CoverageParams;
+use crate::grid::FieldParams;
 use crate::policy::{IntentNav, NearestFrontier, Policy, RandomFrontier, Strive, SysNav};
 use crate::ranker::RankerParams;
 use crate::targets::TargetParams;
@@ -170,12 +170,21 @@ impl Config {
             return bad("hysteresis_m", "must be zero or positive");
         }
         if !(self.unknown_cost.is_finite() && self.unknown_cost >= 1.0) {
-            return bad("unknown_cost", "must be at least 1 (the cost of a free cell)");
+            return bad(
+                "unknown_cost",
+                "must be at least 1 (the cost of a free cell)",
+            );
         }
         if self.vlm_timeout_ms == 0 || self.tick_ms == 0 || self.distance_period_ms == 0 {
-            return bad("vlm_timeout_ms", "vlm_timeout_ms, tick_ms and distance_period_ms must be positive");
+            return bad(
+                "vlm_timeout_ms",
+                "vlm_timeout_ms, tick_ms and distance_period_ms must be positive",
+            );
         }
-        if self.detection_window == 0 || self.detection_required == 0 || self.detection_required > self.detection_window {
+        if self.detection_window == 0
+            || self.detection_required == 0
+            || self.detection_required > self.detection_window
+        {
             return bad("detection_required", "must lie in 1..=detection_window");
         }
         if !(0.0..=1.0).contains(&self.fallback_confidence) {
@@ -188,7 +197,10 @@ impl Config {
             return bad("sysnav.hfov_deg", "must lie in (0, 360]");
         }
         if self.sysnav.restarts == 0 || self.sysnav.samples == 0 {
-            return bad("sysnav.restarts", "sysnav.restarts and sysnav.samples must be at least 1");
+            return bad(
+                "sysnav.restarts",
+                "sysnav.restarts and sysnav.samples must be at least 1",
+            );
         }
         Ok(())
     }
@@ -280,9 +292,18 @@ mod tests {
             assert_eq!(c.policy, kind);
             assert_eq!(c.build_policy().name(), name);
         }
-        assert!(matches!(parse("policy = \"greedy\""), Err(ConfigError::Key { .. })));
-        assert!(matches!(parse("trigger_m = 0.5"), Err(ConfigError::Key { .. })));
-        assert!(matches!(parse("[sysnav]\nk = 5"), Err(ConfigError::Key { .. })));
+        assert!(matches!(
+            parse("policy = \"greedy\""),
+            Err(ConfigError::Key { .. })
+        ));
+        assert!(matches!(
+            parse("trigger_m = 0.5"),
+            Err(ConfigError::Key { .. })
+        ));
+        assert!(matches!(
+            parse("[sysnav]\nk = 5"),
+            Err(ConfigError::Key { .. })
+        ));
     }
 
     #[test]

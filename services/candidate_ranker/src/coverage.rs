@@ -29,7 +29,12 @@ pub struct Region {
 
 /// Unknown cells seen from `p` looking along `yaw`: rays every half degree-ish over the field of
 /// view, stopped by obstacles, at most `range_m` long.
-pub fn visible_unknown(grid: &NavGrid, p: (f32, f32), yaw: f32, params: &CoverageParams) -> Vec<usize> {
+pub fn visible_unknown(
+    grid: &NavGrid,
+    p: (f32, f32),
+    yaw: f32,
+    params: &CoverageParams,
+) -> Vec<usize> {
     let res = grid.resolution_m;
     let rays = ((params.hfov_rad * params.range_m / res).ceil() as usize).max(2);
     let steps = (params.range_m / (0.5 * res)).ceil() as usize;
@@ -60,7 +65,12 @@ struct Pose {
     cells: Vec<usize>,
 }
 
-fn candidates(grid: &NavGrid, region: Region, params: &CoverageParams, rng: &mut SplitMix64) -> Vec<Pose> {
+fn candidates(
+    grid: &NavGrid,
+    region: Region,
+    params: &CoverageParams,
+    rng: &mut SplitMix64,
+) -> Vec<Pose> {
     let mut out = Vec::new();
     let mut tries = 0;
     while out.len() < params.samples && tries < params.samples * 20 {
@@ -74,7 +84,10 @@ fn candidates(grid: &NavGrid, region: Region, params: &CoverageParams, rng: &mut
             .map(|k| visible_unknown(grid, (x, y), k as f32 * std::f32::consts::FRAC_PI_4, params))
             .max_by_key(Vec::len)
             .unwrap_or_default();
-        out.push(Pose { p: (x, y), cells: best });
+        out.push(Pose {
+            p: (x, y),
+            cells: best,
+        });
     }
     out
 }
@@ -215,7 +228,10 @@ mod tests {
         assert!((g - 16.0).abs() < 1e-4, "{g}");
         let t = tsp((0.0, 0.0), &pts);
         let l = tour_length((0.0, 0.0), &t);
-        assert!(l <= 14.0 + 1e-4, "2-opt removes the long way back: {l} ({t:?})");
+        assert!(
+            l <= 14.0 + 1e-4,
+            "2-opt removes the long way back: {l} ({t:?})"
+        );
         assert_eq!(t.len(), pts.len());
     }
 
@@ -252,7 +268,10 @@ mod tests {
         for r in 0..80 {
             g.set(45, r, Cell::Occupied);
         }
-        assert!(visible_unknown(&g, (3.5, 6.5), 0.0, &p).is_empty(), "the wall hides it");
+        assert!(
+            visible_unknown(&g, (3.5, 6.5), 0.0, &p).is_empty(),
+            "the wall hides it"
+        );
     }
 
     #[test]

@@ -108,7 +108,9 @@ mod tests {
         assert_eq!(penalized_distance(10.0, 0.0, 500.0, 3), 10.0);
         assert_eq!(penalized_distance(10.0, 400.0, 500.0, 0), 10.0);
         assert_eq!(penalized_distance(10.0, 400.0, 0.0, 4), 10.0);
-        assert!(penalized_distance(10.0, 400.0, 500.0, 2) > penalized_distance(10.0, 100.0, 500.0, 2));
+        assert!(
+            penalized_distance(10.0, 400.0, 500.0, 2) > penalized_distance(10.0, 100.0, 500.0, 2)
+        );
     }
 
     #[test]

@@ -98,7 +98,10 @@ impl NavGrid {
                         continue;
                     }
                     let (cc, rr) = (c as isize + dc, r as isize + dr);
-                    if cc >= 0 && rr >= 0 && (cc as usize) < self.width && (rr as usize) < self.height
+                    if cc >= 0
+                        && rr >= 0
+                        && (cc as usize) < self.width
+                        && (rr as usize) < self.height
                     {
                         self.cells[rr as usize * self.width + cc as usize] = Cell::Occupied;
                     }
@@ -127,7 +130,7 @@ impl NavGrid {
         let c = ((x_m - self.origin_x_m) / self.resolution_m).floor();
         let r = ((y_m - self.origin_y_m) / self.resolution_m).floor();
         (c >= 0.0 && r >= 0.0 && (c as usize) < self.width && (r as usize) < self.height)
-            .then(|| (c as usize, r as usize))
+            .then_some((c as usize, r as usize))
     }
 
     /// World coordinates of a cell's centre.
@@ -246,7 +249,11 @@ impl DistanceField {
                         continue;
                     }
                     let j = rr as usize * w + cc as usize;
-                    let step = if dc != 0 && dr != 0 { DIAGONAL } else { STRAIGHT };
+                    let step = if dc != 0 && dr != 0 {
+                        DIAGONAL
+                    } else {
+                        STRAIGHT
+                    };
                     let factor = match grid.cells[j] {
                         Cell::Occupied => continue,
                         Cell::Free => 1000,
@@ -286,7 +293,10 @@ impl DistanceField {
         for dr in -rad..=rad {
             for dc in -rad..=rad {
                 let (cc, rr) = (c as isize + dc, r as isize + dr);
-                if cc < 0 || rr < 0 || cc as usize >= self.grid.width || rr as usize >= self.grid.height
+                if cc < 0
+                    || rr < 0
+                    || cc as usize >= self.grid.width
+                    || rr as usize >= self.grid.height
                 {
                     continue;
                 }
@@ -317,7 +327,10 @@ impl DistanceField {
             for dr in -1isize..=1 {
                 for dc in -1isize..=1 {
                     let (cc, rr) = (c as isize + dc, r as isize + dr);
-                    if cc < 0 || rr < 0 || cc as usize >= self.grid.width || rr as usize >= self.grid.height
+                    if cc < 0
+                        || rr < 0
+                        || cc as usize >= self.grid.width
+                        || rr as usize >= self.grid.height
                     {
                         continue;
                     }
@@ -391,8 +404,14 @@ pub(crate) mod tests {
         let f = DistanceField::compute(walled_room(), FieldParams::default(), 4.0, 1.0);
         let p = f.path_to(6.0, 1.0);
         let last = *p.last().unwrap();
-        assert!((last.0 - 4.05).abs() < 0.11 && (last.1 - 1.05).abs() < 0.11, "{last:?}");
-        assert!(p.iter().any(|&(_, y)| y > 7.9), "the path passes the wall's end");
+        assert!(
+            (last.0 - 4.05).abs() < 0.11 && (last.1 - 1.05).abs() < 0.11,
+            "{last:?}"
+        );
+        assert!(
+            p.iter().any(|&(_, y)| y > 7.9),
+            "the path passes the wall's end"
+        );
     }
 
     #[test]

@@ -71,16 +71,22 @@ impl Default for RankerParams {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Out {
     Waypoint(Waypoint),
-    Request(VlmRequest, Vec<VlmCandidate>),
+    Request(Box<VlmRequest>, Vec<VlmCandidate>),
     /// The detected goal (`decision/goal`), world frame.
-    Goal { x_m: f32, y_m: f32 },
+    Goal {
+        x_m: f32,
+        y_m: f32,
+    },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Owner {
     Policy,
     /// Verification stage 1 or 2 of an object.
-    Target { object: u32, stage: u8 },
+    Target {
+        object: u32,
+        stage: u8,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -262,7 +268,11 @@ impl Ranker {
     /// A scene-graph revision.
     pub fn on_scene(&mut self, scene: SceneView, now_ns: u64) {
         if scene.revision < self.scene.revision && self.scene.revision != 0 {
-            debug!(got = scene.revision, have = self.scene.revision, "older graph revision ignored");
+            debug!(
+                got = scene.revision,
+                have = self.scene.revision,
+                "older graph revision ignored"
+            );
             return;
         }
         self.scene = scene;
@@ -279,10 +289,13 @@ impl Ranker {
                 }
             }
         }
-        if self.task.is_some() && self.robot.is_some() && self.pursuing.is_none() && !self.stopped {
-            if let Some(plan) = self.with_world(now_ns, |p, w| p.on_scene(w)) {
-                self.apply(plan, now_ns);
-            }
+        if self.task.is_some()
+            && self.robot.is_some()
+            && self.pursuing.is_none()
+            && !self.stopped
+            && let Some(plan) = self.with_world(now_ns, |p, w| p.on_scene(w))
+        {
+            self.apply(plan, now_ns);
         }
         self.step(now_ns);
     }
@@ -309,7 +322,11 @@ impl Ranker {
 
     /// A VLM answer; unknown, late and malformed answers are counted and never acted on.
     pub fn on_answer(&mut self, a: &VlmAnswer, now_ns: u64) {
-        let Some(i) = self.pending.iter().position(|p| p.query.request_id == a.request_id) else {
+        let Some(i) = self
+            .pending
+            .iter()
+            .position(|p| p.query.request_id == a.request_id)
+        else {
             if self.expired.contains(&a.request_id) {
                 self.stats.vlm_answers_late += 1;
                 self.watch.retain(|(id, _)| *id != a.request_id);
@@ -318,7 +335,10 @@ impl Ranker {
                 debug!(request = a.request_id, "late VLM answer ignored");
             } else {
                 self.stats.vlm_answers_unknown += 1;
-                debug!(request = a.request_id, "answer to an unknown request ignored");
+                debug!(
+                    request = a.request_id,
+                    "answer to an unknown request ignored"
+                );
             }
             return;
         };
@@ -331,7 +351,11 @@ impl Ranker {
         self.remember_expired(pend.query.request_id);
         let choice = if a.kind != pend.query.kind {
             self.stats.vlm_answers_invalid += 1;
-            warn!(request = a.request_id, kind = a.kind, "answer of another kind; fallback");
+            warn!(
+                request = a.request_id,
+                kind = a.kind,
+                "answer of another kind; fallback"
+            );
             None
         } else if a.status == answer_status::OK {
             self.stats.vlm_answers_ok += 1;
@@ -389,7 +413,7 @@ impl Ranker {
         let moved = (robot.x_m - self.field_at.0).hypot(robot.y_m - self.field_at.1);
         let due = self.field.is_none()
             || now_ns.saturating_sub(self.field_ns) >= self.p.distance_period_ms * MS;
-        if due && (self.grid_fresh || !(moved < self.p.distance_move_m)) {
+        if due && (self.grid_fresh || moved.is_nan() || moved >= self.p.distance_move_m) {
             self.field = Some(DistanceField::compute(
                 grid.clone(),
                 self.p.field,
@@ -476,12 +500,18 @@ impl Ranker {
             .filter(|f| !self.blocked.iter().any(|(id, _)| *id == f.id))
             .copied()
             .collect();
-        candidates::build(&robot, self.field.as_ref(), &frontiers, &self.tracker.options())
+        candidates::build(
+            &robot,
+            self.field.as_ref(),
+            &frontiers,
+            &self.tracker.options(),
+        )
     }
 
     fn with_world<R>(&mut self, now_ns: u64, f: impl FnOnce(&mut dyn Policy, &World) -> R) -> R {
         let cands = self.candidates();
-        self.stats.candidates_offered_max = self.stats.candidates_offered_max.max(cands.len() as u64);
+        self.stats.candidates_offered_max =
+            self.stats.candidates_offered_max.max(cands.len() as u64);
         let arrived = self.idle();
         let robot = self.robot.unwrap_or(Pose2 {
             x_m: 0.0,
@@ -536,7 +566,7 @@ impl Ranker {
                     p.issued_ns = now_ns;
                 }
                 let (req, cands) = self.request(&query, 0);
-                self.out.push(Out::Request(req, cands));
+                self.out.push(Out::Request(Box::new(req), cands));
                 self.apply(*then, now_ns);
             }
             Plan::Keep => {}
@@ -603,10 +633,17 @@ impl Ranker {
             .vlm_requests
             .entry(kind_name(query.kind).to_owned())
             .or_default() += 1;
-        debug!(request = query.request_id, kind = kind_name(query.kind), candidates = cands.len(), "VLM request");
-        self.out.push(Out::Request(req, cands));
-        let deadline = (query.flags & vlm_flag::PREFETCH == 0).then(|| now_ns + self.p.vlm_timeout_ms * MS);
-        if owner == Owner::Policy && deadline.is_some() && self.idle_since.is_none() && self.idle() {
+        debug!(
+            request = query.request_id,
+            kind = kind_name(query.kind),
+            candidates = cands.len(),
+            "VLM request"
+        );
+        self.out.push(Out::Request(Box::new(req), cands));
+        let deadline =
+            (query.flags & vlm_flag::PREFETCH == 0).then(|| now_ns + self.p.vlm_timeout_ms * MS);
+        if owner == Owner::Policy && deadline.is_some() && self.idle_since.is_none() && self.idle()
+        {
             self.idle_since = Some(now_ns);
         }
         self.pending.push(Pending {
@@ -644,7 +681,8 @@ impl Ranker {
                     Owner::Policy => {
                         p.fallback.is_some()
                             && (!self.vlm_available
-                                || now_ns.saturating_sub(p.issued_ns) >= self.p.max_idle_wait_ms * MS)
+                                || now_ns.saturating_sub(p.issued_ns)
+                                    >= self.p.max_idle_wait_ms * MS)
                     }
                     Owner::Target { .. } => !self.vlm_available,
                 };
@@ -659,7 +697,10 @@ impl Ranker {
             } else if let Some(d) = pend.deadline_ns {
                 self.watch.push((pend.query.request_id, d));
             }
-            debug!(request = pend.query.request_id, timed_out, "VLM request given up");
+            debug!(
+                request = pend.query.request_id,
+                timed_out, "VLM request given up"
+            );
             self.resolve(pend, None, false, now_ns);
         }
     }
@@ -715,7 +756,11 @@ impl Ranker {
             }
             return false;
         };
-        let h = self.tracker.get(id).expect("pursued hypotheses exist").clone();
+        let h = self
+            .tracker
+            .get(id)
+            .expect("pursued hypotheses exist")
+            .clone();
         if self.pursuing != Some(id) {
             self.pursuing = Some(id);
             info!(object = id, label = %h.label, stage = ?h.stage, "pursuing target hypothesis");
@@ -742,7 +787,8 @@ impl Ranker {
             Stage::Verifying(1) => self.publish(approach, now_ns),
             Stage::Verifying(_) => {}
             Stage::Verified => {
-                let there = robot.dist_to(viewpoint.0, viewpoint.1) <= self.p.approach_tolerance_m + 0.2
+                let there = robot.dist_to(viewpoint.0, viewpoint.1)
+                    <= self.p.approach_tolerance_m + 0.2
                     || (self.idle() && self.current.is_some_and(|c| c.ref_id == id));
                 if there {
                     self.verify(id, 2, now_ns);
@@ -751,9 +797,15 @@ impl Ranker {
                 }
             }
             Stage::Confirmed => {
-                let tol = (self.p.target.success_radius_m - 0.15 - (goal.0 - h.near.0).hypot(goal.1 - h.near.1))
-                    .clamp(0.1, 0.5);
-                let source = if h.committed_by_fallback { Source::Fallback } else { Source::Vlm };
+                let tol = (self.p.target.success_radius_m
+                    - 0.15
+                    - (goal.0 - h.near.0).hypot(goal.1 - h.near.1))
+                .clamp(0.1, 0.5);
+                let source = if h.committed_by_fallback {
+                    Source::Fallback
+                } else {
+                    Source::Vlm
+                };
                 self.publish_with_tolerance(
                     Choice {
                         x_m: goal.0,
@@ -800,7 +852,11 @@ impl Ranker {
             return;
         }
         let advance = |h: &mut crate::targets::Hypothesis| {
-            h.stage = if stage == 1 { Stage::Verified } else { Stage::Confirmed };
+            h.stage = if stage == 1 {
+                Stage::Verified
+            } else {
+                Stage::Confirmed
+            };
         };
         match choice {
             Some(1) => {
@@ -824,12 +880,20 @@ impl Ranker {
                     if stage == 2 {
                         h.committed_by_fallback = true;
                         self.stats.targets_committed_by_fallback += 1;
-                        warn!(object, confidence = h.confidence, "no VLM verdict; committing on detection buffer and confidence");
+                        warn!(
+                            object,
+                            confidence = h.confidence,
+                            "no VLM verdict; committing on detection buffer and confidence"
+                        );
                     }
                 } else {
                     h.stage = Stage::Accepted;
                     h.retry_at_ns = now_ns + (p.retry_s as f64 * S) as u64;
-                    debug!(object, confidence = h.confidence, "no VLM verdict and low confidence; retry later");
+                    debug!(
+                        object,
+                        confidence = h.confidence,
+                        "no VLM verdict and low confidence; retry later"
+                    );
                 }
             }
         }
@@ -877,10 +941,27 @@ impl Ranker {
             source: Name::new(c.source.as_str()),
             ..Waypoint::default()
         };
-        debug!(decision = id, kind = kind_label(c.kind), ref_id = c.ref_id, x = c.x_m, y = c.y_m, source = c.source.as_str(), why = c.why, "decision");
+        debug!(
+            decision = id,
+            kind = kind_label(c.kind),
+            ref_id = c.ref_id,
+            x = c.x_m,
+            y = c.y_m,
+            source = c.source.as_str(),
+            why = c.why,
+            "decision"
+        );
         self.stats.decisions += 1;
-        *self.stats.by_source.entry(c.source.as_str().to_owned()).or_default() += 1;
-        *self.stats.by_kind.entry(kind_label(c.kind).to_owned()).or_default() += 1;
+        *self
+            .stats
+            .by_source
+            .entry(c.source.as_str().to_owned())
+            .or_default() += 1;
+        *self
+            .stats
+            .by_kind
+            .entry(kind_label(c.kind).to_owned())
+            .or_default() += 1;
         if let Some(since) = self.idle_since.take() {
             self.stats.wait(now_ns.saturating_sub(since) as f64 / S);
         }
@@ -895,7 +976,6 @@ impl Ranker {
         self.last_publish_ns = now_ns;
         self.out.push(Out::Waypoint(w));
     }
-
 }
 
 fn kind_label(kind: u32) -> &'static str {

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use ipc_types::{
-    FrontierList, GridMap, MissionStatus, Odometry, Pose3, PoseStamped, SceneGraph, Task, VlmAnswer,
-    VlmRequest, Waypoint, layer_kind,
+    FrontierList, GridMap, MissionStatus, Odometry, Pose3, PoseStamped, SceneGraph, Task,
+    VlmAnswer, VlmRequest, Waypoint, layer_kind,
 };
 use seeker_runtime::ports::PortError;
 use seeker_runtime::{
@@ -111,7 +111,15 @@ pub fn grid_window(
         return None;
     }
     let inflate = (inflate_m / res).round().max(0.0) as usize;
-    Some(NavGrid::from_layers(occ, exp, w, (c0, r0, c1 - c0, r1 - r0), res, origin, inflate))
+    Some(NavGrid::from_layers(
+        occ,
+        exp,
+        w,
+        (c0, r0, c1 - c0, r1 - r0),
+        res,
+        origin,
+        inflate,
+    ))
 }
 
 impl Service {
@@ -124,7 +132,7 @@ impl Service {
                 }
                 Out::Request(mut r, cands) => {
                     r.header = ctx.header("world");
-                    self.request.send_slice(r, &cands)?;
+                    self.request.send_slice(*r, &cands)?;
                 }
                 Out::Goal { x_m, y_m } => {
                     let g = PoseStamped {
@@ -143,7 +151,8 @@ impl Service {
     }
 
     fn on_odom(&mut self, ctx: &mut Ctx, o: &Odometry) -> CallbackResult {
-        self.ranker.on_pose(Pose2::from_pose3(&o.pose_world_base), ctx.now_ns());
+        self.ranker
+            .on_pose(Pose2::from_pose3(&o.pose_world_base), ctx.now_ns());
         self.flush(ctx)
     }
 
@@ -168,7 +177,13 @@ impl Service {
     }
 
     fn on_map(&mut self, ctx: &mut Ctx, s: &SliceSample<GridMap>) -> CallbackResult {
-        match grid_window(s.header(), s.payload(), self.ranker.robot(), self.window_m, self.inflate_m) {
+        match grid_window(
+            s.header(),
+            s.payload(),
+            self.ranker.robot(),
+            self.window_m,
+            self.inflate_m,
+        ) {
             Some(g) => self.ranker.on_grid(g, ctx.now_ns()),
             None => warn!("map without occupancy and explored layers ignored"),
         }
@@ -213,13 +228,21 @@ pub fn run(
             WaitMode::Block,
             Service::on_frontiers,
         )
-        .on_slice(rt.slice_subscriber(MAP_BEV, Qos::sized(1))?, WaitMode::Block, Service::on_map)
+        .on_slice(
+            rt.slice_subscriber(MAP_BEV, Qos::sized(1))?,
+            WaitMode::Block,
+            Service::on_map,
+        )
         .on_slice(
             rt.slice_subscriber(GRAPH_SCENE, Qos::sized(GRAPH_ELEMENTS))?,
             WaitMode::Block,
             Service::on_graph,
         )
-        .every("decide", Duration::from_millis(cfg.tick_ms), Service::on_tick);
+        .every(
+            "decide",
+            Duration::from_millis(cfg.tick_ms),
+            Service::on_tick,
+        );
     info!(policy = ?cfg.policy, "candidate_ranker starting");
     let reason = exec.run(rt, &mut state)?;
     let summary = state.ranker.summary();

@@ -58,7 +58,11 @@ impl Stats {
     pub fn summary(&self) -> serde_json::Value {
         let mut v = serde_json::to_value(self).unwrap_or_default();
         let n = self.waits_s.len();
-        let over = self.waits_s.iter().filter(|w| **w > WAIT_THRESHOLD_S).count();
+        let over = self
+            .waits_s
+            .iter()
+            .filter(|w| **w > WAIT_THRESHOLD_S)
+            .count();
         let mut sorted = self.waits_s.clone();
         sorted.sort_by(f64::total_cmp);
         let pct = |p: f64| {
@@ -82,7 +86,10 @@ impl Stats {
             );
             o.insert("wait_p50_s".into(), pct(0.5).into());
             o.insert("wait_p90_s".into(), pct(0.9).into());
-            o.insert("wait_max_s".into(), sorted.last().copied().unwrap_or(0.0).into());
+            o.insert(
+                "wait_max_s".into(),
+                sorted.last().copied().unwrap_or(0.0).into(),
+            );
         }
         v
     }

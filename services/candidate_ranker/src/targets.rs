@@ -56,7 +56,12 @@ pub fn max_shift_m(label: &str) -> f32 {
     let l = label.to_ascii_lowercase();
     if l.contains("toilet") {
         1.5
-    } else if l.contains("plant") || l == "tv" || l.contains("tv_") || l.contains("tv ") || l.contains("monitor") {
+    } else if l.contains("plant")
+        || l == "tv"
+        || l.contains("tv_")
+        || l.contains("tv ")
+        || l.contains("monitor")
+    {
         2.0
     } else {
         1.0
@@ -131,6 +136,13 @@ pub fn localise(o: &Object, robot: &Pose2) -> ((f32, f32), (f32, f32)) {
     ((0.7 * b.0 + 0.3 * a.0, 0.7 * b.1 + 0.3 * a.1), b)
 }
 
+/// The map a target is localised on: the navigation grid and its distance field, when known.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MapView<'a> {
+    pub grid: Option<&'a NavGrid>,
+    pub field: Option<&'a DistanceField>,
+}
+
 fn navigable(grid: &NavGrid, field: Option<&DistanceField>, x: f32, y: f32) -> bool {
     grid.at(x, y) == Cell::Free && field.is_none_or(|f| f.distance_m(x, y).is_some())
 }
@@ -139,8 +151,7 @@ fn navigable(grid: &NavGrid, field: Option<&DistanceField>, x: f32, y: f32) -> b
 /// rings of radial offsets; never farther than `max_shift_m`. Without a map the raw point is
 /// pulled towards the robot by half a metre (the planner plans around what it sees).
 pub fn retreat(
-    grid: Option<&NavGrid>,
-    field: Option<&DistanceField>,
+    map: MapView,
     raw: (f32, f32),
     robot: &Pose2,
     max_shift_m: f32,
@@ -148,7 +159,8 @@ pub fn retreat(
 ) -> Option<(f32, f32)> {
     let (dx, dy) = (robot.x_m - raw.0, robot.y_m - raw.1);
     let len = dx.hypot(dy);
-    let Some(grid) = grid else {
+    let field = map.field;
+    let Some(grid) = map.grid else {
         let s = 0.5f32.min(len);
         return Some(if len > 0.0 {
             (raw.0 + dx / len * s, raw.1 + dy / len * s)
@@ -184,8 +196,7 @@ pub fn retreat(
 /// 79° field of view, has a line of sight to it and is nearer than where the object was accepted
 /// (so its box is larger). The stop point itself when none qualifies.
 pub fn reverify_viewpoint(
-    grid: Option<&NavGrid>,
-    field: Option<&DistanceField>,
+    map: MapView,
     o: &Object,
     near: (f32, f32),
     goal: (f32, f32),
@@ -193,6 +204,7 @@ pub fn reverify_viewpoint(
     accepted_distance_m: f32,
     step_m: f32,
 ) -> (f32, f32) {
+    let (grid, field) = (map.grid, map.field);
     let centre = (o.center[0], o.center[1]);
     let extent = (o.max[0] - o.min[0]).abs().max((o.max[1] - o.min[1]).abs());
     // The whole object fits a 79° HFOV from extent / (2·tan 39.5°) ≈ 0.61·extent, plus margin.
@@ -204,7 +216,10 @@ pub fn reverify_viewpoint(
             (0..=n)
                 .map(|i| {
                     let t = i as f32 / n as f32;
-                    (goal.0 + t * (robot.x_m - goal.0), goal.1 + t * (robot.y_m - goal.1))
+                    (
+                        goal.0 + t * (robot.x_m - goal.0),
+                        goal.1 + t * (robot.y_m - goal.1),
+                    )
                 })
                 .collect()
         }
@@ -346,18 +361,20 @@ impl TargetTracker {
                 let (a, _) = localise(o, robot);
                 h.accepted_distance_m = robot.dist_to(a.0, a.1);
             }
-            if o.has(scene_flag::VERIFIED) && matches!(h.stage, Stage::Accepted | Stage::Verifying(1)) {
+            if o.has(scene_flag::VERIFIED)
+                && matches!(h.stage, Stage::Accepted | Stage::Verifying(1))
+            {
                 h.stage = Stage::Verified;
             }
             if h.stage != Stage::Rejected {
                 let (raw, near) = localise(o, robot);
                 h.raw = raw;
                 h.near = near;
-                h.goal = retreat(grid, field, raw, robot, max_shift_m(&o.label), p.retreat_step_m);
+                let map = MapView { grid, field };
+                h.goal = retreat(map, raw, robot, max_shift_m(&o.label), p.retreat_step_m);
                 h.viewpoint = h.goal.map(|g| {
                     reverify_viewpoint(
-                        grid,
-                        field,
+                        map,
                         o,
                         near,
                         g,
@@ -411,8 +428,8 @@ impl TargetTracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::tests::object_element;
     use crate::scene::SceneView;
+    use crate::scene::tests::object_element;
     use ipc_types::{SceneElement, SceneGraph};
 
     const ROBOT: Pose2 = Pose2 {
@@ -443,7 +460,11 @@ mod tests {
     fn a_hypothesis_is_accepted_after_two_positive_of_three_frames() {
         let mut t = TargetTracker::new(TargetParams::default());
         t.observe(&scene(1, &[chair(10, 0)]), &ROBOT, None, None);
-        assert_eq!(t.get(5).unwrap().stage, Stage::Buffering, "one frame is not enough");
+        assert_eq!(
+            t.get(5).unwrap().stage,
+            Stage::Buffering,
+            "one frame is not enough"
+        );
         // Out of view: no vote either way.
         t.observe(&scene(2, &[chair(10, 0)]), &ROBOT, None, None);
         assert_eq!(t.get(5).unwrap().stage, Stage::Buffering);
@@ -503,6 +524,13 @@ mod tests {
         assert!((b.0 - 3.75).abs() < 1e-5 && (p.0 - 3.825).abs() < 1e-5 && p.1.abs() < 1e-5);
     }
 
+    fn map(g: &NavGrid) -> MapView<'_> {
+        MapView {
+            grid: Some(g),
+            field: None,
+        }
+    }
+
     fn blocked_grid() -> NavGrid {
         // 0.1 m cells over [0, 6] × [−3, 3]: free, with an obstacle block [2, 5] × [−1.5, 1.5].
         let mut g = NavGrid::unknown(60, 60, 0.1, (0.0, -3.0));
@@ -525,12 +553,12 @@ mod tests {
             yaw_rad: 0.0,
         };
         // From (2.5, 0) the first free cell towards the robot is below x = 2 m: a 0.6 m shift.
-        let p = retreat(Some(&g), None, (2.5, 0.0), &robot, 1.0, 0.1).unwrap();
+        let p = retreat(map(&g), (2.5, 0.0), &robot, 1.0, 0.1).unwrap();
         assert!(p.0 < 2.0 && p.0 > 1.8 && p.1.abs() < 1e-6, "{p:?}");
         // From (3.55, 0) the nearest free cell is 1.45 m away (x ≥ 5): refused for a chair ...
-        assert!(retreat(Some(&g), None, (3.55, 0.0), &robot, max_shift_m("chair"), 0.1).is_none());
+        assert!(retreat(map(&g), (3.55, 0.0), &robot, max_shift_m("chair"), 0.1).is_none());
         // ... and found for a toilet (1.5 m) by radial probing, since retreating needs 1.55 m.
-        let t = retreat(Some(&g), None, (3.55, 0.0), &robot, max_shift_m("toilet"), 0.1).unwrap();
+        let t = retreat(map(&g), (3.55, 0.0), &robot, max_shift_m("toilet"), 0.1).unwrap();
         assert!(t.0 >= 5.0 && (t.0 - 3.55).hypot(t.1) <= 1.5 + 1e-4, "{t:?}");
         assert_eq!(max_shift_m("potted plant"), 2.0);
         assert_eq!(max_shift_m("tv_monitor"), 2.0);
@@ -557,9 +585,9 @@ mod tests {
             yaw_rad: 0.0,
         };
         let (raw, near) = localise(&o, &robot);
-        let v = reverify_viewpoint(Some(&g), None, &o, near, raw, &robot, 8.0, 0.25);
+        let v = reverify_viewpoint(map(&g), &o, near, raw, &robot, 8.0, 0.25);
         let d = (v.0 - 9.0).hypot(v.1);
-        assert!(d >= 0.61 * 0.5 + 0.3 && d < 8.0, "{v:?} at {d}");
+        assert!((0.61 * 0.5 + 0.3..8.0).contains(&d), "{v:?} at {d}");
         assert!(d < 1.5, "the first qualifying point from the object: {d}");
     }
 }

@@ -76,7 +76,10 @@ mod tests {
 
     #[test]
     fn the_vlm_choice_is_taken_when_it_names_an_offered_id() {
-        let cands = [frontier(0, 11, 1.0, 0.0, 1.0), frontier(1, 12, 5.0, 0.0, 5.0)];
+        let cands = [
+            frontier(0, 11, 1.0, 0.0, 1.0),
+            frontier(1, 12, 5.0, 0.0, 5.0),
+        ];
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let w = world(&cands, &scene, &ids);
@@ -93,7 +96,10 @@ mod tests {
 
     #[test]
     fn an_unusable_answer_falls_back_to_the_nearest_frontier() {
-        let cands = [frontier(0, 11, 1.0, 0.0, 1.0), frontier(1, 12, 5.0, 0.0, 5.0)];
+        let cands = [
+            frontier(0, 11, 1.0, 0.0, 1.0),
+            frontier(1, 12, 5.0, 0.0, 5.0),
+        ];
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let w = world(&cands, &scene, &ids);
@@ -118,6 +124,9 @@ mod tests {
         let mut p = IntentNav::new(1.0);
         let (q, _) = asked(p.plan(&w));
         let c = p.on_answer(&w, &q, Some(0));
-        assert_eq!((go(&c).kind, go(&c).ref_id), (waypoint_kind::APPROACH_TARGET, 42));
+        assert_eq!(
+            (go(&c).kind, go(&c).ref_id),
+            (waypoint_kind::APPROACH_TARGET, 42)
+        );
     }
 }

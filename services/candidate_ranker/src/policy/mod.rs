@@ -149,7 +149,8 @@ impl World<'_> {
 
 /// The nearest frontier candidate by path distance.
 pub fn nearest_frontier<'a>(w: &'a World<'_>) -> Option<&'a Candidate> {
-    w.frontiers().min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
+    w.frontiers()
+        .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
 }
 
 /// One exploration policy.
@@ -171,7 +172,13 @@ pub trait Policy {
 }
 
 /// Policy names accepted in the config.
-pub const POLICIES: [&str; 5] = ["nearest_frontier", "random_frontier", "intentnav", "sysnav", "strive"];
+pub const POLICIES: [&str; 5] = [
+    "nearest_frontier",
+    "random_frontier",
+    "intentnav",
+    "sysnav",
+    "strive",
+];
 
 #[cfg(test)]
 pub(crate) mod testing {

@@ -19,10 +19,16 @@ impl NearestFrontier {
     pub fn choose(&self, w: &World, source: Source) -> Option<Choice> {
         let best = nearest_frontier(w)?;
         if !w.arrived
-            && let Some(cur) = w.current_ref.and_then(|r| w.frontiers().find(|c| c.ref_id == r))
+            && let Some(cur) = w
+                .current_ref
+                .and_then(|r| w.frontiers().find(|c| c.ref_id == r))
             && cur.distance_m <= best.distance_m + self.hysteresis_m
         {
-            return Some(Choice::explore(cur, source, "current frontier kept (hysteresis)"));
+            return Some(Choice::explore(
+                cur,
+                source,
+                "current frontier kept (hysteresis)",
+            ));
         }
         Some(Choice::explore(best, source, "nearest frontier by path"))
     }
@@ -34,7 +40,8 @@ impl Policy for NearestFrontier {
     }
 
     fn plan(&mut self, w: &World) -> Plan {
-        self.choose(w, Source::Geometric).map_or(Plan::Hold, Plan::Go)
+        self.choose(w, Source::Geometric)
+            .map_or(Plan::Hold, Plan::Go)
     }
 
     fn on_answer(&mut self, w: &World, _q: &Query, _c: Option<i32>) -> Plan {
@@ -82,7 +89,11 @@ mod tests {
         w.robot = robot;
         w.field = Some(&field);
         let p = NearestFrontier::new(1.0).plan(&w);
-        assert_eq!(go(&p).ref_id, 2, "frontier 1 is 2 m away through the wall, 15 m round it");
+        assert_eq!(
+            go(&p).ref_id,
+            2,
+            "frontier 1 is 2 m away through the wall, 15 m round it"
+        );
         assert_eq!(go(&p).source, Source::Geometric);
     }
 
@@ -94,7 +105,11 @@ mod tests {
         let mut w = world(&cands, &scene, &ids);
         w.current_ref = Some(2);
         let mut p = NearestFrontier::new(1.0);
-        assert_eq!(go(&p.plan(&w)).ref_id, 2, "0.4 m worse is within hysteresis");
+        assert_eq!(
+            go(&p.plan(&w)).ref_id,
+            2,
+            "0.4 m worse is within hysteresis"
+        );
         let cands = [frontier(0, 1, 3.0, 0.0, 3.0), frontier(1, 2, 0.0, 4.5, 4.5)];
         let mut w = world(&cands, &scene, &ids);
         w.current_ref = Some(2);

@@ -54,9 +54,15 @@ impl Policy for RandomFrontier {
 
     fn plan(&mut self, w: &World) -> Plan {
         if !w.arrived
-            && let Some(cur) = w.current_ref.and_then(|r| w.frontiers().find(|c| c.ref_id == r))
+            && let Some(cur) = w
+                .current_ref
+                .and_then(|r| w.frontiers().find(|c| c.ref_id == r))
         {
-            return Plan::Go(Choice::explore(cur, Source::Geometric, "current frontier kept"));
+            return Plan::Go(Choice::explore(
+                cur,
+                Source::Geometric,
+                "current frontier kept",
+            ));
         }
         let options: Vec<_> = w.frontiers().collect();
         if options.is_empty() {
@@ -83,7 +89,9 @@ mod tests {
     use std::cell::Cell;
 
     fn draws(seed: u64) -> Vec<u32> {
-        let cands: Vec<_> = (0..8).map(|k| frontier(k, 10 + k, k as f32, 1.0, 1.0)).collect();
+        let cands: Vec<_> = (0..8)
+            .map(|k| frontier(k, 10 + k, k as f32, 1.0, 1.0))
+            .collect();
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let mut w = world(&cands, &scene, &ids);
@@ -103,7 +111,9 @@ mod tests {
 
     #[test]
     fn a_reset_replays_the_sequence_and_an_unreached_frontier_is_kept() {
-        let cands: Vec<_> = (0..8).map(|k| frontier(k, 10 + k, k as f32, 1.0, 1.0)).collect();
+        let cands: Vec<_> = (0..8)
+            .map(|k| frontier(k, 10 + k, k as f32, 1.0, 1.0))
+            .collect();
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let mut w = world(&cands, &scene, &ids);

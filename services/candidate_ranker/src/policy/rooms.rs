@@ -80,7 +80,9 @@ pub fn room_options(
 
 /// The option with the smallest offered distance.
 pub fn nearest_option(options: &[Candidate]) -> Option<&Candidate> {
-    options.iter().min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
+    options
+        .iter()
+        .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
 }
 
 #[cfg(test)]

@@ -57,13 +57,22 @@ impl Strive {
     }
 
     fn budget(&self, w: &World) -> f32 {
-        if w.budget_s > 0.0 { w.budget_s } else { self.default_budget_s }
+        if w.budget_s > 0.0 {
+            w.budget_s
+        } else {
+            self.default_budget_s
+        }
     }
 
     fn options(&self, w: &World) -> Vec<crate::candidates::Candidate> {
         let budget = self.budget(w);
         room_options(w, &self.done, |_, g, d| {
-            penalized_distance(d, w.elapsed_s, budget, self.explored_viewpoints_on_path(w, g))
+            penalized_distance(
+                d,
+                w.elapsed_s,
+                budget,
+                self.explored_viewpoints_on_path(w, g),
+            )
         })
     }
 
@@ -84,12 +93,18 @@ impl Strive {
     fn select_room(&self, w: &World) -> Plan {
         let options = self.options(w);
         let Some(best) = nearest_option(&options) else {
-            return self.fallback.choose(w, Source::Geometric).map_or(Plan::Hold, Plan::Go);
+            return self
+                .fallback
+                .choose(w, Source::Geometric)
+                .map_or(Plan::Hold, Plan::Go);
         };
-        let fallback = w.scene.room(best.ref_id).and_then(|r| match self.go_room(w, r, Source::Fallback) {
-            Plan::Go(c) => Some(c),
-            _ => None,
-        });
+        let fallback =
+            w.scene
+                .room(best.ref_id)
+                .and_then(|r| match self.go_room(w, r, Source::Fallback) {
+                    Plan::Go(c) => Some(c),
+                    _ => None,
+                });
         Plan::Ask {
             query: Query {
                 request_id: w.new_request_id(),
@@ -106,7 +121,10 @@ impl Strive {
         let options = self.options(w);
         match nearest_option(&options).and_then(|c| w.scene.room(c.ref_id)) {
             Some(r) => self.go_room(w, r, Source::Fallback),
-            None => self.fallback.choose(w, Source::Fallback).map_or(Plan::Hold, Plan::Go),
+            None => self
+                .fallback
+                .choose(w, Source::Fallback)
+                .map_or(Plan::Hold, Plan::Go),
         }
     }
 }
@@ -118,7 +136,10 @@ impl Policy for Strive {
 
     fn plan(&mut self, w: &World) -> Plan {
         if w.scene.rooms.is_empty() {
-            return self.fallback.choose(w, Source::Geometric).map_or(Plan::Hold, Plan::Go);
+            return self
+                .fallback
+                .choose(w, Source::Geometric)
+                .map_or(Plan::Hold, Plan::Go);
         }
         let here = if w.scene.current_room != 0 {
             w.scene.current_room
@@ -147,7 +168,11 @@ impl Policy for Strive {
                 .min_by(|a, b| a.distance_m.total_cmp(&b.distance_m))
         };
         if let Some(c) = nearest(true) {
-            return Plan::Go(Choice::explore(c, Source::Geometric, "true frontier of the room"));
+            return Plan::Go(Choice::explore(
+                c,
+                Source::Geometric,
+                "true frontier of the room",
+            ));
         }
         if let Some(c) = nearest(false) {
             let stay = Choice::explore(c, Source::Geometric, "inner frontier of the room");
@@ -218,9 +243,9 @@ impl Policy for Strive {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::Pose2;
     use crate::policy::rooms::tests::{field, rooms, viewpoint};
     use crate::policy::testing::{frontier, go};
-    use crate::geometry::Pose2;
     use ipc_types::{candidate_kind, scene_flag};
     use std::cell::Cell;
 
@@ -261,7 +286,11 @@ mod tests {
         // Room 1 (current) is done; room 2's way passes one visited viewpoint, room 3's passes it too.
         let scene = rooms(
             1,
-            &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0), (3, 0)],
+            &[
+                (1, scene_flag::CURRENT | scene_flag::EXPLORED),
+                (2, 0),
+                (3, 0),
+            ],
             &[viewpoint(1, 1, scene_flag::VISITED, (5.0, 3.0))],
         );
         let ids = Cell::new(0);
@@ -274,8 +303,16 @@ mod tests {
         assert_eq!(r2.kind, candidate_kind::ROOM);
         let d_geo = f.distance_m(r2.x_m, r2.y_m).unwrap();
         // t = 100 s of T_max = 200 s, n = 1: (1 + 0.25)^1.
-        assert!((r2.distance_m - 1.25 * d_geo).abs() < 1e-3, "{} vs {d_geo}", r2.distance_m);
-        assert_eq!(fb.unwrap().ref_id, 2, "the fallback is the smallest penalized distance");
+        assert!(
+            (r2.distance_m - 1.25 * d_geo).abs() < 1e-3,
+            "{} vs {d_geo}",
+            r2.distance_m
+        );
+        assert_eq!(
+            fb.unwrap().ref_id,
+            2,
+            "the fallback is the smallest penalized distance"
+        );
         let p = s.on_answer(&w, &q, Some(3));
         assert_eq!((go(&p).ref_id, go(&p).source), (3, Source::Vlm));
         let p = s.on_answer(&w, &q, Some(9));
@@ -292,7 +329,11 @@ mod tests {
         let cands = [boundary, inner];
         let w = world(&cands, &scene, &f, &ids);
         let mut s = Strive::new(300.0, 0.75, 1.0);
-        assert_eq!(go(&s.plan(&w)).ref_id, 11, "the true frontier, although farther");
+        assert_eq!(
+            go(&s.plan(&w)).ref_id,
+            11,
+            "the true frontier, although farther"
+        );
         let cands = [inner];
         let w = world(&cands, &scene, &f, &ids);
         let (q, fb) = asked(s.plan(&w));
@@ -312,7 +353,10 @@ mod tests {
         let f = field((3.0, 3.0), |_, _| false);
         let scene = crate::scene::SceneView::default();
         let ids = Cell::new(0);
-        let cands = [frontier(0, 11, 5.8, 5.0, 3.3), frontier(1, 12, 3.5, 3.5, 0.7)];
+        let cands = [
+            frontier(0, 11, 5.8, 5.0, 3.3),
+            frontier(1, 12, 3.5, 3.5, 0.7),
+        ];
         let w = world(&cands, &scene, &f, &ids);
         assert_eq!(go(&Strive::new(300.0, 0.75, 1.0).plan(&w)).ref_id, 12);
     }

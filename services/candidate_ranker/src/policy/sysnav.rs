@@ -46,7 +46,12 @@ pub struct SysNav {
 }
 
 impl SysNav {
-    pub fn new(params: CoverageParams, prefetch_below: usize, seed: u64, hysteresis_m: f32) -> Self {
+    pub fn new(
+        params: CoverageParams,
+        prefetch_below: usize,
+        seed: u64,
+        hysteresis_m: f32,
+    ) -> Self {
         Self {
             params,
             prefetch_below,
@@ -110,12 +115,15 @@ impl SysNav {
     }
 
     fn room_finished(&mut self, w: &World) -> Plan {
-        if let Some(r) = self.room {
-            if !self.done.contains(&r) {
-                self.done.push(r);
-            }
+        if let Some(r) = self.room
+            && !self.done.contains(&r)
+        {
+            self.done.push(r);
         }
-        let rooms_now: Vec<u32> = room_options(w, &self.done, |_, _, d| d).iter().map(|c| c.ref_id).collect();
+        let rooms_now: Vec<u32> = room_options(w, &self.done, |_, _, d| d)
+            .iter()
+            .map(|c| c.ref_id)
+            .collect();
         if let Some(mut pf) = self.prefetch.take() {
             let mut ctrl = pf.query.clone();
             ctrl.candidates.clear();
@@ -145,7 +153,11 @@ impl SysNav {
     }
 
     fn fallback_room_or_keep(&self, w: &World) -> Plan {
-        if w.arrived { self.fallback_room(w) } else { Plan::Keep }
+        if w.arrived {
+            self.fallback_room(w)
+        } else {
+            Plan::Keep
+        }
     }
 
     fn fallback_room(&self, w: &World) -> Plan {
@@ -187,13 +199,14 @@ impl Policy for SysNav {
         if here == 0 {
             return self.geometric(w, Source::Geometric);
         }
-        let explored = w.scene.room(here).is_some_and(|r| r.has(scene_flag::EXPLORED));
+        let explored = w
+            .scene
+            .room(here)
+            .is_some_and(|r| r.has(scene_flag::EXPLORED));
         if self.room != Some(here) {
             self.room = Some(here);
             self.tour.clear();
-            if !explored
-                && let (Some(room), Some(field)) = (w.scene.room(here), w.field)
-            {
+            if !explored && let (Some(room), Some(field)) = (w.scene.room(here), w.field) {
                 let region = Region {
                     min: room.min,
                     max: room.max,
@@ -262,7 +275,11 @@ impl Policy for SysNav {
                 match valid {
                     Some(room) => {
                         self.heading = Some(room as u32);
-                        let source = if q.flags & vlm_flag::PREFETCH != 0 { Source::Prefetch } else { Source::Vlm };
+                        let source = if q.flags & vlm_flag::PREFETCH != 0 {
+                            Source::Prefetch
+                        } else {
+                            Source::Vlm
+                        };
                         self.go_room(w, room as u32, source)
                     }
                     None => self.fallback_room(w),
@@ -294,7 +311,9 @@ impl Policy for SysNav {
         self.known.extend(new.iter().copied());
         let exploring = self.room.is_some() && !self.tour.is_empty() && self.heading.is_none();
         let here = Self::current_room(w);
-        let candidate = new.into_iter().find(|id| *id != here && !self.done.contains(id))?;
+        let candidate = new
+            .into_iter()
+            .find(|id| *id != here && !self.done.contains(id))?;
         if first || !exploring {
             return None;
         }
@@ -319,7 +338,12 @@ impl Policy for SysNav {
     }
 
     fn reset(&mut self) {
-        *self = Self::new(self.params, self.prefetch_below, self.seed, self.fallback.hysteresis_m);
+        *self = Self::new(
+            self.params,
+            self.prefetch_below,
+            self.seed,
+            self.fallback.hysteresis_m,
+        );
     }
 }
 
@@ -390,14 +414,21 @@ mod tests {
         assert_eq!((c.ref_id, c.source), (1, Source::Geometric));
         assert!(c.x_m < 6.0 && c.y_m < 6.0, "inside room 1: {c:?}");
         // The room is finished: NEXT_ROOM offers room 2.
-        let done = rooms(1, &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0)], &[]);
+        let done = rooms(
+            1,
+            &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0)],
+            &[],
+        );
         let w = world(&[], &done, &f, &ids);
         let (q, fb) = match s.plan(&w) {
             Plan::Ask { query, fallback } => (query, fallback),
             other => panic!("{other:?}"),
         };
         assert_eq!(q.kind, vlm_kind::NEXT_ROOM);
-        assert_eq!(q.candidates.iter().map(|c| c.ref_id).collect::<Vec<_>>(), vec![2]);
+        assert_eq!(
+            q.candidates.iter().map(|c| c.ref_id).collect::<Vec<_>>(),
+            vec![2]
+        );
         assert_eq!(fb.unwrap().ref_id, 2);
         let p = s.on_answer(&w, &q, Some(2));
         assert_eq!((go(&p).ref_id, go(&p).source), (2, Source::Vlm));
@@ -417,11 +448,22 @@ mod tests {
             other => panic!("few viewpoints left: prefetch expected, got {other:?}"),
         };
         assert_eq!(q.flags, vlm_flag::PREFETCH);
-        assert_eq!(s.on_answer(&w, &q, Some(2)), Plan::Keep, "held until needed");
-        let done = rooms(1, &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0)], &[]);
+        assert_eq!(
+            s.on_answer(&w, &q, Some(2)),
+            Plan::Keep,
+            "held until needed"
+        );
+        let done = rooms(
+            1,
+            &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0)],
+            &[],
+        );
         match s.plan(&world(&[], &done, &f, &ids)) {
             Plan::Control { query, then } => {
-                assert_eq!((query.flags, query.request_id), (vlm_flag::COMMIT, q.request_id));
+                assert_eq!(
+                    (query.flags, query.request_id),
+                    (vlm_flag::COMMIT, q.request_id)
+                );
                 assert_eq!((go(&then).ref_id, go(&then).source), (2, Source::Prefetch));
             }
             other => panic!("expected a commit, got {other:?}"),
@@ -435,12 +477,19 @@ mod tests {
         let _ = s.on_answer(&w, &q, Some(2));
         let grown = rooms(
             1,
-            &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0), (3, 0)],
+            &[
+                (1, scene_flag::CURRENT | scene_flag::EXPLORED),
+                (2, 0),
+                (3, 0),
+            ],
             &[],
         );
         match s.plan(&world(&[], &grown, &f, &ids)) {
             Plan::Control { query, then } => {
-                assert_eq!((query.flags, query.request_id), (vlm_flag::DISCARD, q.request_id));
+                assert_eq!(
+                    (query.flags, query.request_id),
+                    (vlm_flag::DISCARD, q.request_id)
+                );
                 match *then {
                     Plan::Ask { query, .. } => {
                         assert_eq!(query.kind, vlm_kind::NEXT_ROOM);
@@ -461,7 +510,10 @@ mod tests {
         let scene = rooms(1, &[(1, scene_flag::CURRENT)], &[]);
         let ids = Cell::new(0);
         let mut s = SysNav::new(params(), 0, 3, 1.0);
-        assert!(s.on_scene(&world(&[], &scene, &f, &ids)).is_none(), "the first rooms are not new");
+        assert!(
+            s.on_scene(&world(&[], &scene, &f, &ids)).is_none(),
+            "the first rooms are not new"
+        );
         let _ = s.plan(&world(&[], &scene, &f, &ids));
         let more = rooms(1, &[(1, scene_flag::CURRENT), (2, 0)], &[]);
         let w = world(&[], &more, &f, &ids);
@@ -481,7 +533,10 @@ mod tests {
         let f = field((1.0, 1.0), |_, _| false);
         let scene = crate::scene::SceneView::default();
         let ids = Cell::new(0);
-        let cands = [frontier(0, 11, 5.8, 5.0, 6.0), frontier(1, 12, 3.5, 3.5, 3.0)];
+        let cands = [
+            frontier(0, 11, 5.8, 5.0, 6.0),
+            frontier(1, 12, 3.5, 3.5, 3.0),
+        ];
         let mut s = SysNav::new(params(), 0, 3, 1.0);
         assert_eq!(go(&s.plan(&world(&cands, &scene, &f, &ids))).ref_id, 12);
     }

@@ -56,7 +56,7 @@ fn waypoints(out: &[Out]) -> Vec<Waypoint> {
 fn requests(out: &[Out]) -> Vec<(VlmRequest, Vec<VlmCandidate>)> {
     out.iter()
         .filter_map(|o| match o {
-            Out::Request(r, c) => Some((*r, c.clone())),
+            Out::Request(r, c) => Some((**r, c.clone())),
             _ => None,
         })
         .collect()
@@ -105,7 +105,11 @@ fn nearest_frontier_goes_to_the_nearest_and_moves_on_after_arrival() {
     r.on_pose(pose(2.0, 0.0), SEC);
     r.on_status(&status(id, planner_state::ARRIVED, 0.0), SEC);
     let w = waypoints(&r.take_out());
-    assert_eq!(w.last().unwrap().ref_id, 1, "a reached frontier is not chosen again");
+    assert_eq!(
+        w.last().unwrap().ref_id,
+        1,
+        "a reached frontier is not chosen again"
+    );
 }
 
 #[test]
@@ -154,7 +158,15 @@ fn intentnav_asks_and_drives_the_vlm_choice() {
     assert_eq!(cands[1].ref_id, 2);
     assert_eq!(cands[1].birth_frame_seq, 20);
     assert!((cands[1].geometry[1] - 1.0).abs() < 1e-5, "bearing +90°");
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 1), SEC);
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            1,
+        ),
+        SEC,
+    );
     let w = waypoints(&r.take_out());
     assert_eq!(w.len(), 1);
     assert_eq!((w[0].ref_id, w[0].source.as_str()), (2, "vlm"));
@@ -166,7 +178,15 @@ fn a_refused_answer_falls_back_to_the_nearest_frontier() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
     let (req, _) = requests(&r.take_out())[0].clone();
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::INVALID, -1), SEC / 2);
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::INVALID,
+            -1,
+        ),
+        SEC / 2,
+    );
     let w = waypoints(&r.take_out());
     assert_eq!((w[0].ref_id, w[0].source.as_str()), (1, "fallback"));
     assert_eq!(r.stats.fallbacks, 1);
@@ -178,12 +198,23 @@ fn an_ok_answer_with_an_out_of_range_id_or_another_kind_falls_back() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
     let (req, _) = requests(&r.take_out())[0].clone();
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 17), SEC / 2);
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            17,
+        ),
+        SEC / 2,
+    );
     assert_eq!(waypoints(&r.take_out())[0].source.as_str(), "fallback");
     // The next decision, answered with the wrong kind.
     r.tick(6 * SEC);
     let (req, _) = requests(&r.take_out())[0].clone();
-    r.on_answer(&answer(req.request_id, vlm_kind::NEXT_ROOM, answer_status::OK, 1), 6 * SEC + 1);
+    r.on_answer(
+        &answer(req.request_id, vlm_kind::NEXT_ROOM, answer_status::OK, 1),
+        6 * SEC + 1,
+    );
     assert_eq!(r.stats.vlm_answers_invalid, 1);
 }
 
@@ -198,10 +229,21 @@ fn late_and_unknown_answers_are_counted_and_never_acted_on() {
     assert_eq!((w[0].ref_id, w[0].source.as_str()), (1, "fallback"));
     assert!(r.stats.waits_s[0] >= 1.5, "{:?}", r.stats.waits_s);
     // The answer comes after all: too late.
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 1), 3 * SEC);
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            1,
+        ),
+        3 * SEC,
+    );
     assert!(waypoints(&r.take_out()).is_empty());
     assert_eq!(r.stats.vlm_answers_late, 1);
-    r.on_answer(&answer(999, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), 3 * SEC);
+    r.on_answer(
+        &answer(999, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0),
+        3 * SEC,
+    );
     assert_eq!(r.stats.vlm_answers_unknown, 1);
     assert!(r.take_out().is_empty());
 }
@@ -211,16 +253,30 @@ fn while_driving_the_trigger_requeries_and_the_robot_keeps_its_goal() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
     let (req, _) = requests(&r.take_out())[0].clone();
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), SEC);
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            0,
+        ),
+        SEC,
+    );
     let id = waypoints(&r.take_out())[0].decision_id;
     r.on_status(&status(id, planner_state::DRIVING, 1.5), SEC);
     assert!(r.take_out().is_empty());
     r.on_status(&status(id, planner_state::DRIVING, 0.4), 2 * SEC);
     let out = r.take_out();
     assert_eq!(requests(&out).len(), 1, "0.5 m trigger");
-    assert!(waypoints(&out).is_empty(), "keeps driving while the query is in flight");
+    assert!(
+        waypoints(&out).is_empty(),
+        "keeps driving while the query is in flight"
+    );
     // Still in flight at the next status: no second request.
-    r.on_status(&status(id, planner_state::DRIVING, 0.35), 2 * SEC + SEC / 10);
+    r.on_status(
+        &status(id, planner_state::DRIVING, 0.35),
+        2 * SEC + SEC / 10,
+    );
     assert!(r.take_out().is_empty());
 }
 
@@ -229,7 +285,15 @@ fn the_five_second_timer_requeries_while_driving() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, 8.0, 0.0), frontier(2, 0.0, 9.0)], 0);
     let (req, _) = requests(&r.take_out())[0].clone();
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), SEC);
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            0,
+        ),
+        SEC,
+    );
     let id = waypoints(&r.take_out())[0].decision_id;
     r.on_status(&status(id, planner_state::DRIVING, 7.0), 2 * SEC);
     r.tick(4 * SEC);
@@ -258,7 +322,11 @@ fn with_no_vlm_at_all_the_robot_soon_decides_geometrically_at_once() {
         let _ = r.take_out();
     }
     assert!(r.stats.vlm_timeouts >= 1);
-    assert!(waits <= 3, "only the first decisions wait: {:?}", r.stats.waits_s);
+    assert!(
+        waits <= 3,
+        "only the first decisions wait: {:?}",
+        r.stats.waits_s
+    );
     assert!(r.stats.fallbacks >= 5);
 }
 
@@ -286,9 +354,12 @@ fn graph(revision: u64, e: &[SceneElement]) -> SceneView {
 /// Runs the chair through the detection buffer; returns the first verification request.
 fn accept_chair(r: &mut Ranker, conf: f32) -> Vec<Out> {
     r.on_scene(graph(1, &[chair(10, conf)]), SEC);
-    assert!(!requests(&r.take_out())
-        .iter()
-        .any(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET), "one frame is not enough");
+    assert!(
+        !requests(&r.take_out())
+            .iter()
+            .any(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET),
+        "one frame is not enough"
+    );
     r.on_scene(graph(2, &[chair(20, conf)]), SEC + 1);
     r.take_out()
 }
@@ -304,11 +375,26 @@ fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
         .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
         .expect("first verification");
     assert_eq!((v1.0.subject_id, v1.0.image_seq), (7, 55));
-    assert_eq!(v1.0.attribute.as_str(), "red", "the task's constraint goes along");
+    assert_eq!(
+        v1.0.attribute.as_str(),
+        "red",
+        "the task's constraint goes along"
+    );
     assert!(out.iter().any(|o| matches!(o, Out::Goal { .. })));
     let w = waypoints(&out);
-    assert_eq!((w[0].kind, w[0].ref_id), (waypoint_kind::APPROACH_TARGET, 7));
-    r.on_answer(&answer(v1.0.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 1), 2 * SEC);
+    assert_eq!(
+        (w[0].kind, w[0].ref_id),
+        (waypoint_kind::APPROACH_TARGET, 7)
+    );
+    r.on_answer(
+        &answer(
+            v1.0.request_id,
+            vlm_kind::VERIFY_TARGET,
+            answer_status::OK,
+            1,
+        ),
+        2 * SEC,
+    );
     let _ = r.take_out();
     // Drive to the viewpoint; the second verification is asked there.
     let (vx, vy) = (w[0].x_m as f32, w[0].y_m as f32);
@@ -318,10 +404,21 @@ fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
         .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
         .expect("re-verification");
     assert_ne!(v2.0.request_id, v1.0.request_id);
-    r.on_answer(&answer(v2.0.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 1), 5 * SEC);
+    r.on_answer(
+        &answer(
+            v2.0.request_id,
+            vlm_kind::VERIFY_TARGET,
+            answer_status::OK,
+            1,
+        ),
+        5 * SEC,
+    );
     let w = waypoints(&r.take_out());
     let stop = w.last().unwrap();
-    assert_eq!((stop.kind, stop.ref_id, stop.source.as_str()), (waypoint_kind::STOP_AT_TARGET, 7, "vlm"));
+    assert_eq!(
+        (stop.kind, stop.ref_id, stop.source.as_str()),
+        (waypoint_kind::STOP_AT_TARGET, 7, "vlm")
+    );
     // The chair's box spans x ∈ [3.75, 4.25]: the worst stop point is within 1 m of it.
     let worst = (3.75 - stop.x_m).abs() as f32 + stop.tolerance_m;
     assert!(worst <= 1.0, "stop at {} ± {}", stop.x_m, stop.tolerance_m);
@@ -342,7 +439,10 @@ fn a_target_the_vlm_rejects_is_dropped_and_exploration_resumes() {
     let _ = r.take_out();
     let out = accept_chair(&mut r, 0.9);
     let (v1, _) = requests(&out)[0].clone();
-    r.on_answer(&answer(v1.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 0), 2 * SEC);
+    r.on_answer(
+        &answer(v1.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 0),
+        2 * SEC,
+    );
     let w = waypoints(&r.take_out());
     assert_eq!((w[0].kind, w[0].ref_id), (waypoint_kind::EXPLORE, 1));
     assert_eq!(r.stats.targets_rejected, 1);
@@ -383,9 +483,11 @@ fn without_a_vlm_a_doubtful_target_is_not_committed() {
     let _ = accept_chair(&mut r, 0.2);
     for k in 0..100 {
         r.tick(2 * SEC + k * SEC / 10);
-        assert!(waypoints(&r.take_out())
-            .iter()
-            .all(|w| w.kind != waypoint_kind::STOP_AT_TARGET));
+        assert!(
+            waypoints(&r.take_out())
+                .iter()
+                .all(|w| w.kind != waypoint_kind::STOP_AT_TARGET)
+        );
     }
 }
 
@@ -405,8 +507,25 @@ fn a_new_episode_forgets_the_old_one() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
     let (req, _) = requests(&r.take_out())[0].clone();
-    r.on_task(&Task { episode_id: 2, ..task() }, SEC);
+    r.on_task(
+        &Task {
+            episode_id: 2,
+            ..task()
+        },
+        SEC,
+    );
     let _ = r.take_out();
-    r.on_answer(&answer(req.request_id, vlm_kind::SELECT_CANDIDATE, answer_status::OK, 0), SEC);
-    assert_eq!(r.stats.vlm_answers_late, 1, "an answer from the old episode is late");
+    r.on_answer(
+        &answer(
+            req.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            0,
+        ),
+        SEC,
+    );
+    assert_eq!(
+        r.stats.vlm_answers_late, 1,
+        "an answer from the old episode is late"
+    );
 }
