@@ -98,8 +98,12 @@ pub struct Config {
     /// Path distances: period, window edge around the robot, cost of unknown cells.
     pub distance_period_ms: u64,
     pub distance_window_m: f32,
+    /// Cell size of the distance field (map cells are merged up to it).
+    pub distance_cell_m: f32,
     pub unknown_cost: f32,
     pub unreachable_block_s: f32,
+    /// Decide only once a task arrived on `mission/task`; false explores from the start.
+    pub wait_for_task: bool,
     /// Detection buffer (§C.4: 2 of 3), persistence (N_miss), fallback commit confidence.
     pub detection_window: usize,
     pub detection_required: usize,
@@ -129,8 +133,10 @@ impl Default for Config {
             hysteresis_m: 1.0,
             distance_period_ms: r.distance_period_ms,
             distance_window_m: 24.0,
+            distance_cell_m: 0.1,
             unknown_cost: r.field.unknown_cost,
             unreachable_block_s: r.unreachable_block_s,
+            wait_for_task: r.wait_for_task,
             detection_window: t.window,
             detection_required: t.required,
             max_missed: t.max_missed,
@@ -159,6 +165,7 @@ impl Config {
             ("explore_tolerance_m", self.explore_tolerance_m),
             ("approach_tolerance_m", self.approach_tolerance_m),
             ("distance_window_m", self.distance_window_m),
+            ("distance_cell_m", self.distance_cell_m),
             ("sysnav.view_range_m", self.sysnav.view_range_m),
             ("strive.default_budget_s", self.strive.default_budget_s),
         ] {
@@ -217,6 +224,7 @@ impl Config {
             approach_tolerance_m: self.approach_tolerance_m,
             distance_period_ms: self.distance_period_ms,
             unreachable_block_s: self.unreachable_block_s,
+            wait_for_task: self.wait_for_task,
             field: FieldParams {
                 unknown_cost: self.unknown_cost,
                 ..FieldParams::default()

@@ -42,8 +42,10 @@ impl NavGrid {
         }
     }
 
-    /// Builds the window `[c0, c0 + w) × [r0, r0 + h)` of a `map/bev` occupancy + explored pair
-    /// (`full_width` columns each), dilating obstacles by `inflate_cells`.
+    /// Builds the window `[c0, c0 + w) × [r0, r0 + h)` (map cells) of a `map/bev` occupancy +
+    /// explored pair (`full_width` columns each), `coarsen × coarsen` map cells per grid cell (an
+    /// obstacle in any makes it occupied, else any floor makes it free), then dilates obstacles by
+    /// `inflate_cells` grid cells.
     #[allow(clippy::too_many_arguments)]
     pub fn from_layers(
         occupancy: &[u8],
@@ -52,34 +54,42 @@ impl NavGrid {
         window: (usize, usize, usize, usize),
         resolution_m: f32,
         map_origin: (f32, f32),
+        coarsen: usize,
         inflate_cells: usize,
     ) -> Self {
         let (c0, r0, w, h) = window;
+        let k = coarsen.max(1);
+        let (gw, gh) = (w / k, h / k);
+        let res = resolution_m * k as f32;
         let mut g = Self::unknown(
-            w,
-            h,
-            resolution_m,
+            gw,
+            gh,
+            res,
             (
                 map_origin.0 + c0 as f32 * resolution_m,
                 map_origin.1 + r0 as f32 * resolution_m,
             ),
         );
         let mut obstacles = Vec::new();
-        for r in 0..h {
-            for c in 0..w {
-                let i = (r0 + r) * full_width + c0 + c;
-                let (Some(&o), Some(&e)) = (occupancy.get(i), explored.get(i)) else {
-                    continue;
-                };
-                let cell = if o != 0 {
-                    obstacles.push((c, r));
+        for gr in 0..gh {
+            for gc in 0..gw {
+                let (mut occ, mut free) = (false, false);
+                for r in r0 + gr * k..r0 + (gr + 1) * k {
+                    for c in c0 + gc * k..c0 + (gc + 1) * k {
+                        let i = r * full_width + c;
+                        occ |= occupancy.get(i).is_some_and(|v| *v != 0);
+                        free |= explored.get(i).is_some_and(|v| *v != 0);
+                    }
+                }
+                let cell = if occ {
+                    obstacles.push((gc, gr));
                     Cell::Occupied
-                } else if e != 0 {
+                } else if free {
                     Cell::Free
                 } else {
                     Cell::Unknown
                 };
-                g.cells[r * w + c] = cell;
+                g.cells[gr * gw + gc] = cell;
             }
         }
         g.inflate(&obstacles, inflate_cells);
@@ -188,6 +198,8 @@ pub struct FieldParams {
     pub unknown_cost: f32,
     /// A query point on an occupied cell takes the best distance within this radius.
     pub snap_radius_m: f32,
+    /// Cells farther (in cost) than this stay unreachable: bounds the work in large unknown areas.
+    pub max_distance_m: f32,
 }
 
 impl Default for FieldParams {
@@ -195,6 +207,7 @@ impl Default for FieldParams {
         Self {
             unknown_cost: 2.0,
             snap_radius_m: 0.5,
+            max_distance_m: 40.0,
         }
     }
 }
@@ -224,6 +237,8 @@ impl DistanceField {
                 .and_then(|(x, y)| grid.cell_of(x, y)),
         };
         let unknown = (params.unknown_cost.max(1.0) * 1000.0) as u32;
+        let max_cost = (params.max_distance_m.max(0.0) / grid.resolution_m * 1000.0)
+            .min(u32::MAX as f32) as u32;
         if let Some((c, r)) = start {
             let w = grid.width;
             let mut heap = BinaryHeap::new();
@@ -260,7 +275,7 @@ impl DistanceField {
                         Cell::Unknown => unknown,
                     };
                     let nd = d.saturating_add(step * factor / 1000);
-                    if nd < cost[j] {
+                    if nd < cost[j] && nd <= max_cost {
                         cost[j] = nd;
                         heap.push(Reverse((nd, j)));
                     }
@@ -397,6 +412,13 @@ pub(crate) mod tests {
         let f = DistanceField::compute(walled, FieldParams::default(), 0.05, 0.55);
         assert!(f.distance_m(4.05, 0.55).is_none());
         assert!(f.distance_m(f32::NAN, 0.5).is_none());
+        let bounded = FieldParams {
+            max_distance_m: 1.0,
+            ..FieldParams::default()
+        };
+        let f = DistanceField::compute(walled_room(), bounded, 4.0, 1.0);
+        assert!(f.distance_m(4.5, 1.0).is_some());
+        assert!(f.distance_m(1.0, 1.0).is_none(), "beyond the bound");
     }
 
     #[test]
@@ -420,12 +442,17 @@ pub(crate) mod tests {
         let mut occ = vec![0u8; w * h];
         let exp = vec![1u8; w * h];
         occ[10 * w + 10] = 1;
-        let g = NavGrid::from_layers(&occ, &exp, w, (5, 5, 10, 10), 0.05, (0.0, 0.0), 1);
+        let g = NavGrid::from_layers(&occ, &exp, w, (5, 5, 10, 10), 0.05, (0.0, 0.0), 1, 1);
         assert_eq!(g.get(5, 5), Cell::Occupied);
         assert_eq!(g.get(6, 5), Cell::Occupied);
         assert_eq!(g.get(7, 5), Cell::Free);
         assert!((g.origin_x_m - 0.25).abs() < 1e-6);
         assert!(!g.line_of_sight((0.26, 0.53), (0.6, 0.53)));
         assert!(g.line_of_sight((0.26, 0.30), (0.6, 0.30)));
+        // Two by two: 5 × 5 cells of 0.1 m; the obstacle's block is occupied, no dilation.
+        let c = NavGrid::from_layers(&occ, &exp, w, (5, 5, 10, 10), 0.05, (0.0, 0.0), 2, 0);
+        assert_eq!((c.width, c.resolution_m), (5, 0.1));
+        assert_eq!(c.at(0.5, 0.5), Cell::Occupied);
+        assert_eq!(c.at(0.65, 0.5), Cell::Free);
     }
 }

@@ -44,6 +44,8 @@ pub struct RankerParams {
     pub distance_move_m: f32,
     /// A frontier the planner found no path to is not chosen again for this long.
     pub unreachable_block_s: f32,
+    /// Decide only once a task arrived (else explore from the start, without a target).
+    pub wait_for_task: bool,
     pub field: FieldParams,
     pub target: TargetParams,
 }
@@ -61,6 +63,7 @@ impl Default for RankerParams {
             distance_period_ms: 500,
             distance_move_m: 0.5,
             unreachable_block_s: 20.0,
+            wait_for_task: true,
             field: FieldParams::default(),
             target: TargetParams::default(),
         }
@@ -289,7 +292,7 @@ impl Ranker {
                 }
             }
         }
-        if self.task.is_some()
+        if (self.task.is_some() || !self.p.wait_for_task)
             && self.robot.is_some()
             && self.pursuing.is_none()
             && !self.stopped
@@ -384,7 +387,7 @@ impl Ranker {
         self.blocked.retain(|(_, until)| *until > now_ns);
         self.update_field(now_ns);
         self.expire(now_ns);
-        if self.task.is_none() || self.robot.is_none() {
+        if (self.task.is_none() && self.p.wait_for_task) || self.robot.is_none() {
             return;
         }
         if self.target_step(now_ns) {

@@ -67,6 +67,7 @@ pub enum ServiceError {
 struct Service {
     ranker: Ranker,
     window_m: f32,
+    cell_m: f32,
     inflate_m: f32,
     waypoint: Publisher<Waypoint>,
     goal: Publisher<PoseStamped>,
@@ -80,6 +81,7 @@ pub fn grid_window(
     cells: &[u8],
     robot: Option<Pose2>,
     window_m: f32,
+    cell_m: f32,
     inflate_m: f32,
 ) -> Option<NavGrid> {
     let (w, h) = (m.width as usize, m.height as usize);
@@ -110,7 +112,8 @@ pub fn grid_window(
     if c1 <= c0 || r1 <= r0 {
         return None;
     }
-    let inflate = (inflate_m / res).round().max(0.0) as usize;
+    let coarsen = (cell_m / res).round().max(1.0) as usize;
+    let inflate = (inflate_m / (res * coarsen as f32)).round().max(0.0) as usize;
     Some(NavGrid::from_layers(
         occ,
         exp,
@@ -118,6 +121,7 @@ pub fn grid_window(
         (c0, r0, c1 - c0, r1 - r0),
         res,
         origin,
+        coarsen,
         inflate,
     ))
 }
@@ -182,6 +186,7 @@ impl Service {
             s.payload(),
             self.ranker.robot(),
             self.window_m,
+            self.cell_m,
             self.inflate_m,
         ) {
             Some(g) => self.ranker.on_grid(g, ctx.now_ns()),
@@ -213,6 +218,7 @@ pub fn run(
     let mut state = Service {
         ranker,
         window_m: cfg.distance_window_m,
+        cell_m: cfg.distance_cell_m,
         inflate_m: robot_radius_m,
         waypoint: rt.publisher(DECISION_WAYPOINT, q)?,
         goal: rt.publisher(DECISION_GOAL, q)?,
@@ -315,7 +321,7 @@ mod tests {
             y_m: 0.0,
             yaw_rad: 0.0,
         };
-        let g = grid_window(&m, &cells, Some(robot), 4.0, 0.0).unwrap();
+        let g = grid_window(&m, &cells, Some(robot), 4.0, 0.1, 0.0).unwrap();
         assert_eq!((g.width, g.height), (40, 40));
         assert!((g.origin_x_m + 2.0).abs() < 1e-5);
         assert_eq!(g.at(1.05, 0.05), crate::grid::Cell::Occupied);
@@ -324,7 +330,7 @@ mod tests {
             layer_count: 0,
             ..m
         };
-        assert!(grid_window(&no_layers, &cells, Some(robot), 4.0, 0.0).is_none());
-        assert!(grid_window(&m, &cells[..10], Some(robot), 4.0, 0.0).is_none());
+        assert!(grid_window(&no_layers, &cells, Some(robot), 4.0, 0.1, 0.0).is_none());
+        assert!(grid_window(&m, &cells[..10], Some(robot), 4.0, 0.1, 0.0).is_none());
     }
 }

@@ -73,7 +73,10 @@ impl Stats {
             }
         };
         if let Some(o) = v.as_object_mut() {
-            o.insert("vlm_wait_s".into(), self.waits_s.iter().sum::<f64>().into());
+            o.insert(
+                "vlm_wait_s".into(),
+                self.waits_s.iter().fold(0.0, |a, b| a + b).into(),
+            );
             o.insert("waits".into(), n.into());
             o.insert("waits_over_100ms".into(), over.into());
             o.insert(

@@ -93,6 +93,18 @@ fn nothing_is_decided_before_a_task_and_a_pose() {
 }
 
 #[test]
+fn without_waiting_for_a_task_it_explores_from_the_start() {
+    let p = RankerParams {
+        wait_for_task: false,
+        ..RankerParams::default()
+    };
+    let mut r = Ranker::new(p, Box::new(NearestFrontier::new(1.0)));
+    r.on_pose(pose(0.0, 0.0), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    assert_eq!(waypoints(&r.take_out()).last().unwrap().ref_id, 1);
+}
+
+#[test]
 fn nearest_frontier_goes_to_the_nearest_and_moves_on_after_arrival() {
     let mut r = started(Box::new(NearestFrontier::new(1.0)));
     r.on_frontiers(&[frontier(1, 5.0, 0.0), frontier(2, 2.0, 0.0)], 0);
