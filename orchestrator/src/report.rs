@@ -158,11 +158,20 @@ impl Report {
         self.run.duration_s = took.as_secs_f64();
     }
 
-    /// Writes `dir/report.json`, creating `dir`.
+    /// Writes `dir/report.json`, creating `dir`. The candidate ranker's own summary
+    /// (`dir/ranker.json`: decisions, VLM waits, fallbacks), when the run left one, goes in as
+    /// `decisions`.
     pub fn write(&self, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
         std::fs::create_dir_all(dir)?;
         let path = dir.join("report.json");
-        let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        let mut value = serde_json::to_value(self).map_err(std::io::Error::other)?;
+        if let Ok(text) = std::fs::read_to_string(dir.join("ranker.json"))
+            && let Ok(decisions) = serde_json::from_str::<serde_json::Value>(&text)
+            && let Some(obj) = value.as_object_mut()
+        {
+            obj.insert("decisions".into(), decisions);
+        }
+        let json = serde_json::to_string_pretty(&value).map_err(std::io::Error::other)?;
         std::fs::write(&path, json + "\n")?;
         Ok(path)
     }

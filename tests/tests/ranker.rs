@@ -139,5 +139,11 @@ fn the_ranker_alone_sends_the_robot_to_the_nearest_frontier_when_no_vlm_answers(
         summary["waits_over_100ms"].as_u64().unwrap() >= 1,
         "the first decision waited"
     );
+    let report = t.report();
+    assert_eq!(
+        report["decisions"]["decisions"], summary["decisions"],
+        "report.json carries the ranker's summary"
+    );
+    assert!(report["decisions"]["vlm_wait_s"].as_f64().unwrap() > 0.0);
     t.assert_nothing_left();
 }

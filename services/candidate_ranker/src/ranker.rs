@@ -270,14 +270,6 @@ impl Ranker {
 
     /// A scene-graph revision.
     pub fn on_scene(&mut self, scene: SceneView, now_ns: u64) {
-        if scene.revision < self.scene.revision && self.scene.revision != 0 {
-            debug!(
-                got = scene.revision,
-                have = self.scene.revision,
-                "older graph revision ignored"
-            );
-            return;
-        }
         self.scene = scene;
         if let Some(robot) = self.robot {
             let before: Vec<(u32, Stage)> =

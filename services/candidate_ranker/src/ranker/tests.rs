@@ -541,3 +541,35 @@ fn a_new_episode_forgets_the_old_one() {
         "an answer from the old episode is late"
     );
 }
+
+#[test]
+fn the_room_policies_still_drive_when_no_vlm_ever_answers() {
+    use crate::config::{Config, PolicyKind};
+    for kind in [PolicyKind::Sysnav, PolicyKind::Strive] {
+        let cfg = Config {
+            policy: kind,
+            ..Config::default()
+        };
+        let mut r = Ranker::new(RankerParams::default(), cfg.build_policy());
+        r.on_task(&task(), 0);
+        r.on_pose(pose(3.0, 3.0), 0);
+        let scene = crate::policy::rooms::tests::rooms(
+            1,
+            &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0)],
+            &[],
+        );
+        r.on_scene(scene, 0);
+        let asked = requests(&r.take_out());
+        assert_eq!(asked[0].0.kind, vlm_kind::NEXT_ROOM, "{kind:?}");
+        let mut t = 0;
+        let mut w = Vec::new();
+        while w.is_empty() && t < 10 * SEC {
+            t += SEC / 10;
+            r.tick(t);
+            w = waypoints(&r.take_out());
+        }
+        let w = w.last().unwrap_or_else(|| panic!("{kind:?}: no waypoint"));
+        assert_eq!((w.ref_id, w.source.as_str()), (2, "fallback"), "{kind:?}");
+        assert!(w.x_m > 6.0, "{kind:?}: into room 2");
+    }
+}
