@@ -560,7 +560,7 @@ impl Ranker {
                     p.deadline_ns = Some(now_ns + self.p.vlm_timeout_ms * MS);
                     p.issued_ns = now_ns;
                 }
-                let (req, cands) = self.request(&query, 0);
+                let (req, cands) = self.request(&query, 0, now_ns);
                 self.out.push(Out::Request(Box::new(req), cands));
                 self.apply(*then, now_ns);
             }
@@ -584,7 +584,7 @@ impl Ranker {
         }
     }
 
-    fn request(&self, q: &Query, image_seq: u64) -> (VlmRequest, Vec<VlmCandidate>) {
+    fn request(&self, q: &Query, image_seq: u64, now_ns: u64) -> (VlmRequest, Vec<VlmCandidate>) {
         let t = self.task.unwrap_or_default();
         let r = self.robot.unwrap_or(Pose2 {
             x_m: f32::NAN,
@@ -608,7 +608,7 @@ impl Ranker {
             robot_x_m: r.x_m,
             robot_y_m: r.y_m,
             robot_yaw_rad: r.yaw_rad,
-            elapsed_s: 0.0,
+            elapsed_s: (now_ns.saturating_sub(self.episode_start_ns) as f64 / S) as f32,
             deadline_ms: self.p.vlm_timeout_ms as u32,
             count: cands.len() as u32,
             ..VlmRequest::default()
@@ -621,8 +621,7 @@ impl Ranker {
             Owner::Target { object, .. } => self.tracker.get(object).map_or(0, |h| h.best_view_seq),
             Owner::Policy => 0,
         };
-        let (mut req, cands) = self.request(&query, image_seq);
-        req.elapsed_s = (now_ns.saturating_sub(self.episode_start_ns) as f64 / S) as f32;
+        let (req, cands) = self.request(&query, image_seq, now_ns);
         *self
             .stats
             .vlm_requests

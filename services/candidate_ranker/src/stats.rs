@@ -31,7 +31,8 @@ pub struct Stats {
     pub vlm_answers_invalid: u64,
     /// Requests with no answer before their deadline.
     pub vlm_timeouts: u64,
-    /// Decisions taken by a geometric rule because the VLM gave nothing usable.
+    /// Times a geometric rule decided because the VLM gave nothing usable in time (the goal
+    /// may be the one already driven; `by_source.fallback` counts the waypoints it changed).
     pub fallbacks: u64,
     /// Seconds from needing a decision to having one while the robot had nothing to drive.
     #[serde(skip)]

@@ -221,11 +221,20 @@ impl Policy for SysNav {
             }
         }
         let (rx, ry) = (w.robot.x_m, w.robot.y_m);
-        while self
-            .tour
-            .first()
-            .is_some_and(|p| (p.0 - rx).hypot(p.1 - ry) < 0.5 || w.distance_to(p.0, p.1).is_none())
-        {
+        // Viewpoints reached, unreachable, or with nothing left to see on the current map are skipped.
+        let params = self.params;
+        let worth = |p: (f32, f32)| {
+            w.field.is_none_or(|f| {
+                (0..8).any(|k| {
+                    let yaw = k as f32 * std::f32::consts::FRAC_PI_4;
+                    coverage::visible_unknown(f.grid(), p, yaw, &params).len() as u32
+                        >= params.min_gain_cells
+                })
+            })
+        };
+        while self.tour.first().is_some_and(|&p| {
+            (p.0 - rx).hypot(p.1 - ry) < 0.5 || w.distance_to(p.0, p.1).is_none() || !worth(p)
+        }) {
             self.tour.remove(0);
         }
         if explored || self.tour.is_empty() {
