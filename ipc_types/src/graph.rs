@@ -45,7 +45,8 @@ pub mod scene_flag {
     pub const INNER_FRONTIER: u32 = 1 << 8;
 }
 
-/// Values of [`SceneElement::edge_kind`] (the five edge types of §4.2.1).
+/// Values of [`SceneElement::edge_kind`] (the five edge types of §4.2.1, plus viewpoint
+/// neighbourhood).
 pub mod edge_kind {
     /// Rooms connected through a doorway.
     pub const ROOM_ROOM: u32 = 1;
@@ -56,6 +57,8 @@ pub mod edge_kind {
     /// A spatial relation, named in `label` (`"on"`, `"near"`, `"under"`); only built when a task's
     /// constraint needs it.
     pub const OBJECT_OBJECT: u32 = 5;
+    /// Viewpoints the robot can drive between directly (the `neighbors` of app. A.3).
+    pub const VIEWPOINT_VIEWPOINT: u32 = 6;
 }
 
 /// One node or edge of the scene graph. Positions are in the world frame, metres.

@@ -51,6 +51,11 @@ pub fn load(map_png: &Path) -> Result<PlanWithRooms, MapError> {
     Ok(rooms_from_ground_truth(plan, &gt_free))
 }
 
+/// The plan of an IPA map alone (plain or furnished), without rooms.
+pub fn load_plan(map_png: &Path) -> Result<FloorPlan, MapError> {
+    Ok(plan_from(&read_grey(map_png)?))
+}
+
 /// `<dir>/<stem>_gt_segmentation.png` for `<dir>/<stem>.png`.
 fn ground_truth_path(map_png: &Path) -> PathBuf {
     let stem = map_png

@@ -1,0 +1,740 @@
+//! Object nodes (SysNav §4.2.1 "object nodes"): each detected instance is back-projected to world
+//! points through its mask and the posed depth frame, voxel-downsampled, cut to its largest
+//! connected component and boxed; a box overlapping an existing node of the same category merges
+//! into it, anything else becomes a new node.
+//!
+//! A node not detected in a frame where it should have been visible (projected into the image,
+//! within depth range, not occluded by nearer depth) has its `missed` count raised: the persistence
+//! check consumers use to drop phantom detections (§C.4).
+
+use std::collections::{HashMap, HashSet, VecDeque};
+
+use ipc_types::{CameraIntrinsics, Detection};
+use nalgebra::{Isometry3, Point3};
+
+/// Tuning of object reconstruction and merging.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectParams {
+    /// Voxel edge of the point sets (m).
+    pub voxel_m: f32,
+    /// Use every n-th mask pixel in both directions.
+    pub pixel_stride: usize,
+    /// An instance needs at least this many voxels in its largest component.
+    pub min_voxels: usize,
+    /// Most voxels one node keeps; beyond it the set is thinned.
+    pub max_points: usize,
+    /// Merge when the 3D box IoU reaches this ...
+    pub merge_iou: f32,
+    /// ... or the intersection covers this share of the smaller box.
+    pub merge_containment: f32,
+    /// Depth tolerance of the occlusion test (m): a node is occluded when the depth image is closer
+    /// than its centre by more than this.
+    pub occlusion_tolerance_m: f32,
+}
+
+impl Default for ObjectParams {
+    fn default() -> Self {
+        Self {
+            voxel_m: 0.05,
+            pixel_stride: 2,
+            min_voxels: 4,
+            max_points: 2048,
+            merge_iou: 0.15,
+            merge_containment: 0.5,
+            occlusion_tolerance_m: 0.3,
+        }
+    }
+}
+
+/// An axis-aligned 3D box in the world frame (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    pub min: [f32; 3],
+    pub max: [f32; 3],
+}
+
+impl Aabb {
+    /// The box around `points`; `None` when empty.
+    pub fn around(points: &[[f32; 3]], pad: f32) -> Option<Self> {
+        let first = points.first()?;
+        let (mut min, mut max) = (*first, *first);
+        for p in points {
+            for k in 0..3 {
+                min[k] = min[k].min(p[k]);
+                max[k] = max[k].max(p[k]);
+            }
+        }
+        for k in 0..3 {
+            min[k] -= pad;
+            max[k] += pad;
+        }
+        Some(Self { min, max })
+    }
+
+    /// Volume (m³).
+    pub fn volume(&self) -> f32 {
+        (0..3)
+            .map(|k| (self.max[k] - self.min[k]).max(0.0))
+            .product()
+    }
+
+    /// Volume of the intersection with `o` (m³).
+    pub fn intersection(&self, o: &Aabb) -> f32 {
+        (0..3)
+            .map(|k| (self.max[k].min(o.max[k]) - self.min[k].max(o.min[k])).max(0.0))
+            .product()
+    }
+
+    /// Intersection over union.
+    pub fn iou(&self, o: &Aabb) -> f32 {
+        let i = self.intersection(o);
+        let u = self.volume() + o.volume() - i;
+        if u > 0.0 { i / u } else { 0.0 }
+    }
+
+    pub fn center(&self) -> [f32; 3] {
+        [0, 1, 2].map(|k| 0.5 * (self.min[k] + self.max[k]))
+    }
+
+    pub fn size(&self) -> [f32; 3] {
+        [0, 1, 2].map(|k| self.max[k] - self.min[k])
+    }
+}
+
+/// One object node.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ObjectNode {
+    /// Stable id, from 1.
+    pub id: u32,
+    pub category: String,
+    /// Mean detector confidence over the merged observations.
+    pub confidence: f32,
+    /// Merged observations.
+    pub observations: u32,
+    /// Voxel centres, at most [`ObjectParams::max_points`].
+    pub points: Vec<[f32; 3]>,
+    pub bbox: Aabb,
+    /// Frame with the largest visible 2D box, and that box's area in pixels.
+    pub best_view_seq: u64,
+    pub best_view_px: u32,
+    pub first_seen_ns: u64,
+    pub last_seen_ns: u64,
+    /// Frames since the last detection in which it should have been seen.
+    pub missed: u32,
+}
+
+/// A posed camera frame with its detections, all of one image seq.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    pub seq: u64,
+    pub stamp_ns: u64,
+    pub camera: CameraIntrinsics,
+    pub pose_world_camera: Isometry3<f64>,
+    /// `width × height` depths (m), row-major.
+    pub depth: &'a [f32],
+    pub min_range_m: f32,
+    pub max_range_m: f32,
+    /// `width × height` instance ids, same layout as `depth`.
+    pub mask: &'a [u16],
+    pub detections: &'a [Detection],
+}
+
+/// Why an observation or one of its detections was not used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ObservationError {
+    /// The depth image, mask and intrinsics disagree on the frame size.
+    #[error("frame size mismatch: intrinsics {width}×{height}, depth {depth} px, mask {mask} px")]
+    SizeMismatch {
+        width: u32,
+        height: u32,
+        depth: usize,
+        mask: usize,
+    },
+    /// Focal lengths or principal point are not finite and positive.
+    #[error("invalid intrinsics")]
+    BadIntrinsics,
+    /// The camera pose is not finite.
+    #[error("invalid camera pose")]
+    BadPose,
+}
+
+/// What one observation changed.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct ObserveOutcome {
+    /// Nodes created, by id.
+    pub created: Vec<u32>,
+    /// Nodes merged into, by id.
+    pub merged: Vec<u32>,
+    /// Detections dropped for too few valid depth points.
+    pub too_few_points: u32,
+    /// Detections dropped for an unknown or empty label.
+    pub unknown_label: u32,
+    /// Detections whose instance id is 0 or absent from the mask.
+    pub no_mask: u32,
+    /// Depth samples of masked pixels that were NaN, infinite or out of range.
+    pub invalid_depth: u32,
+}
+
+/// All object nodes.
+#[derive(Debug, Clone, Default)]
+pub struct ObjectMap {
+    params: ObjectParams,
+    nodes: Vec<ObjectNode>,
+    next_id: u32,
+}
+
+impl ObjectMap {
+    pub fn new(params: ObjectParams) -> Self {
+        Self {
+            params,
+            nodes: Vec::new(),
+            next_id: 1,
+        }
+    }
+
+    pub fn nodes(&self) -> &[ObjectNode] {
+        &self.nodes
+    }
+
+    pub fn get(&self, id: u32) -> Option<&ObjectNode> {
+        self.nodes.iter().find(|n| n.id == id)
+    }
+
+    /// Forgets every node (a new episode).
+    pub fn clear(&mut self) {
+        self.nodes.clear();
+        self.next_id = 1;
+    }
+
+    /// Adds the detections of one frame. `known` says which labels are object categories.
+    pub fn observe(
+        &mut self,
+        obs: &Observation<'_>,
+        known: impl Fn(&str) -> bool,
+    ) -> Result<ObserveOutcome, ObservationError> {
+        let (w, h) = (obs.camera.width as usize, obs.camera.height as usize);
+        if obs.depth.len() != w * h || obs.mask.len() != w * h || w == 0 {
+            return Err(ObservationError::SizeMismatch {
+                width: obs.camera.width,
+                height: obs.camera.height,
+                depth: obs.depth.len(),
+                mask: obs.mask.len(),
+            });
+        }
+        let c = &obs.camera;
+        let intr_ok = [c.fx_px, c.fy_px].iter().all(|v| v.is_finite() && *v > 0.0)
+            && c.cx_px.is_finite()
+            && c.cy_px.is_finite();
+        if !intr_ok {
+            return Err(ObservationError::BadIntrinsics);
+        }
+        let t = obs.pose_world_camera;
+        if !(t.translation.vector.iter().all(|v| v.is_finite())
+            && t.rotation.coords.iter().all(|v| v.is_finite()))
+        {
+            return Err(ObservationError::BadPose);
+        }
+
+        let mut out = ObserveOutcome::default();
+        // Pixel lists per instance id, in one pass over the mask.
+        let wanted: HashSet<u16> = obs
+            .detections
+            .iter()
+            .filter_map(|d| u16::try_from(d.instance_id).ok().filter(|&i| i != 0))
+            .collect();
+        let mut pixels: HashMap<u16, Vec<usize>> = HashMap::new();
+        let stride = self.params.pixel_stride.max(1);
+        for v in (0..h).step_by(stride) {
+            for u in (0..w).step_by(stride) {
+                let id = obs.mask[v * w + u];
+                if id != 0 && wanted.contains(&id) {
+                    pixels.entry(id).or_default().push(v * w + u);
+                }
+            }
+        }
+        let mut seen_now: HashSet<u32> = HashSet::new();
+        for det in obs.detections {
+            let label = det.label.as_str();
+            if label.is_empty() || !known(label) {
+                out.unknown_label += 1;
+                continue;
+            }
+            let Some(px) = u16::try_from(det.instance_id)
+                .ok()
+                .filter(|&i| i != 0)
+                .and_then(|i| pixels.get(&i))
+            else {
+                out.no_mask += 1;
+                continue;
+            };
+            let mut points = Vec::with_capacity(px.len());
+            for &i in px {
+                let d = obs.depth[i];
+                if !(d.is_finite() && d >= obs.min_range_m && d <= obs.max_range_m) {
+                    out.invalid_depth += 1;
+                    continue;
+                }
+                let (u, v) = ((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                let d = d as f64;
+                let p_cam =
+                    Point3::new((u - c.cx_px) / c.fx_px * d, (v - c.cy_px) / c.fy_px * d, d);
+                let p = t * p_cam;
+                points.push([p.x as f32, p.y as f32, p.z as f32]);
+            }
+            let voxels = largest_component(&voxelize(&points, self.params.voxel_m));
+            if voxels.len() < self.params.min_voxels {
+                out.too_few_points += 1;
+                continue;
+            }
+            let vm = self.params.voxel_m;
+            let centres: Vec<[f32; 3]> = voxels
+                .iter()
+                .map(|v| [0, 1, 2].map(|k| (v[k] as f32 + 0.5) * vm))
+                .collect();
+            let Some(bbox) = Aabb::around(&centres, vm / 2.0) else {
+                out.too_few_points += 1;
+                continue;
+            };
+            let view_px = det.x1_px.saturating_sub(det.x0_px) * det.y1_px.saturating_sub(det.y0_px);
+            let conf = if det.confidence.is_finite() {
+                det.confidence.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            match self.best_match(label, &bbox) {
+                Some(k) => {
+                    let n = &mut self.nodes[k];
+                    n.confidence =
+                        (n.confidence * n.observations as f32 + conf) / (n.observations + 1) as f32;
+                    n.observations += 1;
+                    n.last_seen_ns = obs.stamp_ns;
+                    n.missed = 0;
+                    if view_px > n.best_view_px {
+                        n.best_view_px = view_px;
+                        n.best_view_seq = obs.seq;
+                    }
+                    merge_points(&mut n.points, &centres, vm, self.params.max_points);
+                    n.bbox = Aabb::around(&n.points, vm / 2.0).unwrap_or(bbox);
+                    seen_now.insert(n.id);
+                    out.merged.push(n.id);
+                }
+                None => {
+                    let id = self.next_id;
+                    self.next_id += 1;
+                    let mut pts = Vec::new();
+                    merge_points(&mut pts, &centres, vm, self.params.max_points);
+                    self.nodes.push(ObjectNode {
+                        id,
+                        category: label.to_owned(),
+                        confidence: conf,
+                        observations: 1,
+                        points: pts,
+                        bbox,
+                        best_view_seq: obs.seq,
+                        best_view_px: view_px,
+                        first_seen_ns: obs.stamp_ns,
+                        last_seen_ns: obs.stamp_ns,
+                        missed: 0,
+                    });
+                    seen_now.insert(id);
+                    out.created.push(id);
+                }
+            }
+        }
+        self.count_missed(obs, &seen_now);
+        Ok(out)
+    }
+
+    /// The node of the same category whose box overlaps `bbox` most, if enough.
+    fn best_match(&self, label: &str, bbox: &Aabb) -> Option<usize> {
+        let p = &self.params;
+        self.nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.category == label)
+            .filter_map(|(k, n)| {
+                let inter = n.bbox.intersection(bbox);
+                let smaller = n.bbox.volume().min(bbox.volume());
+                let contain = if smaller > 0.0 { inter / smaller } else { 0.0 };
+                let iou = n.bbox.iou(bbox);
+                (iou >= p.merge_iou || contain >= p.merge_containment).then_some((k, iou + contain))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(k, _)| k)
+    }
+
+    /// Raises `missed` of nodes that the camera should have seen but did not detect.
+    fn count_missed(&mut self, obs: &Observation<'_>, seen: &HashSet<u32>) {
+        let inv = obs.pose_world_camera.inverse();
+        let c = &obs.camera;
+        let (w, h) = (c.width as usize, c.height as usize);
+        for n in self.nodes.iter_mut().filter(|n| !seen.contains(&n.id)) {
+            let ctr = n.bbox.center();
+            let p = inv * Point3::new(ctr[0] as f64, ctr[1] as f64, ctr[2] as f64);
+            if !(p.z >= obs.min_range_m as f64 && p.z <= obs.max_range_m as f64) {
+                continue;
+            }
+            let u = c.fx_px * p.x / p.z + c.cx_px;
+            let v = c.fy_px * p.y / p.z + c.cy_px;
+            if !(u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h) {
+                continue;
+            }
+            let d = obs.depth[v as usize * w + u as usize];
+            let occluded = !d.is_finite() || (d as f64) < p.z - obs_tolerance(n, self.params);
+            if !occluded {
+                n.missed += 1;
+            }
+        }
+    }
+}
+
+/// Occlusion tolerance for `n`: the node's own half-depth extent plus the configured slack, so a
+/// large object's front face does not count as occluding its centre.
+fn obs_tolerance(n: &ObjectNode, p: ObjectParams) -> f64 {
+    let s = n.bbox.size();
+    (0.5 * s[0].max(s[1]) + p.occlusion_tolerance_m) as f64
+}
+
+/// The set of voxels containing `points`.
+fn voxelize(points: &[[f32; 3]], voxel_m: f32) -> HashSet<[i32; 3]> {
+    points
+        .iter()
+        .map(|p| p.map(|x| (x / voxel_m).floor() as i32))
+        .collect()
+}
+
+/// The largest 26-connected component of `voxels` (ties: the one found first in sorted order).
+fn largest_component(voxels: &HashSet<[i32; 3]>) -> Vec<[i32; 3]> {
+    let mut order: Vec<[i32; 3]> = voxels.iter().copied().collect();
+    order.sort_unstable();
+    let mut seen: HashSet<[i32; 3]> = HashSet::with_capacity(voxels.len());
+    let mut best: Vec<[i32; 3]> = Vec::new();
+    let mut queue = VecDeque::new();
+    for start in order {
+        if !seen.insert(start) {
+            continue;
+        }
+        let mut comp = vec![start];
+        queue.push_back(start);
+        while let Some(v) = queue.pop_front() {
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let n = [v[0] + dx, v[1] + dy, v[2] + dz];
+                        if voxels.contains(&n) && seen.insert(n) {
+                            comp.push(n);
+                            queue.push_back(n);
+                        }
+                    }
+                }
+            }
+        }
+        if comp.len() > best.len() {
+            best = comp;
+        }
+    }
+    best
+}
+
+/// Adds `new` voxel centres to `points` without duplicates, thinning to at most `cap`.
+fn merge_points(points: &mut Vec<[f32; 3]>, new: &[[f32; 3]], voxel_m: f32, cap: usize) {
+    let key = |p: &[f32; 3]| p.map(|x| (x / voxel_m).floor() as i32);
+    let have: HashSet<[i32; 3]> = points.iter().map(key).collect();
+    points.extend(new.iter().filter(|p| !have.contains(&key(p))));
+    if points.len() > cap && cap > 0 {
+        // Keep an evenly spread subset: deterministic and cheap.
+        let step = points.len() as f64 / cap as f64;
+        *points = (0..cap)
+            .map(|i| points[(i as f64 * step) as usize])
+            .collect();
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use ipc_types::Name;
+    use nalgebra::{Translation3, UnitQuaternion, Vector3};
+
+    pub(crate) const W: usize = 160;
+    pub(crate) const H: usize = 120;
+
+    pub(crate) fn camera() -> CameraIntrinsics {
+        CameraIntrinsics {
+            width: W as u32,
+            height: H as u32,
+            fx_px: 100.0,
+            fy_px: 100.0,
+            cx_px: W as f64 / 2.0,
+            cy_px: H as f64 / 2.0,
+        }
+    }
+
+    /// Camera at (x, y, 0.88) looking along +x of the world (optical z = world x, optical x =
+    /// world −y, optical y = world −z).
+    pub(crate) fn looking_along_x(x: f64, y: f64) -> Isometry3<f64> {
+        let r = nalgebra::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
+        let rot = UnitQuaternion::from_matrix(&r);
+        Isometry3::from_parts(Translation3::new(x, y, 0.88), rot)
+    }
+
+    /// A box object (world, axis-aligned) rendered into a depth + mask pair as a flat front face
+    /// at its minimum x. Returns (depth, mask, bbox px).
+    pub(crate) struct Scene {
+        pub objects: Vec<([f64; 3], [f64; 3], u16)>, // min, max, instance id
+    }
+
+    impl Scene {
+        pub(crate) fn render(&self, pose: &Isometry3<f64>) -> (Vec<f32>, Vec<u16>) {
+            let c = camera();
+            let mut depth = vec![f32::NAN; W * H];
+            let mut mask = vec![0u16; W * H];
+            for v in 0..H {
+                for u in 0..W {
+                    let dir_cam = Vector3::new(
+                        (u as f64 + 0.5 - c.cx_px) / c.fx_px,
+                        (v as f64 + 0.5 - c.cy_px) / c.fy_px,
+                        1.0,
+                    );
+                    let dir = pose.rotation * dir_cam;
+                    let o = pose.translation.vector;
+                    let mut best = f64::INFINITY;
+                    for (min, max, id) in &self.objects {
+                        // Front face x = min[0] (camera looks along +x from smaller x).
+                        if dir.x <= 1e-9 {
+                            continue;
+                        }
+                        let s = (min[0] - o.x) / dir.x;
+                        if s <= 0.0 {
+                            continue;
+                        }
+                        let p = o + dir * s;
+                        if p.y >= min[1]
+                            && p.y <= max[1]
+                            && p.z >= min[2]
+                            && p.z <= max[2]
+                            && s < best
+                        {
+                            best = s;
+                            depth[v * W + u] = s as f32; // optical z = 1 along dir_cam
+                            mask[v * W + u] = *id;
+                        }
+                    }
+                }
+            }
+            (depth, mask)
+        }
+    }
+
+    pub(crate) fn detections(mask: &[u16], labels: &[(u16, &str)]) -> Vec<Detection> {
+        labels
+            .iter()
+            .filter_map(|&(id, label)| {
+                let px: Vec<usize> = (0..mask.len()).filter(|&i| mask[i] == id).collect();
+                if px.is_empty() {
+                    return None;
+                }
+                let (us, vs): (Vec<u32>, Vec<u32>) =
+                    px.iter().map(|&i| ((i % W) as u32, (i / W) as u32)).unzip();
+                Some(Detection {
+                    label: Name::new(label),
+                    instance_id: id as u32,
+                    confidence: 0.8,
+                    x0_px: *us.iter().min().unwrap(),
+                    y0_px: *vs.iter().min().unwrap(),
+                    x1_px: us.iter().max().unwrap() + 1,
+                    y1_px: vs.iter().max().unwrap() + 1,
+                    mask_pixels: px.len() as u32,
+                    _reserved: 0,
+                })
+            })
+            .collect()
+    }
+
+    fn observe(
+        map: &mut ObjectMap,
+        scene: &Scene,
+        pose: Isometry3<f64>,
+        labels: &[(u16, &str)],
+        seq: u64,
+    ) -> ObserveOutcome {
+        let (depth, mask) = scene.render(&pose);
+        let dets = detections(&mask, labels);
+        let obs = Observation {
+            seq,
+            stamp_ns: seq * 100_000_000,
+            camera: camera(),
+            pose_world_camera: pose,
+            depth: &depth,
+            min_range_m: 0.5,
+            max_range_m: 5.0,
+            mask: &mask,
+            detections: &dets,
+        };
+        map.observe(&obs, |l| l != "unicorn").unwrap()
+    }
+
+    fn two_chairs() -> Scene {
+        Scene {
+            objects: vec![
+                ([3.0, -0.75, 0.0], [3.5, -0.25, 0.9], 1),
+                ([3.0, 0.25, 0.0], [3.5, 0.75, 0.9], 2),
+            ],
+        }
+    }
+
+    #[test]
+    fn two_chairs_one_metre_apart_stay_two_nodes_across_views_and_revisits() {
+        let mut map = ObjectMap::new(ObjectParams::default());
+        let scene = two_chairs();
+        let labels = [(1, "chair"), (2, "chair")];
+        let poses = [
+            looking_along_x(0.0, 0.0),
+            looking_along_x(0.5, 0.3),
+            looking_along_x(1.0, -0.3),
+            looking_along_x(0.0, 0.0), // revisit
+        ];
+        for (k, p) in poses.iter().enumerate() {
+            observe(&mut map, &scene, *p, &labels, k as u64 + 1);
+        }
+        assert_eq!(map.nodes().len(), 2, "{:#?}", map.nodes());
+        for n in map.nodes() {
+            assert_eq!(n.category, "chair");
+            assert_eq!(n.observations, 4);
+            let c = n.bbox.center();
+            assert!((c[1].abs() - 0.5).abs() < 0.1, "centre {c:?}");
+        }
+        let ys: Vec<f32> = map.nodes().iter().map(|n| n.bbox.center()[1]).collect();
+        assert!((ys[0] - ys[1]).abs() > 0.8, "{ys:?}");
+    }
+
+    #[test]
+    fn the_same_box_seen_under_another_label_is_a_separate_node() {
+        let mut map = ObjectMap::new(ObjectParams::default());
+        let scene = two_chairs();
+        observe(
+            &mut map,
+            &scene,
+            looking_along_x(0.0, 0.0),
+            &[(1, "chair")],
+            1,
+        );
+        observe(
+            &mut map,
+            &scene,
+            looking_along_x(0.0, 0.0),
+            &[(1, "table")],
+            2,
+        );
+        assert_eq!(map.nodes().len(), 2);
+    }
+
+    #[test]
+    fn best_view_is_the_frame_with_the_largest_box_and_missed_counts_undetected_visible_frames() {
+        let mut map = ObjectMap::new(ObjectParams::default());
+        let scene = two_chairs();
+        observe(
+            &mut map,
+            &scene,
+            looking_along_x(-1.0, 0.0),
+            &[(1, "chair")],
+            1,
+        );
+        observe(
+            &mut map,
+            &scene,
+            looking_along_x(1.0, 0.0),
+            &[(1, "chair")],
+            2,
+        );
+        let n = &map.nodes()[0];
+        assert_eq!(n.best_view_seq, 2, "closer view has the larger box");
+        // Two frames in view but not detected.
+        observe(&mut map, &scene, looking_along_x(0.5, 0.0), &[], 3);
+        observe(&mut map, &scene, looking_along_x(0.5, 0.0), &[], 4);
+        assert_eq!(map.nodes()[0].missed, 2);
+        // Looking away (camera behind the object): not counted.
+        observe(&mut map, &scene, looking_along_x(4.0, 0.0), &[], 5);
+        assert_eq!(map.nodes()[0].missed, 2);
+        observe(
+            &mut map,
+            &scene,
+            looking_along_x(0.5, 0.0),
+            &[(1, "chair")],
+            6,
+        );
+        assert_eq!(map.nodes()[0].missed, 0, "a detection resets it");
+    }
+
+    #[test]
+    fn an_occluded_object_is_not_counted_as_missed() {
+        let mut map = ObjectMap::new(ObjectParams::default());
+        let chair = Scene {
+            objects: vec![([3.0, -0.25, 0.0], [3.5, 0.25, 0.9], 1)],
+        };
+        observe(
+            &mut map,
+            &chair,
+            looking_along_x(0.0, 0.0),
+            &[(1, "chair")],
+            1,
+        );
+        let wall = Scene {
+            objects: vec![([1.5, -2.0, -1.0], [1.6, 2.0, 3.0], 9)],
+        };
+        observe(&mut map, &wall, looking_along_x(0.0, 0.0), &[], 2);
+        assert_eq!(map.nodes()[0].missed, 0);
+    }
+
+    #[test]
+    fn bad_frames_and_detections_are_refused_and_counted() {
+        let mut map = ObjectMap::new(ObjectParams::default());
+        let scene = two_chairs();
+        let pose = looking_along_x(0.0, 0.0);
+        let (mut depth, mask) = scene.render(&pose);
+        let dets = detections(&mask, &[(1, "unicorn"), (2, "chair")]);
+        let short = depth[..10].to_vec();
+        let mut obs = Observation {
+            seq: 1,
+            stamp_ns: 1,
+            camera: camera(),
+            pose_world_camera: pose,
+            depth: &short,
+            min_range_m: 0.5,
+            max_range_m: 5.0,
+            mask: &mask,
+            detections: &dets,
+        };
+        assert!(matches!(
+            map.observe(&obs, |l| l != "unicorn"),
+            Err(ObservationError::SizeMismatch { .. })
+        ));
+        // NaN depth on every pixel of instance 2: no points, dropped; the unknown label counted.
+        for (d, m) in depth.iter_mut().zip(&mask) {
+            if *m == 2 {
+                *d = f32::NAN;
+            }
+        }
+        obs.depth = &depth;
+        let out = map.observe(&obs, |l| l != "unicorn").unwrap();
+        assert_eq!(out.unknown_label, 1);
+        assert_eq!(out.too_few_points, 1);
+        assert!(out.invalid_depth > 0);
+        assert!(map.nodes().is_empty());
+        let mut bad_cam = obs;
+        bad_cam.camera.fx_px = f64::NAN;
+        assert_eq!(
+            map.observe(&bad_cam, |_| true),
+            Err(ObservationError::BadIntrinsics)
+        );
+    }
+
+    #[test]
+    fn point_sets_stay_bounded() {
+        let mut pts = Vec::new();
+        let new: Vec<[f32; 3]> = (0..5000).map(|i| [i as f32 * 0.05, 0.0, 0.0]).collect();
+        merge_points(&mut pts, &new, 0.05, 1000);
+        assert_eq!(pts.len(), 1000);
+    }
+}
