@@ -7,9 +7,8 @@ use std::path::{Path, PathBuf};
 
 use seeker_sim::world::MapError;
 use seeker_sim::world::ipa;
-use seeker_sim::world::segment::SegmentConfig;
 
-use crate::roomseg::segment_plan;
+use crate::roomseg::{RoomSegConfig, segment_plan};
 
 /// Scores of one segmentation against its ground truth (fractions in [0, 1]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -139,7 +138,7 @@ pub fn benchmark_maps(dir: &Path) -> Result<Vec<PathBuf>, EvalError> {
 pub fn evaluate_dir(
     dir: &Path,
     furnished: bool,
-    cfg: &SegmentConfig,
+    cfg: &RoomSegConfig,
 ) -> Result<Vec<MapScore>, EvalError> {
     let mut out = Vec::new();
     for plain in benchmark_maps(dir)? {
@@ -188,7 +187,7 @@ pub fn mean(scores: &[MapScore]) -> Scores {
 
 /// Segments one map image and writes the labels as a 16-bit grey PNG (0 = no room), image row 0
 /// at the top like the input. Returns the room count.
-pub fn segment_png(map: &Path, out: &Path, cfg: &SegmentConfig) -> Result<u16, EvalError> {
+pub fn segment_png(map: &Path, out: &Path, cfg: &RoomSegConfig) -> Result<u16, EvalError> {
     let plan = ipa::load_plan(map)?;
     let seg = segment_plan(&plan, cfg);
     write_labels_png(out, seg.width, seg.height, &seg.labels)?;

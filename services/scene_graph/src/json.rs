@@ -76,13 +76,10 @@ pub fn room_distances(view: &SceneGraphView<'_>, robot_m: [f64; 3]) -> HashMap<u
     let mut hops = vec![0u32; vps.len()];
     let mut done = vec![false; vps.len()];
     dist[start] = d(xy(vps[start]), robot);
-    loop {
-        let Some(u) = (0..vps.len())
-            .filter(|&i| !done[i] && dist[i].is_finite())
-            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
-        else {
-            break;
-        };
+    while let Some(u) = (0..vps.len())
+        .filter(|&i| !done[i] && dist[i].is_finite())
+        .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+    {
         done[u] = true;
         for &(v, w) in &adj[u] {
             let visited = u32::from(vps[v].flags & scene_flag::VISITED != 0);

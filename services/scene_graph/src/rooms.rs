@@ -10,9 +10,8 @@ use std::collections::HashMap;
 
 use ipc_types::Frontier;
 use seeker_sim::world::Cell;
-use seeker_sim::world::segment::SegmentConfig;
 
-use crate::roomseg::segment_cells;
+use crate::roomseg::{RoomSegConfig, segment_cells};
 
 /// A borrowed view of the `map/bev` occupancy and explored layers.
 #[derive(Debug, Clone, Copy)]
@@ -71,7 +70,7 @@ impl GridView<'_> {
 /// Tuning of room tracking.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RoomParams {
-    pub segment: SegmentConfig,
+    pub segment: RoomSegConfig,
     /// Unknown cells kept around the explored bounding box (m).
     pub crop_margin_m: f64,
     /// A frontier farther than this from every room cell belongs to no room (m).
@@ -84,7 +83,7 @@ pub struct RoomParams {
 impl Default for RoomParams {
     fn default() -> Self {
         Self {
-            segment: SegmentConfig::default(),
+            segment: RoomSegConfig::default(),
             crop_margin_m: 0.5,
             frontier_search_m: 0.6,
             max_inner_pocket_m2: 4.0,

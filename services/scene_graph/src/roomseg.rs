@@ -10,6 +10,108 @@
 use seeker_sim::world::segment::{SegmentConfig, segment_rooms};
 use seeker_sim::world::{Cell, FloorPlan};
 
+/// The segmentation parameters: one set for the live graph and the benchmark.
+#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RoomSegConfig {
+    /// Narrowest doorway width tried (m).
+    pub door_width_min_m: f64,
+    /// Widest doorway width tried (m).
+    pub door_width_max_m: f64,
+    /// Step between tried widths (m).
+    pub door_width_step_m: f64,
+    /// Rooms smaller than this merge into a neighbour (m²).
+    pub min_room_area_m2: f64,
+    /// Obstacle blobs (8-connected) up to this area are clutter (furniture, pillars), not walls:
+    /// they neither narrow doorways nor split rooms, and they belong to the room around them (m²).
+    pub clutter_max_area_m2: f64,
+    /// ... and whose bounding box is at most this long: longer blobs are wall pieces (m).
+    pub clutter_max_length_m: f64,
+}
+
+impl Default for RoomSegConfig {
+    fn default() -> Self {
+        let s = SegmentConfig::default();
+        // Fixed for every map (benchmark and live graph): 0.7 m admits the narrow doors of the
+        // IPA lab maps; the clutter bounds cover furniture of the furnished maps.
+        Self {
+            door_width_min_m: 0.7,
+            door_width_max_m: s.door_width_max_m,
+            door_width_step_m: s.door_width_step_m,
+            min_room_area_m2: s.min_room_area_m2,
+            clutter_max_area_m2: 1.0,
+            clutter_max_length_m: 2.0,
+        }
+    }
+}
+
+impl RoomSegConfig {
+    /// The wall-dilation parameters.
+    pub fn segment(&self) -> SegmentConfig {
+        SegmentConfig {
+            door_width_min_m: self.door_width_min_m,
+            door_width_max_m: self.door_width_max_m,
+            door_width_step_m: self.door_width_step_m,
+            min_room_area_m2: self.min_room_area_m2,
+        }
+    }
+}
+
+/// Turns obstacle blobs of at most `max_cells` (8-connected) into free space.
+fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) {
+    if max_cells == 0 {
+        return;
+    }
+    let (w, h) = (plan.width, plan.height);
+    let mut seen = vec![false; w * h];
+    let mut stack = Vec::new();
+    let mut blob = Vec::new();
+    for start in 0..w * h {
+        if seen[start] || plan.cells[start] != Cell::Occupied {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        blob.clear();
+        while let Some(i) = stack.pop() {
+            blob.push(i);
+            let (c, r) = ((i % w) as i64, (i / w) as i64);
+            for dr in -1..=1 {
+                for dc in -1..=1 {
+                    let (cc, rr) = (c + dc, r + dr);
+                    if cc < 0 || rr < 0 || cc >= w as i64 || rr >= h as i64 {
+                        continue;
+                    }
+                    let j = rr as usize * w + cc as usize;
+                    if !seen[j] && plan.cells[j] == Cell::Occupied {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        // Blobs touching unknown space may be walls seen only in part; keep them.
+        let touches_unknown = blob.iter().any(|&i| {
+            let (c, r) = ((i % w) as i64, (i / w) as i64);
+            [(-1, 0), (1, 0), (0, -1), (0, 1)]
+                .iter()
+                .any(|(dc, dr)| plan.get(c + dc, r + dr) == Cell::Unknown)
+        });
+        let span = |f: &dyn Fn(usize) -> usize| {
+            let (lo, hi) = blob
+                .iter()
+                .fold((usize::MAX, 0), |(lo, hi), &i| (lo.min(f(i)), hi.max(f(i))));
+            hi - lo + 1
+        };
+        let long = span(&|i| i % w).max(span(&|i| i / w));
+        if blob.len() <= max_cells && long <= max_len_cells && !touches_unknown {
+            for &i in &blob {
+                plan.cells[i] = Cell::Free;
+            }
+        }
+    }
+}
+
 /// A segmentation: one label per cell (0 = no room, rooms 1..=count) and the doorways between
 /// rooms as label pairs (smaller first).
 #[derive(Debug, Clone, PartialEq)]
@@ -22,8 +124,17 @@ pub struct Segmentation {
 }
 
 /// Segments `plan` with `cfg`.
-pub fn segment_plan(plan: &FloorPlan, cfg: &SegmentConfig) -> Segmentation {
-    let pwr = segment_rooms(plan, cfg);
+pub fn segment_plan(plan: &FloorPlan, cfg: &RoomSegConfig) -> Segmentation {
+    let cell_m2 = plan.resolution_m * plan.resolution_m;
+    let max_clutter = (cfg.clutter_max_area_m2.max(0.0) / cell_m2) as usize;
+    let pwr = if max_clutter > 0 {
+        let mut p = plan.clone();
+        let max_len = (cfg.clutter_max_length_m.max(0.0) / plan.resolution_m) as usize;
+        remove_clutter(&mut p, max_clutter, max_len);
+        segment_rooms(&p, &cfg.segment())
+    } else {
+        segment_rooms(plan, &cfg.segment())
+    };
     let mut doors: Vec<(u16, u16)> = pwr
         .doors
         .iter()
@@ -47,7 +158,7 @@ pub fn segment_cells(
     height: usize,
     resolution_m: f64,
     cell: impl Fn(usize) -> Cell,
-    cfg: &SegmentConfig,
+    cfg: &RoomSegConfig,
 ) -> Segmentation {
     let mut plan = FloorPlan::new(width, height, resolution_m, Cell::Unknown);
     for (i, c) in plan.cells.iter_mut().enumerate() {
@@ -83,12 +194,37 @@ mod tests {
     #[test]
     fn two_rooms_joined_by_a_doorway_are_two_rooms_with_one_door() {
         let (w, h, cells) = two_rooms(0.05);
-        let s = segment_cells(w, h, 0.05, |i| cells[i], &SegmentConfig::default());
+        let s = segment_cells(w, h, 0.05, |i| cells[i], &RoomSegConfig::default());
         assert_eq!(s.count, 2);
         assert_eq!(s.doors, vec![(1, 2)]);
         let left = s.labels[(h / 2) * w + w / 4];
         let right = s.labels[(h / 2) * w + 3 * w / 4];
         assert!(left != 0 && right != 0 && left != right);
         assert_eq!(s.labels[0], 0, "walls carry no room");
+    }
+
+    #[test]
+    fn furniture_blobs_neither_split_rooms_nor_stay_unlabelled() {
+        let (w, h, mut cells) = two_rooms(0.05);
+        // A 0.5 m × 1.5 m cabinet in the middle of the left room leaves two 0.6 m gaps: a wall
+        // there would make it look like three rooms.
+        for row in (h / 2 - 15)..(h / 2 + 15) {
+            for col in (w / 4 - 5)..(w / 4 + 5) {
+                cells[row * w + col] = Cell::Occupied;
+            }
+        }
+        let s = segment_cells(w, h, 0.05, |i| cells[i], &RoomSegConfig::default());
+        assert_eq!(s.count, 2);
+        assert_ne!(
+            s.labels[(h / 2) * w + w / 4],
+            0,
+            "the cabinet joins its room"
+        );
+        let none = RoomSegConfig {
+            clutter_max_area_m2: 0.0,
+            ..RoomSegConfig::default()
+        };
+        let s = segment_cells(w, h, 0.05, |i| cells[i], &none);
+        assert_eq!(s.labels[(h / 2) * w + w / 4], 0);
     }
 }

@@ -20,7 +20,6 @@ use seeker_runtime::{
     RuntimeOptions, ServiceArgs, ServiceResult, SlicePublisher, SliceSample, StopReason, WaitMode,
     load_config,
 };
-use seeker_sim::world::segment::SegmentConfig;
 use seeker_sim::world::stats::Stats;
 use serde::Deserialize;
 use tracing::{info, warn};
@@ -29,6 +28,7 @@ use crate::category::RoomClassifier;
 use crate::graph::{GraphEvent, GraphParams, SceneGraph, TaskInfo};
 use crate::objects::{ObjectParams, Observation};
 use crate::rooms::{GridView, RoomParams};
+use crate::roomseg::RoomSegConfig;
 use crate::viewpoints::ViewpointParams;
 
 pub const SENSOR_DEPTH: &str = "sensor/depth";
@@ -70,7 +70,7 @@ pub struct Config {
     /// Unknown pockets up to this size inside explored space hold inner frontiers (m²).
     pub max_inner_pocket_m2: f64,
     /// Room segmentation (the benchmarked parameter set).
-    pub segment: SegmentConfig,
+    pub segment: RoomSegConfig,
 }
 
 impl Default for Config {
@@ -87,7 +87,7 @@ impl Default for Config {
             cover_m: v.cover_m,
             novelty_m2: v.novelty_m2,
             max_inner_pocket_m2: RoomParams::default().max_inner_pocket_m2,
-            segment: SegmentConfig::default(),
+            segment: RoomSegConfig::default(),
         }
     }
 }
@@ -131,10 +131,11 @@ impl Config {
         let s = &self.segment;
         if !(pos(s.door_width_min_m) && pos(s.door_width_step_m))
             || s.door_width_max_m < s.door_width_min_m
+            || !(s.clutter_max_area_m2.is_finite() && s.clutter_max_area_m2 >= 0.0)
         {
             return Err(bad(
                 "segment",
-                "door widths must be positive with min ≤ max and a positive step",
+                "door widths must be positive with min ≤ max and a positive step; clutter area ≥ 0",
             ));
         }
         Ok(())
