@@ -41,6 +41,20 @@ pub enum Command {
         #[command(subcommand)]
         what: BenchCmd,
     },
+    /// Segment one floor plan image into rooms (16-bit label PNG, 0 = no room).
+    Roomseg {
+        /// Floor plan PNG (grey ≥ 250 free, as the IPA maps).
+        #[arg(long)]
+        map: PathBuf,
+        /// Output label image.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Evaluations against ground truth.
+    Eval {
+        #[command(subcommand)]
+        what: EvalCmd,
+    },
     /// Receiving side of `seeker bench ipc` (spawned by it).
     #[command(name = "__bench-peer", hide = true)]
     BenchPeer {
@@ -140,7 +154,31 @@ pub enum McapCmd {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum EvalCmd {
+    /// Room segmentation on the IPA benchmark: per-map precision / recall and their means.
+    Roomseg {
+        /// Directory with `<map>.png`, `<map>_furnitures.png`, `<map>_gt_segmentation.png`.
+        #[arg(long, default_value = "../shared/data/ipa_room_seg")]
+        data: PathBuf,
+        /// Segment the furnished variants.
+        #[arg(long)]
+        furnished: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum BenchCmd {
+    /// scene_graph cost: frame update, room segmentation, STRIVE JSON export.
+    Graph {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        #[arg(long, default_value = "generated:1")]
+        world: String,
+        /// Measured frames.
+        #[arg(long, default_value_t = 200)]
+        frames: usize,
+    },
     /// Rendering cost of the simulated camera (depth + RGB + detector) and LiDAR.
     Sim {
         #[arg(long)]
@@ -225,6 +263,20 @@ pub fn main() -> ExitCode {
         Command::World { what } => world(what),
         Command::Mcap { what } => mcap(what),
         Command::Bench { what } => bench(what),
+        Command::Roomseg { map, out } => {
+            let cfg = seeker_scene_graph::roomseg::RoomSegConfig::default();
+            match seeker_scene_graph::eval::segment_png(&map, &out, &cfg) {
+                Ok(n) => {
+                    println!("{n} rooms -> {}", out.display());
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker roomseg: {e}");
+                    1
+                }
+            }
+        }
+        Command::Eval { what } => eval(what),
         Command::BenchPeer { args } => match seeker_bench::ipc::peer_main(&args) {
             Ok(()) => 0,
             Err(e) => {
@@ -562,8 +614,79 @@ fn print_report(r: &seeker_bench::report::BenchReport, json: bool) {
     }
 }
 
+fn eval(what: EvalCmd) -> i32 {
+    match what {
+        EvalCmd::Roomseg { data, furnished } => {
+            use seeker_scene_graph::eval::{evaluate_dir, mean};
+            let cfg = seeker_scene_graph::roomseg::RoomSegConfig::default();
+            let scores = match evaluate_dir(&data, furnished, &cfg) {
+                Ok(s) if !s.is_empty() => s,
+                Ok(_) => {
+                    eprintln!("seeker eval roomseg: no maps in {}", data.display());
+                    return 1;
+                }
+                Err(e) => {
+                    eprintln!("seeker eval roomseg: {e}");
+                    return 1;
+                }
+            };
+            let pct = |v: f64| format!("{:.1}", 100.0 * v);
+            println!(
+                "{:<24} {:>6} {:>6} {:>8} {:>8} {:>5} {:>5} {:>8}",
+                "map", "prec%", "rec%", "prec_px%", "rec_px%", "segs", "rooms", "ms"
+            );
+            for s in &scores {
+                let c = &s.scores;
+                println!(
+                    "{:<24} {:>6} {:>6} {:>8} {:>8} {:>5} {:>5} {:>8.1}",
+                    s.map,
+                    pct(c.precision),
+                    pct(c.recall),
+                    pct(c.precision_px),
+                    pct(c.recall_px),
+                    c.segments,
+                    c.rooms,
+                    s.millis
+                );
+            }
+            let m = mean(&scores);
+            println!(
+                "{:<24} {:>6} {:>6} {:>8} {:>8} {:>5} {:>5}",
+                "mean",
+                pct(m.precision),
+                pct(m.recall),
+                pct(m.precision_px),
+                pct(m.recall_px),
+                m.segments,
+                m.rooms
+            );
+            0
+        }
+    }
+}
+
 fn bench(what: BenchCmd) -> i32 {
     match what {
+        BenchCmd::Graph {
+            json,
+            world,
+            frames,
+        } => {
+            let opts = seeker_bench::graph::Options {
+                world,
+                frames: frames.max(10),
+            };
+            match seeker_bench::graph::run(&opts) {
+                Ok(r) => {
+                    print_report(&r, json);
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench graph: {e}");
+                    1
+                }
+            }
+        }
         BenchCmd::Sim {
             json,
             world,

@@ -7,9 +7,11 @@
 //! - [`ingest`]: sensor_ingest's per-frame cost and CARMEN replay speed, without IPC.
 //! - [`record`]: the recorder's cost of recording the default topics, as a share of one core.
 //! - [`mapping`]: bev_mapper update, frontier and crop costs against the thesis and a naive baseline.
+//! - [`graph`]: scene_graph frame update, room segmentation and STRIVE JSON export costs.
 //! - [`sim`]: rendering cost of the simulated camera, detector and LiDAR.
 //! - [`report`]: the common result shape.
 
+pub mod graph;
 pub mod ingest;
 pub mod ipc;
 pub mod mapping;
