@@ -197,7 +197,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         }
         yaw += rng.range_f64(-0.8, 0.8);
         let (x, y) = cell_xy(at);
-        let stamp = k as u64 * 100_000_000;
+        let stamp = k as u64 * 1_000_000_000; // 1 s per frame: the random walk stays under the pose-jump gate
         mapper.set_robot(RobotPose {
             x_m: x,
             y_m: y,
