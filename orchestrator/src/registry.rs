@@ -9,6 +9,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
         ("sensor_ingest", seeker_sensor_ingest::main),
         ("bev_mapper", seeker_bev_mapper::main),
         ("candidate_ranker", seeker_candidate_ranker::main),
+        ("scene_graph", seeker_scene_graph::main),
         ("recorder", seeker_recorder::main),
     ];
     roles.extend_from_slice(seeker_fixtures::ROLES);
