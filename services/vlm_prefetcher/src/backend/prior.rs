@@ -1,0 +1,590 @@
+//! The embedded backend: a commonsense reasoner over the HM3D object–room statistics
+//! (`configs/semantics/hm3d_object_room.tsv`, read by `seeker_sim::world::stats`). No network,
+//! deterministic; answers every kind but pixel goals, in the same text format a model would, so
+//! its answers go through the same validators.
+//!
+//! - Room categories are inferred from the objects seen in a room: naive Bayes with
+//!   P(object | room type) from the table (add-one smoothed) and P(room type) from the table's
+//!   column totals; a category the scene graph gives is mixed in by its confidence.
+//! - Where the target lives: w_t(r) ∝ votes_t(r) / column_total(r), normalised over room types;
+//!   a room's semantic score is Σ_r P(r | objects) · w_t(r), or near 1 when an object matching the
+//!   target (not rejected) is already in it.
+//! - Utility of a room or candidate: score / (1 + d / D) with d the penalized distance of eq. 3.1
+//!   (rooms) or the candidate's distance, D = `distance_scale_m`; candidates also gain for lying
+//!   ahead (cos of the bearing, eq. 5.4's third component).
+//! - Verification: the label must name the target (open vocabulary, [`crate::text_match`]), the
+//!   detector confidence must reach a floor, and the context plausibility
+//!   Σ_r P(r | other objects) · w_t(r) / max_r w_t(r) must reach a floor; constraints are checked
+//!   where the graph carries them, and the reason says when it does not.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use ipc_types::candidate_kind;
+use seeker_sim::world::stats::{ROOM_TYPES, Stats, room_index};
+use serde::Deserialize;
+use serde_json::json;
+
+use super::{Backend, BackendError, RawAnswer};
+use crate::latency::{LatencyModel, LatencySampler, RunClock};
+use crate::prompt::room_distance;
+use crate::query::{Kind, Query};
+use crate::scene::{Room, Scene};
+use crate::text_match::{Match, Matcher, normalise};
+
+const N_TYPES: usize = ROOM_TYPES.len();
+
+/// Settings of the embedded backend (`[settings.prior]`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PriorConfig {
+    /// Seed of the latency model.
+    pub seed: u64,
+    /// Latency added to every answer, in the run's time.
+    pub latency: LatencyModel,
+    /// D of the utility score / (1 + d / D), metres.
+    pub distance_scale_m: f32,
+    /// Weight of facing a candidate (0 = heading ignored).
+    pub heading_weight: f32,
+    /// Least detector confidence a verified target needs.
+    pub verify_min_confidence: f32,
+    /// Least context plausibility (0–1) a verified target needs.
+    pub verify_min_context: f32,
+    /// Share of a room's score still to gain when only inner frontiers are left (early stop).
+    pub inner_frontier_share: f32,
+}
+
+impl Default for PriorConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            latency: LatencyModel::None,
+            distance_scale_m: 6.0,
+            heading_weight: 0.25,
+            verify_min_confidence: 0.3,
+            verify_min_context: 0.1,
+            inner_frontier_share: 0.35,
+        }
+    }
+}
+
+/// The reasoning part, shared by the per-kind backends.
+#[derive(Debug)]
+pub struct Reasoner {
+    stats: Stats,
+    matcher: Matcher,
+    column_total: [f64; N_TYPES],
+    type_prior: [f64; N_TYPES],
+    vocabulary: f64,
+}
+
+/// A room type distribution.
+pub type TypeDist = [f64; N_TYPES];
+
+impl Reasoner {
+    /// A reasoner over `stats`.
+    pub fn new(stats: Stats) -> Self {
+        let mut column_total = [0.0; N_TYPES];
+        for c in &stats.categories {
+            for (t, v) in column_total.iter_mut().zip(c.votes) {
+                *t += v as f64;
+            }
+        }
+        let sum: f64 = column_total.iter().sum::<f64>().max(1.0);
+        let type_prior = column_total.map(|t| t / sum);
+        let names: Vec<String> = stats.categories.iter().map(|c| c.category.clone()).collect();
+        Self {
+            matcher: Matcher::new(&names),
+            vocabulary: stats.categories.len().max(1) as f64,
+            stats,
+            column_total,
+            type_prior,
+        }
+    }
+
+    /// The reasoner over the committed table.
+    pub fn builtin() -> Self {
+        Self::new(Stats::builtin())
+    }
+
+    /// The open-vocabulary matcher over the table's categories.
+    pub fn matcher(&self) -> &Matcher {
+        &self.matcher
+    }
+
+    /// The table category of `name`, if any is similar enough.
+    pub fn category(&self, name: &str) -> Option<Match> {
+        self.matcher.find(name)
+    }
+
+    /// Where a target lives: w_t(r), normalised; uniform for an unknown target.
+    pub fn target_affinity(&self, target: Option<&Match>) -> TypeDist {
+        let Some(m) = target else {
+            return [1.0 / N_TYPES as f64; N_TYPES];
+        };
+        let c = &self.stats.categories[m.index];
+        let mut w = [0.0; N_TYPES];
+        for r in 0..N_TYPES {
+            w[r] = (c.votes[r] as f64 + 0.5) / self.column_total[r].max(1.0);
+        }
+        let s: f64 = w.iter().sum();
+        w.map(|x| x / s)
+    }
+
+    /// P(room type | labels seen, graph category with its confidence).
+    pub fn room_types<'a>(&self, labels: impl Iterator<Item = &'a str>, graph_label: &str, graph_conf: f32) -> TypeDist {
+        let mut logp = self.type_prior.map(|p| p.max(1e-12).ln());
+        for label in labels.take(40) {
+            let Some(m) = self.matcher.find(label) else { continue };
+            let c = &self.stats.categories[m.index];
+            for r in 0..N_TYPES {
+                logp[r] += ((c.votes[r] as f64 + 1.0) / (self.column_total[r] + self.vocabulary)).ln();
+            }
+        }
+        let max = logp.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let mut p = logp.map(|l| (l - max).exp());
+        let s: f64 = p.iter().sum();
+        p = p.map(|x| x / s);
+        if let Some(gi) = room_index(graph_label) {
+            let c = graph_conf.clamp(0.0, 1.0) as f64;
+            for (r, x) in p.iter_mut().enumerate() {
+                *x = (1.0 - c) * *x + if r == gi { c } else { 0.0 };
+            }
+        }
+        p
+    }
+
+    /// The most likely room type and its probability.
+    pub fn best_type(p: &TypeDist) -> (&'static str, f64) {
+        let (i, v) = p
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .expect("ten room types");
+        (ROOM_TYPES[i], *v)
+    }
+
+    fn room_dist(&self, scene: &Scene, room: &Room, except: Option<u32>) -> TypeDist {
+        self.room_types(
+            scene.objects_in(room.id).filter(|o| Some(o.id) != except && !o.rejected).map(|o| o.label.as_str()),
+            &room.label,
+            room.confidence,
+        )
+    }
+
+    /// A room's semantic score for the target and a phrase saying why.
+    pub fn room_score(&self, scene: &Scene, room: &Room, target: &str, affinity: &TypeDist) -> (f64, String) {
+        if let Some(o) = scene.objects_in(room.id).find(|o| !o.rejected && self.matcher.same(&o.label, target)) {
+            return (0.95, format!("a {} (object {}) was already seen there", o.label, o.id));
+        }
+        let p = self.room_dist(scene, room, None);
+        let score: f64 = p.iter().zip(affinity).map(|(a, b)| a * b).sum();
+        let (ty, tp) = Self::best_type(&p);
+        let objects = scene.objects_in(room.id).count();
+        let why = if objects == 0 && room_index(&room.label).is_none() {
+            "nothing seen there yet".to_owned()
+        } else {
+            format!("likely a {ty} (p={tp:.2}) from {objects} objects")
+        };
+        (score, why)
+    }
+}
+
+/// The embedded backend of one query kind.
+pub struct PriorBackend {
+    reasoner: Arc<Reasoner>,
+    cfg: PriorConfig,
+    latency: LatencySampler,
+    clock: RunClock,
+    stop: Arc<AtomicBool>,
+}
+
+impl PriorBackend {
+    /// A backend for one worker; `salt` separates the latency streams of the workers.
+    pub fn new(reasoner: Arc<Reasoner>, cfg: PriorConfig, salt: u64, clock: RunClock, stop: Arc<AtomicBool>) -> Self {
+        Self {
+            latency: LatencySampler::new(cfg.latency, cfg.seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15)),
+            reasoner,
+            cfg,
+            clock,
+            stop,
+        }
+    }
+}
+
+fn match_note(reasoner: &Reasoner, target: &str) -> (Option<Match>, String) {
+    match reasoner.category(target) {
+        Some(m) => {
+            let note = m.describe(target);
+            (Some(m), note)
+        }
+        None => (None, format!("'{target}' matches no table category; room priors are uniform")),
+    }
+}
+
+impl Backend for PriorBackend {
+    fn name(&self) -> String {
+        "prior".to_owned()
+    }
+
+    fn answer(&mut self, q: &Query) -> Result<RawAnswer, BackendError> {
+        let text = answer_text(&self.reasoner, &self.cfg, q)?;
+        let ms = self.latency.sample_ms(q.request.candidates.len());
+        if !self.clock.sleep_ms(ms, &self.stop, Duration::from_secs(60)) {
+            return Err(BackendError::Stopped);
+        }
+        Ok(RawAnswer {
+            text,
+            prompt_tokens: 0,
+            completion_tokens: 0,
+        })
+    }
+}
+
+/// The reasoner's answer to `q`, as model text.
+pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<String, BackendError> {
+    let (target_match, note) = match_note(reasoner, &q.request.target);
+    let affinity = reasoner.target_affinity(target_match.as_ref());
+    let scene = &q.scene;
+    let r = &q.request;
+    let utility = |score: f64, d: f32| score / (1.0 + d.max(0.0) as f64 / cfg.distance_scale_m.max(0.1) as f64);
+    let v = match q.kind {
+        Kind::NextRoom => {
+            let mut scored: Vec<(u32, f64, String)> = q
+                .options
+                .rooms
+                .iter()
+                .filter_map(|id| scene.room(*id))
+                .map(|room| {
+                    let (s, why) = reasoner.room_score(scene, room, &r.target, &affinity);
+                    let d = room_distance(scene, r, room, q.max_time_s);
+                    let u = utility(s, d.penalized_m);
+                    (room.id, u, format!("room {}: {why}, score {s:.3}, distance {:.1} m, utility {u:.3}", room.id, d.penalized_m))
+                })
+                .collect();
+            scored.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+            let steps: Vec<&str> = scored.iter().map(|s| s.2.as_str()).collect();
+            match scored.first() {
+                Some((id, u, why)) => {
+                    let total: f64 = scored.iter().map(|s| s.1).sum::<f64>().max(1e-12);
+                    json!({"steps": steps.join("; "), "final_answer": id, "reason": format!("{why}; {note}"), "confidence": (u / total).min(1.0)})
+                }
+                None => json!({"steps": "", "final_answer": null, "reason": "no partially explored room to choose"}),
+            }
+        }
+        Kind::EarlyStop => {
+            let current = if r.current_room != 0 { r.current_room } else { scene.current_room };
+            match (scene.room(r.subject_id), scene.room(current)) {
+                (Some(new), cur) => {
+                    let (s_new, why_new) = reasoner.room_score(scene, new, &r.target, &affinity);
+                    let u_new = utility(s_new, room_distance(scene, r, new, q.max_time_s).penalized_m);
+                    let (u_cur, why_cur) = match cur {
+                        Some(c) if !c.explored => {
+                            let (s, why) = reasoner.room_score(scene, c, &r.target, &affinity);
+                            let share = if c.true_frontier { 1.0 } else { cfg.inner_frontier_share as f64 };
+                            (s * share, format!("{why}, {:.0} % of it left to gain", share * 100.0))
+                        }
+                        _ => (0.0, "the current room is explored".to_owned()),
+                    };
+                    let switch = u_new > u_cur;
+                    json!({
+                        "steps": format!("new room {}: {why_new}, utility {u_new:.3}; current room {current}: {why_cur}, utility {u_cur:.3}", new.id),
+                        "final_answer": if switch { "switch" } else { "stay" },
+                        "reason": format!("{} ({note})", if switch { "the new room is more promising" } else { "the current room is still more promising" }),
+                        "confidence": (u_new.max(u_cur) / (u_new + u_cur).max(1e-12)),
+                    })
+                }
+                (None, _) => json!({"steps": "", "final_answer": "stay", "reason": format!("room {} is not in the scene graph", r.subject_id)}),
+            }
+        }
+        Kind::VerifyTarget => verify(reasoner, cfg, q, target_match.as_ref(), &affinity, &note),
+        Kind::SelectCandidate => {
+            let mut best: Option<(u32, f64, String)> = None;
+            let mut steps = Vec::new();
+            for c in &r.candidates {
+                let (score, why) = match c.kind {
+                    candidate_kind::TARGET => match scene.object(c.ref_id) {
+                        Some(o) if o.verified => (1.0, format!("verified {}", o.label)),
+                        Some(o) if o.rejected => (0.0, format!("rejected {}", o.label)),
+                        Some(o) if reasoner.matcher.same(&o.label, &r.target) => (0.6 + 0.3 * o.confidence.clamp(0.0, 1.0) as f64, format!("unverified {} ({:.2})", o.label, o.confidence)),
+                        Some(o) => (0.05, format!("a {}, not the target", o.label)),
+                        None => (0.3, "a target hypothesis not in the scene graph".to_owned()),
+                    },
+                    candidate_kind::ROOM => match scene.room(c.ref_id) {
+                        Some(room) => reasoner.room_score(scene, room, &r.target, &affinity),
+                        None => (0.1, "an unknown room".to_owned()),
+                    },
+                    _ => match scene.room_at(c.x_m, c.y_m) {
+                        Some(room) => {
+                            let (s, why) = reasoner.room_score(scene, room, &r.target, &affinity);
+                            let f = if room.explored { 0.3 } else { 1.0 };
+                            (s * f, format!("borders room {} ({why})", room.id))
+                        }
+                        None => (affinity.iter().zip(reasoner.type_prior).map(|(a, b)| a * b).sum(), "no room known there".to_owned()),
+                    },
+                };
+                let d = if c.distance_m > 0.0 { c.distance_m } else { (c.x_m - r.robot_x_m).hypot(c.y_m - r.robot_y_m) };
+                let cos = if c.geometry == [0.0; 3] {
+                    let bearing = (c.y_m - r.robot_y_m).atan2(c.x_m - r.robot_x_m) - r.robot_yaw_rad;
+                    bearing.cos()
+                } else {
+                    c.geometry[2]
+                };
+                let u = utility(score, d) * (1.0 + cfg.heading_weight as f64 * (cos as f64 + 1.0) / 2.0);
+                // Ids are written without angle brackets here: only the answer carries a token.
+                steps.push(format!("id {}: {why}, {d:.1} m, utility {u:.3}", c.id));
+                if best.as_ref().is_none_or(|b| u > b.1) {
+                    best = Some((c.id, u, why));
+                }
+            }
+            match best {
+                Some((id, u, why)) => json!({"candidate": format!("<id_{id}>"), "steps": steps.join("; "), "reason": format!("{why}; {note}"), "confidence": u.min(1.0)}),
+                None => json!({"candidate": "", "reason": "no candidate offered"}),
+            }
+        }
+        Kind::PixelGoal => {
+            return Err(BackendError::Unsupported { backend: "prior", kind: Kind::PixelGoal.name() });
+        }
+    };
+    Ok(v.to_string())
+}
+
+fn verify(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query, target: Option<&Match>, affinity: &TypeDist, note: &str) -> serde_json::Value {
+    let r = &q.request;
+    let scene = &q.scene;
+    let Some(o) = scene.object(r.subject_id) else {
+        return json!({"steps": "", "final_answer": "no", "attribute_match": null, "relation_match": null, "reason": format!("object {} is not in the scene graph", r.subject_id)});
+    };
+    let mut steps = Vec::new();
+    let mut yes = true;
+    let mut confidence = o.confidence.clamp(0.0, 1.0) as f64;
+    if o.rejected {
+        yes = false;
+        steps.push("it was rejected before".to_owned());
+    }
+    let label_ok = reasoner.matcher.same(&o.label, &r.target)
+        || target.is_some_and(|t| reasoner.category(&o.label).is_some_and(|m| m.index == t.index));
+    if !label_ok {
+        yes = false;
+        steps.push(format!("'{}' does not name the target '{}'", o.label, r.target));
+    }
+    if o.confidence < cfg.verify_min_confidence {
+        yes = false;
+        steps.push(format!("detector confidence {:.2} below {:.2}", o.confidence, cfg.verify_min_confidence));
+    }
+    // Context: the room's category and the other objects in it.
+    let (plausibility, ctx) = match scene.room(o.room) {
+        Some(room) => {
+            let p = reasoner.room_dist(scene, room, Some(o.id));
+            let (ty, tp) = Reasoner::best_type(&p);
+            let max_w = affinity.iter().cloned().fold(0.0, f64::max).max(1e-12);
+            let pl: f64 = p.iter().zip(affinity).map(|(a, b)| a * b).sum::<f64>() / max_w;
+            let others: Vec<&str> = scene.objects_in(room.id).filter(|x| x.id != o.id).map(|x| x.label.as_str()).take(8).collect();
+            (pl, format!("room {} looks like a {ty} (p={tp:.2}) with {}", room.id, if others.is_empty() { "nothing else seen".to_owned() } else { others.join(", ") }))
+        }
+        None => (1.0, "no room context".to_owned()),
+    };
+    steps.push(format!("{ctx}; context plausibility {plausibility:.2}"));
+    if target.is_some() && plausibility < cfg.verify_min_context as f64 {
+        yes = false;
+        steps.push(format!("a {} is implausible there", r.target));
+    }
+    confidence *= plausibility.clamp(0.0, 1.0).sqrt();
+    let attribute_match = if q.options.has_attribute {
+        let a = normalise(&r.attribute);
+        if normalise(&o.label).split(' ').any(|w| w == a) {
+            Some(true)
+        } else {
+            steps.push(format!("attribute '{}' is not available in the scene graph, unverified", r.attribute));
+            confidence *= 0.5;
+            None
+        }
+    } else {
+        None
+    };
+    let relation_match = if q.options.has_relation {
+        let rels: Vec<(&str, u32)> = scene.relations_of(o.id).collect();
+        if rels.is_empty() {
+            steps.push(format!("relation '{} {}' is not available in the scene graph, unverified", r.relation, r.relation_object));
+            confidence *= 0.5;
+            None
+        } else {
+            let ok = rels.iter().any(|(rel, other)| {
+                normalise(rel) == normalise(&r.relation)
+                    && scene.object(*other).is_some_and(|x| reasoner.matcher.same(&x.label, &r.relation_object))
+            });
+            if !ok {
+                yes = false;
+                steps.push(format!("no '{} {}' relation", r.relation, r.relation_object));
+            }
+            Some(ok)
+        }
+    } else {
+        None
+    };
+    json!({
+        "steps": steps.join("; "),
+        "final_answer": if yes { "yes" } else { "no" },
+        "attribute_match": attribute_match,
+        "relation_match": relation_match,
+        "reason": format!("{} ({note})", if yes { "label, confidence and context agree" } else { "rejected" }),
+        "confidence": confidence.clamp(0.0, 1.0),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::parse::parse;
+    use crate::prompt::Prompt;
+    use crate::query::{Options, Request};
+    use crate::scene::tests::{object, room, two_rooms};
+    use ipc_types::{VlmCandidate, scene_flag};
+    use std::sync::OnceLock;
+
+    fn reasoner() -> &'static Reasoner {
+        static R: OnceLock<Reasoner> = OnceLock::new();
+        R.get_or_init(Reasoner::builtin)
+    }
+
+    fn query(kind: Kind, scene: Scene, r: Request) -> Query {
+        let options = Options::of(&r, &scene);
+        Query { kind, request: r, scene: Arc::new(scene), options, prompt: Prompt::default(), max_time_s: 0.0 }
+    }
+
+    fn ask(q: &Query) -> crate::parse::Decision {
+        let text = answer_text(reasoner(), &PriorConfig::default(), q).unwrap();
+        parse(q.kind, &text, &q.options).unwrap_or_else(|e| panic!("{e}: {text}"))
+    }
+
+    fn req(kind: Kind, target: &str) -> Request {
+        Request { kind_wire: kind.wire(), target: target.into(), robot_x_m: 2.0, robot_y_m: 2.0, current_room: 1, ..Request::default() }
+    }
+
+    #[test]
+    fn room_types_follow_the_objects_seen() {
+        let r = reasoner();
+        let p = r.room_types(["toilet", "sink", "shower curtain"].into_iter(), "unknown", 0.0);
+        assert_eq!(Reasoner::best_type(&p).0, "bathroom");
+        let p = r.room_types(["stove", "refrigerator"].into_iter(), "unknown", 0.0);
+        assert_eq!(Reasoner::best_type(&p).0, "kitchen");
+        let p = r.room_types(std::iter::empty(), "garage", 0.9);
+        assert_eq!(Reasoner::best_type(&p).0, "garage", "a confident graph category wins");
+    }
+
+    #[test]
+    fn the_next_room_for_a_toilet_is_the_bathroom_like_one_and_for_a_fridge_the_kitchen() {
+        let scene = Scene::decode(1, 1, &two_rooms());
+        let d = ask(&query(Kind::NextRoom, scene.clone(), req(Kind::NextRoom, "toilet")));
+        assert_eq!(d.choice, 2, "{d:?}");
+        assert!(d.reason.contains("table category"), "{}", d.reason);
+        let d = ask(&query(Kind::NextRoom, scene, req(Kind::NextRoom, "fridge")));
+        assert_eq!(d.choice, 3, "{d:?}");
+    }
+
+    #[test]
+    fn a_far_room_loses_to_a_near_one_of_equal_promise() {
+        let els = vec![
+            room(1, "unknown", scene_flag::EXPLORED, [0.0, 0.0], [4.0, 4.0]),
+            room(2, "unknown", 0, [4.0, 0.0], [6.0, 4.0]),
+            room(3, "unknown", 0, [40.0, 0.0], [42.0, 4.0]),
+        ];
+        let d = ask(&query(Kind::NextRoom, Scene::decode(1, 1, &els), req(Kind::NextRoom, "bed")));
+        assert_eq!(d.choice, 2);
+    }
+
+    #[test]
+    fn open_vocabulary_targets_say_how_they_were_matched() {
+        let scene = Scene::decode(1, 1, &two_rooms());
+        let d = ask(&query(Kind::NextRoom, scene.clone(), req(Kind::NextRoom, "television")));
+        assert!(d.reason.contains("synonym"), "{}", d.reason);
+        let d = ask(&query(Kind::NextRoom, scene, req(Kind::NextRoom, "qqxxzz")));
+        assert!(d.reason.contains("matches no table category"), "{}", d.reason);
+    }
+
+    #[test]
+    fn verification_uses_label_confidence_and_context() {
+        let mut els = two_rooms();
+        els.push(object(20, 2, "toilet", [6.5, 2.0], 0.8));
+        els.push(object(21, 1, "toilet", [3.0, 3.0], 0.8));
+        els.push(object(22, 2, "toilet", [6.5, 2.5], 0.1));
+        let scene = Scene::decode(1, 1, &els);
+        let mut r = req(Kind::VerifyTarget, "toilet");
+        r.subject_id = 20;
+        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 1, "a toilet beside a sink");
+        r.subject_id = 22;
+        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 0, "too unsure");
+        r.subject_id = 12;
+        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 0, "a sink is not a toilet");
+        r.subject_id = 99;
+        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 0);
+        let mut cfg = PriorConfig::default();
+        cfg.verify_min_context = 0.5;
+        r.subject_id = 21;
+        let q = query(Kind::VerifyTarget, scene, r);
+        let text = answer_text(reasoner(), &cfg, &q).unwrap();
+        assert_eq!(parse(q.kind, &text, &q.options).unwrap().choice, 0, "a toilet beside a bed: {text}");
+    }
+
+    #[test]
+    fn constraints_the_graph_does_not_carry_are_reported_unverified() {
+        let scene = Scene::decode(1, 1, &[two_rooms(), vec![object(20, 2, "toilet", [6.5, 2.0], 0.8)]].concat());
+        let mut r = req(Kind::VerifyTarget, "toilet");
+        r.subject_id = 20;
+        r.attribute = "white".into();
+        let q = query(Kind::VerifyTarget, scene, r);
+        let text = answer_text(reasoner(), &PriorConfig::default(), &q).unwrap();
+        assert!(text.contains("not available in the scene graph"), "{text}");
+        assert!(text.contains("\"attribute_match\":null"), "{text}");
+    }
+
+    #[test]
+    fn candidate_selection_prefers_a_verified_target_then_promising_frontiers() {
+        let mut els = two_rooms();
+        els.push(SceneElementExt::verified(object(30, 2, "toilet", [6.0, 2.0], 0.9)));
+        let scene = Scene::decode(1, 1, &els);
+        let mut r = req(Kind::SelectCandidate, "toilet");
+        let f = |id, x, y| VlmCandidate { id, kind: candidate_kind::FRONTIER, x_m: x, y_m: y, ..VlmCandidate::default() };
+        r.candidates = vec![f(0, 5.5, 2.5), f(1, 2.0, 7.0)];
+        assert_eq!(ask(&query(Kind::SelectCandidate, scene.clone(), r.clone())).choice, 0, "the frontier into the bathroom-like room");
+        r.candidates.push(VlmCandidate { id: 2, kind: candidate_kind::TARGET, ref_id: 30, x_m: 6.0, y_m: 2.0, ..VlmCandidate::default() });
+        assert_eq!(ask(&query(Kind::SelectCandidate, scene, r)).choice, 2);
+    }
+
+    #[test]
+    fn early_stop_switches_only_to_a_more_promising_room() {
+        let mut els = two_rooms();
+        els[0].flags = scene_flag::CURRENT | scene_flag::INNER_FRONTIER;
+        let scene = Scene::decode(1, 1, &els);
+        let mut r = req(Kind::EarlyStop, "toilet");
+        r.subject_id = 2;
+        assert_eq!(ask(&query(Kind::EarlyStop, scene.clone(), r.clone())).choice, 1);
+        r.target = "bed".into();
+        r.subject_id = 3;
+        assert_eq!(ask(&query(Kind::EarlyStop, scene, r)).choice, 0, "the bed room beats a kitchen");
+    }
+
+    #[test]
+    fn pixel_goals_are_unsupported() {
+        let q = query(Kind::PixelGoal, Scene::default(), req(Kind::PixelGoal, "x"));
+        assert!(matches!(answer_text(reasoner(), &PriorConfig::default(), &q), Err(BackendError::Unsupported { .. })));
+    }
+
+    #[test]
+    fn answers_are_identical_for_identical_queries() {
+        let scene = Scene::decode(1, 1, &two_rooms());
+        let q = query(Kind::NextRoom, scene, req(Kind::NextRoom, "toilet"));
+        let a = answer_text(reasoner(), &PriorConfig::default(), &q).unwrap();
+        let b = answer_text(reasoner(), &PriorConfig::default(), &q).unwrap();
+        assert_eq!(a, b);
+    }
+
+    struct SceneElementExt;
+    impl SceneElementExt {
+        fn verified(mut e: ipc_types::SceneElement) -> ipc_types::SceneElement {
+            e.flags |= scene_flag::VERIFIED;
+            e
+        }
+    }
+}
