@@ -63,6 +63,47 @@ pub struct RunArgs {
     /// End the run after this many seconds (it still shuts down cleanly and writes its report).
     #[arg(long, value_name = "SECONDS")]
     pub max_duration: Option<f64>,
+    #[command(flatten)]
+    pub vlm: VlmArgs,
+}
+
+/// VLM backend selection of `seeker run`: shorthands for `--set services.vlm_prefetcher.settings.…`.
+#[derive(Debug, clap::Args, Default)]
+pub struct VlmArgs {
+    /// Which backend answers VLM queries.
+    #[arg(long = "vlm", value_name = "BACKEND", value_parser = ["prior", "openai", "replay"])]
+    pub backend: Option<String>,
+    /// Base URL of the OpenAI-compatible server (`http://127.0.0.1:8000/v1`).
+    #[arg(long = "vlm-url", value_name = "URL")]
+    pub url: Option<String>,
+    /// Model name sent to the server.
+    #[arg(long = "vlm-model", value_name = "NAME")]
+    pub model: Option<String>,
+    /// Answer log (`vlm_answers.jsonl`) the replay backend answers from.
+    #[arg(long = "vlm-replay", value_name = "FILE")]
+    pub replay: Option<PathBuf>,
+}
+
+impl VlmArgs {
+    /// The `--set` overrides these flags stand for.
+    pub fn overrides(&self) -> Vec<String> {
+        let key = "services.vlm_prefetcher.settings";
+        let mut out = Vec::new();
+        if let Some(b) = &self.backend {
+            out.push(format!("{key}.backend={b}"));
+        }
+        if let Some(u) = &self.url {
+            out.push(format!("{key}.openai.base_url={u:?}"));
+        }
+        if let Some(m) = &self.model {
+            out.push(format!("{key}.openai.model={m:?}"));
+        }
+        if let Some(f) = &self.replay {
+            let f = std::path::absolute(f).unwrap_or_else(|_| f.clone());
+            out.push(format!("{key}.replay.log={:?}", f.display().to_string()));
+        }
+        out
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -246,6 +287,7 @@ fn run(args: RunArgs) -> i32 {
     if let Some(s) = args.max_duration {
         overrides.push(format!("run.max_duration_s={s}"));
     }
+    overrides.extend(args.vlm.overrides());
     let pipeline = match Pipeline::load(file.as_deref(), &overrides) {
         Ok(p) => p,
         Err(e) => {

@@ -9,6 +9,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
         ("sensor_ingest", seeker_sensor_ingest::main),
         ("bev_mapper", seeker_bev_mapper::main),
         ("recorder", seeker_recorder::main),
+        ("vlm_prefetcher", seeker_vlm_prefetcher::main),
     ];
     roles.extend_from_slice(seeker_fixtures::ROLES);
     roles

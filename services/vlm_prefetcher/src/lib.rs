@@ -24,11 +24,13 @@
 //! - [`accounting`]: per-kind calls, latency percentiles, tokens, prefetch hits, fallbacks.
 //! - [`answer_log`]: the JSON-lines answer log the replay backend reads.
 //! - [`worker`]: the worker threads that run the blocking backends.
+//! - [`fake_server`]: a local OpenAI-compatible server with chosen faults, for tests and benches.
 //! - [`service`]: the process adapter ([`main`]), its config and topics.
 
 pub mod accounting;
 pub mod answer_log;
 pub mod backend;
+pub mod fake_server;
 pub mod images;
 pub mod latency;
 pub mod parse;
