@@ -1,0 +1,204 @@
+//! vlm_prefetcher as a real process: a requester in the test process sends queries on
+//! `vlm/request` against a small scene graph on `graph/scene` and reads `vlm/answer`; with the
+//! embedded prior the answers are OK, with a garbage-answering server they are INVALID and the
+//! service keeps running.
+
+use std::time::{Duration, Instant};
+
+use ipc_types::{
+    Name, SceneElement, SceneGraph, VlmAnswer, VlmCandidate, VlmRequest, answer_status,
+    candidate_kind, scene_flag, scene_kind, vlm_kind,
+};
+use seeker_runtime::{Qos, Runtime, RuntimeOptions, SlicePublisher, Subscriber};
+use seeker_vlm_prefetcher::fake_server::{FakeVlm, Reply};
+use seeker_vlm_prefetcher::service::{answer_qos, request_qos};
+
+mod harness;
+
+use harness::{TestRun, wait_until};
+
+fn room(id: u32, flags: u32, min: [f32; 2], max: [f32; 2]) -> SceneElement {
+    SceneElement {
+        kind: scene_kind::ROOM,
+        flags,
+        id,
+        label: Name::new("unknown"),
+        center_m: [(min[0] + max[0]) / 2.0, (min[1] + max[1]) / 2.0, 0.0],
+        min_m: [min[0], min[1], 0.0],
+        max_m: [max[0], max[1], 0.0],
+        ..SceneElement::default()
+    }
+}
+
+fn object(id: u32, room: u32, label: &str, at: [f32; 2]) -> SceneElement {
+    SceneElement {
+        kind: scene_kind::OBJECT,
+        id,
+        parent: room,
+        label: Name::new(label),
+        confidence: 0.8,
+        center_m: [at[0], at[1], 0.5],
+        ..SceneElement::default()
+    }
+}
+
+/// A bedroom the robot has finished, a bathroom-like room and a kitchen-like room.
+fn graph() -> Vec<SceneElement> {
+    vec![
+        room(1, scene_flag::EXPLORED | scene_flag::CURRENT, [0.0, 0.0], [4.0, 4.0]),
+        room(2, scene_flag::HAS_FRONTIER, [4.0, 0.0], [7.0, 3.0]),
+        room(3, scene_flag::HAS_FRONTIER, [0.0, 4.0], [4.0, 8.0]),
+        object(10, 1, "bed", [1.0, 1.0]),
+        object(12, 2, "sink", [5.0, 1.0]),
+        object(13, 2, "toilet paper", [6.0, 1.0]),
+        object(14, 3, "stove", [1.0, 6.0]),
+        object(15, 3, "refrigerator", [2.0, 6.0]),
+    ]
+}
+
+struct Requester {
+    _rt: Runtime,
+    scene: SlicePublisher<SceneGraph>,
+    requests: SlicePublisher<VlmRequest>,
+    answers: Subscriber<VlmAnswer>,
+}
+
+impl Requester {
+    fn new(t: &TestRun) -> Self {
+        let rt = Runtime::new(RuntimeOptions::new("requester", t.iso.env.clone())).unwrap();
+        Self {
+            scene: rt.slice_publisher("graph/scene", Qos::sized(64)).unwrap(),
+            requests: rt.slice_publisher("vlm/request", request_qos()).unwrap(),
+            answers: rt.subscriber("vlm/answer", answer_qos()).unwrap(),
+            _rt: rt,
+        }
+    }
+
+    fn publish_graph(&mut self) {
+        let els = graph();
+        let h = SceneGraph { revision: 4, count: els.len() as u32, room_count: 3, object_count: 5, current_room: 1, ..SceneGraph::default() };
+        self.scene.send_slice(h, &els).unwrap();
+    }
+
+    fn ask(&mut self, id: u64, kind: u32, candidates: &[VlmCandidate]) {
+        let r = VlmRequest {
+            request_id: id,
+            kind,
+            graph_revision: 4,
+            target: Name::new("toilet"),
+            current_room: 1,
+            robot_x_m: 2.0,
+            robot_y_m: 2.0,
+            count: candidates.len() as u32,
+            deadline_ms: 5000,
+            ..VlmRequest::default()
+        };
+        self.requests.send_slice(r, candidates).unwrap();
+    }
+
+    /// The answer to `id`, waiting up to `timeout`.
+    fn answer(&mut self, id: u64, timeout: Duration) -> Option<VlmAnswer> {
+        let until = Instant::now() + timeout;
+        while Instant::now() < until {
+            while let Ok(Some(a)) = self.answers.receive() {
+                if a.request_id == id {
+                    return Some(a);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        None
+    }
+}
+
+fn frontiers() -> Vec<VlmCandidate> {
+    let f = |id, x, y| VlmCandidate { id, kind: candidate_kind::FRONTIER, ref_id: 100 + id, x_m: x, y_m: y, distance_m: 3.0, ..VlmCandidate::default() };
+    vec![f(0, 5.5, 2.0), f(1, 2.0, 7.0)]
+}
+
+fn start(t: &TestRun, settings: &str) -> harness::Seeker {
+    t.pipeline(
+        "max_duration_s = 60.0",
+        &format!("[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {{ policy = \"never\" }}\n"),
+    );
+    let s = t.run(&[]);
+    assert!(wait_until(Duration::from_secs(20), || t.log().contains("service is up")), "{}", t.log());
+    s
+}
+
+#[test]
+fn the_prior_backend_answers_candidate_and_next_room_queries_against_the_published_graph() {
+    let t = TestRun::new("itvlm");
+    let mut run = start(&t, "{ backend = \"prior\" }");
+    let mut q = Requester::new(&t);
+    // The graph has no history: publish until the service has it (its answer names room 2).
+    let mut next_room = None;
+    for id in 1..=40u64 {
+        q.publish_graph();
+        std::thread::sleep(Duration::from_millis(50));
+        q.ask(id, vlm_kind::NEXT_ROOM, &[]);
+        if let Some(a) = q.answer(id, Duration::from_secs(5))
+            && a.status == answer_status::OK
+        {
+            next_room = Some(a);
+            break;
+        }
+    }
+    let a = next_room.unwrap_or_else(|| panic!("no OK next-room answer: {}", t.log()));
+    assert_eq!((a.kind, a.choice, a.backend.as_str()), (vlm_kind::NEXT_ROOM, 2, "prior"), "{a:?}");
+    assert!(a.reason.as_str().contains("toilet"), "{}", a.reason);
+
+    q.ask(100, vlm_kind::SELECT_CANDIDATE, &frontiers());
+    let a = q.answer(100, Duration::from_secs(5)).unwrap_or_else(|| panic!("no candidate answer: {}", t.log()));
+    assert_eq!((a.status, a.choice), (answer_status::OK, 0), "the frontier into the bathroom-like room: {a:?}");
+
+    q.ask(101, vlm_kind::PIXEL_GOAL, &[]);
+    let a = q.answer(101, Duration::from_secs(5)).unwrap();
+    assert_eq!((a.status, a.choice), (answer_status::UNSUPPORTED, -1));
+
+    run.signal(libc::SIGINT);
+    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap_or_else(|e| panic!("vlm.json: {e}\n{}", t.log()))).unwrap();
+    assert_eq!(summary["backend"], "prior");
+    assert_eq!(summary["kinds"]["select_candidate"]["calls"], 1);
+    assert!(summary["kinds"]["next_room"]["answers"]["ok"].as_u64() >= Some(1));
+    assert_eq!(summary["kinds"]["pixel_goal"]["answers"]["unsupported"], 1);
+    let log = std::fs::read_to_string(t.dir.join("out/vlm_answers.jsonl")).unwrap();
+    assert!(log.lines().count() >= 3, "{log}");
+}
+
+#[test]
+fn garbage_from_an_openai_server_is_invalid_and_the_service_keeps_answering() {
+    let server = FakeVlm::start(|_| Reply::Content("As an AI, I like all rooms equally.".into())).unwrap();
+    let t = TestRun::new("itvlmg");
+    let settings = format!(
+        "{{ backend = \"openai\", openai = {{ base_url = \"{}\", model = \"garbage\", api_key_env = \"\", timeout_ms = 2000, retries = 0 }} }}",
+        server.base_url()
+    );
+    let mut run = start(&t, &settings);
+    let mut q = Requester::new(&t);
+    let mut got = Vec::new();
+    for id in 1..=40u64 {
+        q.publish_graph();
+        std::thread::sleep(Duration::from_millis(50));
+        q.ask(id, vlm_kind::SELECT_CANDIDATE, &frontiers());
+        if let Some(a) = q.answer(id, Duration::from_secs(5)) {
+            got.push(a);
+            if got.len() == 2 {
+                break;
+            }
+        }
+    }
+    assert_eq!(got.len(), 2, "{}", t.log());
+    for a in &got {
+        assert_eq!((a.status, a.choice, a.backend.as_str()), (answer_status::INVALID, -1, "openai:garbage"), "{a:?}");
+        assert!(a.reason.as_str().contains("no <id_k> token"), "{}", a.reason);
+    }
+    assert!(t.pid_of("vlm_prefetcher").is_some(), "the service still runs");
+    assert!(server.received().len() >= 2);
+    run.signal(libc::SIGINT);
+    run.wait_timeout(Duration::from_secs(20));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
+    assert_eq!(summary["kinds"]["select_candidate"]["answers"]["invalid"], 2);
+    assert_eq!(summary["kinds"]["select_candidate"]["fallbacks"], 2);
+}
