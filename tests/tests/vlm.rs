@@ -202,3 +202,41 @@ fn garbage_from_an_openai_server_is_invalid_and_the_service_keeps_answering() {
     assert_eq!(summary["kinds"]["select_candidate"]["answers"]["invalid"], 2);
     assert_eq!(summary["kinds"]["select_candidate"]["fallbacks"], 2);
 }
+
+#[test]
+fn with_sysnav_latency_a_deadline_gives_timeout_then_busy_and_a_committed_prefetch_arrives_prefetched() {
+    let t = TestRun::new("itvlmp");
+    let mut run = start(&t, "{ backend = \"prior\", prior = { latency = \"sysnav\", seed = 3 } }");
+    let mut q = Requester::new(&t);
+    for _ in 0..6 {
+        q.publish_graph();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // A 100 ms deadline against a ≈ 1.15 s model: TIMEOUT at the deadline, the worker still busy.
+    let mut r = VlmRequest { request_id: 1, kind: vlm_kind::NEXT_ROOM, graph_revision: 4, target: Name::new("toilet"), deadline_ms: 100, ..VlmRequest::default() };
+    let sent = Instant::now();
+    q.requests.send_slice(r, &[]).unwrap();
+    let a = q.answer(1, Duration::from_secs(5)).unwrap_or_else(|| panic!("{}", t.log()));
+    assert_eq!(a.status, answer_status::TIMEOUT, "{a:?}");
+    assert!(sent.elapsed() < Duration::from_millis(900), "published at the deadline: {:?}", sent.elapsed());
+    r.request_id = 2;
+    q.requests.send_slice(r, &[]).unwrap();
+    assert_eq!(q.answer(2, Duration::from_secs(5)).map(|a| a.status), Some(answer_status::BUSY));
+
+    // A prefetch is held back; its commit releases it as soon as it is ready.
+    let cands = frontiers();
+    let mut p = VlmRequest { request_id: 10, kind: vlm_kind::SELECT_CANDIDATE, flags: ipc_types::vlm_flag::PREFETCH, graph_revision: 4, target: Name::new("toilet"), count: 2, ..VlmRequest::default() };
+    q.requests.send_slice(p, &cands).unwrap();
+    assert!(q.answer(10, Duration::from_millis(200)).is_none(), "a prefetch answer is held");
+    p.flags = ipc_types::vlm_flag::COMMIT;
+    q.requests.send_slice(p, &cands).unwrap();
+    let a = q.answer(10, Duration::from_secs(10)).unwrap_or_else(|| panic!("{}", t.log()));
+    assert_eq!((a.status, a.choice, a.prefetched), (answer_status::OK, 0, 1), "{a:?}");
+    assert!(a.latency_ms < 5000.0, "{a:?}");
+    run.signal(libc::SIGINT);
+    run.wait_timeout(Duration::from_secs(20));
+    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
+    assert_eq!(summary["scheduling"]["prefetch_hits"], 1);
+    assert_eq!(summary["scheduling"]["timeouts"], 1);
+    assert_eq!(summary["scheduling"]["busy"], 1);
+}
