@@ -45,7 +45,12 @@ fn object(id: u32, room: u32, label: &str, at: [f32; 2]) -> SceneElement {
 /// A bedroom the robot has finished, a bathroom-like room and a kitchen-like room.
 fn graph() -> Vec<SceneElement> {
     vec![
-        room(1, scene_flag::EXPLORED | scene_flag::CURRENT, [0.0, 0.0], [4.0, 4.0]),
+        room(
+            1,
+            scene_flag::EXPLORED | scene_flag::CURRENT,
+            [0.0, 0.0],
+            [4.0, 4.0],
+        ),
         room(2, scene_flag::HAS_FRONTIER, [4.0, 0.0], [7.0, 3.0]),
         room(3, scene_flag::HAS_FRONTIER, [0.0, 4.0], [4.0, 8.0]),
         object(10, 1, "bed", [1.0, 1.0]),
@@ -76,7 +81,14 @@ impl Requester {
 
     fn publish_graph(&mut self) {
         let els = graph();
-        let h = SceneGraph { revision: 4, count: els.len() as u32, room_count: 3, object_count: 5, current_room: 1, ..SceneGraph::default() };
+        let h = SceneGraph {
+            revision: 4,
+            count: els.len() as u32,
+            room_count: 3,
+            object_count: 5,
+            current_room: 1,
+            ..SceneGraph::default()
+        };
         self.scene.send_slice(h, &els).unwrap();
     }
 
@@ -112,7 +124,15 @@ impl Requester {
 }
 
 fn frontiers() -> Vec<VlmCandidate> {
-    let f = |id, x, y| VlmCandidate { id, kind: candidate_kind::FRONTIER, ref_id: 100 + id, x_m: x, y_m: y, distance_m: 3.0, ..VlmCandidate::default() };
+    let f = |id, x, y| VlmCandidate {
+        id,
+        kind: candidate_kind::FRONTIER,
+        ref_id: 100 + id,
+        x_m: x,
+        y_m: y,
+        distance_m: 3.0,
+        ..VlmCandidate::default()
+    };
     vec![f(0, 5.5, 2.0), f(1, 2.0, 7.0)]
 }
 
@@ -122,7 +142,13 @@ fn start(t: &TestRun, settings: &str) -> harness::Seeker {
         &format!("[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {{ policy = \"never\" }}\n"),
     );
     let s = t.run(&[]);
-    assert!(wait_until(Duration::from_secs(20), || t.log().contains("service is up")), "{}", t.log());
+    assert!(
+        wait_until(Duration::from_secs(20), || t
+            .log()
+            .contains("service is up")),
+        "{}",
+        t.log()
+    );
     s
 }
 
@@ -145,20 +171,38 @@ fn the_prior_backend_answers_candidate_and_next_room_queries_against_the_publish
         }
     }
     let a = next_room.unwrap_or_else(|| panic!("no OK next-room answer: {}", t.log()));
-    assert_eq!((a.kind, a.choice, a.backend.as_str()), (vlm_kind::NEXT_ROOM, 2, "prior"), "{a:?}");
+    assert_eq!(
+        (a.kind, a.choice, a.backend.as_str()),
+        (vlm_kind::NEXT_ROOM, 2, "prior"),
+        "{a:?}"
+    );
     assert!(a.reason.as_str().contains("toilet"), "{}", a.reason);
 
     q.ask(100, vlm_kind::SELECT_CANDIDATE, &frontiers());
-    let a = q.answer(100, Duration::from_secs(5)).unwrap_or_else(|| panic!("no candidate answer: {}", t.log()));
-    assert_eq!((a.status, a.choice), (answer_status::OK, 0), "the frontier into the bathroom-like room: {a:?}");
+    let a = q
+        .answer(100, Duration::from_secs(5))
+        .unwrap_or_else(|| panic!("no candidate answer: {}", t.log()));
+    assert_eq!(
+        (a.status, a.choice),
+        (answer_status::OK, 0),
+        "the frontier into the bathroom-like room: {a:?}"
+    );
 
     q.ask(101, vlm_kind::PIXEL_GOAL, &[]);
     let a = q.answer(101, Duration::from_secs(5)).unwrap();
     assert_eq!((a.status, a.choice), (answer_status::UNSUPPORTED, -1));
 
     run.signal(libc::SIGINT);
-    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap_or_else(|e| panic!("vlm.json: {e}\n{}", t.log()))).unwrap();
+    assert!(
+        run.wait_timeout(Duration::from_secs(20)).is_some(),
+        "{}",
+        t.log()
+    );
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(t.dir.join("out/vlm.json"))
+            .unwrap_or_else(|e| panic!("vlm.json: {e}\n{}", t.log())),
+    )
+    .unwrap();
     assert_eq!(summary["backend"], "prior");
     assert_eq!(summary["kinds"]["select_candidate"]["calls"], 1);
     assert!(summary["kinds"]["next_room"]["answers"]["ok"].as_u64() >= Some(1));
@@ -169,7 +213,8 @@ fn the_prior_backend_answers_candidate_and_next_room_queries_against_the_publish
 
 #[test]
 fn garbage_from_an_openai_server_is_invalid_and_the_service_keeps_answering() {
-    let server = FakeVlm::start(|_| Reply::Content("As an AI, I like all rooms equally.".into())).unwrap();
+    let server =
+        FakeVlm::start(|_| Reply::Content("As an AI, I like all rooms equally.".into())).unwrap();
     let t = TestRun::new("itvlmg");
     let settings = format!(
         "{{ backend = \"openai\", openai = {{ base_url = \"{}\", model = \"garbage\", api_key_env = \"\", timeout_ms = 2000, retries = 0 }} }}",
@@ -191,51 +236,104 @@ fn garbage_from_an_openai_server_is_invalid_and_the_service_keeps_answering() {
     }
     assert_eq!(got.len(), 2, "{}", t.log());
     for a in &got {
-        assert_eq!((a.status, a.choice, a.backend.as_str()), (answer_status::INVALID, -1, "openai:garbage"), "{a:?}");
-        assert!(a.reason.as_str().contains("no <id_k> token"), "{}", a.reason);
+        assert_eq!(
+            (a.status, a.choice, a.backend.as_str()),
+            (answer_status::INVALID, -1, "openai:garbage"),
+            "{a:?}"
+        );
+        assert!(
+            a.reason.as_str().contains("no <id_k> token"),
+            "{}",
+            a.reason
+        );
     }
-    assert!(t.pid_of("vlm_prefetcher").is_some(), "the service still runs");
+    assert!(
+        t.pid_of("vlm_prefetcher").is_some(),
+        "the service still runs"
+    );
     assert!(server.received().len() >= 2);
     run.signal(libc::SIGINT);
     run.wait_timeout(Duration::from_secs(20));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
-    assert_eq!(summary["kinds"]["select_candidate"]["answers"]["invalid"], 2);
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
+    assert_eq!(
+        summary["kinds"]["select_candidate"]["answers"]["invalid"],
+        2
+    );
     assert_eq!(summary["kinds"]["select_candidate"]["fallbacks"], 2);
 }
 
 #[test]
-fn with_sysnav_latency_a_deadline_gives_timeout_then_busy_and_a_committed_prefetch_arrives_prefetched() {
+fn with_sysnav_latency_a_deadline_gives_timeout_then_busy_and_a_committed_prefetch_arrives_prefetched()
+ {
     let t = TestRun::new("itvlmp");
-    let mut run = start(&t, "{ backend = \"prior\", prior = { latency = \"sysnav\", seed = 3 } }");
+    let mut run = start(
+        &t,
+        "{ backend = \"prior\", prior = { latency = \"sysnav\", seed = 3 } }",
+    );
     let mut q = Requester::new(&t);
     for _ in 0..6 {
         q.publish_graph();
         std::thread::sleep(Duration::from_millis(50));
     }
     // A 100 ms deadline against a ≈ 1.15 s model: TIMEOUT at the deadline, the worker still busy.
-    let mut r = VlmRequest { request_id: 1, kind: vlm_kind::NEXT_ROOM, graph_revision: 4, target: Name::new("toilet"), deadline_ms: 100, ..VlmRequest::default() };
+    let mut r = VlmRequest {
+        request_id: 1,
+        kind: vlm_kind::NEXT_ROOM,
+        graph_revision: 4,
+        target: Name::new("toilet"),
+        deadline_ms: 100,
+        ..VlmRequest::default()
+    };
     let sent = Instant::now();
     q.requests.send_slice(r, &[]).unwrap();
-    let a = q.answer(1, Duration::from_secs(5)).unwrap_or_else(|| panic!("{}", t.log()));
+    let a = q
+        .answer(1, Duration::from_secs(5))
+        .unwrap_or_else(|| panic!("{}", t.log()));
     assert_eq!(a.status, answer_status::TIMEOUT, "{a:?}");
-    assert!(sent.elapsed() < Duration::from_millis(900), "published at the deadline: {:?}", sent.elapsed());
+    assert!(
+        sent.elapsed() < Duration::from_millis(900),
+        "published at the deadline: {:?}",
+        sent.elapsed()
+    );
     r.request_id = 2;
     q.requests.send_slice(r, &[]).unwrap();
-    assert_eq!(q.answer(2, Duration::from_secs(5)).map(|a| a.status), Some(answer_status::BUSY));
+    assert_eq!(
+        q.answer(2, Duration::from_secs(5)).map(|a| a.status),
+        Some(answer_status::BUSY)
+    );
 
     // A prefetch is held back; its commit releases it as soon as it is ready.
     let cands = frontiers();
-    let mut p = VlmRequest { request_id: 10, kind: vlm_kind::SELECT_CANDIDATE, flags: ipc_types::vlm_flag::PREFETCH, graph_revision: 4, target: Name::new("toilet"), count: 2, ..VlmRequest::default() };
+    let mut p = VlmRequest {
+        request_id: 10,
+        kind: vlm_kind::SELECT_CANDIDATE,
+        flags: ipc_types::vlm_flag::PREFETCH,
+        graph_revision: 4,
+        target: Name::new("toilet"),
+        count: 2,
+        ..VlmRequest::default()
+    };
     q.requests.send_slice(p, &cands).unwrap();
-    assert!(q.answer(10, Duration::from_millis(200)).is_none(), "a prefetch answer is held");
+    assert!(
+        q.answer(10, Duration::from_millis(200)).is_none(),
+        "a prefetch answer is held"
+    );
     p.flags = ipc_types::vlm_flag::COMMIT;
     q.requests.send_slice(p, &cands).unwrap();
-    let a = q.answer(10, Duration::from_secs(10)).unwrap_or_else(|| panic!("{}", t.log()));
-    assert_eq!((a.status, a.choice, a.prefetched), (answer_status::OK, 0, 1), "{a:?}");
+    let a = q
+        .answer(10, Duration::from_secs(10))
+        .unwrap_or_else(|| panic!("{}", t.log()));
+    assert_eq!(
+        (a.status, a.choice, a.prefetched),
+        (answer_status::OK, 0, 1),
+        "{a:?}"
+    );
     assert!(a.latency_ms < 5000.0, "{a:?}");
     run.signal(libc::SIGINT);
     run.wait_timeout(Duration::from_secs(20));
-    let summary: serde_json::Value = serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
     assert_eq!(summary["scheduling"]["prefetch_hits"], 1);
     assert_eq!(summary["scheduling"]["timeouts"], 1);
     assert_eq!(summary["scheduling"]["busy"], 1);

@@ -78,17 +78,26 @@ impl Accounting {
     }
 
     /// A backend call finished after `latency_ms` of run time.
-    pub fn record_call(&mut self, kind: Kind, latency_ms: f64, prompt_tokens: u32, completion_tokens: u32) {
+    pub fn record_call(
+        &mut self,
+        kind: Kind,
+        latency_ms: f64,
+        prompt_tokens: u32,
+        completion_tokens: u32,
+    ) {
         let k = &mut self.kinds[kind.index()];
         k.calls += 1;
-        k.latency_ms.saturating_record((latency_ms.round() as u64).clamp(1, MAX_MS));
+        k.latency_ms
+            .saturating_record((latency_ms.round() as u64).clamp(1, MAX_MS));
         k.prompt_tokens += prompt_tokens as u64;
         k.completion_tokens += completion_tokens as u64;
     }
 
     /// An answer was published.
     pub fn record_answer(&mut self, a: &Answer) {
-        let Some(kind) = Kind::from_wire(a.kind) else { return };
+        let Some(kind) = Kind::from_wire(a.kind) else {
+            return;
+        };
         let k = &mut self.kinds[kind.index()];
         k.by_status[(a.status as usize).min(7)] += 1;
         if a.prefetched {
@@ -109,13 +118,26 @@ impl Accounting {
     /// Latency percentiles of `kind`'s backend calls.
     pub fn latency(&self, kind: Kind) -> Percentiles {
         let h = &self.kinds[kind.index()].latency_ms;
-        let q = |q| if h.is_empty() { 0 } else { h.value_at_quantile(q) };
-        Percentiles { p50: q(0.5), p90: q(0.9), p99: q(0.99), max: h.max() }
+        let q = |q| {
+            if h.is_empty() {
+                0
+            } else {
+                h.value_at_quantile(q)
+            }
+        };
+        Percentiles {
+            p50: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            max: h.max(),
+        }
     }
 
     /// Run minutes observed.
     pub fn minutes(&self) -> f64 {
-        self.first_ns.map(|f| (self.last_ns - f) as f64 / 60e9).unwrap_or(0.0)
+        self.first_ns
+            .map(|f| (self.last_ns - f) as f64 / 60e9)
+            .unwrap_or(0.0)
     }
 
     /// The `vlm.json` summary.
@@ -165,17 +187,31 @@ mod tests {
         for ms in [100.0, 200.0, 300.0, 4000.0] {
             acc.record_call(Kind::NextRoom, ms, 1000, 50);
         }
-        let ok = Answer { kind: Kind::NextRoom.wire(), status: answer_status::OK, prefetched: true, ..Answer::default() };
+        let ok = Answer {
+            kind: Kind::NextRoom.wire(),
+            status: answer_status::OK,
+            prefetched: true,
+            ..Answer::default()
+        };
         acc.record_answer(&ok);
-        acc.record_answer(&Answer { status: answer_status::INVALID, ..ok.clone() });
-        acc.record_answer(&Answer { status: answer_status::TIMEOUT, ..ok });
+        acc.record_answer(&Answer {
+            status: answer_status::INVALID,
+            ..ok.clone()
+        });
+        acc.record_answer(&Answer {
+            status: answer_status::TIMEOUT,
+            ..ok
+        });
         let s = acc.summary("prior", &Counters::default(), json!({}));
         let k = &s["kinds"]["next_room"];
         assert_eq!(k["calls"], 4);
         assert_eq!(k["calls_per_min"], 2.0);
         assert_eq!(k["latency_ms"]["p50"], 200);
         assert!(k["latency_ms"]["max"].as_u64().unwrap() >= 4000);
-        assert_eq!((k["prompt_tokens"].as_u64(), k["completion_tokens"].as_u64()), (Some(4000), Some(200)));
+        assert_eq!(
+            (k["prompt_tokens"].as_u64(), k["completion_tokens"].as_u64()),
+            (Some(4000), Some(200))
+        );
         assert_eq!(k["answers"]["invalid"], 1);
         assert_eq!(k["fallbacks"], 2);
         assert_eq!(k["prefetched_answers"], 3);

@@ -37,9 +37,20 @@ pub struct Record {
 
 impl Record {
     /// The record of one backend call.
-    pub fn of(kind: Kind, fingerprint: u64, request_id: u64, result: &Result<RawAnswer, BackendError>, latency_ms: f64) -> Self {
+    pub fn of(
+        kind: Kind,
+        fingerprint: u64,
+        request_id: u64,
+        result: &Result<RawAnswer, BackendError>,
+        latency_ms: f64,
+    ) -> Self {
         let (text, error, p, c) = match result {
-            Ok(a) => (Some(a.text.clone()), None, a.prompt_tokens, a.completion_tokens),
+            Ok(a) => (
+                Some(a.text.clone()),
+                None,
+                a.prompt_tokens,
+                a.completion_tokens,
+            ),
             Err(e) => (None, Some(e.to_string()), 0, 0),
         };
         Self {
@@ -60,9 +71,16 @@ impl Record {
 #[non_exhaustive]
 pub enum LogError {
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("{path}:{line}: {message}")]
-    Line { path: String, line: usize, message: String },
+    Line {
+        path: String,
+        line: usize,
+        message: String,
+    },
 }
 
 /// Appends records to a log file.
@@ -77,8 +95,13 @@ impl AnswerLog {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir)?;
         }
-        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
-        Ok(Self { file: std::io::BufWriter::new(file) })
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)?;
+        Ok(Self {
+            file: std::io::BufWriter::new(file),
+        })
     }
 
     /// Writes one record as a line and flushes it (a crash loses no answer).
@@ -94,11 +117,17 @@ impl AnswerLog {
 /// from a crash, is skipped).
 pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
     let p = path.display().to_string();
-    let f = std::fs::File::open(path).map_err(|source| LogError::Io { path: p.clone(), source })?;
+    let f = std::fs::File::open(path).map_err(|source| LogError::Io {
+        path: p.clone(),
+        source,
+    })?;
     let lines: Vec<String> = std::io::BufReader::new(f)
         .lines()
         .collect::<Result<_, _>>()
-        .map_err(|source| LogError::Io { path: p.clone(), source })?;
+        .map_err(|source| LogError::Io {
+            path: p.clone(),
+            source,
+        })?;
     let n = lines.len();
     let mut out = Vec::new();
     for (i, line) in lines.iter().enumerate() {
@@ -107,9 +136,21 @@ pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
         }
         match serde_json::from_str::<Record>(line) {
             Ok(r) if Kind::from_name(&r.kind).is_some() => out.push(r),
-            Ok(r) => return Err(LogError::Line { path: p, line: i + 1, message: format!("unknown kind {:?}", r.kind) }),
+            Ok(r) => {
+                return Err(LogError::Line {
+                    path: p,
+                    line: i + 1,
+                    message: format!("unknown kind {:?}", r.kind),
+                });
+            }
             Err(_) if i + 1 == n => break,
-            Err(e) => return Err(LogError::Line { path: p, line: i + 1, message: e.to_string() }),
+            Err(e) => {
+                return Err(LogError::Line {
+                    path: p,
+                    line: i + 1,
+                    message: e.to_string(),
+                });
+            }
         }
     }
     Ok(out)
@@ -124,12 +165,31 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("vlm-log-{}", std::process::id()));
         let path = dir.join("a/vlm_answers.jsonl");
         let mut log = AnswerLog::open(&path).unwrap();
-        let ok = Record::of(Kind::NextRoom, 0xabc, 1, &Ok(RawAnswer { text: "{\"final_answer\": 2}".into(), prompt_tokens: 5, completion_tokens: 2 }), 12.0);
-        let err = Record::of(Kind::SelectCandidate, 1, 2, &Err(BackendError::Http(503)), 3.0);
+        let ok = Record::of(
+            Kind::NextRoom,
+            0xabc,
+            1,
+            &Ok(RawAnswer {
+                text: "{\"final_answer\": 2}".into(),
+                prompt_tokens: 5,
+                completion_tokens: 2,
+            }),
+            12.0,
+        );
+        let err = Record::of(
+            Kind::SelectCandidate,
+            1,
+            2,
+            &Err(BackendError::Http(503)),
+            3.0,
+        );
         log.append(&ok).unwrap();
         log.append(&err).unwrap();
         drop(log);
-        let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
         f.write_all(b"{\"kind\": \"next_ro").unwrap();
         let back = read(&path).unwrap();
         assert_eq!(back, vec![ok, err.clone()]);

@@ -48,7 +48,9 @@ pub struct FakeVlm {
 
 impl FakeVlm {
     /// Starts a server whose replies `behaviour` chooses.
-    pub fn start(behaviour: impl FnMut(&Received) -> Reply + Send + 'static) -> std::io::Result<Self> {
+    pub fn start(
+        behaviour: impl FnMut(&Received) -> Reply + Send + 'static,
+    ) -> std::io::Result<Self> {
         let listener = TcpListener::bind("127.0.0.1:0")?;
         listener.set_nonblocking(true)?;
         let addr = listener.local_addr()?;
@@ -66,7 +68,12 @@ impl FakeVlm {
                 }
             }
         });
-        Ok(Self { addr, received, stop, handle: Some(handle) })
+        Ok(Self {
+            addr,
+            received,
+            stop,
+            handle: Some(handle),
+        })
     }
 
     /// `http://127.0.0.1:<port>/v1`.
@@ -100,7 +107,12 @@ pub fn completion(content: &str) -> String {
     .to_string()
 }
 
-fn serve(stream: TcpStream, behaviour: &mut Behaviour, log: &Mutex<Vec<Received>>, stop: &AtomicBool) -> std::io::Result<()> {
+fn serve(
+    stream: TcpStream,
+    behaviour: &mut Behaviour,
+    log: &Mutex<Vec<Received>>,
+    stop: &AtomicBool,
+) -> std::io::Result<()> {
     stream.set_nonblocking(false)?;
     stream.set_read_timeout(Some(Duration::from_secs(5)))?;
     let mut reader = BufReader::new(stream.try_clone()?);
@@ -125,7 +137,11 @@ fn serve(stream: TcpStream, behaviour: &mut Behaviour, log: &Mutex<Vec<Received>
     }
     let mut body = vec![0; len];
     reader.read_exact(&mut body)?;
-    let req = Received { path, headers, body: String::from_utf8_lossy(&body).into_owned() };
+    let req = Received {
+        path,
+        headers,
+        body: String::from_utf8_lossy(&body).into_owned(),
+    };
     let reply = behaviour(&req);
     if let Ok(mut l) = log.lock() {
         l.push(req);
@@ -144,7 +160,11 @@ fn respond(mut stream: TcpStream, reply: Reply, stop: &AtomicBool) -> std::io::R
     match reply {
         Reply::Content(c) => write(&mut stream, 200, &completion(&c)),
         Reply::Body(b) => write(&mut stream, 200, &b),
-        Reply::Status(s) => write(&mut stream, s, "{\"error\": {\"message\": \"fake failure\"}}"),
+        Reply::Status(s) => write(
+            &mut stream,
+            s,
+            "{\"error\": {\"message\": \"fake failure\"}}",
+        ),
         Reply::Slow(d, inner) => {
             let until = std::time::Instant::now() + d;
             while std::time::Instant::now() < until && !stop.load(Ordering::Acquire) {
@@ -154,7 +174,12 @@ fn respond(mut stream: TcpStream, reply: Reply, stop: &AtomicBool) -> std::io::R
         }
         Reply::Truncated => {
             let body = completion("<id_0>");
-            write!(stream, "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{}", body.len() + 100, &body[..body.len() / 2])
+            write!(
+                stream,
+                "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{}",
+                body.len() + 100,
+                &body[..body.len() / 2]
+            )
         }
         Reply::Hang => Ok(()),
     }

@@ -19,7 +19,11 @@ pub const EGO_SIDE_PX: u32 = 224;
 pub enum ImageError {
     /// Zero width or height, or a stride shorter than a row.
     #[error("bad geometry {width}x{height}, stride {stride}")]
-    Geometry { width: u32, height: u32, stride: u32 },
+    Geometry {
+        width: u32,
+        height: u32,
+        stride: u32,
+    },
     /// Fewer bytes than the geometry promises.
     #[error("payload of {got} bytes, expected {expected}")]
     Short { got: usize, expected: usize },
@@ -47,11 +51,18 @@ impl Image {
         max_side: u32,
     ) -> Result<Self, ImageError> {
         if width == 0 || height == 0 || (stride as u64) < width as u64 * 3 {
-            return Err(ImageError::Geometry { width, height, stride });
+            return Err(ImageError::Geometry {
+                width,
+                height,
+                stride,
+            });
         }
         let expected = stride as usize * height as usize;
         if data.len() < expected {
-            return Err(ImageError::Short { got: data.len(), expected });
+            return Err(ImageError::Short {
+                got: data.len(),
+                expected,
+            });
         }
         let scale = (width.max(height) as f32 / max_side.max(1) as f32).max(1.0);
         let (w, h) = (
@@ -178,7 +189,11 @@ mod tests {
         assert_eq!(img.rgb.len(), 224 * 168 * 3);
         assert_eq!(&img.rgb[..3], &[0, 0, 7]);
         let small = Image::from_strided(1, 4, 2, 12, &gradient(4, 2, 12), EGO_SIDE_PX).unwrap();
-        assert_eq!((small.width, small.height), (4, 2), "small images are not enlarged");
+        assert_eq!(
+            (small.width, small.height),
+            (4, 2),
+            "small images are not enlarged"
+        );
     }
 
     #[test]
@@ -193,7 +208,10 @@ mod tests {
         ));
         assert!(matches!(
             Image::from_strided(1, 4, 4, 12, &[0; 40], 224),
-            Err(ImageError::Short { got: 40, expected: 48 })
+            Err(ImageError::Short {
+                got: 40,
+                expected: 48
+            })
         ));
     }
 
@@ -202,7 +220,9 @@ mod tests {
         let img = Image::from_strided(1, 8, 6, 24, &gradient(8, 6, 24), 224).unwrap();
         let uri = img.data_uri();
         let b64 = uri.strip_prefix("data:image/png;base64,").unwrap();
-        let png_bytes = base64::engine::general_purpose::STANDARD.decode(b64).unwrap();
+        let png_bytes = base64::engine::general_purpose::STANDARD
+            .decode(b64)
+            .unwrap();
         let dec = png::Decoder::new(std::io::Cursor::new(png_bytes));
         let mut reader = dec.read_info().unwrap();
         let mut buf = vec![0; reader.output_buffer_size().unwrap()];

@@ -84,7 +84,10 @@ mod tests {
         let mut s = LatencySampler::new(model, 7);
         let mut v: Vec<f64> = (0..20_000).map(|_| s.sample_ms(candidates)).collect();
         v.sort_by(f64::total_cmp);
-        (v.iter().sum::<f64>() / v.len() as f64, v[v.len() * 95 / 100])
+        (
+            v.iter().sum::<f64>() / v.len() as f64,
+            v[v.len() * 95 / 100],
+        )
     }
 
     #[test]
@@ -189,7 +192,11 @@ mod clock_tests {
         });
         let started = Instant::now();
         assert!(clock.sleep_ms(500.0, &stop, Duration::from_secs(5)));
-        assert!(started.elapsed() < Duration::from_millis(400), "{:?}", started.elapsed());
+        assert!(
+            started.elapsed() < Duration::from_millis(400),
+            "{:?}",
+            started.elapsed()
+        );
         h.join().unwrap();
         assert!(clock.now_ns() >= 1_500_000_000);
     }

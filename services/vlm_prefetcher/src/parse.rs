@@ -138,7 +138,10 @@ pub fn extract_json(text: &str) -> Option<serde_json::Map<String, Value>> {
 }
 
 fn reason_of(m: &serde_json::Map<String, Value>) -> String {
-    m.get("reason").and_then(Value::as_str).unwrap_or_default().to_owned()
+    m.get("reason")
+        .and_then(Value::as_str)
+        .unwrap_or_default()
+        .to_owned()
 }
 
 fn confidence_of(m: &serde_json::Map<String, Value>) -> Option<f32> {
@@ -271,7 +274,11 @@ fn candidate(text: &str, options: &Options) -> Result<Decision, ParseError> {
 }
 
 fn pixel(text: &str) -> Result<Decision, ParseError> {
-    let t = text.trim().trim_start_matches('(').trim_end_matches(')').trim();
+    let t = text
+        .trim()
+        .trim_start_matches('(')
+        .trim_end_matches(')')
+        .trim();
     let bad = || ParseError::PixelFormat(text.chars().take(40).collect());
     let (xs, ys) = t.split_once(',').ok_or_else(bad)?;
     let (xs, ys) = (xs.trim(), ys.trim());
@@ -279,7 +286,10 @@ fn pixel(text: &str) -> Result<Decision, ParseError> {
     if !digits(xs) || !digits(ys) {
         return Err(bad());
     }
-    let (x, y): (i64, i64) = (xs.parse().map_err(|_| bad())?, ys.parse().map_err(|_| bad())?);
+    let (x, y): (i64, i64) = (
+        xs.parse().map_err(|_| bad())?,
+        ys.parse().map_err(|_| bad())?,
+    );
     if !(0..=999).contains(&x) || !(0..=999).contains(&y) {
         return Err(ParseError::PixelOutOfRange(x, y));
     }
@@ -328,7 +338,10 @@ mod tests {
             ("{\"final_answer\": 9}", ParseError::UnknownRoom(9)),
             ("{\"final_answer\": -4}", ParseError::UnknownRoom(-4)),
             ("{\"final_answer\": 2.5}", ParseError::Field("final_answer")),
-            ("{\"final_answer\": \"the kitchen\"}", ParseError::Field("final_answer")),
+            (
+                "{\"final_answer\": \"the kitchen\"}",
+                ParseError::Field("final_answer"),
+            ),
             ("{\"steps\": \"x\"}", ParseError::Field("final_answer")),
             ("I would go to room 2", ParseError::NoJson),
             ("{\"final_answer\": 2", ParseError::NoJson),
@@ -342,8 +355,18 @@ mod tests {
     #[test]
     fn early_stop_reads_switch_or_stay_only() {
         let o = opts();
-        assert_eq!(parse(Kind::EarlyStop, "{\"final_answer\": \"Switch.\"}", &o).unwrap().choice, 1);
-        assert_eq!(parse(Kind::EarlyStop, "{\"final_answer\": \"stay\"}", &o).unwrap().choice, 0);
+        assert_eq!(
+            parse(Kind::EarlyStop, "{\"final_answer\": \"Switch.\"}", &o)
+                .unwrap()
+                .choice,
+            1
+        );
+        assert_eq!(
+            parse(Kind::EarlyStop, "{\"final_answer\": \"stay\"}", &o)
+                .unwrap()
+                .choice,
+            0
+        );
         assert_eq!(
             parse(Kind::EarlyStop, "{\"final_answer\": \"maybe\"}", &o),
             Err(ParseError::NotSwitchOrStay("maybe".into()))
@@ -353,15 +376,33 @@ mod tests {
     #[test]
     fn verification_reads_yes_no_and_refuses_a_yes_that_denies_a_constraint() {
         let o = opts();
-        let d = parse(Kind::VerifyTarget, "{\"final_answer\": \"yes\", \"attribute_match\": true, \"confidence\": 0.8}", &o).unwrap();
+        let d = parse(
+            Kind::VerifyTarget,
+            "{\"final_answer\": \"yes\", \"attribute_match\": true, \"confidence\": 0.8}",
+            &o,
+        )
+        .unwrap();
         assert_eq!((d.choice, d.confidence), (1, Some(0.8)));
-        assert_eq!(parse(Kind::VerifyTarget, "{\"final_answer\": false}", &o).unwrap().choice, 0);
         assert_eq!(
-            parse(Kind::VerifyTarget, "{\"final_answer\": \"yes\", \"attribute_match\": false}", &o),
+            parse(Kind::VerifyTarget, "{\"final_answer\": false}", &o)
+                .unwrap()
+                .choice,
+            0
+        );
+        assert_eq!(
+            parse(
+                Kind::VerifyTarget,
+                "{\"final_answer\": \"yes\", \"attribute_match\": false}",
+                &o
+            ),
             Err(ParseError::Inconsistent("the attribute"))
         );
         assert_eq!(
-            parse(Kind::VerifyTarget, "{\"final_answer\": \"yes\", \"attribute_match\": \"red\"}", &o),
+            parse(
+                Kind::VerifyTarget,
+                "{\"final_answer\": \"yes\", \"attribute_match\": \"red\"}",
+                &o
+            ),
             Err(ParseError::Field("attribute_match"))
         );
         assert_eq!(
@@ -373,13 +414,33 @@ mod tests {
     #[test]
     fn candidate_selection_needs_exactly_one_offered_id() {
         let o = opts();
-        assert_eq!(parse(Kind::SelectCandidate, "<id_5>", &o).unwrap().choice, 5);
-        assert_eq!(parse(Kind::SelectCandidate, "{\"candidate\": \"<id_2>\", \"reason\": \"door\"}", &o).unwrap().reason, "door");
-        assert_eq!(parse(Kind::SelectCandidate, "<id_1> … <id_1>", &o).unwrap().choice, 1);
+        assert_eq!(
+            parse(Kind::SelectCandidate, "<id_5>", &o).unwrap().choice,
+            5
+        );
+        assert_eq!(
+            parse(
+                Kind::SelectCandidate,
+                "{\"candidate\": \"<id_2>\", \"reason\": \"door\"}",
+                &o
+            )
+            .unwrap()
+            .reason,
+            "door"
+        );
+        assert_eq!(
+            parse(Kind::SelectCandidate, "<id_1> … <id_1>", &o)
+                .unwrap()
+                .choice,
+            1
+        );
         for (t, e) in [
             ("<id_3>", ParseError::IdNotOffered(3)),
             ("<id_40>", ParseError::IdNotOffered(40)),
-            ("<id_0> or <id_1>", ParseError::SeveralCandidateIds(vec![0, 1])),
+            (
+                "<id_0> or <id_1>",
+                ParseError::SeveralCandidateIds(vec![0, 1]),
+            ),
             ("id_0", ParseError::NoCandidateId),
             ("<id_>", ParseError::NoCandidateId),
             ("<id_x1>", ParseError::NoCandidateId),
@@ -397,7 +458,10 @@ mod tests {
         assert_eq!(p("999, 500").unwrap().choice, pixel_action::TURN_RIGHT);
         assert_eq!(p("(500, 999)").unwrap().choice, pixel_action::STOP);
         let f = p("512,300\n").unwrap();
-        assert_eq!((f.choice, f.pixel), (pixel_action::FORWARD, Some((512, 300))));
+        assert_eq!(
+            (f.choice, f.pixel),
+            (pixel_action::FORWARD, Some((512, 300)))
+        );
         assert_eq!(p("1000, 5"), Err(ParseError::PixelOutOfRange(1000, 5)));
         for t in ["-1, 5", "12 34", "a, b", "1.5, 2", "12, 34, 56", ", 3"] {
             assert!(matches!(p(t), Err(ParseError::PixelFormat(_))), "{t:?}");

@@ -62,7 +62,12 @@ pub struct RoomDistance {
 /// eq. 3.1 for `room`: d_geo is the requester's distance for an offered room, else the
 /// straight line to the nearest viewpoint of the room (else its centre); n counts visited
 /// viewpoints of other rooms within 1 m of that line; t is the elapsed time, T_max the budget.
-pub fn room_distance(scene: &Scene, request: &Request, room: &Room, max_time_s: f32) -> RoomDistance {
+pub fn room_distance(
+    scene: &Scene,
+    request: &Request,
+    room: &Room,
+    max_time_s: f32,
+) -> RoomDistance {
     let (rx, ry) = (request.robot_x_m, request.robot_y_m);
     let goal = scene
         .viewpoints_in(room.id)
@@ -83,7 +88,10 @@ pub fn room_distance(scene: &Scene, request: &Request, room: &Room, max_time_s: 
         .viewpoints
         .iter()
         .filter(|v| v.visited && v.room != room.id)
-        .filter(|v| point_segment_distance((v.position_m[0], v.position_m[1]), (rx, ry), goal) <= PATH_CORRIDOR_M)
+        .filter(|v| {
+            point_segment_distance((v.position_m[0], v.position_m[1]), (rx, ry), goal)
+                <= PATH_CORRIDOR_M
+        })
         .count() as u32;
     let factor = if max_time_s > 0.0 {
         (1.0 + request.elapsed_s.max(0.0) / (2.0 * max_time_s)).powi(passed as i32)
@@ -137,7 +145,11 @@ distance (metres to travel, longer for paths back through explored space), viewp
 objects (indices) in the room.";
 
 fn robot_text(scene: &Scene, r: &Request) -> String {
-    let room = if r.current_room != 0 { r.current_room } else { scene.current_room };
+    let room = if r.current_room != 0 {
+        r.current_room
+    } else {
+        scene.current_room
+    };
     let history: Vec<String> = scene
         .viewpoints
         .iter()
@@ -223,7 +235,11 @@ choose; it must be a partially explored room), \"reason\" (one sentence)."
 }
 
 fn early_stop(scene: &Scene, r: &Request, max_time_s: f32) -> Prompt {
-    let current = if r.current_room != 0 { r.current_room } else { scene.current_room };
+    let current = if r.current_room != 0 {
+        r.current_room
+    } else {
+        scene.current_room
+    };
     let state = scene
         .room(current)
         .map(|room| match (room.true_frontier, room.inner_frontier) {
@@ -272,14 +288,15 @@ fn frame(images: &ImageSources<'_>, seq: u64) -> Option<Arc<str>> {
 }
 
 fn verify(scene: &Scene, r: &Request, options: &Options, images: ImageSources<'_>) -> Prompt {
-    let system = "You check object detections for a robot searching a house. A detector reported a \
+    let system =
+        "You check object detections for a robot searching a house. A detector reported a \
 possible target. Judge, from the object's own evidence and from its surroundings (the room's \
 category and the other objects in it), whether it really is the target and whether it meets the \
 task's constraints. Reject detections that make no sense in their context.\n\n\
 Answer with one JSON object: \"steps\" (your reasoning), \"final_answer\" (\"yes\" or \"no\"), \
 \"attribute_match\" and \"relation_match\" (true, false, or null when the task has no such \
 constraint or it cannot be judged), \"reason\" (one sentence)."
-        .to_owned();
+            .to_owned();
     let mut user = format!("Instruction: {}\n", goal_text(r));
     match scene.object(r.subject_id) {
         Some(o) => {
@@ -299,7 +316,10 @@ constraint or it cannot be judged), \"reason\" (one sentence)."
                 .filter(|x| x.id != o.id)
                 .map(|x| format!("{} ({:.2})", x.label, x.confidence))
                 .collect();
-            user.push_str(&format!("Other objects in that room: {}.\n", others.join(", ")));
+            user.push_str(&format!(
+                "Other objects in that room: {}.\n",
+                others.join(", ")
+            ));
             let rels: Vec<String> = scene
                 .relations_of(o.id)
                 .map(|(rel, other)| {
@@ -311,22 +331,34 @@ constraint or it cannot be judged), \"reason\" (one sentence)."
                 user.push_str(&format!("Known spatial relations: {}.\n", rels.join(", ")));
             }
         }
-        None => user.push_str(&format!("Detection: object {} (not in the scene graph).\n", r.subject_id)),
+        None => user.push_str(&format!(
+            "Detection: object {} (not in the scene graph).\n",
+            r.subject_id
+        )),
     }
     if options.has_attribute {
         user.push_str(&format!("Attribute to check: {}.\n", r.attribute));
     }
     if options.has_relation {
-        user.push_str(&format!("Relation to check: {} the {}.\n", r.relation, r.relation_object));
+        user.push_str(&format!(
+            "Relation to check: {} the {}.\n",
+            r.relation, r.relation_object
+        ));
     }
     let mut parts = Vec::new();
-    let best = scene.object(r.subject_id).map(|o| o.best_view_seq).unwrap_or(0);
+    let best = scene
+        .object(r.subject_id)
+        .map(|o| o.best_view_seq)
+        .unwrap_or(0);
     for (caption, seq) in [("best view", best), ("current view", r.image_seq)] {
         if let Some(uri) = frame(&images, seq)
             && !parts.iter().any(|p: &ImagePart| p.data_uri == uri)
         {
             user.push_str(&format!("Image '{caption}' attached.\n"));
-            parts.push(ImagePart { caption: caption.to_owned(), data_uri: uri });
+            parts.push(ImagePart {
+                caption: caption.to_owned(),
+                data_uri: uri,
+            });
         }
     }
     let schema = object_schema(
@@ -337,7 +369,13 @@ constraint or it cannot be judged), \"reason\" (one sentence)."
             "relation_match": {"type": ["boolean", "null"]},
             "reason": {"type": "string"},
         }),
-        &["steps", "final_answer", "attribute_match", "relation_match", "reason"],
+        &[
+            "steps",
+            "final_answer",
+            "attribute_match",
+            "relation_match",
+            "reason",
+        ],
     );
     Prompt {
         system,
@@ -362,7 +400,10 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
     let mut parts = Vec::new();
     let mut user = String::new();
     if let Some(bev) = images.bev {
-        parts.push(ImagePart { caption: "bev".into(), data_uri: bev.data_uri() });
+        parts.push(ImagePart {
+            caption: "bev".into(),
+            data_uri: bev.data_uri(),
+        });
         user.push_str("<image_bev>\n");
     }
     user.push_str(&format!(
@@ -383,13 +424,23 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
         ));
         if let Some(uri) = frame(&images, c.birth_frame_seq) {
             user.push_str(" <image_ego>");
-            parts.push(ImagePart { caption: format!("candidate <id_{}>", c.id), data_uri: uri });
+            parts.push(ImagePart {
+                caption: format!("candidate <id_{}>", c.id),
+                data_uri: uri,
+            });
         }
         user.push_str(" </cand>\n");
     }
     user.push_str("Choose one candidate token. Output only one token in the form <id_k>.");
-    let ids: Vec<String> = options.candidate_ids.iter().map(|k| format!("<id_{k}>")).collect();
-    let schema = object_schema(json!({"candidate": {"type": "string", "enum": ids}}), &["candidate"]);
+    let ids: Vec<String> = options
+        .candidate_ids
+        .iter()
+        .map(|k| format!("<id_{k}>"))
+        .collect();
+    let schema = object_schema(
+        json!({"candidate": {"type": "string", "enum": ids}}),
+        &["candidate"],
+    );
     Prompt {
         system,
         user,
@@ -399,7 +450,8 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
 }
 
 fn pixel_goal(r: &Request, images: ImageSources<'_>) -> Prompt {
-    let system = "You are an indoor navigation agent that follows a language instruction. From the \
+    let system =
+        "You are an indoor navigation agent that follows a language instruction. From the \
 current egocentric image, give the next navigation target as one pixel coordinate pair X, Y, both \
 integers from 000 to 999 (normalised horizontal and vertical position in the image).\n\
 Reserved coordinates for special actions:\nTURN_LEFT = (000, 500)\nTURN_RIGHT = (999, 500)\n\
@@ -407,28 +459,44 @@ STOP = (500, 999)\n\
 To move on, give the farthest navigable pixel towards the goal that you can see. If nothing \
 navigable is visible ahead, turn. When you are within 1.5 m of the destination, stop.\n\
 Reply with the coordinate pair only, as XXX, YYY."
-        .to_owned();
+            .to_owned();
     let mut parts = Vec::new();
     let current = frame(&images, r.image_seq)
         .or_else(|| images.frames.and_then(|f| f.latest()).map(|i| i.data_uri()));
     if let Some(uri) = current {
-        parts.push(ImagePart { caption: "current".into(), data_uri: uri });
+        parts.push(ImagePart {
+            caption: "current".into(),
+            data_uri: uri,
+        });
     }
     if let Some(ring) = images.frames {
-        let newest = if r.image_seq != 0 { r.image_seq } else { u64::MAX };
+        let newest = if r.image_seq != 0 {
+            r.image_seq
+        } else {
+            u64::MAX
+        };
         let mut seq = newest;
         while parts.len() <= PIXEL_HISTORY {
-            let Some(prev) = (1..=8u64).find_map(|d| seq.checked_sub(d * 10).and_then(|s| ring.get(s))) else {
+            let Some(prev) =
+                (1..=8u64).find_map(|d| seq.checked_sub(d * 10).and_then(|s| ring.get(s)))
+            else {
                 break;
             };
             seq = prev.seq;
-            parts.push(ImagePart { caption: format!("history {}", parts.len()), data_uri: prev.data_uri() });
+            parts.push(ImagePart {
+                caption: format!("history {}", parts.len()),
+                data_uri: prev.data_uri(),
+            });
         }
     }
     let user = format!(
         "Instruction: {}\nInput: the current egocentric image (first) and {} history keyframes, newest first.\n\
 Output: one pixel coordinate pair in the form XXX, YYY.",
-        if r.instruction.is_empty() { goal_text(r) } else { r.instruction.clone() },
+        if r.instruction.is_empty() {
+            goal_text(r)
+        } else {
+            r.instruction.clone()
+        },
         parts.len().saturating_sub(1)
     );
     Prompt {
@@ -464,13 +532,31 @@ mod tests {
         r.robot_y_m = 2.0;
         let room = scene.room(2).unwrap();
         let early = room_distance(&scene, &r, room, 100.0);
-        assert_eq!(early.passed, 1, "the visited viewpoint at (2, 2) lies on the way");
-        assert!((early.penalized_m - early.geo_m).abs() < 1e-5, "t = 0: no penalty");
+        assert_eq!(
+            early.passed, 1,
+            "the visited viewpoint at (2, 2) lies on the way"
+        );
+        assert!(
+            (early.penalized_m - early.geo_m).abs() < 1e-5,
+            "t = 0: no penalty"
+        );
         r.elapsed_s = 100.0;
         let late = room_distance(&scene, &r, room, 100.0);
-        assert!((late.penalized_m - 1.5 * late.geo_m).abs() < 1e-4, "(1 + 1/2)^1");
-        r.candidates.push(VlmCandidate { kind: candidate_kind::ROOM, ref_id: 2, distance_m: 9.0, ..VlmCandidate::default() });
-        assert_eq!(room_distance(&scene, &r, room, 100.0).geo_m, 9.0, "the requester's path distance wins");
+        assert!(
+            (late.penalized_m - 1.5 * late.geo_m).abs() < 1e-4,
+            "(1 + 1/2)^1"
+        );
+        r.candidates.push(VlmCandidate {
+            kind: candidate_kind::ROOM,
+            ref_id: 2,
+            distance_m: 9.0,
+            ..VlmCandidate::default()
+        });
+        assert_eq!(
+            room_distance(&scene, &r, room, 100.0).geo_m,
+            9.0,
+            "the requester's path distance wins"
+        );
     }
 
     #[test]
@@ -483,7 +569,10 @@ mod tests {
         assert!(p.user.contains("\"room_idx\":2"));
         assert!(p.user.contains("choose: [2, 3]"));
         assert!(p.system.contains("final_answer"));
-        assert_eq!(p.schema.unwrap()["properties"]["final_answer"]["enum"], json!([2, 3]));
+        assert_eq!(
+            p.schema.unwrap()["properties"]["final_answer"]["enum"],
+            json!([2, 3])
+        );
     }
 
     #[test]
@@ -493,18 +582,48 @@ mod tests {
         let bev = Image::from_strided(1, 2, 2, 6, &[0; 12], 224).unwrap();
         let mut r = request(Kind::SelectCandidate);
         r.candidates = vec![
-            VlmCandidate { id: 0, kind: candidate_kind::FRONTIER, birth_frame_seq: 40, ..VlmCandidate::default() },
-            VlmCandidate { id: 1, kind: candidate_kind::TARGET, birth_frame_seq: 39, ..VlmCandidate::default() },
+            VlmCandidate {
+                id: 0,
+                kind: candidate_kind::FRONTIER,
+                birth_frame_seq: 40,
+                ..VlmCandidate::default()
+            },
+            VlmCandidate {
+                id: 1,
+                kind: candidate_kind::TARGET,
+                birth_frame_seq: 39,
+                ..VlmCandidate::default()
+            },
         ];
         let scene = Scene::default();
         let o = Options::of(&r, &scene);
-        let p = build(Kind::SelectCandidate, &scene, &r, &o, 0.0, ImageSources { bev: Some(&bev), frames: Some(&ring) });
+        let p = build(
+            Kind::SelectCandidate,
+            &scene,
+            &r,
+            &o,
+            0.0,
+            ImageSources {
+                bev: Some(&bev),
+                frames: Some(&ring),
+            },
+        );
         assert_eq!(p.images.len(), 2, "bev + the one birth view still held");
         assert_eq!(p.images[1].caption, "candidate <id_0>");
         assert!(p.user.contains("<cand> <id_1> type=target"));
         assert!(p.user.ends_with("in the form <id_k>."));
-        assert_eq!(p.schema.unwrap()["properties"]["candidate"]["enum"], json!(["<id_0>", "<id_1>"]));
-        let plain = build(Kind::SelectCandidate, &scene, &r, &o, 0.0, ImageSources::default());
+        assert_eq!(
+            p.schema.unwrap()["properties"]["candidate"]["enum"],
+            json!(["<id_0>", "<id_1>"])
+        );
+        let plain = build(
+            Kind::SelectCandidate,
+            &scene,
+            &r,
+            &o,
+            0.0,
+            ImageSources::default(),
+        );
         assert!(plain.images.is_empty() && !plain.user.contains("<image_ego>"));
     }
 
@@ -517,14 +636,35 @@ mod tests {
         r.subject_id = 12;
         r.attribute = "white".into();
         let o = Options::of(&r, &scene);
-        let p = build(Kind::VerifyTarget, &scene, &r, &o, 0.0, ImageSources::default());
+        let p = build(
+            Kind::VerifyTarget,
+            &scene,
+            &r,
+            &o,
+            0.0,
+            ImageSources::default(),
+        );
         assert!(p.user.contains("class 'sink'") && p.user.contains("toilet paper"));
         assert!(p.user.contains("Attribute to check: white"));
         r.kind_wire = Kind::EarlyStop.wire();
         r.subject_id = 3;
-        let p = build(Kind::EarlyStop, &scene, &r, &o, 0.0, ImageSources::default());
+        let p = build(
+            Kind::EarlyStop,
+            &scene,
+            &r,
+            &o,
+            0.0,
+            ImageSources::default(),
+        );
         assert!(p.user.contains("inner frontiers") && p.user.contains("Newly discovered room: 3"));
-        let p = build(Kind::PixelGoal, &scene, &r, &o, 0.0, ImageSources::default());
+        let p = build(
+            Kind::PixelGoal,
+            &scene,
+            &r,
+            &o,
+            0.0,
+            ImageSources::default(),
+        );
         assert!(p.system.contains("TURN_LEFT = (000, 500)") && p.schema.is_none());
     }
 }

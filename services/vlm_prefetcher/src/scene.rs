@@ -186,8 +186,14 @@ impl Scene {
 
     /// The room whose bounds contain (x, y), else the one with the nearest centre.
     pub fn room_at(&self, x: f32, y: f32) -> Option<&Room> {
-        let inside = |r: &&Room| x >= r.min_m[0] && x <= r.max_m[0] && y >= r.min_m[1] && y <= r.max_m[1];
-        if let Some(r) = self.rooms.iter().filter(inside).min_by(|a, b| a.area_m2.total_cmp(&b.area_m2)) {
+        let inside =
+            |r: &&Room| x >= r.min_m[0] && x <= r.max_m[0] && y >= r.min_m[1] && y <= r.max_m[1];
+        if let Some(r) = self
+            .rooms
+            .iter()
+            .filter(inside)
+            .min_by(|a, b| a.area_m2.total_cmp(&b.area_m2))
+        {
             return Some(r);
         }
         self.rooms.iter().min_by(|a, b| {
@@ -288,9 +294,27 @@ pub(crate) mod tests {
     /// A small two-room home: a bedroom (explored) and an unexplored room with a toilet and sink.
     pub fn two_rooms() -> Vec<SceneElement> {
         vec![
-            room(1, "unknown", scene_flag::EXPLORED | scene_flag::CURRENT, [0.0, 0.0], [4.0, 4.0]),
-            room(2, "unknown", scene_flag::HAS_FRONTIER, [4.0, 0.0], [7.0, 3.0]),
-            room(3, "unknown", scene_flag::HAS_FRONTIER, [0.0, 4.0], [4.0, 8.0]),
+            room(
+                1,
+                "unknown",
+                scene_flag::EXPLORED | scene_flag::CURRENT,
+                [0.0, 0.0],
+                [4.0, 4.0],
+            ),
+            room(
+                2,
+                "unknown",
+                scene_flag::HAS_FRONTIER,
+                [4.0, 0.0],
+                [7.0, 3.0],
+            ),
+            room(
+                3,
+                "unknown",
+                scene_flag::HAS_FRONTIER,
+                [0.0, 4.0],
+                [4.0, 8.0],
+            ),
             object(10, 1, "bed", [1.0, 1.0], 0.9),
             object(11, 1, "nightstand", [2.0, 0.5], 0.8),
             object(12, 2, "sink", [5.0, 1.0], 0.8),
@@ -326,13 +350,25 @@ pub(crate) mod tests {
         bad.center_m[0] = f32::NAN;
         els.push(bad);
         let s = Scene::decode(7, 1, &els);
-        assert_eq!((s.rooms.len(), s.objects.len(), s.viewpoints.len(), s.edges.len()), (3, 6, 1, 1));
+        assert_eq!(
+            (
+                s.rooms.len(),
+                s.objects.len(),
+                s.viewpoints.len(),
+                s.edges.len()
+            ),
+            (3, 6, 1, 1)
+        );
         assert_eq!(s.skipped, 2);
         assert!(s.room(1).unwrap().explored && s.room(1).unwrap().current);
         assert_eq!(s.objects_in(2).count(), 2);
         assert_eq!(s.objects_seen_from(100), vec![10]);
         assert_eq!(s.room_at(5.0, 1.0).unwrap().id, 2);
-        assert_eq!(s.room_at(50.0, 1.0).unwrap().id, 2, "nearest centre outside every room");
+        assert_eq!(
+            s.room_at(50.0, 1.0).unwrap().id,
+            2,
+            "nearest centre outside every room"
+        );
     }
 
     #[test]

@@ -181,7 +181,11 @@ impl Scheduler {
             return self.commit(kind, r, now_ns, revision_now);
         }
         if r.is_discard() {
-            if let Some(i) = self.held.iter().position(|h| h.answer.request_id == r.request_id) {
+            if let Some(i) = self
+                .held
+                .iter()
+                .position(|h| h.answer.request_id == r.request_id)
+            {
                 self.held.remove(i);
                 self.counters.prefetch_discards += 1;
             } else if let Some(f) = self.inflight[kind.index()]
@@ -204,8 +208,9 @@ impl Scheduler {
         }
         let mut actions = Vec::new();
         // A newer query of the kind supersedes a held answer nobody committed.
-        let (old, keep): (Vec<Held>, Vec<Held>) =
-            std::mem::take(&mut self.held).into_iter().partition(|h| h.kind == kind);
+        let (old, keep): (Vec<Held>, Vec<Held>) = std::mem::take(&mut self.held)
+            .into_iter()
+            .partition(|h| h.kind == kind);
         self.held = keep;
         for h in old {
             self.counters.prefetch_superseded += 1;
@@ -226,7 +231,11 @@ impl Scheduler {
             request_id: r.request_id,
             received_ns: now_ns,
             deadline_ns: now_ns.saturating_add(self.deadline_ms(r, prefetch) * 1_000_000),
-            graph_revision: if r.graph_revision != 0 { r.graph_revision } else { revision_now },
+            graph_revision: if r.graph_revision != 0 {
+                r.graph_revision
+            } else {
+                revision_now
+            },
             prefetch,
             committed_ns: None,
             discarded: false,
@@ -237,13 +246,22 @@ impl Scheduler {
     }
 
     fn commit(&mut self, kind: Kind, r: &Request, now_ns: u64, revision_now: u64) -> Vec<Action> {
-        if let Some(i) = self.held.iter().position(|h| h.answer.request_id == r.request_id) {
+        if let Some(i) = self
+            .held
+            .iter()
+            .position(|h| h.answer.request_id == r.request_id)
+        {
             let h = self.held.remove(i);
             self.counters.prefetch_hits += 1;
             let mut a = h.answer;
             if a.status == answer_status::OK && self.is_stale(h.graph_revision, revision_now) {
                 self.counters.stale += 1;
-                a = Answer::failed(a.request_id, a.kind, answer_status::STALE, "the scene graph moved on since the prefetch");
+                a = Answer::failed(
+                    a.request_id,
+                    a.kind,
+                    answer_status::STALE,
+                    "the scene graph moved on since the prefetch",
+                );
             }
             a.prefetched = true;
             a.latency_ms = 0.0;
@@ -255,18 +273,31 @@ impl Scheduler {
             .filter(|f| f.request_id == r.request_id && f.prefetch && !f.discarded)
         {
             f.committed_ns = Some(now_ns);
-            f.deadline_ns = f.deadline_ns.min(now_ns.saturating_add(deadline_ms * 1_000_000));
+            f.deadline_ns = f
+                .deadline_ns
+                .min(now_ns.saturating_add(deadline_ms * 1_000_000));
             self.counters.prefetch_hits += 1;
             return Vec::new();
         }
         self.counters.commit_misses += 1;
-        let mut a = Answer::failed(r.request_id, r.kind_wire, answer_status::STALE, "no prefetched answer is held for this request");
+        let mut a = Answer::failed(
+            r.request_id,
+            r.kind_wire,
+            answer_status::STALE,
+            "no prefetched answer is held for this request",
+        );
         a.prefetched = true;
         vec![Action::Publish(a)]
     }
 
     /// The worker of `answer.kind` finished at `now_ns`.
-    pub fn on_result(&mut self, kind: Kind, mut answer: Answer, now_ns: u64, revision_now: u64) -> Vec<Action> {
+    pub fn on_result(
+        &mut self,
+        kind: Kind,
+        mut answer: Answer,
+        now_ns: u64,
+        revision_now: u64,
+    ) -> Vec<Action> {
         let slot = &mut self.inflight[kind.index()];
         let Some(f) = slot.take_if(|f| f.request_id == answer.request_id) else {
             self.counters.late_results += 1;
@@ -287,16 +318,26 @@ impl Scheduler {
                 backend,
                 prompt_tokens: answer.prompt_tokens,
                 completion_tokens: answer.completion_tokens,
-                ..Answer::failed(answer.request_id, answer.kind, answer_status::STALE, format!(
-                    "built on graph revision {}, now {revision_now}",
-                    f.graph_revision
-                ))
+                ..Answer::failed(
+                    answer.request_id,
+                    answer.kind,
+                    answer_status::STALE,
+                    format!(
+                        "built on graph revision {}, now {revision_now}",
+                        f.graph_revision
+                    ),
+                )
             };
         }
         answer.prefetched = f.prefetch;
         if f.prefetch && f.committed_ns.is_none() {
             self.counters.prefetch_held += 1;
-            self.held.push(Held { kind, answer, held_ns: now_ns, graph_revision: f.graph_revision });
+            self.held.push(Held {
+                kind,
+                answer,
+                held_ns: now_ns,
+                graph_revision: f.graph_revision,
+            });
             return Vec::new();
         }
         answer.latency_ms = ms(now_ns.saturating_sub(f.committed_ns.unwrap_or(f.received_ns)));
@@ -307,7 +348,9 @@ impl Scheduler {
     pub fn on_tick(&mut self, now_ns: u64) -> Vec<Action> {
         let mut actions = Vec::new();
         for kind in Kind::ALL {
-            let Some(f) = self.inflight[kind.index()].as_mut() else { continue };
+            let Some(f) = self.inflight[kind.index()].as_mut() else {
+                continue;
+            };
             if f.timed_out || f.discarded || now_ns < f.deadline_ns {
                 continue;
             }
@@ -318,20 +361,29 @@ impl Scheduler {
                 f.request_id,
                 kind.wire(),
                 answer_status::TIMEOUT,
-                format!("no answer within {:.0} ms", ms(f.deadline_ns.saturating_sub(since))),
+                format!(
+                    "no answer within {:.0} ms",
+                    ms(f.deadline_ns.saturating_sub(since))
+                ),
             );
             a.prefetched = f.prefetch;
             a.latency_ms = ms(now_ns.saturating_sub(since));
             if f.prefetch && f.committed_ns.is_none() {
                 let graph_revision = f.graph_revision;
-                self.held.push(Held { kind, answer: a, held_ns: now_ns, graph_revision });
+                self.held.push(Held {
+                    kind,
+                    answer: a,
+                    held_ns: now_ns,
+                    graph_revision,
+                });
             } else {
                 actions.push(Action::Publish(a));
             }
         }
         let ttl_ns = self.cfg.hold_ttl_ms.saturating_mul(1_000_000);
         let before = self.held.len();
-        self.held.retain(|h| now_ns.saturating_sub(h.held_ns) < ttl_ns);
+        self.held
+            .retain(|h| now_ns.saturating_sub(h.held_ns) < ttl_ns);
         self.counters.prefetch_expired += (before - self.held.len()) as u64;
         actions
     }
@@ -345,15 +397,34 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn req(id: u64, kind: u32, flags: u32) -> Request {
-        Request { request_id: id, kind_wire: kind, flags, graph_revision: 10, ..Request::default() }
+        Request {
+            request_id: id,
+            kind_wire: kind,
+            flags,
+            graph_revision: 10,
+            ..Request::default()
+        }
     }
 
     fn ok(id: u64, kind: u32) -> Answer {
-        Answer { request_id: id, kind, status: answer_status::OK, choice: 2, backend: "prior".into(), ..Answer::default() }
+        Answer {
+            request_id: id,
+            kind,
+            status: answer_status::OK,
+            choice: 2,
+            backend: "prior".into(),
+            ..Answer::default()
+        }
     }
 
     fn published(actions: &[Action]) -> Vec<Answer> {
-        actions.iter().filter_map(|a| match a { Action::Publish(a) => Some(a.clone()), _ => None }).collect()
+        actions
+            .iter()
+            .filter_map(|a| match a {
+                Action::Publish(a) => Some(a.clone()),
+                _ => None,
+            })
+            .collect()
     }
 
     #[test]
@@ -364,7 +435,10 @@ mod tests {
         assert!(s.in_flight(Kind::NextRoom));
         let p = published(&s.on_result(Kind::NextRoom, ok(1, vlm_kind::NEXT_ROOM), 350 * MS, 11));
         assert_eq!(p.len(), 1);
-        assert_eq!((p[0].status, p[0].choice, p[0].prefetched), (answer_status::OK, 2, false));
+        assert_eq!(
+            (p[0].status, p[0].choice, p[0].prefetched),
+            (answer_status::OK, 2, false)
+        );
         assert!((p[0].latency_ms - 250.0).abs() < 1e-3);
         assert!(!s.in_flight(Kind::NextRoom));
     }
@@ -374,8 +448,14 @@ mod tests {
         let mut s = Scheduler::new(SchedulerConfig::default());
         s.on_request(&req(1, vlm_kind::NEXT_ROOM, 0), 0, 10);
         let p = published(&s.on_request(&req(2, vlm_kind::NEXT_ROOM, 0), MS, 10));
-        assert_eq!((p[0].request_id, p[0].status, p[0].choice), (2, answer_status::BUSY, -1));
-        assert!(matches!(&s.on_request(&req(3, vlm_kind::SELECT_CANDIDATE, 0), MS, 10)[..], [Action::Dispatch(_)]));
+        assert_eq!(
+            (p[0].request_id, p[0].status, p[0].choice),
+            (2, answer_status::BUSY, -1)
+        );
+        assert!(matches!(
+            &s.on_request(&req(3, vlm_kind::SELECT_CANDIDATE, 0), MS, 10)[..],
+            [Action::Dispatch(_)]
+        ));
         assert_eq!(s.counters.busy, 1);
     }
 
@@ -389,16 +469,34 @@ mod tests {
         let p = published(&s.on_tick(300 * MS));
         assert_eq!((p[0].status, p[0].request_id), (answer_status::TIMEOUT, 1));
         assert!(s.on_tick(400 * MS).is_empty(), "published once");
-        assert!(s.in_flight(Kind::SelectCandidate), "the worker is still busy");
-        assert_eq!(published(&s.on_request(&req(2, vlm_kind::SELECT_CANDIDATE, 0), 500 * MS, 10))[0].status, answer_status::BUSY);
-        assert!(s.on_result(Kind::SelectCandidate, ok(1, vlm_kind::SELECT_CANDIDATE), 900 * MS, 10).is_empty());
+        assert!(
+            s.in_flight(Kind::SelectCandidate),
+            "the worker is still busy"
+        );
+        assert_eq!(
+            published(&s.on_request(&req(2, vlm_kind::SELECT_CANDIDATE, 0), 500 * MS, 10))[0]
+                .status,
+            answer_status::BUSY
+        );
+        assert!(
+            s.on_result(
+                Kind::SelectCandidate,
+                ok(1, vlm_kind::SELECT_CANDIDATE),
+                900 * MS,
+                10
+            )
+            .is_empty()
+        );
         assert_eq!((s.counters.timeouts, s.counters.late_results), (1, 1));
         assert!(!s.in_flight(Kind::SelectCandidate));
     }
 
     #[test]
     fn an_answer_built_on_a_graph_that_moved_far_is_stale() {
-        let mut s = Scheduler::new(SchedulerConfig { max_revision_lag: 5, ..SchedulerConfig::default() });
+        let mut s = Scheduler::new(SchedulerConfig {
+            max_revision_lag: 5,
+            ..SchedulerConfig::default()
+        });
         s.on_request(&req(1, vlm_kind::NEXT_ROOM, 0), 0, 10);
         let p = published(&s.on_result(Kind::NextRoom, ok(1, vlm_kind::NEXT_ROOM), MS, 16));
         assert_eq!((p[0].status, p[0].choice), (answer_status::STALE, -1));
@@ -411,35 +509,63 @@ mod tests {
     fn a_prefetch_answer_is_held_until_commit_and_then_served_at_once() {
         let mut s = Scheduler::new(SchedulerConfig::default());
         s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::PREFETCH), 0, 10);
-        assert!(s.on_result(Kind::NextRoom, ok(1, vlm_kind::NEXT_ROOM), 900 * MS, 10).is_empty());
+        assert!(
+            s.on_result(Kind::NextRoom, ok(1, vlm_kind::NEXT_ROOM), 900 * MS, 10)
+                .is_empty()
+        );
         assert_eq!(s.held(), 1);
-        let p = published(&s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT), 2000 * MS, 12));
-        assert_eq!((p[0].status, p[0].prefetched, p[0].latency_ms), (answer_status::OK, true, 0.0));
-        assert_eq!((s.counters.prefetch_held, s.counters.prefetch_hits, s.held()), (1, 1, 0));
+        let p = published(&s.on_request(
+            &req(1, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT),
+            2000 * MS,
+            12,
+        ));
+        assert_eq!(
+            (p[0].status, p[0].prefetched, p[0].latency_ms),
+            (answer_status::OK, true, 0.0)
+        );
+        assert_eq!(
+            (s.counters.prefetch_held, s.counters.prefetch_hits, s.held()),
+            (1, 1, 0)
+        );
     }
 
     #[test]
     fn a_commit_before_the_answer_publishes_it_on_arrival_timed_from_the_commit() {
         let mut s = Scheduler::new(SchedulerConfig::default());
         s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::PREFETCH), 0, 10);
-        assert!(s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT), 800 * MS, 10).is_empty());
+        assert!(
+            s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT), 800 * MS, 10)
+                .is_empty()
+        );
         let p = published(&s.on_result(Kind::NextRoom, ok(1, vlm_kind::NEXT_ROOM), 1000 * MS, 10));
         assert_eq!((p[0].status, p[0].prefetched), (answer_status::OK, true));
-        assert!((p[0].latency_ms - 200.0).abs() < 1e-3, "waited 200 ms after the commit");
+        assert!(
+            (p[0].latency_ms - 200.0).abs() < 1e-3,
+            "waited 200 ms after the commit"
+        );
     }
 
     #[test]
     fn discarded_superseded_expired_and_missing_prefetches_are_counted() {
-        let mut s = Scheduler::new(SchedulerConfig { hold_ttl_ms: 1000, ..SchedulerConfig::default() });
+        let mut s = Scheduler::new(SchedulerConfig {
+            hold_ttl_ms: 1000,
+            ..SchedulerConfig::default()
+        });
         let pf = |id| req(id, vlm_kind::NEXT_ROOM, vlm_flag::PREFETCH);
         // Discarded while held.
         s.on_request(&pf(1), 0, 10);
         s.on_result(Kind::NextRoom, ok(1, vlm_kind::NEXT_ROOM), MS, 10);
-        assert!(s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::DISCARD), 2 * MS, 10).is_empty());
+        assert!(
+            s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::DISCARD), 2 * MS, 10)
+                .is_empty()
+        );
         // Discarded while in flight: the result is dropped.
         s.on_request(&pf(2), 3 * MS, 10);
         s.on_request(&req(2, vlm_kind::NEXT_ROOM, vlm_flag::DISCARD), 4 * MS, 10);
-        assert!(s.on_result(Kind::NextRoom, ok(2, vlm_kind::NEXT_ROOM), 5 * MS, 10).is_empty());
+        assert!(
+            s.on_result(Kind::NextRoom, ok(2, vlm_kind::NEXT_ROOM), 5 * MS, 10)
+                .is_empty()
+        );
         assert_eq!((s.counters.prefetch_discards, s.held()), (2, 0));
         // Superseded by a newer query of the kind: the requester hears STALE for the old one.
         s.on_request(&pf(3), 6 * MS, 10);
@@ -453,8 +579,15 @@ mod tests {
         s.on_tick(2000 * MS);
         assert_eq!((s.counters.prefetch_expired, s.held()), (1, 0));
         // A commit for nothing.
-        let p = published(&s.on_request(&req(5, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT), 2001 * MS, 10));
-        assert_eq!((p[0].status, s.counters.commit_misses), (answer_status::STALE, 1));
+        let p = published(&s.on_request(
+            &req(5, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT),
+            2001 * MS,
+            10,
+        ));
+        assert_eq!(
+            (p[0].status, s.counters.commit_misses),
+            (answer_status::STALE, 1)
+        );
         assert_eq!(s.counters.prefetch_superseded, 1);
     }
 
@@ -464,8 +597,12 @@ mod tests {
         let mut r = req(1, vlm_kind::NEXT_ROOM, vlm_flag::PREFETCH);
         r.deadline_ms = 100;
         s.on_request(&r, 0, 10);
-        assert!(s.on_tick(200 * MS).is_empty(), "nobody waits for a prefetch");
-        let p = published(&s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT), 300 * MS, 10));
+        assert!(
+            s.on_tick(200 * MS).is_empty(),
+            "nobody waits for a prefetch"
+        );
+        let p =
+            published(&s.on_request(&req(1, vlm_kind::NEXT_ROOM, vlm_flag::COMMIT), 300 * MS, 10));
         assert_eq!(p[0].status, answer_status::TIMEOUT);
     }
 

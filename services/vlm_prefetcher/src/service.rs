@@ -11,9 +11,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::time::Duration;
 
-use ipc_types::{
-    Name, RgbImage, SceneGraph, Task, Text, VlmAnswer, VlmRequest, answer_status,
-};
+use ipc_types::{Name, RgbImage, SceneGraph, Task, Text, VlmAnswer, VlmRequest, answer_status};
 use seeker_runtime::ports::PortError;
 use seeker_runtime::{
     CallbackResult, ConfigError, Ctx, Executor, Publisher, Qos, Runtime, RuntimeError,
@@ -57,12 +55,18 @@ pub const ANSWER_LOG_FILE: &str = "vlm_answers.jsonl";
 
 /// QoS of `vlm/request` and `vlm/answer`: every requester and the service use these.
 pub fn request_qos() -> Qos {
-    Qos { buffer: 8, ..Qos::sized(MAX_CANDIDATES) }
+    Qos {
+        buffer: 8,
+        ..Qos::sized(MAX_CANDIDATES)
+    }
 }
 
 /// QoS of `vlm/answer`.
 pub fn answer_qos() -> Qos {
-    Qos { buffer: 8, ..Qos::default() }
+    Qos {
+        buffer: 8,
+        ..Qos::default()
+    }
 }
 
 /// Which backend answers.
@@ -128,7 +132,10 @@ impl Config {
             return Err(bad("frame_ring", "must be at least 1"));
         }
         if self.scheduling.default_deadline_ms == 0 || self.scheduling.prefetch_deadline_ms == 0 {
-            return Err(bad("scheduling.default_deadline_ms", "deadlines must be positive"));
+            return Err(bad(
+                "scheduling.default_deadline_ms",
+                "deadlines must be positive",
+            ));
         }
         let p = &self.prior;
         if !(p.distance_scale_m.is_finite() && p.distance_scale_m > 0.0) {
@@ -146,7 +153,10 @@ impl Config {
         if self.backend == BackendKind::Openai {
             let o = &self.openai;
             if !o.base_url.starts_with("http://") {
-                return Err(bad("openai.base_url", "must be an http:// URL (this build has no TLS)"));
+                return Err(bad(
+                    "openai.base_url",
+                    "must be an http:// URL (this build has no TLS)",
+                ));
             }
             if o.model.is_empty() {
                 return Err(bad("openai.model", "must name a model"));
@@ -261,7 +271,12 @@ pub fn answer_of(d: &Done) -> Answer {
     let kind = d.kind.wire();
     let mut a = match (&d.raw, &d.decision) {
         (Err(e), _) => Answer::failed(d.request_id, kind, error_status(e), e.to_string()),
-        (Ok(_), Some(Err(pe))) => Answer::failed(d.request_id, kind, answer_status::INVALID, format!("invalid answer: {pe}")),
+        (Ok(_), Some(Err(pe))) => Answer::failed(
+            d.request_id,
+            kind,
+            answer_status::INVALID,
+            format!("invalid answer: {pe}"),
+        ),
         (Ok(_), Some(Ok(dec))) => Answer {
             request_id: d.request_id,
             kind,
@@ -272,7 +287,12 @@ pub fn answer_of(d: &Done) -> Answer {
             reason: dec.reason.clone(),
             ..Answer::default()
         },
-        (Ok(_), None) => Answer::failed(d.request_id, kind, answer_status::INVALID, "answer not checked"),
+        (Ok(_), None) => Answer::failed(
+            d.request_id,
+            kind,
+            answer_status::INVALID,
+            "answer not checked",
+        ),
     };
     if let Ok(raw) = &d.raw {
         a.prompt_tokens = raw.prompt_tokens;
@@ -311,7 +331,12 @@ impl Service {
                     let (kind, id) = (q.kind, q.request.request_id);
                     if let Err(e) = self.workers.submit(q) {
                         self.inputs.worker_gone += 1;
-                        let failed = Answer::failed(id, kind.wire(), answer_status::BACKEND_ERROR, e.to_string());
+                        let failed = Answer::failed(
+                            id,
+                            kind.wire(),
+                            answer_status::BACKEND_ERROR,
+                            e.to_string(),
+                        );
                         let more = self.sched.on_result(kind, failed, now, self.scene.revision);
                         for m in more {
                             if let Action::Publish(ans) = m {
@@ -329,12 +354,22 @@ impl Service {
         let kind = r.kind().expect("the scheduler dispatches known kinds only");
         let options = Options::of(&r, &self.scene);
         let images = if self.wants_images {
-            ImageSources { bev: self.bev.as_ref(), frames: Some(&self.frames) }
+            ImageSources {
+                bev: self.bev.as_ref(),
+                frames: Some(&self.frames),
+            }
         } else {
             ImageSources::default()
         };
         let prompt = prompt::build(kind, &self.scene, &r, &options, self.max_time_s, images);
-        Query { kind, request: r, scene: self.scene.clone(), options, prompt, max_time_s: self.max_time_s }
+        Query {
+            kind,
+            request: r,
+            scene: self.scene.clone(),
+            options,
+            prompt,
+            max_time_s: self.max_time_s,
+        }
     }
 
     fn publish(&mut self, ctx: &mut Ctx, a: Answer) -> CallbackResult {
@@ -347,7 +382,13 @@ impl Service {
                 warn!(request_id = a.request_id, kind = a.kind, status = status_name(a.status), count = n, reason = %a.reason, "VLM answer not usable; requester falls back");
             }
         } else {
-            debug!(request_id = a.request_id, kind = a.kind, status = status_name(a.status), choice = a.choice, "answer");
+            debug!(
+                request_id = a.request_id,
+                kind = a.kind,
+                status = status_name(a.status),
+                choice = a.choice,
+                "answer"
+            );
         }
         let msg = VlmAnswer {
             header: ctx.header("none"),
@@ -373,17 +414,29 @@ impl Service {
         let now = self.now(ctx);
         self.acc.observe_time(now);
         for d in self.workers.finished() {
-            let (p, c) = d.raw.as_ref().map(|a| (a.prompt_tokens, a.completion_tokens)).unwrap_or((0, 0));
+            let (p, c) = d
+                .raw
+                .as_ref()
+                .map(|a| (a.prompt_tokens, a.completion_tokens))
+                .unwrap_or((0, 0));
             self.acc.record_call(d.kind, d.run_ms, p, c);
             if let Some(log) = &mut self.log
-                && let Err(e) = log.append(&Record::of(d.kind, d.fingerprint, d.request_id, &d.raw, d.run_ms))
+                && let Err(e) = log.append(&Record::of(
+                    d.kind,
+                    d.fingerprint,
+                    d.request_id,
+                    &d.raw,
+                    d.run_ms,
+                ))
             {
                 self.inputs.answer_log_errors += 1;
                 if self.inputs.answer_log_errors == 1 {
                     warn!(error = %e, "answer log not written; answers are still published");
                 }
             }
-            let actions = self.sched.on_result(d.kind, answer_of(&d), now, self.scene.revision);
+            let actions = self
+                .sched
+                .on_result(d.kind, answer_of(&d), now, self.scene.revision);
             self.apply(ctx, actions, now)?;
         }
         let actions = self.sched.on_tick(now);
@@ -394,7 +447,8 @@ impl Service {
         self.now(ctx);
         let h = s.header();
         let els = s.payload();
-        if (h.room_count + h.viewpoint_count + h.object_count + h.edge_count) as usize != els.len() {
+        if (h.room_count + h.viewpoint_count + h.object_count + h.edge_count) as usize != els.len()
+        {
             self.inputs.graph_count_mismatch += 1;
         }
         let scene = Scene::decode(h.revision, h.current_room, els);
@@ -406,7 +460,14 @@ impl Service {
 
     fn on_crop(&mut self, _ctx: &mut Ctx, s: &SliceSample<RgbImage>) -> CallbackResult {
         let h = s.header();
-        match Image::from_strided(h.header.seq, h.camera.width, h.camera.height, h.stride_bytes, s.payload(), u32::MAX) {
+        match Image::from_strided(
+            h.header.seq,
+            h.camera.width,
+            h.camera.height,
+            h.stride_bytes,
+            s.payload(),
+            u32::MAX,
+        ) {
             Ok(img) => self.bev = Some(img),
             Err(_) => self.inputs.images_refused += 1,
         }
@@ -415,7 +476,14 @@ impl Service {
 
     fn on_rgb(&mut self, _ctx: &mut Ctx, s: &SliceSample<RgbImage>) -> CallbackResult {
         let h = s.header();
-        match Image::from_strided(h.header.seq, h.camera.width, h.camera.height, h.stride_bytes, s.payload(), EGO_SIDE_PX) {
+        match Image::from_strided(
+            h.header.seq,
+            h.camera.width,
+            h.camera.height,
+            h.stride_bytes,
+            s.payload(),
+            EGO_SIDE_PX,
+        ) {
             Ok(img) => self.frames.push(img),
             Err(_) => self.inputs.images_refused += 1,
         }
@@ -423,7 +491,11 @@ impl Service {
     }
 
     fn on_task(&mut self, _ctx: &mut Ctx, t: &Task) -> CallbackResult {
-        self.max_time_s = if t.max_time_s.is_finite() { t.max_time_s.max(0.0) } else { 0.0 };
+        self.max_time_s = if t.max_time_s.is_finite() {
+            t.max_time_s.max(0.0)
+        } else {
+            0.0
+        };
         info!(episode = t.episode_id, target = %t.target, "task");
         Ok(())
     }
@@ -488,21 +560,45 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
     };
     let one = Qos::sized(1);
     let mut exec = Executor::new();
-    exec.on_slice(rt.slice_subscriber(VLM_REQUEST, request_qos())?, WaitMode::Block, Service::on_request)
-        .on_slice(rt.slice_subscriber(GRAPH_SCENE, one)?, WaitMode::Block, Service::on_scene)
-        .on_message(rt.subscriber(MISSION_TASK, one)?, Service::on_task)
-        .every("poll", Duration::from_millis(cfg.poll_period_ms), Service::on_poll);
+    exec.on_slice(
+        rt.slice_subscriber(VLM_REQUEST, request_qos())?,
+        WaitMode::Block,
+        Service::on_request,
+    )
+    .on_slice(
+        rt.slice_subscriber(GRAPH_SCENE, one)?,
+        WaitMode::Block,
+        Service::on_scene,
+    )
+    .on_message(rt.subscriber(MISSION_TASK, one)?, Service::on_task)
+    .every(
+        "poll",
+        Duration::from_millis(cfg.poll_period_ms),
+        Service::on_poll,
+    );
     if wants_images {
-        exec.on_slice(rt.slice_subscriber(MAP_CROP, one)?, WaitMode::Block, Service::on_crop)
-            .on_slice(rt.slice_subscriber(SENSOR_RGB, one)?, WaitMode::Block, Service::on_rgb);
+        exec.on_slice(
+            rt.slice_subscriber(MAP_CROP, one)?,
+            WaitMode::Block,
+            Service::on_crop,
+        )
+        .on_slice(
+            rt.slice_subscriber(SENSOR_RGB, one)?,
+            WaitMode::Block,
+            Service::on_rgb,
+        );
     }
     info!(backend, images = wants_images, "vlm_prefetcher starting");
     let reason = exec.run(rt, &mut state)?;
     let summary = state.summary();
     if let Some(dir) = &out {
         let path = dir.join(SUMMARY_FILE);
-        let written = std::fs::create_dir_all(dir)
-            .and_then(|()| std::fs::write(&path, serde_json::to_vec_pretty(&summary).unwrap_or_default()));
+        let written = std::fs::create_dir_all(dir).and_then(|()| {
+            std::fs::write(
+                &path,
+                serde_json::to_vec_pretty(&summary).unwrap_or_default(),
+            )
+        });
         match written {
             Ok(()) => info!(path = %path.display(), "VLM summary written"),
             Err(e) => warn!(error = %e, path = %path.display(), "VLM summary not written"),
@@ -510,14 +606,22 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
     }
     let Service { workers, sched, .. } = state;
     workers.shutdown(Duration::from_millis(500));
-    info!(requests = sched.counters.requests, timeouts = sched.counters.timeouts, busy = sched.counters.busy, "vlm_prefetcher stopped");
+    info!(
+        requests = sched.counters.requests,
+        timeouts = sched.counters.timeouts,
+        busy = sched.counters.busy,
+        "vlm_prefetcher stopped"
+    );
     Ok((reason, summary))
 }
 
 /// Entry point of `seeker service vlm_prefetcher`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args.config.as_deref().unwrap_or_else(|| Path::new("<defaults>"));
+    let file = args
+        .config
+        .as_deref()
+        .unwrap_or_else(|| Path::new("<defaults>"));
     cfg.validate(file)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
     Ok(run(rt, &cfg)?.0)
@@ -549,31 +653,75 @@ mod tests {
         for (text, key) in [
             ("poll_period_ms = 0", "poll_period_ms"),
             ("frame_ring = 0", "frame_ring"),
-            ("[prior]\nverify_min_context = 2.0", "prior.verify_min_context"),
-            ("backend = \"openai\"\n[openai]\nbase_url = \"https://x\"", "openai.base_url"),
+            (
+                "[prior]\nverify_min_context = 2.0",
+                "prior.verify_min_context",
+            ),
+            (
+                "backend = \"openai\"\n[openai]\nbase_url = \"https://x\"",
+                "openai.base_url",
+            ),
         ] {
             match parse(text) {
                 Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),
                 other => panic!("{text}: {other:?}"),
             }
         }
-        assert!(matches!(parse("backend = \"gpt\""), Err(ConfigError::Key { .. })));
-        assert!(matches!(parse("[openai]\napi_key = \"sk\""), Err(ConfigError::Key { .. })));
+        assert!(matches!(
+            parse("backend = \"gpt\""),
+            Err(ConfigError::Key { .. })
+        ));
+        assert!(matches!(
+            parse("[openai]\napi_key = \"sk\""),
+            Err(ConfigError::Key { .. })
+        ));
     }
 
     #[test]
     fn finished_queries_map_to_statuses() {
-        let done = |raw, decision| Done { kind: Kind::SelectCandidate, request_id: 4, fingerprint: 0, raw, decision, run_ms: 1.0, backend: "x".into() };
-        let ok = crate::backend::RawAnswer { text: "<id_1>".into(), prompt_tokens: 9, completion_tokens: 1 };
-        let a = answer_of(&done(Ok(ok.clone()), Some(Ok(crate::parse::Decision { choice: 1, pixel: None, reason: String::new(), confidence: None }))));
-        assert_eq!((a.status, a.choice, a.prompt_tokens), (answer_status::OK, 1, 9));
+        let done = |raw, decision| Done {
+            kind: Kind::SelectCandidate,
+            request_id: 4,
+            fingerprint: 0,
+            raw,
+            decision,
+            run_ms: 1.0,
+            backend: "x".into(),
+        };
+        let ok = crate::backend::RawAnswer {
+            text: "<id_1>".into(),
+            prompt_tokens: 9,
+            completion_tokens: 1,
+        };
+        let a = answer_of(&done(
+            Ok(ok.clone()),
+            Some(Ok(crate::parse::Decision {
+                choice: 1,
+                pixel: None,
+                reason: String::new(),
+                confidence: None,
+            })),
+        ));
+        assert_eq!(
+            (a.status, a.choice, a.prompt_tokens),
+            (answer_status::OK, 1, 9)
+        );
         let a = answer_of(&done(Ok(ok), Some(Err(ParseError::IdNotOffered(7)))));
-        assert_eq!((a.status, a.choice, a.prompt_tokens), (answer_status::INVALID, -1, 9));
+        assert_eq!(
+            (a.status, a.choice, a.prompt_tokens),
+            (answer_status::INVALID, -1, 9)
+        );
         assert!(a.reason.contains("<id_7>"));
         for (e, s) in [
             (BackendError::Timeout(5), answer_status::TIMEOUT),
             (BackendError::Http(500), answer_status::BACKEND_ERROR),
-            (BackendError::Unsupported { backend: "prior", kind: "pixel_goal" }, answer_status::UNSUPPORTED),
+            (
+                BackendError::Unsupported {
+                    backend: "prior",
+                    kind: "pixel_goal",
+                },
+                answer_status::UNSUPPORTED,
+            ),
         ] {
             assert_eq!(answer_of(&done(Err(e), None)).status, s);
         }

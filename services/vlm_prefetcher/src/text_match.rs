@@ -76,7 +76,13 @@ pub fn normalise(s: &str) -> String {
     let lower: String = s
         .trim()
         .chars()
-        .map(|c| if c == '_' || c == '-' { ' ' } else { c.to_ascii_lowercase() })
+        .map(|c| {
+            if c == '_' || c == '-' {
+                ' '
+            } else {
+                c.to_ascii_lowercase()
+            }
+        })
         .collect();
     let mut words: Vec<String> = lower.split_whitespace().map(str::to_owned).collect();
     if let Some(last) = words.last_mut() {
@@ -222,7 +228,11 @@ mod tests {
 
     fn matcher() -> Matcher {
         let stats = Stats::builtin();
-        let cats: Vec<String> = stats.categories.iter().map(|c| c.category.clone()).collect();
+        let cats: Vec<String> = stats
+            .categories
+            .iter()
+            .map(|c| c.category.clone())
+            .collect();
         Matcher::new(&cats)
     }
 

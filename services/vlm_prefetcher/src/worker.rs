@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -77,23 +77,27 @@ impl Workers {
             jobs.push(tx);
             handles.push(h);
         }
-        Ok(Self { jobs, results, handles, stop })
+        Ok(Self {
+            jobs,
+            results,
+            handles,
+            stop,
+        })
     }
 
     /// Hands `q` to its kind's worker.
     pub fn submit(&self, q: Query) -> Result<(), WorkerError> {
         let kind = q.kind;
-        self.jobs[kind.index()].send(q).map_err(|_| WorkerError::Gone(kind.name()))
+        self.jobs[kind.index()]
+            .send(q)
+            .map_err(|_| WorkerError::Gone(kind.name()))
     }
 
     /// Results finished since the last call.
     pub fn finished(&self) -> Vec<Done> {
         let mut out = Vec::new();
-        loop {
-            match self.results.try_recv() {
-                Ok(d) => out.push(d),
-                Err(TryRecvError::Empty | TryRecvError::Disconnected) => break,
-            }
+        while let Ok(d) = self.results.try_recv() {
+            out.push(d);
         }
         out
     }
@@ -125,7 +129,10 @@ pub fn run_one(backend: &mut dyn Backend, q: &Query, clock: &RunClock) -> Done {
     let t0 = clock.now_ns();
     let raw = backend.answer(q);
     let run_ms = clock.now_ns().saturating_sub(t0) as f64 / 1e6;
-    let decision = raw.as_ref().ok().map(|a| parse(q.kind, &a.text, &q.options));
+    let decision = raw
+        .as_ref()
+        .ok()
+        .map(|a| parse(q.kind, &a.text, &q.options));
     Done {
         kind: q.kind,
         request_id: q.request.request_id,
@@ -156,16 +163,26 @@ mod tests {
         }
         fn answer(&mut self, _q: &Query) -> Result<RawAnswer, BackendError> {
             std::thread::sleep(self.delay);
-            Ok(RawAnswer { text: self.text.into(), ..RawAnswer::default() })
+            Ok(RawAnswer {
+                text: self.text.into(),
+                ..RawAnswer::default()
+            })
         }
     }
 
     fn query(kind: Kind, id: u64) -> Query {
         Query {
             kind,
-            request: Request { request_id: id, kind_wire: kind.wire(), ..Request::default() },
+            request: Request {
+                request_id: id,
+                kind_wire: kind.wire(),
+                ..Request::default()
+            },
             scene: Arc::new(Scene::default()),
-            options: Options { candidate_ids: vec![0, 1], ..Options::default() },
+            options: Options {
+                candidate_ids: vec![0, 1],
+                ..Options::default()
+            },
             prompt: Prompt::default(),
             max_time_s: 0.0,
         }
@@ -178,7 +195,11 @@ mod tests {
             |k| {
                 Box::new(Fixed {
                     text: if k == Kind::NextRoom { "{}" } else { "<id_1>" },
-                    delay: if k == Kind::NextRoom { Duration::from_millis(400) } else { Duration::ZERO },
+                    delay: if k == Kind::NextRoom {
+                        Duration::from_millis(400)
+                    } else {
+                        Duration::ZERO
+                    },
                 })
             },
             RunClock::Wall,
@@ -192,7 +213,10 @@ mod tests {
         assert_eq!(first.decision.unwrap().unwrap().choice, 1);
         let second = w.wait(Duration::from_secs(5)).unwrap();
         assert_eq!(second.request_id, 1);
-        assert!(matches!(second.decision, Some(Err(ParseError::Field("final_answer")))));
+        assert!(matches!(
+            second.decision,
+            Some(Err(ParseError::Field("final_answer")))
+        ));
         assert!(second.run_ms >= 350.0, "{}", second.run_ms);
         let started = Instant::now();
         w.shutdown(Duration::from_millis(200));

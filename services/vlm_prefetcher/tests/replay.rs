@@ -4,7 +4,9 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use ipc_types::{Name, SceneElement, VlmCandidate, answer_status, candidate_kind, scene_flag, scene_kind};
+use ipc_types::{
+    Name, SceneElement, VlmCandidate, answer_status, candidate_kind, scene_flag, scene_kind,
+};
 use seeker_vlm_prefetcher::answer_log::{AnswerLog, Record, read};
 use seeker_vlm_prefetcher::backend::prior::{PriorBackend, PriorConfig, Reasoner};
 use seeker_vlm_prefetcher::backend::replay::ReplayBackend;
@@ -17,16 +19,37 @@ use seeker_vlm_prefetcher::service::answer_of;
 use seeker_vlm_prefetcher::worker::run_one;
 
 fn scene() -> Arc<Scene> {
-    let room = |id, flags, x: f32| SceneElement { kind: scene_kind::ROOM, id, flags, label: Name::new("unknown"), center_m: [x, 0.0, 0.0], min_m: [x - 2.0, -2.0, 0.0], max_m: [x + 2.0, 2.0, 0.0], ..SceneElement::default() };
-    let obj = |id, parent, label: &str, x| SceneElement { kind: scene_kind::OBJECT, id, parent, label: Name::new(label), confidence: 0.8, center_m: [x, 0.0, 0.5], ..SceneElement::default() };
-    Arc::new(Scene::decode(1, 1, &[
-        room(1, scene_flag::EXPLORED, 0.0),
-        room(2, 0, 4.0),
-        room(3, 0, 8.0),
-        obj(10, 2, "bed", 4.0),
-        obj(11, 3, "toilet", 8.0),
-        obj(12, 3, "sink", 8.5),
-    ]))
+    let room = |id, flags, x: f32| SceneElement {
+        kind: scene_kind::ROOM,
+        id,
+        flags,
+        label: Name::new("unknown"),
+        center_m: [x, 0.0, 0.0],
+        min_m: [x - 2.0, -2.0, 0.0],
+        max_m: [x + 2.0, 2.0, 0.0],
+        ..SceneElement::default()
+    };
+    let obj = |id, parent, label: &str, x| SceneElement {
+        kind: scene_kind::OBJECT,
+        id,
+        parent,
+        label: Name::new(label),
+        confidence: 0.8,
+        center_m: [x, 0.0, 0.5],
+        ..SceneElement::default()
+    };
+    Arc::new(Scene::decode(
+        1,
+        1,
+        &[
+            room(1, scene_flag::EXPLORED, 0.0),
+            room(2, 0, 4.0),
+            room(3, 0, 8.0),
+            obj(10, 2, "bed", 4.0),
+            obj(11, 3, "toilet", 8.0),
+            obj(12, 3, "sink", 8.5),
+        ],
+    ))
 }
 
 /// A varied sequence of queries (kinds, targets, subjects).
@@ -53,25 +76,57 @@ fn queries() -> Vec<Query> {
             subject_id: subject,
             current_room: 1,
             candidates: vec![
-                VlmCandidate { id: 0, kind: candidate_kind::FRONTIER, x_m: 4.0, ..VlmCandidate::default() },
-                VlmCandidate { id: 1, kind: candidate_kind::FRONTIER, x_m: 8.0, ..VlmCandidate::default() },
+                VlmCandidate {
+                    id: 0,
+                    kind: candidate_kind::FRONTIER,
+                    x_m: 4.0,
+                    ..VlmCandidate::default()
+                },
+                VlmCandidate {
+                    id: 1,
+                    kind: candidate_kind::FRONTIER,
+                    x_m: 8.0,
+                    ..VlmCandidate::default()
+                },
             ],
             ..Request::default()
         };
         let options = Options::of(&request, &scene);
-        let prompt: Prompt = prompt::build(kind, &scene, &request, &options, 0.0, ImageSources::default());
-        out.push(Query { kind, request, scene: scene.clone(), options, prompt, max_time_s: 0.0 });
+        let prompt: Prompt = prompt::build(
+            kind,
+            &scene,
+            &request,
+            &options,
+            0.0,
+            ImageSources::default(),
+        );
+        out.push(Query {
+            kind,
+            request,
+            scene: scene.clone(),
+            options,
+            prompt,
+            max_time_s: 0.0,
+        });
     }
     out
 }
 
 fn replay(log: &[Record]) -> Vec<Answer> {
-    let mut backends: Vec<ReplayBackend> = Kind::ALL.iter().map(|k| ReplayBackend::new(log, *k, true)).collect();
-    queries().iter().map(|q| answer_of(&run_one(&mut backends[q.kind.index()], q, &RunClock::Wall))).collect()
+    let mut backends: Vec<ReplayBackend> = Kind::ALL
+        .iter()
+        .map(|k| ReplayBackend::new(log, *k, true))
+        .collect();
+    queries()
+        .iter()
+        .map(|q| answer_of(&run_one(&mut backends[q.kind.index()], q, &RunClock::Wall)))
+        .collect()
 }
 
 fn essentials(a: &[Answer]) -> Vec<(u64, u32, i32, String)> {
-    a.iter().map(|a| (a.request_id, a.status, a.choice, a.reason.clone())).collect()
+    a.iter()
+        .map(|a| (a.request_id, a.status, a.choice, a.reason.clone()))
+        .collect()
 }
 
 #[test]
@@ -81,12 +136,30 @@ fn two_replays_of_one_log_give_the_recorded_answers_in_order() {
     let _ = std::fs::remove_file(&path);
     let reasoner = Arc::new(Reasoner::builtin());
     let stop = Arc::new(AtomicBool::new(false));
-    let mut prior: Vec<PriorBackend> = Kind::ALL.iter().map(|k| PriorBackend::new(reasoner.clone(), PriorConfig::default(), k.wire() as u64, RunClock::Wall, stop.clone())).collect();
+    let mut prior: Vec<PriorBackend> = Kind::ALL
+        .iter()
+        .map(|k| {
+            PriorBackend::new(
+                reasoner.clone(),
+                PriorConfig::default(),
+                k.wire() as u64,
+                RunClock::Wall,
+                stop.clone(),
+            )
+        })
+        .collect();
     let mut log = AnswerLog::open(&path).unwrap();
     let mut original = Vec::new();
     for q in queries() {
         let d = run_one(&mut prior[q.kind.index()], &q, &RunClock::Wall);
-        log.append(&Record::of(d.kind, d.fingerprint, d.request_id, &d.raw, d.run_ms)).unwrap();
+        log.append(&Record::of(
+            d.kind,
+            d.fingerprint,
+            d.request_id,
+            &d.raw,
+            d.run_ms,
+        ))
+        .unwrap();
         original.push(answer_of(&d));
     }
     drop(log);
@@ -94,7 +167,11 @@ fn two_replays_of_one_log_give_the_recorded_answers_in_order() {
     assert_eq!(records.len(), 8);
     let (a, b) = (replay(&records), replay(&records));
     assert_eq!(essentials(&a), essentials(&b));
-    let strip = |v: Vec<(u64, u32, i32, String)>| v.into_iter().map(|(i, s, c, _)| (i, s, c)).collect::<Vec<_>>();
+    let strip = |v: Vec<(u64, u32, i32, String)>| {
+        v.into_iter()
+            .map(|(i, s, c, _)| (i, s, c))
+            .collect::<Vec<_>>()
+    };
     let orig = strip(essentials(&original));
     let rep = strip(essentials(&a));
     // The recorded failure (pixel goals on the prior) replays as a failure, the rest exactly.
@@ -105,7 +182,10 @@ fn two_replays_of_one_log_give_the_recorded_answers_in_order() {
             assert_eq!(o, r);
         }
     }
-    assert!(a.iter().filter(|x| x.status == answer_status::OK).count() >= 6, "{a:?}");
+    assert!(
+        a.iter().filter(|x| x.status == answer_status::OK).count() >= 6,
+        "{a:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

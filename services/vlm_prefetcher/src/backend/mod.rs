@@ -25,7 +25,10 @@ pub struct RawAnswer {
 pub enum BackendError {
     /// The backend cannot answer this kind.
     #[error("{backend} cannot answer {kind} queries")]
-    Unsupported { backend: &'static str, kind: &'static str },
+    Unsupported {
+        backend: &'static str,
+        kind: &'static str,
+    },
     /// No answer within the backend's timeout.
     #[error("no answer within {0} ms")]
     Timeout(u64),

@@ -130,11 +130,16 @@ impl OpenAiBackend {
     }
 
     fn call_once(&self, body: &str) -> Result<RawAnswer, BackendError> {
-        let mut req = self.agent.post(&self.url).header("Content-Type", "application/json");
+        let mut req = self
+            .agent
+            .post(&self.url)
+            .header("Content-Type", "application/json");
         if let Some(k) = &self.key.0 {
             req = req.header("Authorization", format!("Bearer {k}"));
         }
-        let mut resp = req.send(body).map_err(|e| map_error(e, self.cfg.timeout_ms))?;
+        let mut resp = req
+            .send(body)
+            .map_err(|e| map_error(e, self.cfg.timeout_ms))?;
         let status = resp.status().as_u16();
         let text = resp
             .body_mut()
@@ -156,31 +161,60 @@ fn map_error(e: ureq::Error, timeout_ms: u64) -> BackendError {
     match e {
         ureq::Error::Timeout(_) => BackendError::Timeout(timeout_ms),
         ureq::Error::StatusCode(s) => BackendError::Http(s),
-        ureq::Error::Io(io) if io.kind() == std::io::ErrorKind::TimedOut || io.kind() == std::io::ErrorKind::WouldBlock => {
+        ureq::Error::Io(io)
+            if io.kind() == std::io::ErrorKind::TimedOut
+                || io.kind() == std::io::ErrorKind::WouldBlock =>
+        {
             BackendError::Timeout(timeout_ms)
         }
-        ureq::Error::Io(io) if matches!(io.kind(), std::io::ErrorKind::ConnectionRefused | std::io::ErrorKind::ConnectionReset | std::io::ErrorKind::NotConnected) => {
+        ureq::Error::Io(io)
+            if matches!(
+                io.kind(),
+                std::io::ErrorKind::ConnectionRefused
+                    | std::io::ErrorKind::ConnectionReset
+                    | std::io::ErrorKind::NotConnected
+            ) =>
+        {
             BackendError::Connect(io.kind().to_string())
         }
-        ureq::Error::ConnectionFailed | ureq::Error::HostNotFound => BackendError::Connect(e.to_string()),
+        ureq::Error::ConnectionFailed | ureq::Error::HostNotFound => {
+            BackendError::Connect(e.to_string())
+        }
         other => BackendError::BadResponse(other.to_string()),
     }
 }
 
 /// The message text and token usage of a chat-completions response body.
 pub fn parse_completion(body: &str) -> Result<RawAnswer, BackendError> {
-    let v: Value = serde_json::from_str(body).map_err(|e| BackendError::BadResponse(format!("not JSON: {e}")))?;
-    let msg = v.pointer("/choices/0/message").ok_or_else(|| BackendError::BadResponse("no choices[0].message".into()))?;
+    let v: Value = serde_json::from_str(body)
+        .map_err(|e| BackendError::BadResponse(format!("not JSON: {e}")))?;
+    let msg = v
+        .pointer("/choices/0/message")
+        .ok_or_else(|| BackendError::BadResponse("no choices[0].message".into()))?;
     let text = match msg.get("content") {
         Some(Value::String(s)) => s.clone(),
         // Content parts: concatenate the text parts.
-        Some(Value::Array(parts)) => parts.iter().filter_map(|p| p.get("text").and_then(Value::as_str)).collect::<Vec<_>>().join(""),
+        Some(Value::Array(parts)) => parts
+            .iter()
+            .filter_map(|p| p.get("text").and_then(Value::as_str))
+            .collect::<Vec<_>>()
+            .join(""),
         _ => match msg.get("refusal").and_then(Value::as_str) {
-            Some(r) => return Err(BackendError::BadResponse(format!("refused: {}", r.chars().take(80).collect::<String>()))),
+            Some(r) => {
+                return Err(BackendError::BadResponse(format!(
+                    "refused: {}",
+                    r.chars().take(80).collect::<String>()
+                )));
+            }
             None => return Err(BackendError::BadResponse("message has no content".into())),
         },
     };
-    let tokens = |k: &str| v.pointer(&format!("/usage/{k}")).and_then(Value::as_u64).unwrap_or(0).min(u32::MAX as u64) as u32;
+    let tokens = |k: &str| {
+        v.pointer(&format!("/usage/{k}"))
+            .and_then(Value::as_u64)
+            .unwrap_or(0)
+            .min(u32::MAX as u64) as u32
+    };
     Ok(RawAnswer {
         text,
         prompt_tokens: tokens("prompt_tokens"),
@@ -207,7 +241,9 @@ impl Backend for OpenAiBackend {
 
     fn answer(&mut self, q: &Query) -> Result<RawAnswer, BackendError> {
         if q.kind == Kind::PixelGoal && q.prompt.images.is_empty() {
-            return Err(BackendError::BadResponse("no camera frame to ask about".into()));
+            return Err(BackendError::BadResponse(
+                "no camera frame to ask about".into(),
+            ));
         }
         let body = self.body(q).to_string();
         let mut attempt = 0;
@@ -215,7 +251,12 @@ impl Backend for OpenAiBackend {
             let started = Instant::now();
             match self.call_once(&body) {
                 Ok(a) => {
-                    debug!(kind = q.kind.name(), ms = started.elapsed().as_millis() as u64, prompt_tokens = a.prompt_tokens, "answer");
+                    debug!(
+                        kind = q.kind.name(),
+                        ms = started.elapsed().as_millis() as u64,
+                        prompt_tokens = a.prompt_tokens,
+                        "answer"
+                    );
                     return Ok(a);
                 }
                 Err(e) if retryable(&e) && attempt < self.cfg.retries => {
@@ -236,11 +277,24 @@ mod tests {
     #[test]
     fn completions_give_their_text_and_usage_and_malformed_bodies_are_errors() {
         let a = parse_completion(r#"{"choices":[{"message":{"role":"assistant","content":"<id_3>"}}],"usage":{"prompt_tokens":812,"completion_tokens":4}}"#).unwrap();
-        assert_eq!((a.text.as_str(), a.prompt_tokens, a.completion_tokens), ("<id_3>", 812, 4));
+        assert_eq!(
+            (a.text.as_str(), a.prompt_tokens, a.completion_tokens),
+            ("<id_3>", 812, 4)
+        );
         let parts = parse_completion(r#"{"choices":[{"message":{"content":[{"type":"text","text":"12, "},{"type":"text","text":"34"}]}}]}"#).unwrap();
         assert_eq!((parts.text.as_str(), parts.prompt_tokens), ("12, 34", 0));
-        for body in ["", "<html>502</html>", "{\"choices\": []}", "{\"choices\":[{\"message\":{}}]}", "{\"choices\":[{\"message\":{\"content\":\"x\"}}", "{\"choices\":[{\"message\":{\"content\":null,\"refusal\":\"no\"}}]}"] {
-            assert!(matches!(parse_completion(body), Err(BackendError::BadResponse(_))), "{body:?}");
+        for body in [
+            "",
+            "<html>502</html>",
+            "{\"choices\": []}",
+            "{\"choices\":[{\"message\":{}}]}",
+            "{\"choices\":[{\"message\":{\"content\":\"x\"}}",
+            "{\"choices\":[{\"message\":{\"content\":null,\"refusal\":\"no\"}}]}",
+        ] {
+            assert!(
+                matches!(parse_completion(body), Err(BackendError::BadResponse(_))),
+                "{body:?}"
+            );
         }
     }
 

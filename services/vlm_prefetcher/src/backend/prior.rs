@@ -93,7 +93,11 @@ impl Reasoner {
         }
         let sum: f64 = column_total.iter().sum::<f64>().max(1.0);
         let type_prior = column_total.map(|t| t / sum);
-        let names: Vec<String> = stats.categories.iter().map(|c| c.category.clone()).collect();
+        let names: Vec<String> = stats
+            .categories
+            .iter()
+            .map(|c| c.category.clone())
+            .collect();
         Self {
             matcher: Matcher::new(&names),
             vocabulary: stats.categories.len().max(1) as f64,
@@ -125,21 +129,28 @@ impl Reasoner {
         };
         let c = &self.stats.categories[m.index];
         let mut w = [0.0; N_TYPES];
-        for r in 0..N_TYPES {
-            w[r] = (c.votes[r] as f64 + 0.5) / self.column_total[r].max(1.0);
+        for ((x, votes), total) in w.iter_mut().zip(c.votes).zip(self.column_total) {
+            *x = (votes as f64 + 0.5) / total.max(1.0);
         }
         let s: f64 = w.iter().sum();
         w.map(|x| x / s)
     }
 
     /// P(room type | labels seen, graph category with its confidence).
-    pub fn room_types<'a>(&self, labels: impl Iterator<Item = &'a str>, graph_label: &str, graph_conf: f32) -> TypeDist {
+    pub fn room_types<'a>(
+        &self,
+        labels: impl Iterator<Item = &'a str>,
+        graph_label: &str,
+        graph_conf: f32,
+    ) -> TypeDist {
         let mut logp = self.type_prior.map(|p| p.max(1e-12).ln());
         for label in labels.take(40) {
-            let Some(m) = self.matcher.find(label) else { continue };
+            let Some(m) = self.matcher.find(label) else {
+                continue;
+            };
             let c = &self.stats.categories[m.index];
-            for r in 0..N_TYPES {
-                logp[r] += ((c.votes[r] as f64 + 1.0) / (self.column_total[r] + self.vocabulary)).ln();
+            for ((l, votes), total) in logp.iter_mut().zip(c.votes).zip(self.column_total) {
+                *l += ((votes as f64 + 1.0) / (total + self.vocabulary)).ln();
             }
         }
         let max = logp.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
@@ -167,16 +178,31 @@ impl Reasoner {
 
     fn room_dist(&self, scene: &Scene, room: &Room, except: Option<u32>) -> TypeDist {
         self.room_types(
-            scene.objects_in(room.id).filter(|o| Some(o.id) != except && !o.rejected).map(|o| o.label.as_str()),
+            scene
+                .objects_in(room.id)
+                .filter(|o| Some(o.id) != except && !o.rejected)
+                .map(|o| o.label.as_str()),
             &room.label,
             room.confidence,
         )
     }
 
     /// A room's semantic score for the target and a phrase saying why.
-    pub fn room_score(&self, scene: &Scene, room: &Room, target: &str, affinity: &TypeDist) -> (f64, String) {
-        if let Some(o) = scene.objects_in(room.id).find(|o| !o.rejected && self.matcher.same(&o.label, target)) {
-            return (0.95, format!("a {} (object {}) was already seen there", o.label, o.id));
+    pub fn room_score(
+        &self,
+        scene: &Scene,
+        room: &Room,
+        target: &str,
+        affinity: &TypeDist,
+    ) -> (f64, String) {
+        if let Some(o) = scene
+            .objects_in(room.id)
+            .find(|o| !o.rejected && self.matcher.same(&o.label, target))
+        {
+            return (
+                0.95,
+                format!("a {} (object {}) was already seen there", o.label, o.id),
+            );
         }
         let p = self.room_dist(scene, room, None);
         let score: f64 = p.iter().zip(affinity).map(|(a, b)| a * b).sum();
@@ -202,9 +228,18 @@ pub struct PriorBackend {
 
 impl PriorBackend {
     /// A backend for one worker; `salt` separates the latency streams of the workers.
-    pub fn new(reasoner: Arc<Reasoner>, cfg: PriorConfig, salt: u64, clock: RunClock, stop: Arc<AtomicBool>) -> Self {
+    pub fn new(
+        reasoner: Arc<Reasoner>,
+        cfg: PriorConfig,
+        salt: u64,
+        clock: RunClock,
+        stop: Arc<AtomicBool>,
+    ) -> Self {
         Self {
-            latency: LatencySampler::new(cfg.latency, cfg.seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15)),
+            latency: LatencySampler::new(
+                cfg.latency,
+                cfg.seed ^ salt.wrapping_mul(0x9e37_79b9_7f4a_7c15),
+            ),
             reasoner,
             cfg,
             clock,
@@ -219,7 +254,10 @@ fn match_note(reasoner: &Reasoner, target: &str) -> (Option<Match>, String) {
             let note = m.describe(target);
             (Some(m), note)
         }
-        None => (None, format!("'{target}' matches no table category; room priors are uniform")),
+        None => (
+            None,
+            format!("'{target}' matches no table category; room priors are uniform"),
+        ),
     }
 }
 
@@ -243,12 +281,18 @@ impl Backend for PriorBackend {
 }
 
 /// The reasoner's answer to `q`, as model text.
-pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<String, BackendError> {
+pub fn answer_text(
+    reasoner: &Reasoner,
+    cfg: &PriorConfig,
+    q: &Query,
+) -> Result<String, BackendError> {
     let (target_match, note) = match_note(reasoner, &q.request.target);
     let affinity = reasoner.target_affinity(target_match.as_ref());
     let scene = &q.scene;
     let r = &q.request;
-    let utility = |score: f64, d: f32| score / (1.0 + d.max(0.0) as f64 / cfg.distance_scale_m.max(0.1) as f64);
+    let utility = |score: f64, d: f32| {
+        score / (1.0 + d.max(0.0) as f64 / cfg.distance_scale_m.max(0.1) as f64)
+    };
     let v = match q.kind {
         Kind::NextRoom => {
             let mut scored: Vec<(u32, f64, String)> = q
@@ -260,7 +304,14 @@ pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<
                     let (s, why) = reasoner.room_score(scene, room, &r.target, &affinity);
                     let d = room_distance(scene, r, room, q.max_time_s);
                     let u = utility(s, d.penalized_m);
-                    (room.id, u, format!("room {}: {why}, score {s:.3}, distance {:.1} m, utility {u:.3}", room.id, d.penalized_m))
+                    (
+                        room.id,
+                        u,
+                        format!(
+                            "room {}: {why}, score {s:.3}, distance {:.1} m, utility {u:.3}",
+                            room.id, d.penalized_m
+                        ),
+                    )
                 })
                 .collect();
             scored.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
@@ -270,20 +321,36 @@ pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<
                     let total: f64 = scored.iter().map(|s| s.1).sum::<f64>().max(1e-12);
                     json!({"steps": steps.join("; "), "final_answer": id, "reason": format!("{why}; {note}"), "confidence": (u / total).min(1.0)})
                 }
-                None => json!({"steps": "", "final_answer": null, "reason": "no partially explored room to choose"}),
+                None => {
+                    json!({"steps": "", "final_answer": null, "reason": "no partially explored room to choose"})
+                }
             }
         }
         Kind::EarlyStop => {
-            let current = if r.current_room != 0 { r.current_room } else { scene.current_room };
+            let current = if r.current_room != 0 {
+                r.current_room
+            } else {
+                scene.current_room
+            };
             match (scene.room(r.subject_id), scene.room(current)) {
                 (Some(new), cur) => {
                     let (s_new, why_new) = reasoner.room_score(scene, new, &r.target, &affinity);
-                    let u_new = utility(s_new, room_distance(scene, r, new, q.max_time_s).penalized_m);
+                    let u_new = utility(
+                        s_new,
+                        room_distance(scene, r, new, q.max_time_s).penalized_m,
+                    );
                     let (u_cur, why_cur) = match cur {
                         Some(c) if !c.explored => {
                             let (s, why) = reasoner.room_score(scene, c, &r.target, &affinity);
-                            let share = if c.true_frontier { 1.0 } else { cfg.inner_frontier_share as f64 };
-                            (s * share, format!("{why}, {:.0} % of it left to gain", share * 100.0))
+                            let share = if c.true_frontier {
+                                1.0
+                            } else {
+                                cfg.inner_frontier_share as f64
+                            };
+                            (
+                                s * share,
+                                format!("{why}, {:.0} % of it left to gain", share * 100.0),
+                            )
                         }
                         _ => (0.0, "the current room is explored".to_owned()),
                     };
@@ -295,7 +362,9 @@ pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<
                         "confidence": (u_new.max(u_cur) / (u_new + u_cur).max(1e-12)),
                     })
                 }
-                (None, _) => json!({"steps": "", "final_answer": "stay", "reason": format!("room {} is not in the scene graph", r.subject_id)}),
+                (None, _) => {
+                    json!({"steps": "", "final_answer": "stay", "reason": format!("room {} is not in the scene graph", r.subject_id)})
+                }
             }
         }
         Kind::VerifyTarget => verify(reasoner, cfg, q, target_match.as_ref(), &affinity, &note),
@@ -307,7 +376,10 @@ pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<
                     candidate_kind::TARGET => match scene.object(c.ref_id) {
                         Some(o) if o.verified => (1.0, format!("verified {}", o.label)),
                         Some(o) if o.rejected => (0.0, format!("rejected {}", o.label)),
-                        Some(o) if reasoner.matcher.same(&o.label, &r.target) => (0.6 + 0.3 * o.confidence.clamp(0.0, 1.0) as f64, format!("unverified {} ({:.2})", o.label, o.confidence)),
+                        Some(o) if reasoner.matcher.same(&o.label, &r.target) => (
+                            0.6 + 0.3 * o.confidence.clamp(0.0, 1.0) as f64,
+                            format!("unverified {} ({:.2})", o.label, o.confidence),
+                        ),
                         Some(o) => (0.05, format!("a {}, not the target", o.label)),
                         None => (0.3, "a target hypothesis not in the scene graph".to_owned()),
                     },
@@ -321,17 +393,30 @@ pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<
                             let f = if room.explored { 0.3 } else { 1.0 };
                             (s * f, format!("borders room {} ({why})", room.id))
                         }
-                        None => (affinity.iter().zip(reasoner.type_prior).map(|(a, b)| a * b).sum(), "no room known there".to_owned()),
+                        None => (
+                            affinity
+                                .iter()
+                                .zip(reasoner.type_prior)
+                                .map(|(a, b)| a * b)
+                                .sum(),
+                            "no room known there".to_owned(),
+                        ),
                     },
                 };
-                let d = if c.distance_m > 0.0 { c.distance_m } else { (c.x_m - r.robot_x_m).hypot(c.y_m - r.robot_y_m) };
+                let d = if c.distance_m > 0.0 {
+                    c.distance_m
+                } else {
+                    (c.x_m - r.robot_x_m).hypot(c.y_m - r.robot_y_m)
+                };
                 let cos = if c.geometry == [0.0; 3] {
-                    let bearing = (c.y_m - r.robot_y_m).atan2(c.x_m - r.robot_x_m) - r.robot_yaw_rad;
+                    let bearing =
+                        (c.y_m - r.robot_y_m).atan2(c.x_m - r.robot_x_m) - r.robot_yaw_rad;
                     bearing.cos()
                 } else {
                     c.geometry[2]
                 };
-                let u = utility(score, d) * (1.0 + cfg.heading_weight as f64 * (cos as f64 + 1.0) / 2.0);
+                let u = utility(score, d)
+                    * (1.0 + cfg.heading_weight as f64 * (cos as f64 + 1.0) / 2.0);
                 // Ids are written without angle brackets here: only the answer carries a token.
                 steps.push(format!("id {}: {why}, {d:.1} m, utility {u:.3}", c.id));
                 if best.as_ref().is_none_or(|b| u > b.1) {
@@ -339,18 +424,30 @@ pub fn answer_text(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query) -> Result<
                 }
             }
             match best {
-                Some((id, u, why)) => json!({"candidate": format!("<id_{id}>"), "steps": steps.join("; "), "reason": format!("{why}; {note}"), "confidence": u.min(1.0)}),
+                Some((id, u, why)) => {
+                    json!({"candidate": format!("<id_{id}>"), "steps": steps.join("; "), "reason": format!("{why}; {note}"), "confidence": u.min(1.0)})
+                }
                 None => json!({"candidate": "", "reason": "no candidate offered"}),
             }
         }
         Kind::PixelGoal => {
-            return Err(BackendError::Unsupported { backend: "prior", kind: Kind::PixelGoal.name() });
+            return Err(BackendError::Unsupported {
+                backend: "prior",
+                kind: Kind::PixelGoal.name(),
+            });
         }
     };
     Ok(v.to_string())
 }
 
-fn verify(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query, target: Option<&Match>, affinity: &TypeDist, note: &str) -> serde_json::Value {
+fn verify(
+    reasoner: &Reasoner,
+    cfg: &PriorConfig,
+    q: &Query,
+    target: Option<&Match>,
+    affinity: &TypeDist,
+    note: &str,
+) -> serde_json::Value {
     let r = &q.request;
     let scene = &q.scene;
     let Some(o) = scene.object(r.subject_id) else {
@@ -364,14 +461,24 @@ fn verify(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query, target: Option<&Mat
         steps.push("it was rejected before".to_owned());
     }
     let label_ok = reasoner.matcher.same(&o.label, &r.target)
-        || target.is_some_and(|t| reasoner.category(&o.label).is_some_and(|m| m.index == t.index));
+        || target.is_some_and(|t| {
+            reasoner
+                .category(&o.label)
+                .is_some_and(|m| m.index == t.index)
+        });
     if !label_ok {
         yes = false;
-        steps.push(format!("'{}' does not name the target '{}'", o.label, r.target));
+        steps.push(format!(
+            "'{}' does not name the target '{}'",
+            o.label, r.target
+        ));
     }
     if o.confidence < cfg.verify_min_confidence {
         yes = false;
-        steps.push(format!("detector confidence {:.2} below {:.2}", o.confidence, cfg.verify_min_confidence));
+        steps.push(format!(
+            "detector confidence {:.2} below {:.2}",
+            o.confidence, cfg.verify_min_confidence
+        ));
     }
     // Context: the room's category and the other objects in it.
     let (plausibility, ctx) = match scene.room(o.room) {
@@ -380,8 +487,24 @@ fn verify(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query, target: Option<&Mat
             let (ty, tp) = Reasoner::best_type(&p);
             let max_w = affinity.iter().cloned().fold(0.0, f64::max).max(1e-12);
             let pl: f64 = p.iter().zip(affinity).map(|(a, b)| a * b).sum::<f64>() / max_w;
-            let others: Vec<&str> = scene.objects_in(room.id).filter(|x| x.id != o.id).map(|x| x.label.as_str()).take(8).collect();
-            (pl, format!("room {} looks like a {ty} (p={tp:.2}) with {}", room.id, if others.is_empty() { "nothing else seen".to_owned() } else { others.join(", ") }))
+            let others: Vec<&str> = scene
+                .objects_in(room.id)
+                .filter(|x| x.id != o.id)
+                .map(|x| x.label.as_str())
+                .take(8)
+                .collect();
+            (
+                pl,
+                format!(
+                    "room {} looks like a {ty} (p={tp:.2}) with {}",
+                    room.id,
+                    if others.is_empty() {
+                        "nothing else seen".to_owned()
+                    } else {
+                        others.join(", ")
+                    }
+                ),
+            )
         }
         None => (1.0, "no room context".to_owned()),
     };
@@ -396,7 +519,10 @@ fn verify(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query, target: Option<&Mat
         if normalise(&o.label).split(' ').any(|w| w == a) {
             Some(true)
         } else {
-            steps.push(format!("attribute '{}' is not available in the scene graph, unverified", r.attribute));
+            steps.push(format!(
+                "attribute '{}' is not available in the scene graph, unverified",
+                r.attribute
+            ));
             confidence *= 0.5;
             None
         }
@@ -406,17 +532,25 @@ fn verify(reasoner: &Reasoner, cfg: &PriorConfig, q: &Query, target: Option<&Mat
     let relation_match = if q.options.has_relation {
         let rels: Vec<(&str, u32)> = scene.relations_of(o.id).collect();
         if rels.is_empty() {
-            steps.push(format!("relation '{} {}' is not available in the scene graph, unverified", r.relation, r.relation_object));
+            steps.push(format!(
+                "relation '{} {}' is not available in the scene graph, unverified",
+                r.relation, r.relation_object
+            ));
             confidence *= 0.5;
             None
         } else {
             let ok = rels.iter().any(|(rel, other)| {
                 normalise(rel) == normalise(&r.relation)
-                    && scene.object(*other).is_some_and(|x| reasoner.matcher.same(&x.label, &r.relation_object))
+                    && scene
+                        .object(*other)
+                        .is_some_and(|x| reasoner.matcher.same(&x.label, &r.relation_object))
             });
             if !ok {
                 yes = false;
-                steps.push(format!("no '{} {}' relation", r.relation, r.relation_object));
+                steps.push(format!(
+                    "no '{} {}' relation",
+                    r.relation, r.relation_object
+                ));
             }
             Some(ok)
         }
@@ -450,7 +584,14 @@ mod tests {
 
     fn query(kind: Kind, scene: Scene, r: Request) -> Query {
         let options = Options::of(&r, &scene);
-        Query { kind, request: r, scene: Arc::new(scene), options, prompt: Prompt::default(), max_time_s: 0.0 }
+        Query {
+            kind,
+            request: r,
+            scene: Arc::new(scene),
+            options,
+            prompt: Prompt::default(),
+            max_time_s: 0.0,
+        }
     }
 
     fn ask(q: &Query) -> crate::parse::Decision {
@@ -459,24 +600,43 @@ mod tests {
     }
 
     fn req(kind: Kind, target: &str) -> Request {
-        Request { kind_wire: kind.wire(), target: target.into(), robot_x_m: 2.0, robot_y_m: 2.0, current_room: 1, ..Request::default() }
+        Request {
+            kind_wire: kind.wire(),
+            target: target.into(),
+            robot_x_m: 2.0,
+            robot_y_m: 2.0,
+            current_room: 1,
+            ..Request::default()
+        }
     }
 
     #[test]
     fn room_types_follow_the_objects_seen() {
         let r = reasoner();
-        let p = r.room_types(["toilet", "sink", "shower curtain"].into_iter(), "unknown", 0.0);
+        let p = r.room_types(
+            ["toilet", "sink", "shower curtain"].into_iter(),
+            "unknown",
+            0.0,
+        );
         assert_eq!(Reasoner::best_type(&p).0, "bathroom");
         let p = r.room_types(["stove", "refrigerator"].into_iter(), "unknown", 0.0);
         assert_eq!(Reasoner::best_type(&p).0, "kitchen");
         let p = r.room_types(std::iter::empty(), "garage", 0.9);
-        assert_eq!(Reasoner::best_type(&p).0, "garage", "a confident graph category wins");
+        assert_eq!(
+            Reasoner::best_type(&p).0,
+            "garage",
+            "a confident graph category wins"
+        );
     }
 
     #[test]
     fn the_next_room_for_a_toilet_is_the_bathroom_like_one_and_for_a_fridge_the_kitchen() {
         let scene = Scene::decode(1, 1, &two_rooms());
-        let d = ask(&query(Kind::NextRoom, scene.clone(), req(Kind::NextRoom, "toilet")));
+        let d = ask(&query(
+            Kind::NextRoom,
+            scene.clone(),
+            req(Kind::NextRoom, "toilet"),
+        ));
         assert_eq!(d.choice, 2, "{d:?}");
         assert!(d.reason.contains("table category"), "{}", d.reason);
         let d = ask(&query(Kind::NextRoom, scene, req(Kind::NextRoom, "fridge")));
@@ -490,17 +650,29 @@ mod tests {
             room(2, "unknown", 0, [4.0, 0.0], [6.0, 4.0]),
             room(3, "unknown", 0, [40.0, 0.0], [42.0, 4.0]),
         ];
-        let d = ask(&query(Kind::NextRoom, Scene::decode(1, 1, &els), req(Kind::NextRoom, "bed")));
+        let d = ask(&query(
+            Kind::NextRoom,
+            Scene::decode(1, 1, &els),
+            req(Kind::NextRoom, "bed"),
+        ));
         assert_eq!(d.choice, 2);
     }
 
     #[test]
     fn open_vocabulary_targets_say_how_they_were_matched() {
         let scene = Scene::decode(1, 1, &two_rooms());
-        let d = ask(&query(Kind::NextRoom, scene.clone(), req(Kind::NextRoom, "television")));
+        let d = ask(&query(
+            Kind::NextRoom,
+            scene.clone(),
+            req(Kind::NextRoom, "television"),
+        ));
         assert!(d.reason.contains("synonym"), "{}", d.reason);
         let d = ask(&query(Kind::NextRoom, scene, req(Kind::NextRoom, "qqxxzz")));
-        assert!(d.reason.contains("matches no table category"), "{}", d.reason);
+        assert!(
+            d.reason.contains("matches no table category"),
+            "{}",
+            d.reason
+        );
     }
 
     #[test]
@@ -512,24 +684,49 @@ mod tests {
         let scene = Scene::decode(1, 1, &els);
         let mut r = req(Kind::VerifyTarget, "toilet");
         r.subject_id = 20;
-        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 1, "a toilet beside a sink");
+        assert_eq!(
+            ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice,
+            1,
+            "a toilet beside a sink"
+        );
         r.subject_id = 22;
-        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 0, "too unsure");
+        assert_eq!(
+            ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice,
+            0,
+            "too unsure"
+        );
         r.subject_id = 12;
-        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 0, "a sink is not a toilet");
+        assert_eq!(
+            ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice,
+            0,
+            "a sink is not a toilet"
+        );
         r.subject_id = 99;
-        assert_eq!(ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice, 0);
-        let mut cfg = PriorConfig::default();
-        cfg.verify_min_context = 0.5;
+        assert_eq!(
+            ask(&query(Kind::VerifyTarget, scene.clone(), r.clone())).choice,
+            0
+        );
+        let cfg = PriorConfig {
+            verify_min_context: 0.5,
+            ..PriorConfig::default()
+        };
         r.subject_id = 21;
         let q = query(Kind::VerifyTarget, scene, r);
         let text = answer_text(reasoner(), &cfg, &q).unwrap();
-        assert_eq!(parse(q.kind, &text, &q.options).unwrap().choice, 0, "a toilet beside a bed: {text}");
+        assert_eq!(
+            parse(q.kind, &text, &q.options).unwrap().choice,
+            0,
+            "a toilet beside a bed: {text}"
+        );
     }
 
     #[test]
     fn constraints_the_graph_does_not_carry_are_reported_unverified() {
-        let scene = Scene::decode(1, 1, &[two_rooms(), vec![object(20, 2, "toilet", [6.5, 2.0], 0.8)]].concat());
+        let scene = Scene::decode(
+            1,
+            1,
+            &[two_rooms(), vec![object(20, 2, "toilet", [6.5, 2.0], 0.8)]].concat(),
+        );
         let mut r = req(Kind::VerifyTarget, "toilet");
         r.subject_id = 20;
         r.attribute = "white".into();
@@ -542,13 +739,36 @@ mod tests {
     #[test]
     fn candidate_selection_prefers_a_verified_target_then_promising_frontiers() {
         let mut els = two_rooms();
-        els.push(SceneElementExt::verified(object(30, 2, "toilet", [6.0, 2.0], 0.9)));
+        els.push(SceneElementExt::verified(object(
+            30,
+            2,
+            "toilet",
+            [6.0, 2.0],
+            0.9,
+        )));
         let scene = Scene::decode(1, 1, &els);
         let mut r = req(Kind::SelectCandidate, "toilet");
-        let f = |id, x, y| VlmCandidate { id, kind: candidate_kind::FRONTIER, x_m: x, y_m: y, ..VlmCandidate::default() };
+        let f = |id, x, y| VlmCandidate {
+            id,
+            kind: candidate_kind::FRONTIER,
+            x_m: x,
+            y_m: y,
+            ..VlmCandidate::default()
+        };
         r.candidates = vec![f(0, 5.5, 2.5), f(1, 2.0, 7.0)];
-        assert_eq!(ask(&query(Kind::SelectCandidate, scene.clone(), r.clone())).choice, 0, "the frontier into the bathroom-like room");
-        r.candidates.push(VlmCandidate { id: 2, kind: candidate_kind::TARGET, ref_id: 30, x_m: 6.0, y_m: 2.0, ..VlmCandidate::default() });
+        assert_eq!(
+            ask(&query(Kind::SelectCandidate, scene.clone(), r.clone())).choice,
+            0,
+            "the frontier into the bathroom-like room"
+        );
+        r.candidates.push(VlmCandidate {
+            id: 2,
+            kind: candidate_kind::TARGET,
+            ref_id: 30,
+            x_m: 6.0,
+            y_m: 2.0,
+            ..VlmCandidate::default()
+        });
         assert_eq!(ask(&query(Kind::SelectCandidate, scene, r)).choice, 2);
     }
 
@@ -559,16 +779,26 @@ mod tests {
         let scene = Scene::decode(1, 1, &els);
         let mut r = req(Kind::EarlyStop, "toilet");
         r.subject_id = 2;
-        assert_eq!(ask(&query(Kind::EarlyStop, scene.clone(), r.clone())).choice, 1);
+        assert_eq!(
+            ask(&query(Kind::EarlyStop, scene.clone(), r.clone())).choice,
+            1
+        );
         r.target = "bed".into();
         r.subject_id = 3;
-        assert_eq!(ask(&query(Kind::EarlyStop, scene, r)).choice, 0, "the bed room beats a kitchen");
+        assert_eq!(
+            ask(&query(Kind::EarlyStop, scene, r)).choice,
+            0,
+            "the bed room beats a kitchen"
+        );
     }
 
     #[test]
     fn pixel_goals_are_unsupported() {
         let q = query(Kind::PixelGoal, Scene::default(), req(Kind::PixelGoal, "x"));
-        assert!(matches!(answer_text(reasoner(), &PriorConfig::default(), &q), Err(BackendError::Unsupported { .. })));
+        assert!(matches!(
+            answer_text(reasoner(), &PriorConfig::default(), &q),
+            Err(BackendError::Unsupported { .. })
+        ));
     }
 
     #[test]

@@ -24,7 +24,10 @@ pub struct ReplayConfig {
 
 impl Default for ReplayConfig {
     fn default() -> Self {
-        Self { log: PathBuf::from("vlm_answers.jsonl"), match_fingerprint: true }
+        Self {
+            log: PathBuf::from("vlm_answers.jsonl"),
+            match_fingerprint: true,
+        }
     }
 }
 
@@ -47,7 +50,11 @@ impl ReplayBackend {
     pub fn new(log: &[Record], kind: Kind, match_fingerprint: bool) -> Self {
         Self {
             kind,
-            records: log.iter().filter(|r| r.kind == kind.name()).cloned().collect(),
+            records: log
+                .iter()
+                .filter(|r| r.kind == kind.name())
+                .cloned()
+                .collect(),
             next: 0,
             match_fingerprint,
         }
@@ -63,7 +70,9 @@ impl Backend for ReplayBackend {
         let fp = format!("{:016x}", q.request.fingerprint());
         let rest = &self.records[self.next.min(self.records.len())..];
         let at = if self.match_fingerprint {
-            rest.iter().position(|r| r.fingerprint == fp).or(if rest.is_empty() { None } else { Some(0) })
+            rest.iter()
+                .position(|r| r.fingerprint == fp)
+                .or(if rest.is_empty() { None } else { Some(0) })
         } else if rest.is_empty() {
             None
         } else {
@@ -75,7 +84,11 @@ impl Backend for ReplayBackend {
         let r = &rest[i];
         self.next += i + 1;
         match (&r.text, &r.error) {
-            (Some(t), _) => Ok(RawAnswer { text: t.clone(), prompt_tokens: r.prompt_tokens, completion_tokens: r.completion_tokens }),
+            (Some(t), _) => Ok(RawAnswer {
+                text: t.clone(),
+                prompt_tokens: r.prompt_tokens,
+                completion_tokens: r.completion_tokens,
+            }),
             (None, e) => Err(BackendError::Recorded(e.clone().unwrap_or_default())),
         }
     }
