@@ -207,6 +207,19 @@ pub enum BenchCmd {
         #[arg(long, default_value_t = 20_000)]
         scan_beams: usize,
     },
+    /// VLM layer: query build (20 rooms, 32 candidates, images), prior answers, robot wait under
+    /// the SysNav latency model with and without prefetching.
+    Vlm {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Measured builds and answers per series.
+        #[arg(long, default_value_t = 200)]
+        iterations: usize,
+        /// Simulated decisions of the prefetching loop.
+        #[arg(long, default_value_t = 20_000)]
+        decisions: usize,
+    },
     /// One-way latency between two processes: zero-copy vs low-latency vs Unix socket.
     Ipc {
         /// Print one JSON object instead of the table.
@@ -627,6 +640,18 @@ fn bench(what: BenchCmd) -> i32 {
                     1
                 }
             }
+        }
+        BenchCmd::Vlm {
+            json,
+            iterations,
+            decisions,
+        } => {
+            let opts = seeker_bench::vlm::Options {
+                iterations,
+                decisions,
+            };
+            print_report(&seeker_bench::vlm::run(&opts), json);
+            0
         }
         BenchCmd::Mapping {
             json,

@@ -8,6 +8,8 @@
 //! - [`record`]: the recorder's cost of recording the default topics, as a share of one core.
 //! - [`mapping`]: bev_mapper update, frontier and crop costs against the thesis and a naive baseline.
 //! - [`sim`]: rendering cost of the simulated camera, detector and LiDAR.
+//! - [`vlm`]: VLM query build and prior answer costs, and the robot's wait under the SysNav latency
+//!   model with and without prefetching.
 //! - [`report`]: the common result shape.
 
 pub mod ingest;
@@ -16,3 +18,4 @@ pub mod mapping;
 pub mod record;
 pub mod report;
 pub mod sim;
+pub mod vlm;
