@@ -764,3 +764,42 @@ fn bench(what: BenchCmd) -> i32 {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vlm_flags_become_overrides_the_default_pipeline_accepts() {
+        let cli = Cli::try_parse_from([
+            "seeker",
+            "run",
+            "--vlm",
+            "openai",
+            "--vlm-url",
+            "http://10.0.0.2:8000/v1",
+            "--vlm-model",
+            "qwen-vl",
+        ])
+        .unwrap();
+        let Some(Command::Run(args)) = cli.command else {
+            panic!("not a run")
+        };
+        let ov = args.vlm.overrides();
+        assert_eq!(ov[0], "services.vlm_prefetcher.settings.backend=openai");
+        let p = Pipeline::load(None, &ov).unwrap();
+        let settings = p
+            .services
+            .iter()
+            .find(|(n, _)| n.as_str() == "vlm_prefetcher")
+            .unwrap()
+            .1
+            .settings
+            .to_string();
+        assert!(
+            settings.contains("http://10.0.0.2:8000/v1") && settings.contains("qwen-vl"),
+            "{settings}"
+        );
+        assert!(Cli::try_parse_from(["seeker", "run", "--vlm", "gpt"]).is_err());
+    }
+}

@@ -162,7 +162,15 @@ impl Report {
     pub fn write(&self, dir: &std::path::Path) -> std::io::Result<std::path::PathBuf> {
         std::fs::create_dir_all(dir)?;
         let path = dir.join("report.json");
-        let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
+        let mut value = serde_json::to_value(self).map_err(std::io::Error::other)?;
+        // The VLM service's summary (calls, latency, tokens per kind), written into the run
+        // directory when it stopped, joins the report as `vlm`.
+        if let Ok(bytes) = std::fs::read(dir.join("vlm.json"))
+            && let Ok(vlm) = serde_json::from_slice::<serde_json::Value>(&bytes)
+        {
+            value["vlm"] = vlm;
+        }
+        let json = serde_json::to_string_pretty(&value).map_err(std::io::Error::other)?;
         std::fs::write(&path, json + "\n")?;
         Ok(path)
     }

@@ -207,6 +207,11 @@ fn the_prior_backend_answers_candidate_and_next_room_queries_against_the_publish
     assert_eq!(summary["kinds"]["select_candidate"]["calls"], 1);
     assert!(summary["kinds"]["next_room"]["answers"]["ok"].as_u64() >= Some(1));
     assert_eq!(summary["kinds"]["pixel_goal"]["answers"]["unsupported"], 1);
+    assert_eq!(
+        t.report()["vlm"]["backend"],
+        "prior",
+        "report.json includes the VLM summary"
+    );
     let log = std::fs::read_to_string(t.dir.join("out/vlm_answers.jsonl")).unwrap();
     assert!(log.lines().count() >= 3, "{log}");
 }

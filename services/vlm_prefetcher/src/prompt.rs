@@ -14,12 +14,26 @@ use crate::images::{FrameRing, Image};
 use crate::query::{Kind, Options, Request};
 use crate::scene::{Room, Scene};
 
-/// One image of a prompt.
-#[derive(Debug, Clone, PartialEq)]
+/// One image of a prompt. Its PNG data URI is made when a backend asks for it (on the worker
+/// thread, not the service loop) and cached with the image.
+#[derive(Debug, Clone)]
 pub struct ImagePart {
     /// What the image is (`"bev"`, `"candidate <id_3>"`, `"current"`).
     pub caption: String,
-    pub data_uri: Arc<str>,
+    pub image: Arc<Image>,
+}
+
+impl ImagePart {
+    /// `data:image/png;base64,…`.
+    pub fn data_uri(&self) -> Arc<str> {
+        self.image.data_uri()
+    }
+}
+
+impl PartialEq for ImagePart {
+    fn eq(&self, other: &Self) -> bool {
+        self.caption == other.caption && Arc::ptr_eq(&self.image, &other.image)
+    }
 }
 
 /// A built prompt.
@@ -36,7 +50,7 @@ pub struct Prompt {
 #[derive(Debug, Default, Clone, Copy)]
 pub struct ImageSources<'a> {
     /// The latest BEV crop (`map/crop`).
-    pub bev: Option<&'a Image>,
+    pub bev: Option<&'a Arc<Image>>,
     /// Recent camera frames (`sensor/rgb`).
     pub frames: Option<&'a FrameRing>,
 }
@@ -280,11 +294,10 @@ Answer with one JSON object: \"steps\" (your reasoning), \"final_answer\" (\"swi
     }
 }
 
-fn frame(images: &ImageSources<'_>, seq: u64) -> Option<Arc<str>> {
+fn frame(images: &ImageSources<'_>, seq: u64) -> Option<Arc<Image>> {
     (seq != 0)
         .then(|| images.frames.and_then(|f| f.get(seq)))
         .flatten()
-        .map(|i| i.data_uri())
 }
 
 fn verify(scene: &Scene, r: &Request, options: &Options, images: ImageSources<'_>) -> Prompt {
@@ -352,12 +365,14 @@ constraint or it cannot be judged), \"reason\" (one sentence)."
         .unwrap_or(0);
     for (caption, seq) in [("best view", best), ("current view", r.image_seq)] {
         if let Some(uri) = frame(&images, seq)
-            && !parts.iter().any(|p: &ImagePart| p.data_uri == uri)
+            && !parts
+                .iter()
+                .any(|p: &ImagePart| Arc::ptr_eq(&p.image, &uri))
         {
             user.push_str(&format!("Image '{caption}' attached.\n"));
             parts.push(ImagePart {
                 caption: caption.to_owned(),
-                data_uri: uri,
+                image: uri,
             });
         }
     }
@@ -402,7 +417,7 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
     if let Some(bev) = images.bev {
         parts.push(ImagePart {
             caption: "bev".into(),
-            data_uri: bev.data_uri(),
+            image: bev.clone(),
         });
         user.push_str("<image_bev>\n");
     }
@@ -426,7 +441,7 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
             user.push_str(" <image_ego>");
             parts.push(ImagePart {
                 caption: format!("candidate <id_{}>", c.id),
-                data_uri: uri,
+                image: uri,
             });
         }
         user.push_str(" </cand>\n");
@@ -461,12 +476,11 @@ navigable is visible ahead, turn. When you are within 1.5 m of the destination, 
 Reply with the coordinate pair only, as XXX, YYY."
             .to_owned();
     let mut parts = Vec::new();
-    let current = frame(&images, r.image_seq)
-        .or_else(|| images.frames.and_then(|f| f.latest()).map(|i| i.data_uri()));
+    let current = frame(&images, r.image_seq).or_else(|| images.frames.and_then(|f| f.latest()));
     if let Some(uri) = current {
         parts.push(ImagePart {
             caption: "current".into(),
-            data_uri: uri,
+            image: uri,
         });
     }
     if let Some(ring) = images.frames {
@@ -485,7 +499,7 @@ Reply with the coordinate pair only, as XXX, YYY."
             seq = prev.seq;
             parts.push(ImagePart {
                 caption: format!("history {}", parts.len()),
-                data_uri: prev.data_uri(),
+                image: prev,
             });
         }
     }
@@ -579,7 +593,7 @@ mod tests {
     fn the_candidate_prompt_pairs_candidates_with_their_birth_views() {
         let mut ring = FrameRing::new(4);
         ring.push(Image::from_strided(40, 2, 2, 6, &[9; 12], 224).unwrap());
-        let bev = Image::from_strided(1, 2, 2, 6, &[0; 12], 224).unwrap();
+        let bev = Arc::new(Image::from_strided(1, 2, 2, 6, &[0; 12], 224).unwrap());
         let mut r = request(Kind::SelectCandidate);
         r.candidates = vec![
             VlmCandidate {

@@ -249,7 +249,7 @@ struct Service {
     wants_images: bool,
     scene: Arc<Scene>,
     max_time_s: f32,
-    bev: Option<Image>,
+    bev: Option<Arc<Image>>,
     frames: FrameRing,
     answers: Publisher<VlmAnswer>,
     log: Option<AnswerLog>,
@@ -468,7 +468,7 @@ impl Service {
             s.payload(),
             u32::MAX,
         ) {
-            Ok(img) => self.bev = Some(img),
+            Ok(img) => self.bev = Some(Arc::new(img)),
             Err(_) => self.inputs.images_refused += 1,
         }
         Ok(())

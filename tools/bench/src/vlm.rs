@@ -190,7 +190,7 @@ fn build(
     let r = request(kind);
     let options = query::Options::of(&r, scene);
     let p = prompt::build(kind, scene, &r, &options, 300.0, images);
-    let n = p.user.len() + p.images.iter().map(|i| i.data_uri.len()).sum::<usize>();
+    let n = p.user.len() + p.images.iter().map(|i| i.data_uri().len()).sum::<usize>();
     let q = Query {
         kind,
         request: r,
@@ -257,7 +257,7 @@ pub fn run(opts: &Options) -> BenchReport {
     ));
     notes.push(format!("next_room body: {size} bytes"));
 
-    let bev = frame(0, 448, 448, u32::MAX);
+    let bev = Arc::new(frame(0, 448, 448, u32::MAX));
     let mut ring = FrameRing::new(64);
     for seq in 1..=CANDIDATES as u64 {
         ring.push(frame(seq, 640, 480, EGO_SIDE_PX));
@@ -281,7 +281,7 @@ pub fn run(opts: &Options) -> BenchReport {
     let cold_n = n.min(50);
     let mut cold = Vec::with_capacity(cold_n);
     for _ in 0..cold_n {
-        let bev = frame(0, 448, 448, u32::MAX);
+        let bev = Arc::new(frame(0, 448, 448, u32::MAX));
         let mut ring = FrameRing::new(64);
         for seq in 1..=CANDIDATES as u64 {
             ring.push(frame(seq, 640, 480, EGO_SIDE_PX));

@@ -106,7 +106,7 @@ impl OpenAiBackend {
         if self.cfg.images {
             for img in &q.prompt.images {
                 content.push(json!({"type": "text", "text": format!("[{}]", img.caption)}));
-                content.push(json!({"type": "image_url", "image_url": {"url": &*img.data_uri}}));
+                content.push(json!({"type": "image_url", "image_url": {"url": &*img.data_uri()}}));
             }
         }
         let mut body = json!({
