@@ -187,6 +187,16 @@ fn scene_json(scene: &Scene, r: &Request, max_time_s: f32) -> String {
     serde_json::to_string(&j).unwrap_or_default()
 }
 
+/// `{"type": ty, "enum": values}`, or just the type when there is nothing to enumerate (an empty
+/// enum is not a valid schema; the validator refuses whatever comes back).
+fn enum_or(ty: &str, values: Value, empty: bool) -> Value {
+    if empty {
+        json!({ "type": ty })
+    } else {
+        json!({ "type": ty, "enum": values })
+    }
+}
+
 fn object_schema(props: Value, required: &[&str]) -> Value {
     json!({
         "type": "object",
@@ -235,7 +245,7 @@ choose; it must be a partially explored room), \"reason\" (one sentence)."
     let schema = object_schema(
         json!({
             "steps": {"type": "string"},
-            "final_answer": {"type": "integer", "enum": options.rooms},
+            "final_answer": enum_or("integer", json!(options.rooms), options.rooms.is_empty()),
             "reason": {"type": "string"},
         }),
         &["steps", "final_answer", "reason"],
@@ -453,7 +463,7 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
         .map(|k| format!("<id_{k}>"))
         .collect();
     let schema = object_schema(
-        json!({"candidate": {"type": "string", "enum": ids}}),
+        json!({"candidate": enum_or("string", json!(ids), ids.is_empty())}),
         &["candidate"],
     );
     Prompt {
