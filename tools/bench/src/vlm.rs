@@ -44,6 +44,8 @@ pub struct Options {
 }
 
 const ROOMS: u32 = 20;
+/// Share of prefetches the requester discards because the world changed (see the module docs).
+pub const DISCARD_SHARE: f64 = 0.1;
 const CANDIDATES: u32 = 32;
 
 /// A 20-room graph: rooms on a 5×4 grid of 5 m cells, 10 objects and 2 viewpoints per room.
@@ -171,7 +173,8 @@ fn request(kind: Kind) -> Request {
         kind_wire: kind.wire(),
         target: "toilet".into(),
         instruction: "find the toilet".into(),
-        subject_id: 104,
+        // An object for verification, a newly found room for early stop.
+        subject_id: if kind == Kind::EarlyStop { 10 } else { 104 },
         current_room: 1,
         robot_x_m: 10.0,
         robot_y_m: 10.0,
@@ -346,7 +349,8 @@ pub fn run(opts: &Options) -> BenchReport {
         ));
     }
 
-    let (with, without) = decision_loop(opts.decisions.max(1));
+    let (with, without) = decision_loop(opts.decisions.max(1), DISCARD_SHARE);
+    let (no_discards, _) = decision_loop(opts.decisions.max(1), 0.0);
     let wait_with = BenchResult::from_ns(
         "sysnav model: robot wait per decision, prefetching",
         "ms",
@@ -363,6 +367,10 @@ pub fn run(opts: &Options) -> BenchReport {
         Ratio {
             name: "decisions waiting > 100 ms, prefetching (%)".into(),
             value: share(&with),
+        },
+        Ratio {
+            name: "decisions waiting > 100 ms, prefetching, no discards (%)".into(),
+            value: share(&no_discards),
         },
         Ratio {
             name: "decisions waiting > 100 ms, asking when due (%)".into(),
@@ -391,13 +399,12 @@ pub fn run(opts: &Options) -> BenchReport {
     }
 }
 
-/// The decision loop of the module docs; returns the robot's wait per decision (ns), with and
+/// The decision loop of the module docs, discarding `p_discard` of the prefetches; returns the robot's wait per decision (ns), with and
 /// without prefetching.
-pub fn decision_loop(decisions: usize) -> (Vec<u64>, Vec<u64>) {
+pub fn decision_loop(decisions: usize, p_discard: f64) -> (Vec<u64>, Vec<u64>) {
     const SPEED_MPS: f64 = 0.27;
     const TRIGGER_M: f64 = 0.5;
     const TIMER_S: f64 = 5.0;
-    const P_DISCARD: f64 = 0.1;
     const MS: u64 = 1_000_000;
     let mut world = Rng::new(11);
     let mut lat = LatencySampler::new(LatencyModel::Sysnav, 5);
@@ -436,7 +443,7 @@ pub fn decision_loop(decisions: usize) -> (Vec<u64>, Vec<u64>) {
         sched.on_request(&mk(id, vlm_flag::PREFETCH), now, 1);
         let ready = now + (lat.sample_ms(32) * MS as f64) as u64;
         let due = now + interval(&mut world);
-        let wait = if world.chance(P_DISCARD) {
+        let wait = if world.chance(p_discard) {
             // The world changed: drop the prefetch (its result is discarded) and ask afresh.
             sched.on_request(&mk(id, vlm_flag::DISCARD), due, 1);
             sched.on_result(kind, ok(id), ready, 1);
@@ -477,7 +484,7 @@ mod tests {
             (s.rooms.len(), s.objects.len(), s.viewpoints.len()),
             (20, 200, 40)
         );
-        let (with, without) = decision_loop(300);
+        let (with, without) = decision_loop(300, DISCARD_SHARE);
         assert_eq!((with.len(), without.len()), (300, 300));
         let share = |v: &[u64]| v.iter().filter(|w| **w > 100_000_000).count();
         assert!(
