@@ -90,6 +90,47 @@ pub struct RunArgs {
     /// End the run after this many seconds (it still shuts down cleanly and writes its report).
     #[arg(long, value_name = "SECONDS")]
     pub max_duration: Option<f64>,
+    #[command(flatten)]
+    pub vlm: VlmArgs,
+}
+
+/// VLM backend selection of `seeker run`: shorthands for `--set services.vlm_prefetcher.settings.…`.
+#[derive(Debug, clap::Args, Default)]
+pub struct VlmArgs {
+    /// Which backend answers VLM queries.
+    #[arg(long = "vlm", value_name = "BACKEND", value_parser = ["prior", "openai", "replay"])]
+    pub backend: Option<String>,
+    /// Base URL of the OpenAI-compatible server (`http://127.0.0.1:8000/v1`).
+    #[arg(long = "vlm-url", value_name = "URL")]
+    pub url: Option<String>,
+    /// Model name sent to the server.
+    #[arg(long = "vlm-model", value_name = "NAME")]
+    pub model: Option<String>,
+    /// Answer log (`vlm_answers.jsonl`) the replay backend answers from.
+    #[arg(long = "vlm-replay", value_name = "FILE")]
+    pub replay: Option<PathBuf>,
+}
+
+impl VlmArgs {
+    /// The `--set` overrides these flags stand for.
+    pub fn overrides(&self) -> Vec<String> {
+        let key = "services.vlm_prefetcher.settings";
+        let mut out = Vec::new();
+        if let Some(b) = &self.backend {
+            out.push(format!("{key}.backend={b}"));
+        }
+        if let Some(u) = &self.url {
+            out.push(format!("{key}.openai.base_url={u:?}"));
+        }
+        if let Some(m) = &self.model {
+            out.push(format!("{key}.openai.model={m:?}"));
+        }
+        if let Some(f) = &self.replay {
+            let f = std::path::absolute(f).unwrap_or_else(|_| f.clone());
+            out.push(format!("{key}.replay.log={:?}", f.display().to_string()));
+        }
+        out
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -230,6 +271,19 @@ pub enum BenchCmd {
         #[arg(long, default_value_t = 20_000)]
         scan_beams: usize,
     },
+    /// VLM layer: query build (20 rooms, 32 candidates, images), prior answers, robot wait under
+    /// the SysNav latency model with and without prefetching.
+    Vlm {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Measured builds and answers per series.
+        #[arg(long, default_value_t = 200)]
+        iterations: usize,
+        /// Simulated decisions of the prefetching loop.
+        #[arg(long, default_value_t = 20_000)]
+        decisions: usize,
+    },
     /// One-way latency between two processes: zero-copy vs low-latency vs Unix socket.
     Ipc {
         /// Print one JSON object instead of the table.
@@ -326,6 +380,7 @@ fn run(args: RunArgs) -> i32 {
     if let Some(s) = args.max_duration {
         overrides.push(format!("run.max_duration_s={s}"));
     }
+    overrides.extend(args.vlm.overrides());
     let pipeline = match Pipeline::load(file.as_deref(), &overrides) {
         Ok(p) => p,
         Err(e) => {
@@ -803,6 +858,18 @@ fn bench(what: BenchCmd) -> i32 {
                 }
             }
         }
+        BenchCmd::Vlm {
+            json,
+            iterations,
+            decisions,
+        } => {
+            let opts = seeker_bench::vlm::Options {
+                iterations,
+                decisions,
+            };
+            print_report(&seeker_bench::vlm::run(&opts), json);
+            0
+        }
         BenchCmd::Mapping {
             json,
             world,
@@ -912,5 +979,44 @@ fn bench(what: BenchCmd) -> i32 {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vlm_flags_become_overrides_the_default_pipeline_accepts() {
+        let cli = Cli::try_parse_from([
+            "seeker",
+            "run",
+            "--vlm",
+            "openai",
+            "--vlm-url",
+            "http://10.0.0.2:8000/v1",
+            "--vlm-model",
+            "qwen-vl",
+        ])
+        .unwrap();
+        let Some(Command::Run(args)) = cli.command else {
+            panic!("not a run")
+        };
+        let ov = args.vlm.overrides();
+        assert_eq!(ov[0], "services.vlm_prefetcher.settings.backend=openai");
+        let p = Pipeline::load(None, &ov).unwrap();
+        let settings = p
+            .services
+            .iter()
+            .find(|(n, _)| n.as_str() == "vlm_prefetcher")
+            .unwrap()
+            .1
+            .settings
+            .to_string();
+        assert!(
+            settings.contains("http://10.0.0.2:8000/v1") && settings.contains("qwen-vl"),
+            "{settings}"
+        );
+        assert!(Cli::try_parse_from(["seeker", "run", "--vlm", "gpt"]).is_err());
     }
 }

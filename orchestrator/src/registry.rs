@@ -11,6 +11,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
         ("candidate_ranker", seeker_candidate_ranker::main),
         ("scene_graph", seeker_scene_graph::main),
         ("recorder", seeker_recorder::main),
+        ("vlm_prefetcher", seeker_vlm_prefetcher::main),
     ];
     roles.extend_from_slice(seeker_fixtures::ROLES);
     roles

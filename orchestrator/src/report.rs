@@ -174,6 +174,12 @@ impl Report {
             && let Some(obj) = value.as_object_mut()
         {
             obj.insert("decisions".into(), decisions);
+        // The VLM service's summary (calls, latency, tokens per kind), written into the run
+        // directory when it stopped, joins the report as `vlm`.
+        if let Ok(bytes) = std::fs::read(dir.join("vlm.json"))
+            && let Ok(vlm) = serde_json::from_slice::<serde_json::Value>(&bytes)
+        {
+            value["vlm"] = vlm;
         }
         let json = serde_json::to_string_pretty(&value).map_err(std::io::Error::other)?;
         std::fs::write(&path, json + "\n")?;

@@ -9,6 +9,8 @@
 //! - [`mapping`]: bev_mapper update, frontier and crop costs against the thesis and a naive baseline.
 //! - [`graph`]: scene_graph frame update, room segmentation and STRIVE JSON export costs.
 //! - [`sim`]: rendering cost of the simulated camera, detector and LiDAR.
+//! - [`vlm`]: VLM query build and prior answer costs, and the robot's wait under the SysNav latency
+//!   model with and without prefetching.
 //! - [`report`]: the common result shape.
 
 pub mod graph;
@@ -18,3 +20,4 @@ pub mod mapping;
 pub mod record;
 pub mod report;
 pub mod sim;
+pub mod vlm;
