@@ -1,0 +1,721 @@
+//! The planner's state machine, free of IPC and with time injected: inputs (map, pose, waypoint,
+//! task) are handed in with their stamps, and [`Planner::step`] returns the velocity command and
+//! the status for "now". The service calls it at its control rate on the run clock.
+//!
+//! States (`ipc_types::planner_state`): IDLE without a waypoint or on HOLD; DRIVING while following
+//! a path; ARRIVED within tolerance of an EXPLORE / APPROACH_TARGET waypoint (zero velocity until
+//! the next decision); STOPPED_AT_TARGET within tolerance of a STOP_AT_TARGET waypoint (final for
+//! the episode: zero velocity, later waypoints ignored); STALE_INPUT when the map or pose is older
+//! than its limit (zero velocity, resumes when fresh input arrives); NO_PATH when planning fails
+//! (zero velocity, retried every replan period and on every map).
+
+use std::time::Instant;
+
+use ipc_types::{planner_state, waypoint_kind};
+
+use crate::astar::{self, Path, PlanError, SnapParams};
+use crate::collision::{self, ObstacleGrid, Sweep};
+use crate::controller::{self, Limits, TrackParams, Twist};
+use crate::costmap::{CostParams, Costmap, GridError, GridView, disk_offsets};
+use crate::geometry::{Point2, Pose2, wrap};
+
+/// Everything the planner is tuned by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerParams {
+    pub cost: CostParams,
+    pub snap: SnapParams,
+    pub track: TrackParams,
+    pub limits: Limits,
+    /// The ball swept for collision checks.
+    pub footprint_radius_m: f64,
+    pub max_map_age_ns: u64,
+    pub max_pose_age_ns: u64,
+    pub replan_period_ns: u64,
+    /// Tolerance used when a waypoint carries none (≤ 0).
+    pub default_tolerance_m: f64,
+    /// Heading tolerance at a waypoint that asks for a heading.
+    pub yaw_tolerance_rad: f64,
+    pub collision_horizon_s: f64,
+    /// Distance kept before a predicted contact.
+    pub stop_margin_m: f64,
+    /// Speed cap while the footprint already touches an obstacle (backing out of contact).
+    pub escape_speed_mps: f64,
+    /// Control period (acceleration limits are applied per period).
+    pub control_dt_s: f64,
+}
+
+/// A waypoint, validated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Goal {
+    pub decision_id: u64,
+    /// A `waypoint_kind` value.
+    pub kind: u32,
+    pub point: Point2,
+    pub tolerance_m: f64,
+    pub yaw_rad: Option<f64>,
+}
+
+/// Why a waypoint was refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WaypointError {
+    /// The goal is not a finite point.
+    #[error("waypoint {0}: goal is not a finite point")]
+    NotFinite(u64),
+    /// The kind is none of `waypoint_kind`.
+    #[error("waypoint {decision_id}: unknown kind {kind}")]
+    UnknownKind { decision_id: u64, kind: u32 },
+}
+
+impl Goal {
+    /// Validates a `decision/waypoint` message.
+    pub fn from_waypoint(w: &ipc_types::Waypoint) -> Result<Self, WaypointError> {
+        if !(w.x_m.is_finite() && w.y_m.is_finite()) {
+            return Err(WaypointError::NotFinite(w.decision_id));
+        }
+        if !(waypoint_kind::EXPLORE..=waypoint_kind::HOLD).contains(&w.kind) {
+            return Err(WaypointError::UnknownKind {
+                decision_id: w.decision_id,
+                kind: w.kind,
+            });
+        }
+        Ok(Self {
+            decision_id: w.decision_id,
+            kind: w.kind,
+            point: Point2::new(w.x_m, w.y_m),
+            tolerance_m: if w.tolerance_m.is_finite() {
+                w.tolerance_m as f64
+            } else {
+                0.0
+            },
+            yaw_rad: w.yaw_rad.is_finite().then_some(w.yaw_rad as f64),
+        })
+    }
+}
+
+/// What one control step decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    pub twist: Twist,
+    /// A `planner_state` value.
+    pub state: u32,
+    pub decision_id: u64,
+    /// Remaining path length (NaN without a path).
+    pub remaining_m: f64,
+    pub travelled_m: f64,
+    /// Ages of the newest inputs (infinite before the first).
+    pub map_age_ms: f64,
+    pub pose_age_ms: f64,
+}
+
+/// A copy of the latest map's layers (the shared-memory sample is released at once).
+#[derive(Debug, Clone, Default)]
+struct MapCopy {
+    stamp_ns: u64,
+    width: usize,
+    height: usize,
+    resolution_m: f64,
+    origin_x_m: f64,
+    origin_y_m: f64,
+    occupancy: Vec<u8>,
+    explored: Vec<u8>,
+}
+
+impl MapCopy {
+    fn view(&self) -> GridView<'_> {
+        GridView {
+            width: self.width,
+            height: self.height,
+            resolution_m: self.resolution_m,
+            origin_x_m: self.origin_x_m,
+            origin_y_m: self.origin_y_m,
+            occupancy: &self.occupancy,
+            explored: &self.explored,
+        }
+    }
+}
+
+impl ObstacleGrid for MapCopy {
+    fn resolution_m(&self) -> f64 {
+        self.resolution_m
+    }
+    fn cell_of(&self, pt: Point2) -> (i64, i64) {
+        (
+            ((pt.x - self.origin_x_m) / self.resolution_m).floor() as i64,
+            ((pt.y - self.origin_y_m) / self.resolution_m).floor() as i64,
+        )
+    }
+    fn center_of(&self, col: i64, row: i64) -> Point2 {
+        Point2::new(
+            self.origin_x_m + (col as f64 + 0.5) * self.resolution_m,
+            self.origin_y_m + (row as f64 + 0.5) * self.resolution_m,
+        )
+    }
+    fn occupied(&self, col: i64, row: i64) -> bool {
+        col >= 0
+            && row >= 0
+            && (col as usize) < self.width
+            && (row as usize) < self.height
+            && self.occupancy[row as usize * self.width + col as usize] != 0
+    }
+}
+
+/// Counters and timings for logs and reports.
+#[derive(Debug, Clone, Default)]
+pub struct PlannerStats {
+    /// Wall time of every replan (costmap + A*), nanoseconds.
+    pub plan_ns: Vec<u64>,
+    pub plans_failed: u64,
+    pub collision_stops: u64,
+    pub blocked_replans: u64,
+}
+
+/// The planner.
+#[derive(Debug)]
+pub struct Planner {
+    p: PlannerParams,
+    map: Option<MapCopy>,
+    pose: Option<(u64, Pose2)>,
+    goal: Option<Goal>,
+    path: Option<Path>,
+    progress: usize,
+    last_plan_ns: Option<u64>,
+    need_replan: bool,
+    plan_error: Option<PlanError>,
+    arrived: bool,
+    stopped_at_target: bool,
+    last_cmd: Twist,
+    travelled_m: f64,
+    episode_id: u64,
+    inflation_offsets: Vec<(i64, i64, f64)>,
+    pub stats: PlannerStats,
+}
+
+impl Planner {
+    pub fn new(p: PlannerParams) -> Self {
+        Self {
+            inflation_offsets: Vec::new(),
+            p,
+            map: None,
+            pose: None,
+            goal: None,
+            path: None,
+            progress: 0,
+            last_plan_ns: None,
+            need_replan: false,
+            plan_error: None,
+            arrived: false,
+            stopped_at_target: false,
+            last_cmd: Twist::ZERO,
+            travelled_m: 0.0,
+            episode_id: 0,
+            stats: PlannerStats::default(),
+        }
+    }
+
+    /// The current goal.
+    pub fn goal(&self) -> Option<&Goal> {
+        self.goal.as_ref()
+    }
+
+    /// The current path.
+    pub fn path(&self) -> Option<&Path> {
+        self.path.as_ref()
+    }
+
+    /// The last planning failure (cleared by a successful plan).
+    pub fn plan_error(&self) -> Option<PlanError> {
+        self.plan_error
+    }
+
+    /// A new task: a new episode id resets goal, path, stop and distance.
+    pub fn on_task(&mut self, episode_id: u64) {
+        if episode_id != self.episode_id {
+            self.episode_id = episode_id;
+            self.goal = None;
+            self.path = None;
+            self.arrived = false;
+            self.stopped_at_target = false;
+            self.travelled_m = 0.0;
+        }
+    }
+
+    /// A new map; copied, and the current path is checked against it.
+    pub fn on_map(&mut self, stamp_ns: u64, grid: &GridView<'_>) -> Result<(), GridError> {
+        grid.validate()?;
+        let m = self.map.get_or_insert_with(MapCopy::default);
+        m.stamp_ns = stamp_ns;
+        m.width = grid.width;
+        m.height = grid.height;
+        m.resolution_m = grid.resolution_m;
+        m.origin_x_m = grid.origin_x_m;
+        m.origin_y_m = grid.origin_y_m;
+        m.occupancy.clear();
+        m.occupancy.extend_from_slice(grid.occupancy);
+        m.explored.clear();
+        m.explored.extend_from_slice(grid.explored);
+        if self.path_blocked() {
+            self.stats.blocked_replans += 1;
+            self.need_replan = true;
+        }
+        if self.plan_error.is_some() {
+            self.need_replan = true;
+        }
+        Ok(())
+    }
+
+    /// Whether a newly observed obstacle lies within the inflation radius of the path ahead.
+    fn path_blocked(&mut self) -> bool {
+        let (Some(path), Some(map)) = (&self.path, &self.map) else {
+            return false;
+        };
+        if self.inflation_offsets.is_empty() {
+            self.inflation_offsets =
+                disk_offsets(self.p.cost.inflation_radius_m, map.resolution_m);
+        }
+        path.points.iter().skip(self.progress).any(|pt| {
+            let (c, r) = map.cell_of(*pt);
+            self.inflation_offsets
+                .iter()
+                .any(|&(dc, dr, _)| map.occupied(c + dc, r + dr))
+        })
+    }
+
+    /// A new pose (odometry in the world frame), stamped on the run clock.
+    pub fn on_pose(&mut self, stamp_ns: u64, pose: Pose2) {
+        if !(pose.x.is_finite() && pose.y.is_finite() && pose.yaw_rad.is_finite()) {
+            return;
+        }
+        if let Some((last_stamp, last)) = self.pose {
+            if stamp_ns < last_stamp {
+                return;
+            }
+            self.travelled_m += last.point().dist(pose.point());
+        }
+        self.pose = Some((stamp_ns, pose));
+    }
+
+    /// A new decision. Returns whether it changed what the planner does.
+    pub fn on_waypoint(&mut self, goal: Goal) -> bool {
+        if self.stopped_at_target {
+            return false;
+        }
+        if let Some(g) = &self.goal
+            && g.decision_id == goal.decision_id
+            && g.kind == goal.kind
+            && g.point.dist(goal.point) < 0.05
+        {
+            return false;
+        }
+        let same_decision = self
+            .goal
+            .is_some_and(|g| g.decision_id == goal.decision_id);
+        self.goal = Some(goal);
+        if !same_decision {
+            self.arrived = false;
+        }
+        self.need_replan = true;
+        true
+    }
+
+    fn tolerance(&self, g: &Goal) -> f64 {
+        if g.tolerance_m > 0.0 {
+            g.tolerance_m
+        } else {
+            self.p.default_tolerance_m
+        }
+    }
+
+    /// One control step at `now_ns`.
+    pub fn step(&mut self, now_ns: u64) -> Output {
+        let age_ms = |stamp: Option<u64>| match stamp {
+            Some(s) => now_ns.saturating_sub(s) as f64 / 1e6,
+            None => f64::INFINITY,
+        };
+        let map_age_ms = age_ms(self.map.as_ref().map(|m| m.stamp_ns));
+        let pose_age_ms = age_ms(self.pose.map(|(s, _)| s));
+        let mut out = Output {
+            twist: Twist::ZERO,
+            state: planner_state::IDLE,
+            decision_id: self.goal.map_or(0, |g| g.decision_id),
+            remaining_m: f64::NAN,
+            travelled_m: self.travelled_m,
+            map_age_ms,
+            pose_age_ms,
+        };
+        let decided = self.decide(now_ns, map_age_ms, pose_age_ms, &mut out);
+        out.twist = decided;
+        self.last_cmd = decided;
+        out
+    }
+
+    fn decide(&mut self, now_ns: u64, map_age_ms: f64, pose_age_ms: f64, out: &mut Output) -> Twist {
+        if self.stopped_at_target {
+            out.state = planner_state::STOPPED_AT_TARGET;
+            return Twist::ZERO;
+        }
+        let stale = map_age_ms * 1e6 > self.p.max_map_age_ns as f64
+            || pose_age_ms * 1e6 > self.p.max_pose_age_ns as f64;
+        let Some(goal) = self.goal.filter(|g| g.kind != waypoint_kind::HOLD) else {
+            out.state = if stale {
+                planner_state::STALE_INPUT
+            } else {
+                planner_state::IDLE
+            };
+            return Twist::ZERO;
+        };
+        if stale {
+            out.state = planner_state::STALE_INPUT;
+            self.need_replan = true;
+            return Twist::ZERO;
+        }
+        let (Some(map), Some((_, pose))) = (&self.map, self.pose) else {
+            out.state = planner_state::STALE_INPUT;
+            return Twist::ZERO;
+        };
+
+        // Arrival: at the requested goal, or at the free cell it was snapped to.
+        let tol = self.tolerance(&goal);
+        let here = pose.point();
+        let near = here.dist(goal.point) <= tol
+            || self.path.as_ref().is_some_and(|p| here.dist(p.goal) <= tol);
+        if self.arrived || near {
+            if let Some(yaw) = goal.yaw_rad
+                && !self.arrived
+                && wrap(yaw - pose.yaw_rad).abs() > self.p.yaw_tolerance_rad
+            {
+                out.state = planner_state::DRIVING;
+                out.remaining_m = 0.0;
+                let want = controller::rotate_to(pose, yaw, &self.p.track, &self.p.limits);
+                return controller::limit(self.last_cmd, want, &self.p.limits, self.p.control_dt_s);
+            }
+            self.arrived = true;
+            out.remaining_m = 0.0;
+            if goal.kind == waypoint_kind::STOP_AT_TARGET {
+                self.stopped_at_target = true;
+                out.state = planner_state::STOPPED_AT_TARGET;
+            } else {
+                out.state = planner_state::ARRIVED;
+            }
+            return Twist::ZERO;
+        }
+
+        let due = self
+            .last_plan_ns
+            .is_none_or(|t| now_ns.saturating_sub(t) >= self.p.replan_period_ns);
+        if self.need_replan || due {
+            self.need_replan = false;
+            self.last_plan_ns = Some(now_ns);
+            let started = Instant::now();
+            let result = Costmap::build(&map.view(), &self.p.cost, &[here, goal.point])
+                .map_err(|_| PlanError::NoPath)
+                .and_then(|cm| astar::plan(&cm, here, goal.point, &self.p.snap));
+            self.stats.plan_ns.push(started.elapsed().as_nanos() as u64);
+            match result {
+                Ok(path) => {
+                    self.path = Some(path);
+                    self.progress = 0;
+                    self.plan_error = None;
+                }
+                Err(e) => {
+                    self.stats.plans_failed += 1;
+                    self.path = None;
+                    self.plan_error = Some(e);
+                }
+            }
+        }
+        let Some(path) = &self.path else {
+            out.state = planner_state::NO_PATH;
+            return Twist::ZERO;
+        };
+        self.progress = controller::closest_index(&path.points, here, self.progress);
+        out.remaining_m = controller::remaining(&path.points, self.progress)
+            + path.points[self.progress].dist(here);
+        out.state = planner_state::DRIVING;
+        let want = controller::track(pose, &path.points, self.progress, &self.p.track, &self.p.limits);
+        let mut cmd = controller::limit(self.last_cmd, want, &self.p.limits, self.p.control_dt_s);
+        match collision::sweep(
+            map,
+            pose,
+            cmd,
+            self.p.footprint_radius_m,
+            self.p.collision_horizon_s,
+        ) {
+            Sweep::Clear => {}
+            Sweep::InContact => {
+                let cap = self.p.escape_speed_mps;
+                cmd.v_mps = cmd.v_mps.clamp(-cap, cap);
+            }
+            Sweep::Hit { distance_m } => {
+                let safe = collision::safe_speed(
+                    distance_m,
+                    self.p.stop_margin_m,
+                    self.p.limits.max_accel_mps2,
+                );
+                if safe < 0.05 {
+                    self.stats.collision_stops += 1;
+                    self.need_replan = true;
+                    cmd = Twist {
+                        v_mps: 0.0,
+                        w_radps: cmd.w_radps,
+                    };
+                } else if cmd.v_mps.abs() > safe {
+                    let s = safe / cmd.v_mps.abs();
+                    cmd.v_mps *= s;
+                    cmd.w_radps *= s;
+                }
+            }
+        }
+        cmd
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn params() -> PlannerParams {
+        PlannerParams {
+            cost: CostParams::default(),
+            snap: SnapParams::default(),
+            track: TrackParams::default(),
+            limits: Limits {
+                max_speed_mps: 0.5,
+                max_yaw_rate_radps: 1.0,
+                max_accel_mps2: 1.0,
+                max_yaw_accel_radps2: 3.0,
+            },
+            footprint_radius_m: 0.25,
+            max_map_age_ns: 500 * MS,
+            max_pose_age_ns: 200 * MS,
+            replan_period_ns: 1000 * MS,
+            default_tolerance_m: 0.3,
+            yaw_tolerance_rad: 0.2,
+            collision_horizon_s: 1.0,
+            stop_margin_m: 0.05,
+            escape_speed_mps: 0.1,
+            control_dt_s: 0.05,
+        }
+    }
+
+    /// An explored, empty 6 m × 4 m room with walls on its border, origin (0, 0).
+    struct Room {
+        occ: Vec<u8>,
+        exp: Vec<u8>,
+    }
+
+    impl Room {
+        const W: usize = 120;
+        const H: usize = 80;
+        fn new() -> Self {
+            let mut occ = vec![0u8; Self::W * Self::H];
+            for r in 0..Self::H {
+                for c in 0..Self::W {
+                    if r == 0 || c == 0 || r == Self::H - 1 || c == Self::W - 1 {
+                        occ[r * Self::W + c] = 1;
+                    }
+                }
+            }
+            Self {
+                occ,
+                exp: vec![1u8; Self::W * Self::H],
+            }
+        }
+        fn view(&self) -> GridView<'_> {
+            GridView {
+                width: Self::W,
+                height: Self::H,
+                resolution_m: 0.05,
+                origin_x_m: 0.0,
+                origin_y_m: 0.0,
+                occupancy: &self.occ,
+                explored: &self.exp,
+            }
+        }
+    }
+
+    fn goal(id: u64, kind: u32, x: f64, y: f64) -> Goal {
+        Goal {
+            decision_id: id,
+            kind,
+            point: Point2::new(x, y),
+            tolerance_m: 0.2,
+            yaw_rad: None,
+        }
+    }
+
+    /// Steps the planner with a perfect unicycle at 50 ms, feeding map and pose every step.
+    fn drive(pl: &mut Planner, room: &Room, pose: &mut Pose2, t_ns: &mut u64, steps: usize) -> Output {
+        let mut out = pl.step(*t_ns);
+        for _ in 0..steps {
+            *t_ns += 50 * MS;
+            let dt = 0.05;
+            pose.yaw_rad += out.twist.w_radps * dt;
+            pose.x += out.twist.v_mps * pose.yaw_rad.cos() * dt;
+            pose.y += out.twist.v_mps * pose.yaw_rad.sin() * dt;
+            pl.on_pose(*t_ns, *pose);
+            pl.on_map(*t_ns, &room.view()).unwrap();
+            out = pl.step(*t_ns);
+        }
+        out
+    }
+
+    #[test]
+    fn it_drives_to_an_explore_waypoint_and_reports_arrived_with_zero_velocity() {
+        let room = Room::new();
+        let mut pl = Planner::new(params());
+        let mut pose = Pose2::new(1.0, 1.0, 0.0);
+        let mut t = 1000 * MS;
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        assert_eq!(pl.step(t).state, planner_state::IDLE);
+        assert!(pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 3.0)));
+        let first = pl.step(t);
+        assert_eq!(first.state, planner_state::DRIVING);
+        assert!(first.remaining_m > 4.0 && first.remaining_m < 5.0, "{first:?}");
+        let out = drive(&mut pl, &room, &mut pose, &mut t, 400);
+        assert_eq!(out.state, planner_state::ARRIVED, "{out:?} at {pose:?}");
+        assert_eq!(out.twist, Twist::ZERO);
+        assert!(pose.point().dist(Point2::new(5.0, 3.0)) <= 0.2);
+        assert!(out.travelled_m > 4.0);
+    }
+
+    #[test]
+    fn stop_at_target_is_final_and_later_waypoints_are_ignored() {
+        let room = Room::new();
+        let mut pl = Planner::new(params());
+        let mut pose = Pose2::new(1.0, 1.0, 0.0);
+        let mut t = 1000 * MS;
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        pl.on_waypoint(goal(7, waypoint_kind::STOP_AT_TARGET, 2.5, 1.0));
+        let out = drive(&mut pl, &room, &mut pose, &mut t, 200);
+        assert_eq!(out.state, planner_state::STOPPED_AT_TARGET);
+        assert!(!pl.on_waypoint(goal(8, waypoint_kind::EXPLORE, 5.0, 3.0)));
+        let out = drive(&mut pl, &room, &mut pose, &mut t, 20);
+        assert_eq!((out.state, out.twist), (planner_state::STOPPED_AT_TARGET, Twist::ZERO));
+        assert_eq!(out.decision_id, 7);
+        // A new episode clears the stop.
+        pl.on_task(2);
+        pl.on_waypoint(goal(9, waypoint_kind::EXPLORE, 5.0, 3.0));
+        assert_eq!(pl.step(t).state, planner_state::DRIVING);
+    }
+
+    #[test]
+    fn zero_velocity_within_200_ms_of_run_time_after_the_pose_stops() {
+        let room = Room::new();
+        let mut pl = Planner::new(params());
+        let mut pose = Pose2::new(1.0, 1.0, 0.0);
+        let mut t = 1000 * MS;
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
+        let out = drive(&mut pl, &room, &mut pose, &mut t, 20);
+        assert!(out.twist.v_mps > 0.1, "moving: {out:?}");
+        // The pose feed stops now; the map keeps coming. Control keeps stepping every 50 ms.
+        let last_pose_ns = t;
+        let mut stopped_at = None;
+        for _ in 0..20 {
+            t += 50 * MS;
+            pl.on_map(t, &room.view()).unwrap();
+            let o = pl.step(t);
+            if o.twist == Twist::ZERO && stopped_at.is_none() {
+                assert_eq!(o.state, planner_state::STALE_INPUT);
+                stopped_at = Some(t);
+            }
+        }
+        let stopped_at = stopped_at.expect("the planner never stopped");
+        let after_limit_ms = (stopped_at - last_pose_ns) as f64 / 1e6 - 200.0;
+        assert!(
+            (0.0..=200.0).contains(&after_limit_ms),
+            "zero {after_limit_ms} ms after the pose went stale"
+        );
+        // Fresh input resumes driving.
+        pl.on_pose(t, pose);
+        assert_eq!(pl.step(t).state, planner_state::DRIVING);
+    }
+
+    #[test]
+    fn a_stale_map_also_stops_the_robot() {
+        let room = Room::new();
+        let mut pl = Planner::new(params());
+        let pose = Pose2::new(1.0, 1.0, 0.0);
+        pl.on_map(0, &room.view()).unwrap();
+        pl.on_pose(600 * MS, pose);
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
+        let o = pl.step(600 * MS);
+        assert_eq!((o.state, o.twist), (planner_state::STALE_INPUT, Twist::ZERO));
+        assert!((o.map_age_ms - 600.0).abs() < 1e-9);
+        // No input at all yet is stale too.
+        let mut fresh = Planner::new(params());
+        fresh.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
+        assert_eq!(fresh.step(5 * MS).state, planner_state::STALE_INPUT);
+    }
+
+    #[test]
+    fn an_unreachable_goal_reports_no_path_and_holds_still() {
+        let mut room = Room::new();
+        // A wall across the room at x = 3 m.
+        for r in 0..Room::H {
+            room.occ[r * Room::W + 60] = 1;
+        }
+        let mut pl = Planner::new(params());
+        pl.on_map(0, &room.view()).unwrap();
+        pl.on_pose(0, Pose2::new(1.0, 1.0, 0.0));
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
+        let o = pl.step(10 * MS);
+        assert_eq!((o.state, o.twist), (planner_state::NO_PATH, Twist::ZERO));
+        assert_eq!(pl.plan_error(), Some(PlanError::NoPath));
+    }
+
+    #[test]
+    fn hold_and_invalid_waypoints_do_not_move_the_robot() {
+        let room = Room::new();
+        let mut pl = Planner::new(params());
+        pl.on_map(0, &room.view()).unwrap();
+        pl.on_pose(0, Pose2::new(1.0, 1.0, 0.0));
+        pl.on_waypoint(goal(1, waypoint_kind::HOLD, 5.0, 1.0));
+        assert_eq!(pl.step(10 * MS).state, planner_state::IDLE);
+        let bad = ipc_types::Waypoint {
+            decision_id: 3,
+            kind: 99,
+            ..ipc_types::Waypoint::default()
+        };
+        assert!(matches!(
+            Goal::from_waypoint(&bad),
+            Err(WaypointError::UnknownKind { kind: 99, .. })
+        ));
+        let nan = ipc_types::Waypoint {
+            kind: waypoint_kind::EXPLORE,
+            x_m: f64::NAN,
+            ..ipc_types::Waypoint::default()
+        };
+        assert!(matches!(Goal::from_waypoint(&nan), Err(WaypointError::NotFinite(_))));
+    }
+
+    #[test]
+    fn an_obstacle_appearing_on_the_path_triggers_a_replan_around_it() {
+        let mut room = Room::new();
+        let mut pl = Planner::new(params());
+        pl.on_map(0, &room.view()).unwrap();
+        pl.on_pose(0, Pose2::new(1.0, 2.0, 0.0));
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 2.0));
+        pl.step(10 * MS);
+        let before = pl.path().unwrap().length_m;
+        // A box of 0.4 m on the straight line.
+        for r in 36..44 {
+            for c in 56..64 {
+                room.occ[r * Room::W + c] = 1;
+            }
+        }
+        pl.on_map(20 * MS, &room.view()).unwrap();
+        assert_eq!(pl.stats.blocked_replans, 1);
+        pl.on_pose(20 * MS, Pose2::new(1.0, 2.0, 0.0));
+        let o = pl.step(30 * MS);
+        assert_eq!(o.state, planner_state::DRIVING);
+        assert!(pl.path().unwrap().length_m > before + 0.1);
+        assert_eq!(pl.stats.plan_ns.len(), 2);
+    }
+}
