@@ -3,13 +3,19 @@
 //! `raw/rgb`, `raw/instances`, `raw/detections`, `raw/scan`, `raw/odom` (noisy odometry). Raw
 //! frames carry no pose — sensor_ingest attaches one from odometry, as on a robot. The true pose
 //! goes only to `sim/truth_pose`, for metrics.
+//!
+//! It also runs the episode ([`crate::episode`]): publishes the task on `mission/task`, follows
+//! the planner's `mission/status`, and when the planner stops at a target or a budget is spent it
+//! judges, writes `episode.json` (and `episode.png`) into the run's output directory and ends the
+//! run.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use ipc_types::{
     CameraIntrinsics, ClockTick, DepthImage, Detection, Detections, InstanceMask, LaserScan,
-    MsgHeader, Name, Odometry, Pose3, PoseStamped, RgbImage, Twist2, VelocityCommand,
+    MissionStatus, MsgHeader, Name, Odometry, Pose3, PoseStamped, RgbImage, Task, Text, Twist2,
+    VelocityCommand, planner_state,
 };
 use seeker_runtime::robot::{self, Embodiment};
 use seeker_runtime::{
@@ -19,6 +25,7 @@ use seeker_runtime::{
 use serde::Deserialize;
 use tracing::{info, warn};
 
+use crate::episode::{EndReason, Episode, EpisodeConfig, EpisodeEnd, EpisodeError, EpisodeRecord};
 use crate::motion::{self, Command, RobotState};
 use crate::render::{self, CameraFrame, CameraModel, DetectorConfig, LidarModel};
 use crate::rng::Rng;
@@ -73,6 +80,7 @@ pub struct Config {
     pub world_cfg: WorldConfig,
     pub detector: DetectorConfig,
     pub odometry: OdometryNoise,
+    pub episode: EpisodeConfig,
 }
 
 impl Default for Config {
@@ -93,6 +101,7 @@ impl Default for Config {
             world_cfg: WorldConfig::default(),
             detector: DetectorConfig::default(),
             odometry: OdometryNoise::default(),
+            episode: EpisodeConfig::default(),
         }
     }
 }
@@ -103,6 +112,9 @@ impl Default for Config {
 pub enum SimError {
     #[error("key `{key}`: {message}")]
     Config { key: &'static str, message: String },
+    /// The configured episode cannot be set up in this world.
+    #[error("episode: {0}")]
+    Episode(#[from] EpisodeError),
 }
 
 struct Ports {
@@ -114,6 +126,7 @@ struct Ports {
     scan: SlicePublisher<LaserScan>,
     odom: Publisher<Odometry>,
     truth: Publisher<PoseStamped>,
+    task: Publisher<Task>,
 }
 
 /// The simulation state.
@@ -139,6 +152,11 @@ pub struct Sim {
     rng: Rng,
     pub collisions: u64,
     blocked: bool,
+    /// The episode being judged (none when no target can be set up).
+    pub episode: Option<Episode>,
+    /// Set once the episode has been judged.
+    pub record: Option<EpisodeRecord>,
+    next_task_ns: u64,
 }
 
 fn positive(key: &'static str, v: f64) -> Result<f64, SimError> {
@@ -216,6 +234,7 @@ impl Sim {
                     ..Qos::default()
                 },
             )?,
+            task: rt.publisher("mission/task", Qos::default())?,
         };
         let start = RobotState {
             x_m: world.start.x_m,
@@ -224,6 +243,22 @@ impl Sim {
             ..RobotState::default()
         };
         let frame = CameraFrame::new(&camera);
+        let episode = match Episode::new(&world, &robot, &cfg.episode, cfg.seed) {
+            Ok(e) => {
+                info!(
+                    target = %e.target,
+                    geodesic_m = e.geodesic_m(),
+                    "episode ready"
+                );
+                Some(e)
+            }
+            // A configured target must exist; an automatic choice may find none (the sim still runs).
+            Err(e) if !cfg.episode.target.is_empty() => return Err(SimError::Episode(e).into()),
+            Err(e) => {
+                warn!(error = %e, "no episode: the run is not judged");
+                None
+            }
+        };
         Ok(Self {
             dt_ns: period_ns(cfg.physics_hz),
             rng: Rng::new(cfg.seed),
@@ -246,7 +281,72 @@ impl Sim {
             ranges: Vec::new(),
             collisions: 0,
             blocked: false,
+            episode,
+            record: None,
+            next_task_ns: 0,
         })
+    }
+
+    /// The planner's state: its stop action ends the episode.
+    pub fn on_status(&mut self, ctx: &mut Ctx, st: &MissionStatus) -> CallbackResult {
+        if st.state == planner_state::STOPPED_AT_TARGET && self.record.is_none() {
+            self.judge(ctx, true, EndReason::Interrupted);
+        }
+        Ok(())
+    }
+
+    /// Judges the episode (once), writes its files and ends the run.
+    fn judge(&mut self, ctx: &mut Ctx, stopped: bool, otherwise: EndReason) {
+        let Some(ep) = &self.episode else {
+            ctx.end_run(0);
+            return;
+        };
+        let mut rec = ep.finish(
+            &self.world,
+            &EpisodeEnd {
+                stopped,
+                otherwise,
+                x_m: self.state.x_m,
+                y_m: self.state.y_m,
+                time_s: self.sim_ns as f64 / 1e9,
+                timeout_s: self.cfg.max_episode_s,
+                collisions: self.collisions,
+            },
+        );
+        rec.robot = self.cfg.robot.clone();
+        rec.seed = self.cfg.seed;
+        let m = &rec.metrics;
+        info!(
+            target = %rec.target,
+            end = ?rec.end_reason,
+            success = m.success,
+            spl = m.spl,
+            dtg_m = m.dtg_m,
+            path_m = m.path_length_m,
+            geodesic_m = m.geodesic_m,
+            collisions = m.collisions,
+            "episode over"
+        );
+        write_record(&self.world, &rec, self.cfg.episode.write_png);
+        self.record = Some(rec);
+        ctx.end_run(0);
+    }
+
+    fn publish_task(&mut self) -> CallbackResult {
+        let Some(ep) = &self.episode else {
+            return Ok(());
+        };
+        let task = Task {
+            header: self.header("world"),
+            episode_id: 1,
+            target: Name::new(&ep.target),
+            instruction: Text::new(&format!("find a {}", ep.target)),
+            max_time_s: self.cfg.max_episode_s as f32,
+            max_steps: self.cfg.episode.max_steps.min(u32::MAX as u64) as u32,
+            ..Task::default()
+        };
+        self.ports.task.send(task)?;
+        Ok(())
     }
 
     fn header(&self, frame_id: &str) -> MsgHeader {
@@ -275,6 +375,9 @@ impl Sim {
 
     /// One physics step, then whatever sensors are due.
     pub fn tick(&mut self, ctx: &mut Ctx) -> CallbackResult {
+        if self.record.is_some() {
+            return Ok(());
+        }
         self.sim_ns += self.dt_ns;
         if self.cfg.max_episode_s > 0.0 && self.sim_ns as f64 / 1e9 >= self.cfg.max_episode_s {
             info!(
@@ -282,8 +385,18 @@ impl Sim {
                 collisions = self.collisions,
                 "episode time limit reached"
             );
-            ctx.end_run(0);
+            self.judge(ctx, false, EndReason::TimeBudget);
             return Ok(());
+        }
+        if self.episode.as_ref().is_some_and(Episode::steps_exhausted) {
+            info!("episode step budget spent");
+            self.judge(ctx, false, EndReason::StepBudget);
+            return Ok(());
+        }
+        if self.sim_ns >= self.next_task_ns {
+            self.next_task_ns =
+                self.sim_ns + (self.cfg.episode.task_period_s.max(0.05) * 1e9) as u64;
+            self.publish_task()?;
         }
         let dt = self.dt_ns as f64 / 1e9;
         let stale =
@@ -301,6 +414,9 @@ impl Sim {
             );
         }
         self.blocked = out.blocked;
+        if let Some(ep) = &mut self.episode {
+            ep.on_truth(&self.world, self.state.x_m, self.state.y_m, self.state.yaw_rad);
+        }
         self.integrate_odometry(&before);
         self.ports.clock.send(ClockTick {
             header: self.header("none"),
@@ -482,6 +598,36 @@ impl Sim {
     }
 }
 
+/// Writes `episode.json` (and `episode.png`) into the run's output directory, when it has one.
+fn write_record(world: &World, rec: &EpisodeRecord, png: bool) {
+    let Some(dir) = std::env::var_os(seeker_runtime::env::ENV_RUN_OUT) else {
+        return;
+    };
+    let dir = PathBuf::from(dir);
+    if let Err(e) = std::fs::create_dir_all(&dir) {
+        warn!(error = %e, dir = %dir.display(), "episode not written");
+        return;
+    }
+    let json = match serde_json::to_string_pretty(rec) {
+        Ok(j) => j,
+        Err(e) => {
+            warn!(error = %e, "episode not serialised");
+            return;
+        }
+    };
+    let path = dir.join("episode.json");
+    match std::fs::write(&path, json + "\n") {
+        Ok(()) => info!(path = %path.display(), "episode written"),
+        Err(e) => warn!(error = %e, path = %path.display(), "episode not written"),
+    }
+    if png {
+        let (w, h, rgb) = crate::episode::render(world, rec, 40.0);
+        if let Err(e) = crate::world::draw::write_png(&dir.join("episode.png"), w, h, &rgb) {
+            warn!(error = %e, "episode image not written");
+        }
+    }
+}
+
 /// Entry point of `seeker service sim`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
@@ -498,10 +644,32 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     )?;
     let wall_period = Duration::from_secs_f64(1.0 / cfg.physics_hz.max(1e-3) / cfg.speed.max(1e-3));
     let mut sim = Sim::new(&rt, cfg)?;
+    let status_sub = rt.subscriber::<MissionStatus>("mission/status", Qos::default())?;
     let mut exec = Executor::new();
     exec.on_message(cmd_sub, Sim::on_cmd);
+    exec.on_message(status_sub, Sim::on_status);
     exec.every("step", wall_period, Sim::tick);
     let reason = exec.run(rt, &mut sim)?;
+    if sim.record.is_none()
+        && let Some(ep) = &sim.episode
+    {
+        // Stopped from outside before the episode ended: still report how far it got.
+        let mut rec = ep.finish(
+            &sim.world,
+            &EpisodeEnd {
+                stopped: false,
+                otherwise: EndReason::Interrupted,
+                x_m: sim.state.x_m,
+                y_m: sim.state.y_m,
+                time_s: sim.sim_ns as f64 / 1e9,
+                timeout_s: sim.cfg.max_episode_s,
+                collisions: sim.collisions,
+            },
+        );
+        rec.robot = sim.cfg.robot.clone();
+        rec.seed = sim.cfg.seed;
+        write_record(&sim.world, &rec, sim.cfg.episode.write_png);
+    }
     info!(
         sim_s = sim.sim_ns as f64 / 1e9,
         collisions = sim.collisions,
