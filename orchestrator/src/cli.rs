@@ -63,6 +63,8 @@ pub struct RunArgs {
     /// End the run after this many seconds (it still shuts down cleanly and writes its report).
     #[arg(long, value_name = "SECONDS")]
     pub max_duration: Option<f64>,
+    #[command(flatten)]
+    pub episode: crate::episode_args::EpisodeArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -246,7 +248,7 @@ fn run(args: RunArgs) -> i32 {
     if let Some(s) = args.max_duration {
         overrides.push(format!("run.max_duration_s={s}"));
     }
-    let pipeline = match Pipeline::load(file.as_deref(), &overrides) {
+    let mut pipeline = match Pipeline::load(file.as_deref(), &overrides) {
         Ok(p) => p,
         Err(e) => {
             tracing::error!("{e}");
@@ -254,6 +256,23 @@ fn run(args: RunArgs) -> i32 {
             return 2;
         }
     };
+    match args.episode.overrides(&pipeline) {
+        Ok(extra) if !extra.is_empty() => {
+            overrides.extend(extra);
+            pipeline = match Pipeline::load(file.as_deref(), &overrides) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            };
+        }
+        Ok(_) => {}
+        Err(e) => {
+            eprintln!("seeker: {e}");
+            return 2;
+        }
+    }
     for (_, spec) in &pipeline.services {
         if registry::find(&spec.role).is_none() {
             eprintln!(
@@ -276,8 +295,13 @@ fn run(args: RunArgs) -> i32 {
         std::path::absolute(d).unwrap_or_else(|_| d.clone())
     });
     match supervisor::run(supervisor::RunOptions { pipeline, exe, out }) {
-        Ok(report) => {
+        Ok(mut report) => {
             if let Some(dir) = &args.out {
+                match crate::report::read_episode(dir) {
+                    Ok(Some(e)) => report.add_episode(e),
+                    Ok(None) => {}
+                    Err(e) => eprintln!("seeker: episode not in the report: {e}"),
+                }
                 match report.write(dir) {
                     Ok(p) => tracing::info!(path = %p.display(), "report written"),
                     Err(e) => {

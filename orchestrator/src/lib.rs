@@ -2,6 +2,8 @@
 //!
 //! # Layout
 //! - [`cli`]: `seeker run | service | bench | roles`.
+//! - [`episode_args`]: the episode flags of `seeker run` as pipeline overrides.
+//! - [`bench_nav`]: `seeker bench nav`, many episodes and their summary.
 //! - [`pipeline`]: typed `configs/pipeline.toml`.
 //! - [`supervisor`]: bring-up, supervision, restarts, ordered shutdown.
 //! - [`process`]: process groups, signals, reaping with resource usage.
@@ -9,7 +11,9 @@
 //! - [`report`]: the run's `report.json`.
 //! - [`registry`]: the roles a service process can play.
 
+pub mod bench_nav;
 pub mod cli;
+pub mod episode_args;
 pub mod pipeline;
 pub mod process;
 pub mod registry;

@@ -8,6 +8,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
         ("sim", seeker_sim::service::main),
         ("sensor_ingest", seeker_sensor_ingest::main),
         ("bev_mapper", seeker_bev_mapper::main),
+        ("local_planner", seeker_local_planner::main),
         ("recorder", seeker_recorder::main),
     ];
     roles.extend_from_slice(seeker_fixtures::ROLES);

@@ -4,6 +4,8 @@ use std::collections::BTreeMap;
 use std::time::Duration;
 
 use ipc_types::{ProfileEntry, ProfileReport};
+use seeker_sim::episode::{EndReason, EpisodeRecord};
+use seeker_sim::metrics::{EpisodeMetrics, Summary};
 use serde::Serialize;
 
 use crate::pipeline::Pipeline;
@@ -128,11 +130,94 @@ pub struct RunSummary {
     pub duration_s: f64,
 }
 
+/// One judged episode of the run (from the simulator's `episode.json` and the VLM's `vlm.json`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EpisodeReport {
+    pub world: String,
+    pub robot: String,
+    pub seed: u64,
+    pub target: String,
+    pub end_reason: EndReason,
+    #[serde(flatten)]
+    pub metrics: EpisodeMetrics,
+}
+
+/// Why the episode files could not be merged.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum EpisodeFileError {
+    /// The file exists but cannot be read.
+    #[error("{path}: {source}")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not what the simulator or VLM service writes.
+    #[error("{path}: not an episode file: {message}")]
+    Format { path: String, message: String },
+}
+
+/// VLM usage of the run, as the VLM service reports it in `vlm.json`: `calls_by_kind` (or a plain
+/// `calls` total) and the time the pipeline waited for answers (`wait_s`).
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize)]
+#[serde(default)]
+pub struct VlmUsage {
+    pub calls: u64,
+    pub calls_by_kind: BTreeMap<String, u64>,
+    pub wait_s: f64,
+}
+
+/// Reads `dir/episode.json` (none when the run was not judged) and merges `dir/vlm.json` into it.
+pub fn read_episode(dir: &std::path::Path) -> Result<Option<EpisodeReport>, EpisodeFileError> {
+    let path = dir.join("episode.json");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => {
+            return Err(EpisodeFileError::Read {
+                path: path.display().to_string(),
+                source,
+            });
+        }
+    };
+    let rec: EpisodeRecord =
+        serde_json::from_str(&text).map_err(|e| EpisodeFileError::Format {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+    let mut metrics = rec.metrics;
+    let vlm_path = dir.join("vlm.json");
+    if let Ok(text) = std::fs::read_to_string(&vlm_path) {
+        let usage: VlmUsage =
+            serde_json::from_str(&text).map_err(|e| EpisodeFileError::Format {
+                path: vlm_path.display().to_string(),
+                message: e.to_string(),
+            })?;
+        let by_kind: u64 = usage.calls_by_kind.values().sum();
+        metrics.vlm_calls = usage.calls.max(by_kind);
+        metrics.vlm_calls_by_kind = usage.calls_by_kind;
+        metrics.vlm_wait_s = usage.wait_s;
+    }
+    Ok(Some(EpisodeReport {
+        world: rec.world,
+        robot: rec.robot,
+        seed: rec.seed,
+        target: rec.target,
+        end_reason: rec.end_reason,
+        metrics,
+    }))
+}
+
 /// The report written to `DIR/report.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
     pub run: RunSummary,
     pub services: BTreeMap<String, ServiceReport>,
+    /// The run's judged episodes (one per `seeker run`; empty when nothing judged it).
+    pub episodes: Vec<EpisodeReport>,
+    /// Means over `episodes`.
+    pub summary: Summary,
 }
 
 impl Report {
@@ -148,7 +233,16 @@ impl Report {
                 duration_s: 0.0,
             },
             services: BTreeMap::new(),
+            episodes: Vec::new(),
+            summary: Summary::default(),
         }
+    }
+
+    /// Adds a judged episode and recomputes the summary.
+    pub fn add_episode(&mut self, e: EpisodeReport) {
+        self.episodes.push(e);
+        let m: Vec<EpisodeMetrics> = self.episodes.iter().map(|e| e.metrics.clone()).collect();
+        self.summary = Summary::of(&m);
     }
 
     pub fn finish(&mut self, outcome: Outcome, reason: String, exit_code: i32, took: Duration) {
@@ -165,5 +259,88 @@ impl Report {
         let json = serde_json::to_string_pretty(self).map_err(std::io::Error::other)?;
         std::fs::write(&path, json + "\n")?;
         Ok(path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record() -> EpisodeRecord {
+        EpisodeRecord {
+            world: "generated:1".into(),
+            robot: "wheeled".into(),
+            seed: 4,
+            target: "chair".into(),
+            end_reason: EndReason::StoppedAtTarget,
+            stop_distance_m: 0.6,
+            success_distance_m: 1.0,
+            start: [0.0, 0.0, 0.0],
+            targets: vec![(3, [1.0, 2.0])],
+            metrics: EpisodeMetrics {
+                success: true,
+                spl: 0.8,
+                time_s: 60.0,
+                ..EpisodeMetrics::default()
+            },
+            trajectory: vec![[0.0, 0.0, 0.0]],
+        }
+    }
+
+    fn dir(tag: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("seeker-report-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn the_episode_and_vlm_usage_merge_into_snake_case_keys_and_a_summary() {
+        let d = dir("merge");
+        std::fs::write(d.join("episode.json"), serde_json::to_string(&record()).unwrap()).unwrap();
+        std::fs::write(
+            d.join("vlm.json"),
+            r#"{"calls_by_kind": {"room": 2, "candidate": 5}, "wait_s": 3.5}"#,
+        )
+        .unwrap();
+        let e = read_episode(&d).unwrap().unwrap();
+        assert_eq!((e.metrics.vlm_calls, e.metrics.vlm_wait_s), (7, 3.5));
+        let v = serde_json::to_value(&e).unwrap();
+        for key in [
+            "success", "spl", "soft_spl", "dtg_m", "path_length_m", "geodesic_m", "time_s", "spt",
+            "collisions", "vlm_calls", "vlm_wait_s", "ecr", "lsr", "pmr", "rrr", "target",
+        ] {
+            assert!(v.get(key).is_some(), "missing {key}: {v}");
+        }
+        let mut r = Report {
+            run: RunSummary {
+                name: "t".into(),
+                pipeline: "p".into(),
+                ipc_prefix: "x_".into(),
+                outcome: None,
+                reason: String::new(),
+                exit_code: 0,
+                duration_s: 0.0,
+            },
+            services: BTreeMap::new(),
+            episodes: Vec::new(),
+            summary: Summary::default(),
+        };
+        r.add_episode(e);
+        assert_eq!((r.summary.episodes, r.summary.sr), (1, 1.0));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn no_episode_file_is_no_episode_and_a_broken_one_is_an_error() {
+        let d = dir("none");
+        assert!(read_episode(&d).unwrap().is_none());
+        std::fs::write(d.join("episode.json"), "{ nope").unwrap();
+        assert!(matches!(read_episode(&d), Err(EpisodeFileError::Format { .. })));
+        std::fs::write(d.join("episode.json"), serde_json::to_string(&record()).unwrap()).unwrap();
+        // Without vlm.json the VLM fields stay zero.
+        let e = read_episode(&d).unwrap().unwrap();
+        assert_eq!((e.metrics.vlm_calls, e.metrics.vlm_wait_s), (0, 0.0));
+        let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -314,6 +314,8 @@ impl Planner {
         if !same_decision {
             self.arrived = false;
         }
+        // The old path ends at the old goal: arrival must not be judged against it.
+        self.path = None;
         self.need_replan = true;
         true
     }
@@ -580,6 +582,12 @@ mod tests {
         assert_eq!(out.twist, Twist::ZERO);
         assert!(pose.point().dist(Point2::new(5.0, 3.0)) <= 0.2);
         assert!(out.travelled_m > 4.0);
+        // The next decision is driven to, not taken as reached at the old goal.
+        assert!(pl.on_waypoint(goal(2, waypoint_kind::EXPLORE, 1.0, 1.0)));
+        assert_eq!(pl.step(t).state, planner_state::DRIVING);
+        let back = drive(&mut pl, &room, &mut pose, &mut t, 400);
+        assert_eq!(back.state, planner_state::ARRIVED);
+        assert!(pose.point().dist(Point2::new(1.0, 1.0)) <= 0.2);
     }
 
     #[test]
