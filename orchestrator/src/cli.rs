@@ -143,6 +143,30 @@ pub enum McapCmd {
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCmd {
+    /// Navigation episodes: every policy × robot × world × seed as a full `seeker run`, summarised.
+    Nav {
+        /// Episodes (seeds 1..=N) per world, policy and robot.
+        #[arg(long, default_value_t = 1)]
+        episodes: u64,
+        /// World specs.
+        #[arg(long, num_args = 1.., default_values_t = ["generated:1".to_string()])]
+        worlds: Vec<String>,
+        /// Ranker policies (`none` = the pipeline as it is, without `--policy`).
+        #[arg(long, num_args = 1.., default_values_t = ["none".to_string()])]
+        policies: Vec<String>,
+        /// Robots.
+        #[arg(long, num_args = 1.., default_values_t = ["wheeled".to_string()])]
+        robots: Vec<String>,
+        /// Pipeline file (default: as `seeker run`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override a pipeline value in every run.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Output directory: summary.json, summary.md, episodes/<name>/.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Rendering cost of the simulated camera (depth + RGB + detector) and LiDAR.
     Sim {
         #[arg(long)]
@@ -588,6 +612,48 @@ fn print_report(r: &seeker_bench::report::BenchReport, json: bool) {
 
 fn bench(what: BenchCmd) -> i32 {
     match what {
+        BenchCmd::Nav {
+            episodes,
+            worlds,
+            policies,
+            robots,
+            config,
+            overrides,
+            out,
+        } => {
+            let exe = match std::env::current_exe() {
+                Ok(e) => e,
+                Err(e) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            };
+            let config = config.or_else(|| {
+                let p = PathBuf::from("configs/pipeline.toml");
+                p.exists().then_some(p)
+            });
+            let opts = crate::bench_nav::Options {
+                exe,
+                config,
+                overrides,
+                episodes,
+                worlds,
+                policies,
+                robots,
+                out: out.clone(),
+            };
+            match crate::bench_nav::run(&opts) {
+                Ok(s) => {
+                    print!("{}", crate::bench_nav::markdown(&s));
+                    println!("wrote {}", out.join("summary.json").display());
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench nav: {e}");
+                    1
+                }
+            }
+        }
         BenchCmd::Sim {
             json,
             world,

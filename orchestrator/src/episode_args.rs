@@ -76,7 +76,10 @@ impl EpisodeArgs {
         if let Some(w) = &self.world {
             need_sim("--world")?;
             let v = quoted("--world", w)?;
-            out.extend(sims.iter().map(|s| format!("services.{s}.settings.world={v}")));
+            out.extend(
+                sims.iter()
+                    .map(|s| format!("services.{s}.settings.world={v}")),
+            );
         }
         if let Some(t) = &self.target {
             need_sim("--target")?;

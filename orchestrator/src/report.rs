@@ -181,11 +181,10 @@ pub fn read_episode(dir: &std::path::Path) -> Result<Option<EpisodeReport>, Epis
             });
         }
     };
-    let rec: EpisodeRecord =
-        serde_json::from_str(&text).map_err(|e| EpisodeFileError::Format {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+    let rec: EpisodeRecord = serde_json::from_str(&text).map_err(|e| EpisodeFileError::Format {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
     let mut metrics = rec.metrics;
     let vlm_path = dir.join("vlm.json");
     if let Ok(text) = std::fs::read_to_string(&vlm_path) {
@@ -297,7 +296,11 @@ mod tests {
     #[test]
     fn the_episode_and_vlm_usage_merge_into_snake_case_keys_and_a_summary() {
         let d = dir("merge");
-        std::fs::write(d.join("episode.json"), serde_json::to_string(&record()).unwrap()).unwrap();
+        std::fs::write(
+            d.join("episode.json"),
+            serde_json::to_string(&record()).unwrap(),
+        )
+        .unwrap();
         std::fs::write(
             d.join("vlm.json"),
             r#"{"calls_by_kind": {"room": 2, "candidate": 5}, "wait_s": 3.5}"#,
@@ -307,8 +310,22 @@ mod tests {
         assert_eq!((e.metrics.vlm_calls, e.metrics.vlm_wait_s), (7, 3.5));
         let v = serde_json::to_value(&e).unwrap();
         for key in [
-            "success", "spl", "soft_spl", "dtg_m", "path_length_m", "geodesic_m", "time_s", "spt",
-            "collisions", "vlm_calls", "vlm_wait_s", "ecr", "lsr", "pmr", "rrr", "target",
+            "success",
+            "spl",
+            "soft_spl",
+            "dtg_m",
+            "path_length_m",
+            "geodesic_m",
+            "time_s",
+            "spt",
+            "collisions",
+            "vlm_calls",
+            "vlm_wait_s",
+            "ecr",
+            "lsr",
+            "pmr",
+            "rrr",
+            "target",
         ] {
             assert!(v.get(key).is_some(), "missing {key}: {v}");
         }
@@ -336,8 +353,15 @@ mod tests {
         let d = dir("none");
         assert!(read_episode(&d).unwrap().is_none());
         std::fs::write(d.join("episode.json"), "{ nope").unwrap();
-        assert!(matches!(read_episode(&d), Err(EpisodeFileError::Format { .. })));
-        std::fs::write(d.join("episode.json"), serde_json::to_string(&record()).unwrap()).unwrap();
+        assert!(matches!(
+            read_episode(&d),
+            Err(EpisodeFileError::Format { .. })
+        ));
+        std::fs::write(
+            d.join("episode.json"),
+            serde_json::to_string(&record()).unwrap(),
+        )
+        .unwrap();
         // Without vlm.json the VLM fields stay zero.
         let e = read_episode(&d).unwrap().unwrap();
         assert_eq!((e.metrics.vlm_calls, e.metrics.vlm_wait_s), (0, 0.0));

@@ -9,7 +9,9 @@ mod harness;
 use std::time::{Duration, Instant};
 
 use harness::{TestRun, wait_until};
-use ipc_types::{MissionStatus, Name, PoseStamped, VelocityCommand, Waypoint, planner_state, waypoint_kind};
+use ipc_types::{
+    MissionStatus, Name, PoseStamped, VelocityCommand, Waypoint, planner_state, waypoint_kind,
+};
 use seeker_runtime::{Qos, Runtime, RuntimeOptions};
 use seeker_sim::episode::Truth;
 use seeker_sim::world::{World, WorldConfig, WorldSource};
@@ -88,19 +90,39 @@ fn the_planner_drives_to_a_waypoint_stops_on_stale_input_and_its_stop_ends_the_e
     );
     let mut s = t.run(&[]);
     assert!(
-        wait_until(Duration::from_secs(60), || t.log().matches("service is up").count() == 4),
+        wait_until(Duration::from_secs(60), || t
+            .log()
+            .matches("service is up")
+            .count()
+            == 4),
         "{}",
         t.log()
     );
 
     let rt = Runtime::new(RuntimeOptions::new("ranker_stub", t.iso.env.clone())).unwrap();
-    let mut waypoints = rt.publisher::<Waypoint>("decision/waypoint", Qos::default()).unwrap();
-    let status = rt.subscriber::<MissionStatus>("mission/status", Qos::default()).unwrap();
+    let mut waypoints = rt
+        .publisher::<Waypoint>("decision/waypoint", Qos::default())
+        .unwrap();
+    let status = rt
+        .subscriber::<MissionStatus>("mission/status", Qos::default())
+        .unwrap();
     let truth = rt
-        .subscriber::<PoseStamped>("sim/truth_pose", Qos { buffer: 16, ..Qos::default() })
+        .subscriber::<PoseStamped>(
+            "sim/truth_pose",
+            Qos {
+                buffer: 16,
+                ..Qos::default()
+            },
+        )
         .unwrap();
     let cmds = rt
-        .subscriber::<VelocityCommand>("cmd/velocity", Qos { buffer: 4, ..Qos::default() })
+        .subscriber::<VelocityCommand>(
+            "cmd/velocity",
+            Qos {
+                buffer: 4,
+                ..Qos::default()
+            },
+        )
         .unwrap();
     let send = |w: &mut ipc_types::Waypoint, p: &mut seeker_runtime::Publisher<Waypoint>| {
         p.send(*w).expect("waypoint sent");
@@ -138,7 +160,12 @@ fn the_planner_drives_to_a_waypoint_stops_on_stale_input_and_its_stop_ends_the_e
         while let Ok(Some(_)) = cmds.receive() {}
         std::thread::sleep(Duration::from_millis(20));
     }
-    assert_eq!(last_state, planner_state::ARRIVED, "never arrived; at {last_truth:?} for ({gx}, {gy}): {}", t.log());
+    assert_eq!(
+        last_state,
+        planner_state::ARRIVED,
+        "never arrived; at {last_truth:?} for ({gx}, {gy}): {}",
+        t.log()
+    );
     assert!(drove);
     std::thread::sleep(Duration::from_millis(200));
     while let Ok(Some(p)) = truth.receive() {
@@ -146,7 +173,10 @@ fn the_planner_drives_to_a_waypoint_stops_on_stale_input_and_its_stop_ends_the_e
     }
     let err = (last_truth.0 - gx).hypot(last_truth.1 - gy);
     // Tolerance plus odometry drift over a few metres.
-    assert!(err < 0.5, "true pose {last_truth:?} is {err} m from the goal ({gx}, {gy})");
+    assert!(
+        err < 0.5,
+        "true pose {last_truth:?} is {err} m from the goal ({gx}, {gy})"
+    );
 
     // 2. Drive back towards the start; freeze sensor_ingest while moving.
     wp.decision_id = 2;
@@ -160,7 +190,11 @@ fn the_planner_drives_to_a_waypoint_stops_on_stale_input_and_its_stop_ends_the_e
         }
         fast
     });
-    assert!(moving, "the robot did not drive to the second waypoint: {}", t.log());
+    assert!(
+        moving,
+        "the robot did not drive to the second waypoint: {}",
+        t.log()
+    );
     let ingest = t.pid_of("sensor_ingest").expect("sensor_ingest pid");
     // SAFETY: signalling a child process of this test run.
     unsafe { libc::kill(ingest, libc::SIGSTOP) };
@@ -184,7 +218,10 @@ fn the_planner_drives_to_a_waypoint_stops_on_stale_input_and_its_stop_ends_the_e
     let zero_after = zero_after.expect("no zero command after freezing the pose input");
     // The last pose may be up to one odometry period old when frozen; 200 ms to go stale, then
     // at most 200 ms to command zero (the planner's contract), plus wake-up slack.
-    assert!(zero_after <= Duration::from_millis(450), "zero velocity only after {zero_after:?}");
+    assert!(
+        zero_after <= Duration::from_millis(450),
+        "zero velocity only after {zero_after:?}"
+    );
     assert!(stale_seen, "status never said STALE_INPUT");
 
     // 3. The stop action ends the episode; the simulator judges it.
@@ -205,7 +242,10 @@ fn the_planner_drives_to_a_waypoint_stops_on_stale_input_and_its_stop_ends_the_e
     assert_eq!(e["collisions"], 0, "{e}");
     assert!(e["path_length_m"].as_f64().unwrap() > 2.0, "{e}");
     assert!(e["geodesic_m"].as_f64().unwrap() > 0.0, "{e}");
-    assert!(["stopped_at_target", "stopped_away"].contains(&e["end_reason"].as_str().unwrap()), "{e}");
+    assert!(
+        ["stopped_at_target", "stopped_away"].contains(&e["end_reason"].as_str().unwrap()),
+        "{e}"
+    );
     assert_eq!(r["summary"]["episodes"], 1);
     assert!(t.dir.join("out/episode.json").exists() && t.dir.join("out/episode.png").exists());
     t.assert_nothing_left();

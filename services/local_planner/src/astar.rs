@@ -96,7 +96,12 @@ fn octile(dc: i64, dr: i64) -> f64 {
 }
 
 /// The cheapest path from `start` to `goal` on `cm`.
-pub fn plan(cm: &Costmap, start: Point2, goal: Point2, snap: &SnapParams) -> Result<Path, PlanError> {
+pub fn plan(
+    cm: &Costmap,
+    start: Point2,
+    goal: Point2,
+    snap: &SnapParams,
+) -> Result<Path, PlanError> {
     if !start.is_finite() || !goal.is_finite() {
         return Err(PlanError::NotFinite);
     }
@@ -239,8 +244,13 @@ mod tests {
     #[test]
     fn a_06_m_door_passes_a_025_m_robot() {
         let cm = wall_with_door(0.6, 0.25);
-        let p = plan(&cm, Point2::new(0.5, 1.5), Point2::new(3.5, 1.5), &SnapParams::default())
-            .unwrap();
+        let p = plan(
+            &cm,
+            Point2::new(0.5, 1.5),
+            Point2::new(3.5, 1.5),
+            &SnapParams::default(),
+        )
+        .unwrap();
         assert!((p.length_m - 3.0).abs() < 0.1, "{}", p.length_m);
         assert!(p.points.iter().all(|q| {
             let (c, r) = cm.cell_of(*q);
@@ -252,7 +262,12 @@ mod tests {
     fn a_04_m_door_does_not_pass_a_025_m_robot() {
         let cm = wall_with_door(0.4, 0.25);
         assert_eq!(
-            plan(&cm, Point2::new(0.5, 1.5), Point2::new(3.5, 1.5), &SnapParams::default()),
+            plan(
+                &cm,
+                Point2::new(0.5, 1.5),
+                Point2::new(3.5, 1.5),
+                &SnapParams::default()
+            ),
             Err(PlanError::NoPath)
         );
     }
@@ -303,12 +318,22 @@ mod tests {
     fn non_finite_points_and_enclosed_goals_are_named() {
         let cm = wall_with_door(0.9, 0.25);
         assert_eq!(
-            plan(&cm, Point2::new(f64::NAN, 0.0), Point2::new(1.0, 1.0), &SnapParams::default()),
+            plan(
+                &cm,
+                Point2::new(f64::NAN, 0.0),
+                Point2::new(1.0, 1.0),
+                &SnapParams::default()
+            ),
             Err(PlanError::NotFinite)
         );
         // A goal outside the map snaps to nothing.
         assert_eq!(
-            plan(&cm, Point2::new(0.5, 1.5), Point2::new(30.0, 1.5), &SnapParams::default()),
+            plan(
+                &cm,
+                Point2::new(0.5, 1.5),
+                Point2::new(30.0, 1.5),
+                &SnapParams::default()
+            ),
             Err(PlanError::GoalOccupied)
         );
         assert_ne!(PlanError::NoPath.code(), PlanError::GoalOccupied.code());
@@ -324,9 +349,18 @@ mod tests {
             vec![false; 1600],
             &params(0.05),
         );
-        let p = plan(&cm, Point2::new(0.125, 0.125), Point2::new(1.875, 1.875), &SnapParams::default())
-            .unwrap();
+        let p = plan(
+            &cm,
+            Point2::new(0.125, 0.125),
+            Point2::new(1.875, 1.875),
+            &SnapParams::default(),
+        )
+        .unwrap();
         let straight = Point2::new(0.125, 0.125).dist(Point2::new(1.875, 1.875));
-        assert!((p.length_m - straight).abs() < 0.01, "{} vs {straight}", p.length_m);
+        assert!(
+            (p.length_m - straight).abs() < 0.01,
+            "{} vs {straight}",
+            p.length_m
+        );
     }
 }

@@ -71,7 +71,13 @@ pub enum Sweep {
 }
 
 /// Sweeps the ball along `cmd` from `pose` for `horizon_s`, in steps of at most half a cell.
-pub fn sweep(cm: &impl ObstacleGrid, pose: Pose2, cmd: Twist, radius_m: f64, horizon_s: f64) -> Sweep {
+pub fn sweep(
+    cm: &impl ObstacleGrid,
+    pose: Pose2,
+    cmd: Twist,
+    radius_m: f64,
+    horizon_s: f64,
+) -> Sweep {
     if ball_hits(cm, pose.x, pose.y, radius_m) {
         return Sweep::InContact;
     }
@@ -115,7 +121,14 @@ mod tests {
             occ[r * w + 40] = true;
             occ[r * w + 41] = true;
         }
-        Costmap::from_occupancy(w, h, 0.05, Point2::new(0.0, 0.0), occ, &CostParams::default())
+        Costmap::from_occupancy(
+            w,
+            h,
+            0.05,
+            Point2::new(0.0, 0.0),
+            occ,
+            &CostParams::default(),
+        )
     }
 
     #[test]
@@ -131,14 +144,23 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
-        assert_eq!(sweep(&cm, Pose2::new(1.0, 1.0, 0.0), cmd, 0.25, 1.0), Sweep::Clear);
+        assert_eq!(
+            sweep(&cm, Pose2::new(1.0, 1.0, 0.0), cmd, 0.25, 1.0),
+            Sweep::Clear
+        );
         // Driving away from the wall is clear.
         let away = Twist {
             v_mps: 0.5,
             w_radps: 0.0,
         };
         assert_eq!(
-            sweep(&cm, Pose2::new(1.0, 1.0, std::f64::consts::PI), away, 0.25, 1.5),
+            sweep(
+                &cm,
+                Pose2::new(1.0, 1.0, std::f64::consts::PI),
+                away,
+                0.25,
+                1.5
+            ),
             Sweep::Clear
         );
     }
@@ -151,7 +173,16 @@ mod tests {
             Sweep::InContact
         );
         assert_eq!(
-            sweep(&cm, Pose2::new(1.5, 1.0, 0.0), Twist { v_mps: 0.0, w_radps: 1.0 }, 0.25, 1.0),
+            sweep(
+                &cm,
+                Pose2::new(1.5, 1.0, 0.0),
+                Twist {
+                    v_mps: 0.0,
+                    w_radps: 1.0
+                },
+                0.25,
+                1.0
+            ),
             Sweep::Clear
         );
     }

@@ -192,6 +192,9 @@ mod tests {
                 other => panic!("{text}: {other:?}"),
             }
         }
-        assert!(matches!(resolve("max_age_ms = 5"), Err(ConfigError::Key { .. })));
+        assert!(matches!(
+            resolve("max_age_ms = 5"),
+            Err(ConfigError::Key { .. })
+        ));
     }
 }

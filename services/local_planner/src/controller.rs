@@ -90,7 +90,13 @@ pub fn rotate_to(pose: Pose2, yaw_rad: f64, p: &TrackParams, lim: &Limits) -> Tw
 
 /// The command that follows `path` from `pose`; `progress` is the closest point index so far.
 /// Speed falls so that the robot can stop at the path's end with its deceleration limit.
-pub fn track(pose: Pose2, path: &[Point2], progress: usize, p: &TrackParams, lim: &Limits) -> Twist {
+pub fn track(
+    pose: Pose2,
+    path: &[Point2],
+    progress: usize,
+    p: &TrackParams,
+    lim: &Limits,
+) -> Twist {
     let Some(&end) = path.last() else {
         return Twist::ZERO;
     };
@@ -169,8 +175,17 @@ mod tests {
 
     #[test]
     fn a_straight_path_ahead_drives_at_full_speed_without_turning() {
-        let t = track(Pose2::new(0.0, 0.0, 0.0), &line(100, 0.05), 0, &TrackParams::default(), &lim());
-        assert!((t.v_mps - 0.5).abs() < 1e-9 && t.w_radps.abs() < 1e-9, "{t:?}");
+        let t = track(
+            Pose2::new(0.0, 0.0, 0.0),
+            &line(100, 0.05),
+            0,
+            &TrackParams::default(),
+            &lim(),
+        );
+        assert!(
+            (t.v_mps - 0.5).abs() < 1e-9 && t.w_radps.abs() < 1e-9,
+            "{t:?}"
+        );
     }
 
     #[test]
@@ -223,15 +238,29 @@ mod tests {
     #[test]
     fn speed_falls_near_the_end_so_the_robot_can_stop() {
         let path = line(5, 0.05); // 0.2 m left
-        let t = track(Pose2::new(0.0, 0.0, 0.0), &path, 0, &TrackParams::default(), &lim());
+        let t = track(
+            Pose2::new(0.0, 0.0, 0.0),
+            &path,
+            0,
+            &TrackParams::default(),
+            &lim(),
+        );
         assert!(t.v_mps <= (2.0 * 0.5 * 0.2f64).sqrt() + 1e-9, "{t:?}");
         assert!(t.v_mps > 0.0);
-        assert_eq!(track(Pose2::default(), &[], 0, &TrackParams::default(), &lim()), Twist::ZERO);
+        assert_eq!(
+            track(Pose2::default(), &[], 0, &TrackParams::default(), &lim()),
+            Twist::ZERO
+        );
     }
 
     #[test]
     fn rotate_to_turns_the_short_way() {
-        let t = rotate_to(Pose2::new(0.0, 0.0, 3.0), -3.0, &TrackParams::default(), &lim());
+        let t = rotate_to(
+            Pose2::new(0.0, 0.0, 3.0),
+            -3.0,
+            &TrackParams::default(),
+            &lim(),
+        );
         assert!(t.w_radps > 0.0, "{t:?}");
     }
 }

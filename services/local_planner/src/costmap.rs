@@ -122,7 +122,11 @@ fn box_distance(dc: i64, dr: i64) -> f64 {
 impl Costmap {
     /// Builds the costmap of `grid` over the bounding box of its known cells and `include`
     /// (start, goal), extended by the margin and clipped to the grid.
-    pub fn build(grid: &GridView<'_>, p: &CostParams, include: &[Point2]) -> Result<Self, GridError> {
+    pub fn build(
+        grid: &GridView<'_>,
+        p: &CostParams,
+        include: &[Point2],
+    ) -> Result<Self, GridError> {
         grid.validate()?;
         let res = grid.resolution_m;
         let (w, h) = (grid.width, grid.height);
@@ -133,7 +137,10 @@ impl Costmap {
             let exp = &grid.explored[base..base + w];
             let first = (0..w).find(|&c| occ[c] != 0 || exp[c] != 0);
             if let Some(f) = first {
-                let last = (0..w).rev().find(|&c| occ[c] != 0 || exp[c] != 0).unwrap_or(f);
+                let last = (0..w)
+                    .rev()
+                    .find(|&c| occ[c] != 0 || exp[c] != 0)
+                    .unwrap_or(f);
                 c0 = c0.min(f);
                 c1 = c1.max(last);
                 r0 = r0.min(row);

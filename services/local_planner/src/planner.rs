@@ -228,10 +228,15 @@ impl Planner {
         self.plan_error
     }
 
-    /// A new task: a new episode id resets goal, path, stop and distance.
+    /// A new task: a change of episode id resets goal, path, stop and distance (the first task
+    /// seen resets nothing: a waypoint may arrive before it).
     pub fn on_task(&mut self, episode_id: u64) {
+        let first = self.episode_id == 0;
         if episode_id != self.episode_id {
             self.episode_id = episode_id;
+            if first {
+                return;
+            }
             self.goal = None;
             self.path = None;
             self.arrived = false;
@@ -270,8 +275,7 @@ impl Planner {
             return false;
         };
         if self.inflation_offsets.is_empty() {
-            self.inflation_offsets =
-                disk_offsets(self.p.cost.inflation_radius_m, map.resolution_m);
+            self.inflation_offsets = disk_offsets(self.p.cost.inflation_radius_m, map.resolution_m);
         }
         path.points.iter().skip(self.progress).any(|pt| {
             let (c, r) = map.cell_of(*pt);
@@ -307,9 +311,7 @@ impl Planner {
         {
             return false;
         }
-        let same_decision = self
-            .goal
-            .is_some_and(|g| g.decision_id == goal.decision_id);
+        let same_decision = self.goal.is_some_and(|g| g.decision_id == goal.decision_id);
         self.goal = Some(goal);
         if !same_decision {
             self.arrived = false;
@@ -351,7 +353,13 @@ impl Planner {
         out
     }
 
-    fn decide(&mut self, now_ns: u64, map_age_ms: f64, pose_age_ms: f64, out: &mut Output) -> Twist {
+    fn decide(
+        &mut self,
+        now_ns: u64,
+        map_age_ms: f64,
+        pose_age_ms: f64,
+        out: &mut Output,
+    ) -> Twist {
         if self.stopped_at_target {
             out.state = planner_state::STOPPED_AT_TARGET;
             return Twist::ZERO;
@@ -434,7 +442,13 @@ impl Planner {
         out.remaining_m = controller::remaining(&path.points, self.progress)
             + path.points[self.progress].dist(here);
         out.state = planner_state::DRIVING;
-        let want = controller::track(pose, &path.points, self.progress, &self.p.track, &self.p.limits);
+        let want = controller::track(
+            pose,
+            &path.points,
+            self.progress,
+            &self.p.track,
+            &self.p.limits,
+        );
         let mut cmd = controller::limit(self.last_cmd, want, &self.p.limits, self.p.control_dt_s);
         match collision::sweep(
             map,
@@ -549,7 +563,13 @@ mod tests {
     }
 
     /// Steps the planner with a perfect unicycle at 50 ms, feeding map and pose every step.
-    fn drive(pl: &mut Planner, room: &Room, pose: &mut Pose2, t_ns: &mut u64, steps: usize) -> Output {
+    fn drive(
+        pl: &mut Planner,
+        room: &Room,
+        pose: &mut Pose2,
+        t_ns: &mut u64,
+        steps: usize,
+    ) -> Output {
         let mut out = pl.step(*t_ns);
         for _ in 0..steps {
             *t_ns += 50 * MS;
@@ -576,7 +596,10 @@ mod tests {
         assert!(pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 3.0)));
         let first = pl.step(t);
         assert_eq!(first.state, planner_state::DRIVING);
-        assert!(first.remaining_m > 4.0 && first.remaining_m < 5.0, "{first:?}");
+        assert!(
+            first.remaining_m > 4.0 && first.remaining_m < 5.0,
+            "{first:?}"
+        );
         let out = drive(&mut pl, &room, &mut pose, &mut t, 400);
         assert_eq!(out.state, planner_state::ARRIVED, "{out:?} at {pose:?}");
         assert_eq!(out.twist, Twist::ZERO);
@@ -603,9 +626,14 @@ mod tests {
         assert_eq!(out.state, planner_state::STOPPED_AT_TARGET);
         assert!(!pl.on_waypoint(goal(8, waypoint_kind::EXPLORE, 5.0, 3.0)));
         let out = drive(&mut pl, &room, &mut pose, &mut t, 20);
-        assert_eq!((out.state, out.twist), (planner_state::STOPPED_AT_TARGET, Twist::ZERO));
+        assert_eq!(
+            (out.state, out.twist),
+            (planner_state::STOPPED_AT_TARGET, Twist::ZERO)
+        );
         assert_eq!(out.decision_id, 7);
-        // A new episode clears the stop.
+        // The first task seen keeps the state; a new episode clears the stop.
+        pl.on_task(1);
+        assert_eq!(pl.step(t).state, planner_state::STOPPED_AT_TARGET);
         pl.on_task(2);
         pl.on_waypoint(goal(9, waypoint_kind::EXPLORE, 5.0, 3.0));
         assert_eq!(pl.step(t).state, planner_state::DRIVING);
@@ -654,7 +682,10 @@ mod tests {
         pl.on_pose(600 * MS, pose);
         pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
         let o = pl.step(600 * MS);
-        assert_eq!((o.state, o.twist), (planner_state::STALE_INPUT, Twist::ZERO));
+        assert_eq!(
+            (o.state, o.twist),
+            (planner_state::STALE_INPUT, Twist::ZERO)
+        );
         assert!((o.map_age_ms - 600.0).abs() < 1e-9);
         // No input at all yet is stale too.
         let mut fresh = Planner::new(params());
@@ -700,7 +731,10 @@ mod tests {
             x_m: f64::NAN,
             ..ipc_types::Waypoint::default()
         };
-        assert!(matches!(Goal::from_waypoint(&nan), Err(WaypointError::NotFinite(_))));
+        assert!(matches!(
+            Goal::from_waypoint(&nan),
+            Err(WaypointError::NotFinite(_))
+        ));
     }
 
     #[test]

@@ -208,7 +208,10 @@ pub fn run(
         rt.subscriber(DECISION_WAYPOINT, Qos::default())?,
         Service::on_waypoint,
     )
-    .on_message(rt.subscriber(MISSION_TASK, Qos::default())?, Service::on_task)
+    .on_message(
+        rt.subscriber(MISSION_TASK, Qos::default())?,
+        Service::on_task,
+    )
     .every("control", control_period, Service::on_control);
     info!("local_planner starting");
     let reason = exec.run(rt, &mut state)?;

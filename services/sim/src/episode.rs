@@ -9,8 +9,8 @@
 //! start, DTG where the episode ends). The camera's coverage of the reachable set is traced with
 //! rays for ECR.
 
-use std::collections::{BTreeSet, BinaryHeap};
 use std::cmp::Ordering;
+use std::collections::{BTreeSet, BinaryHeap};
 
 use seeker_runtime::robot::Embodiment;
 use serde::{Deserialize, Serialize};
@@ -323,7 +323,8 @@ impl Episode {
     ) -> Result<Self, EpisodeError> {
         let truth = Truth::new(world, robot)?;
         let (sc, sr) = world.plan.cell_of(world.start.x_m, world.start.y_m);
-        let start = cell_index(truth.width, truth.height, sc, sr).ok_or(EpisodeError::StartBlocked)?;
+        let start =
+            cell_index(truth.width, truth.height, sc, sr).ok_or(EpisodeError::StartBlocked)?;
         let region_of = |cat: &str| {
             let objs: Vec<&Object> = world.objects.iter().filter(|o| o.category == cat).collect();
             success_region(world, &truth, &objs, cfg.success_distance_m)
@@ -515,9 +516,17 @@ impl Episode {
             stop_distance_m,
             success_distance_m: self.cfg.success_distance_m,
             start: [world.start.x_m, world.start.y_m, world.start.yaw_rad],
-            targets: self.targets.iter().map(|o| (o.id, [o.x_m, o.y_m])).collect(),
+            targets: self
+                .targets
+                .iter()
+                .map(|o| (o.id, [o.x_m, o.y_m]))
+                .collect(),
             metrics: m,
-            trajectory: self.steps.iter().map(|s| [s.x_m, s.y_m, s.yaw_rad]).collect(),
+            trajectory: self
+                .steps
+                .iter()
+                .map(|s| [s.x_m, s.y_m, s.yaw_rad])
+                .collect(),
         }
     }
 }
@@ -601,12 +610,24 @@ mod tests {
         let again = Episode::new(&w, &r, &cfg, 1).unwrap();
         assert_eq!(a.target, again.target, "deterministic");
         assert!(w.objects.iter().any(|o| o.category == a.target));
-        let straight = a.targets.iter().map(|o| footprint_distance(o, w.start.x_m, w.start.y_m)).fold(f64::INFINITY, f64::min) - 1.0;
-        assert!(a.geodesic_m().is_finite() && a.geodesic_m() + 0.1 >= straight, "{} vs {straight}", a.geodesic_m());
+        let straight = a
+            .targets
+            .iter()
+            .map(|o| footprint_distance(o, w.start.x_m, w.start.y_m))
+            .fold(f64::INFINITY, f64::min)
+            - 1.0;
+        assert!(
+            a.geodesic_m().is_finite() && a.geodesic_m() + 0.1 >= straight,
+            "{} vs {straight}",
+            a.geodesic_m()
+        );
         let targets: BTreeSet<String> = (0..12)
             .map(|s| Episode::new(&w, &r, &cfg, s).unwrap().target)
             .collect();
-        assert!(targets.len() > 2, "seeds pick different targets: {targets:?}");
+        assert!(
+            targets.len() > 2,
+            "seeds pick different targets: {targets:?}"
+        );
     }
 
     #[test]
@@ -645,8 +666,15 @@ mod tests {
         assert_eq!(away.end_reason, EndReason::StoppedAway);
         assert!(!away.metrics.success && away.metrics.spl == 0.0);
         assert!((away.metrics.dtg_m - ep.geodesic_m()).abs() < 0.1);
-        assert!(away.metrics.ecr > 0.0 && away.metrics.ecr < 1.0, "{}", away.metrics.ecr);
-        assert!(away.metrics.lsr > 0.9, "turning on the spot is local scanning");
+        assert!(
+            away.metrics.ecr > 0.0 && away.metrics.ecr < 1.0,
+            "{}",
+            away.metrics.ecr
+        );
+        assert!(
+            away.metrics.lsr > 0.9,
+            "turning on the spot is local scanning"
+        );
         // Put the robot next to a target instance (a traversable cell in the region).
         let t = &ep.targets[0];
         let plan = &w.plan;

@@ -22,7 +22,11 @@ pub fn spl(success: bool, geodesic_m: f64, path_m: f64) -> f64 {
         return 0.0;
     }
     let denom = path_m.max(geodesic_m);
-    if denom <= 0.0 { 1.0 } else { geodesic_m / denom }
+    if denom <= 0.0 {
+        1.0
+    } else {
+        geodesic_m / denom
+    }
 }
 
 /// SoftSPL for one episode: progress (1 − DTG/ℓ, clamped to [0, 1]) weighted by path efficiency.
@@ -141,7 +145,10 @@ pub fn rrr(steps: &[SearchStep], p: &SearchParams) -> f64 {
     let hits = (1..steps.len())
         .filter(|&k| {
             let no_new = steps[k].observed_cells <= steps[k - 1].observed_cells;
-            no_new && steps[..k - 1].iter().any(|s| dist(s, &steps[k]) < p.rrr_radius_m)
+            no_new
+                && steps[..k - 1]
+                    .iter()
+                    .any(|s| dist(s, &steps[k]) < p.rrr_radius_m)
         })
         .count();
     hits as f64 / (steps.len() - 1) as f64
@@ -340,7 +347,11 @@ mod tests {
         // (120°, 0.25 m) qualify; from the third on the translation is 0.5 m or more.
         let mut both = spin.clone();
         both.extend((1..6).map(|k| st(0.25 * k as f64, 0.0, 150.0, 0)));
-        assert!((lsr(&both, &p) - 2.0 / 6.0).abs() < 1e-12, "{}", lsr(&both, &p));
+        assert!(
+            (lsr(&both, &p) - 2.0 / 6.0).abs() < 1e-12,
+            "{}",
+            lsr(&both, &p)
+        );
         // Skipping the opening sweep leaves it out.
         let skip = SearchParams {
             lsr_skip_steps: 2,

@@ -415,7 +415,12 @@ impl Sim {
         }
         self.blocked = out.blocked;
         if let Some(ep) = &mut self.episode {
-            ep.on_truth(&self.world, self.state.x_m, self.state.y_m, self.state.yaw_rad);
+            ep.on_truth(
+                &self.world,
+                self.state.x_m,
+                self.state.y_m,
+                self.state.yaw_rad,
+            );
         }
         self.integrate_odometry(&before);
         self.ports.clock.send(ClockTick {
