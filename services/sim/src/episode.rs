@@ -451,6 +451,11 @@ impl Episode {
     pub fn dtg(&self, world: &World, x: f64, y: f64) -> f64 {
         let plan = &world.plan;
         let (c, r) = plan.cell_of(x, y);
+        if let Some(i) = cell_index(self.truth.width, self.truth.height, c, r)
+            && self.field[i].is_finite()
+        {
+            return self.field[i] as f64;
+        }
         let k = (0.5 / plan.resolution_m).ceil() as i64;
         let mut best = f64::INFINITY;
         for dr in -k..=k {
@@ -665,7 +670,9 @@ mod tests {
         let away = ep.finish(&w, &end(true, (sx, sy), 20.0, 0));
         assert_eq!(away.end_reason, EndReason::StoppedAway);
         assert!(!away.metrics.success && away.metrics.spl == 0.0);
-        assert!((away.metrics.dtg_m - ep.geodesic_m()).abs() < 0.1);
+        // Ended where it started: DTG = ℓ, so no progress and SoftSPL 0.
+        assert_eq!(away.metrics.dtg_m, ep.geodesic_m());
+        assert_eq!(away.metrics.soft_spl, 0.0);
         assert!(
             away.metrics.ecr > 0.0 && away.metrics.ecr < 1.0,
             "{}",
