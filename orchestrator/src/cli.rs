@@ -131,6 +131,7 @@ impl VlmArgs {
         }
         out
     }
+    pub episode: crate::episode_args::EpisodeArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -245,6 +246,29 @@ pub enum BenchCmd {
         /// Measured frames.
         #[arg(long, default_value_t = 200)]
         frames: usize,
+    /// Navigation episodes: every policy × robot × world × seed as a full `seeker run`, summarised.
+    Nav {
+        /// Episodes (seeds 1..=N) per world, policy and robot.
+        #[arg(long, default_value_t = 1)]
+        episodes: u64,
+        /// World specs.
+        #[arg(long, num_args = 1.., default_values_t = ["generated:1".to_string()])]
+        worlds: Vec<String>,
+        /// Ranker policies (`none` = the pipeline as it is, without `--policy`).
+        #[arg(long, num_args = 1.., default_values_t = ["none".to_string()])]
+        policies: Vec<String>,
+        /// Robots.
+        #[arg(long, num_args = 1.., default_values_t = ["wheeled".to_string()])]
+        robots: Vec<String>,
+        /// Pipeline file (default: as `seeker run`).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override a pipeline value in every run.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        overrides: Vec<String>,
+        /// Output directory: summary.json, summary.md, episodes/<name>/.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Rendering cost of the simulated camera (depth + RGB + detector) and LiDAR.
     Sim {
@@ -382,6 +406,7 @@ fn run(args: RunArgs) -> i32 {
     }
     overrides.extend(args.vlm.overrides());
     let pipeline = match Pipeline::load(file.as_deref(), &overrides) {
+    let mut pipeline = match Pipeline::load(file.as_deref(), &overrides) {
         Ok(p) => p,
         Err(e) => {
             tracing::error!("{e}");
@@ -389,6 +414,23 @@ fn run(args: RunArgs) -> i32 {
             return 2;
         }
     };
+    match args.episode.overrides(&pipeline) {
+        Ok(extra) if !extra.is_empty() => {
+            overrides.extend(extra);
+            pipeline = match Pipeline::load(file.as_deref(), &overrides) {
+                Ok(p) => p,
+                Err(e) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            };
+        }
+        Ok(_) => {}
+        Err(e) => {
+            eprintln!("seeker: {e}");
+            return 2;
+        }
+    }
     for (_, spec) in &pipeline.services {
         if registry::find(&spec.role).is_none() {
             eprintln!(
@@ -411,8 +453,13 @@ fn run(args: RunArgs) -> i32 {
         std::path::absolute(d).unwrap_or_else(|_| d.clone())
     });
     match supervisor::run(supervisor::RunOptions { pipeline, exe, out }) {
-        Ok(report) => {
+        Ok(mut report) => {
             if let Some(dir) = &args.out {
+                match crate::report::read_episode(dir) {
+                    Ok(Some(e)) => report.add_episode(e),
+                    Ok(None) => {}
+                    Err(e) => eprintln!("seeker: episode not in the report: {e}"),
+                }
                 match report.write(dir) {
                     Ok(p) => tracing::info!(path = %p.display(), "report written"),
                     Err(e) => {
@@ -832,6 +879,44 @@ fn bench(what: BenchCmd) -> i32 {
                 }
                 Err(e) => {
                     eprintln!("seeker bench graph: {e}");
+        BenchCmd::Nav {
+            episodes,
+            worlds,
+            policies,
+            robots,
+            config,
+            overrides,
+            out,
+        } => {
+            let exe = match std::env::current_exe() {
+                Ok(e) => e,
+                Err(e) => {
+                    eprintln!("seeker: {e}");
+                    return 2;
+                }
+            };
+            let config = config.or_else(|| {
+                let p = PathBuf::from("configs/pipeline.toml");
+                p.exists().then_some(p)
+            });
+            let opts = crate::bench_nav::Options {
+                exe,
+                config,
+                overrides,
+                episodes,
+                worlds,
+                policies,
+                robots,
+                out: out.clone(),
+            };
+            match crate::bench_nav::run(&opts) {
+                Ok(s) => {
+                    print!("{}", crate::bench_nav::markdown(&s));
+                    println!("wrote {}", out.join("summary.json").display());
+                    0
+                }
+                Err(e) => {
+                    eprintln!("seeker bench nav: {e}");
                     1
                 }
             }

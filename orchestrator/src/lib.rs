@@ -3,6 +3,9 @@
 //! # Layout
 //! - [`cli`]: `seeker run | service | bench | roles | map`.
 //! - [`map_build`]: `seeker map build`, a map PNG from a CARMEN log.
+//! - [`cli`]: `seeker run | service | bench | roles`.
+//! - [`episode_args`]: the episode flags of `seeker run` as pipeline overrides.
+//! - [`bench_nav`]: `seeker bench nav`, many episodes and their summary.
 //! - [`pipeline`]: typed `configs/pipeline.toml`.
 //! - [`supervisor`]: bring-up, supervision, restarts, ordered shutdown.
 //! - [`process`]: process groups, signals, reaping with resource usage.
@@ -13,6 +16,9 @@
 pub mod budget;
 pub mod cli;
 pub mod map_build;
+pub mod bench_nav;
+pub mod cli;
+pub mod episode_args;
 pub mod pipeline;
 pub mod process;
 pub mod registry;

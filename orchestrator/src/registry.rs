@@ -10,6 +10,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
         ("bev_mapper", seeker_bev_mapper::main),
         ("candidate_ranker", seeker_candidate_ranker::main),
         ("scene_graph", seeker_scene_graph::main),
+        ("local_planner", seeker_local_planner::main),
         ("recorder", seeker_recorder::main),
         ("vlm_prefetcher", seeker_vlm_prefetcher::main),
     ];
