@@ -92,6 +92,8 @@ pub struct RunArgs {
     pub max_duration: Option<f64>,
     #[command(flatten)]
     pub vlm: VlmArgs,
+    #[command(flatten)]
+    pub episode: crate::episode_args::EpisodeArgs,
 }
 
 /// VLM backend selection of `seeker run`: shorthands for `--set services.vlm_prefetcher.settings.…`.
@@ -131,7 +133,6 @@ impl VlmArgs {
         }
         out
     }
-    pub episode: crate::episode_args::EpisodeArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -222,6 +223,10 @@ pub enum MapCmd {
         /// Ranges beyond this are no return.
         #[arg(long, default_value_t = crate::map_build::BuildOptions::default().range_max_m)]
         range_max_m: f32,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum EvalCmd {
     /// Room segmentation on the IPA benchmark: per-map precision / recall and their means.
     Roomseg {
@@ -246,6 +251,7 @@ pub enum BenchCmd {
         /// Measured frames.
         #[arg(long, default_value_t = 200)]
         frames: usize,
+    },
     /// Navigation episodes: every policy × robot × world × seed as a full `seeker run`, summarised.
     Nav {
         /// Episodes (seeds 1..=N) per world, policy and robot.
@@ -405,7 +411,6 @@ fn run(args: RunArgs) -> i32 {
         overrides.push(format!("run.max_duration_s={s}"));
     }
     overrides.extend(args.vlm.overrides());
-    let pipeline = match Pipeline::load(file.as_deref(), &overrides) {
     let mut pipeline = match Pipeline::load(file.as_deref(), &overrides) {
         Ok(p) => p,
         Err(e) => {
@@ -879,6 +884,10 @@ fn bench(what: BenchCmd) -> i32 {
                 }
                 Err(e) => {
                     eprintln!("seeker bench graph: {e}");
+                    1
+                }
+            }
+        }
         BenchCmd::Nav {
             episodes,
             worlds,

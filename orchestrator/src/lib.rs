@@ -13,12 +13,11 @@
 //! - [`report`]: the run's `report.json`.
 //! - [`registry`]: the roles a service process can play.
 
+pub mod bench_nav;
 pub mod budget;
 pub mod cli;
-pub mod map_build;
-pub mod bench_nav;
-pub mod cli;
 pub mod episode_args;
+pub mod map_build;
 pub mod pipeline;
 pub mod process;
 pub mod registry;

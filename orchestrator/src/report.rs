@@ -267,6 +267,7 @@ impl Report {
             && let Some(obj) = value.as_object_mut()
         {
             obj.insert("decisions".into(), decisions);
+        }
         // The VLM service's summary (calls, latency, tokens per kind), written into the run
         // directory when it stopped, joins the report as `vlm`.
         if let Ok(bytes) = std::fs::read(dir.join("vlm.json"))
@@ -359,6 +360,7 @@ mod tests {
                 duration_s: 0.0,
             },
             services: BTreeMap::new(),
+            latency_budget: Vec::new(),
             episodes: Vec::new(),
             summary: Summary::default(),
         };
