@@ -168,6 +168,25 @@ pub struct VlmUsage {
     pub wait_s: f64,
 }
 
+/// VLM usage from `vlm.json`: the VLM service's summary (`kinds.<kind>.calls`) or the plain
+/// `{calls_by_kind, calls, wait_s}` form.
+fn vlm_usage(text: &str) -> Result<VlmUsage, String> {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    if let Some(kinds) = v.get("kinds").and_then(serde_json::Value::as_object) {
+        let calls_by_kind: BTreeMap<String, u64> = kinds
+            .iter()
+            .filter_map(|(k, x)| Some((k.clone(), x.get("calls")?.as_u64()?)))
+            .filter(|(_, n)| *n > 0)
+            .collect();
+        return Ok(VlmUsage {
+            calls: calls_by_kind.values().sum(),
+            calls_by_kind,
+            wait_s: 0.0,
+        });
+    }
+    serde_json::from_value(v).map_err(|e| e.to_string())
+}
+
 /// Reads `dir/episode.json` (none when the run was not judged) and merges `dir/vlm.json` into it.
 pub fn read_episode(dir: &std::path::Path) -> Result<Option<EpisodeReport>, EpisodeFileError> {
     let path = dir.join("episode.json");
@@ -188,15 +207,21 @@ pub fn read_episode(dir: &std::path::Path) -> Result<Option<EpisodeReport>, Epis
     let mut metrics = rec.metrics;
     let vlm_path = dir.join("vlm.json");
     if let Ok(text) = std::fs::read_to_string(&vlm_path) {
-        let usage: VlmUsage =
-            serde_json::from_str(&text).map_err(|e| EpisodeFileError::Format {
-                path: vlm_path.display().to_string(),
-                message: e.to_string(),
-            })?;
+        let usage = vlm_usage(&text).map_err(|message| EpisodeFileError::Format {
+            path: vlm_path.display().to_string(),
+            message,
+        })?;
         let by_kind: u64 = usage.calls_by_kind.values().sum();
         metrics.vlm_calls = usage.calls.max(by_kind);
         metrics.vlm_calls_by_kind = usage.calls_by_kind;
         metrics.vlm_wait_s = usage.wait_s;
+    }
+    // The time the robot stood waiting for a decision is the ranker's to measure.
+    if let Ok(text) = std::fs::read_to_string(dir.join("ranker.json"))
+        && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
+        && let Some(w) = v.get("vlm_wait_s").and_then(serde_json::Value::as_f64)
+    {
+        metrics.vlm_wait_s = w;
     }
     Ok(Some(EpisodeReport {
         world: rec.world,
@@ -383,6 +408,18 @@ mod tests {
             serde_json::to_string(&record()).unwrap(),
         )
         .unwrap();
+        // The VLM service's own summary form, and the ranker's wait time.
+        std::fs::write(
+            d.join("vlm.json"),
+            r#"{"backend": "prior", "kinds": {"next_room": {"calls": 3}, "select_candidate": {"calls": 4}, "pixel_goal": {"calls": 0}}}"#,
+        )
+        .unwrap();
+        std::fs::write(d.join("ranker.json"), r#"{"vlm_wait_s": 1.25}"#).unwrap();
+        let e = read_episode(&d).unwrap().unwrap();
+        assert_eq!((e.metrics.vlm_calls, e.metrics.vlm_wait_s), (7, 1.25));
+        assert_eq!(e.metrics.vlm_calls_by_kind.len(), 2);
+        std::fs::remove_file(d.join("ranker.json")).unwrap();
+        std::fs::remove_file(d.join("vlm.json")).unwrap();
         // Without vlm.json the VLM fields stay zero.
         let e = read_episode(&d).unwrap().unwrap();
         assert_eq!((e.metrics.vlm_calls, e.metrics.vlm_wait_s), (0, 0.0));
