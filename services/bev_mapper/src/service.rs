@@ -149,14 +149,21 @@ impl Service {
     }
 
     fn on_depth(&mut self, ctx: &mut Ctx, s: &SliceSample<DepthImage>) -> CallbackResult {
-        if self.mapper.on_depth(s.header(), s.payload()).is_ok() {
+        // Stage names match the orchestrator's latency budget (thesis Table 5.4).
+        let mapper = &mut self.mapper;
+        if ctx.stage("map_update", || {
+            mapper.on_depth(s.header(), s.payload()).is_ok()
+        }) {
             self.after_update(ctx)?;
         }
         Ok(())
     }
 
     fn on_scan(&mut self, ctx: &mut Ctx, s: &SliceSample<LaserScan>) -> CallbackResult {
-        if self.mapper.on_scan(s.header(), s.payload()).is_ok() {
+        let mapper = &mut self.mapper;
+        if ctx.stage("scan_update", || {
+            mapper.on_scan(s.header(), s.payload()).is_ok()
+        }) {
             self.after_update(ctx)?;
         }
         Ok(())
@@ -168,11 +175,15 @@ impl Service {
         };
         let seq = self.mapper.last_frame_seq;
         self.updates += 1;
-        self.current = if self.updates.is_multiple_of(self.full_every) {
-            self.frontiers.recompute(&mut self.mapper.map, &robot, seq)
-        } else {
-            self.frontiers.update(&mut self.mapper.map, &robot, seq)
-        };
+        let full = self.updates.is_multiple_of(self.full_every);
+        let (frontiers, map) = (&mut self.frontiers, &mut self.mapper.map);
+        self.current = ctx.stage("frontiers", || {
+            if full {
+                frontiers.recompute(map, &robot, seq)
+            } else {
+                frontiers.update(map, &robot, seq)
+            }
+        });
         let header = FrontierList {
             header: ctx.header("world"),
             count: self.current.len() as u32,
@@ -202,7 +213,8 @@ impl Service {
         };
         // Rendered into a reused buffer, then copied once into the loan (the loan exposes only
         // uninitialised memory).
-        crop::render(&self.mapper.map, &overlay, &mut self.crop_buf);
+        let (map, buf) = (&self.mapper.map, &mut self.crop_buf);
+        ctx.stage("crop", || crop::render(map, &overlay, buf));
         loan.write_from_slice(&self.crop_buf);
         loan.send()?;
 

@@ -297,6 +297,15 @@ impl Runtime {
         }
     }
 
+    /// Takes every clock tick that arrived (simulated clock only).
+    fn refresh_clock(&mut self) {
+        if let Some(sub) = &self.clock {
+            while let Ok(Some(tick)) = sub.receive() {
+                self.ctx.clock.observe_tick(tick.sim_time_ns);
+            }
+        }
+    }
+
     /// Publishes the log records queued since the last call on `sys/log`.
     fn send_logs(&mut self) {
         let header = self.ctx.header("none");
@@ -758,25 +767,23 @@ impl<S: 'static> Executor<S> {
                     }
                 }
             }
-            if clock_fired {
-                if let Some(l) = &clock_listener {
-                    let _ = l.try_wait(|_| {});
-                }
-                if let Some(sub) = &rt.clock {
-                    while let Ok(Some(tick)) = sub.receive() {
-                        rt.ctx.clock.observe_tick(tick.sim_time_ns);
-                    }
-                }
+            if clock_fired && let Some(l) = &clock_listener {
+                let _ = l.try_wait(|_| {});
             }
             let woke = Instant::now();
             for &i in &fired {
                 let _ = listeners[i].try_wait(|_| {});
+                // Catch up with the simulator's clock before every input: while an earlier
+                // callback ran, the simulator may have stepped and published data stamped at
+                // its new time; judged against the old time that data would look like the future.
+                rt.refresh_clock();
                 let n = (inputs[i].drain)(state, &mut rt.ctx, &mut profiler);
                 if n > 0 {
                     inputs[i].note_arrival(woke);
                 }
             }
 
+            rt.refresh_clock();
             if timers_armed && rt.ctx.stop.is_none() {
                 let now_ns = rt.ctx.now_ns();
                 for t in &mut timers {

@@ -438,7 +438,7 @@ impl Sim {
         }
         if self.sim_ns >= self.next_camera_ns {
             self.next_camera_ns = self.sim_ns + period_ns(self.robot.camera.rate_hz);
-            self.publish_camera()?;
+            self.publish_camera(ctx)?;
         }
         Ok(())
     }
@@ -517,7 +517,7 @@ impl Sim {
         Ok(())
     }
 
-    fn publish_camera(&mut self) -> CallbackResult {
+    fn publish_camera(&mut self, ctx: &mut Ctx) -> CallbackResult {
         let s = self.state;
         render::render_camera(
             &self.world,
@@ -534,14 +534,25 @@ impl Sim {
                 }
             }
         }
-        let dets = render::detect(
+        // The simulated detector stands in for YOLOE: its cost is the "target detector" stage
+        // of the latency budget (thesis Table 5.4).
+        let (world, frame, camera, det_cfg, rng) = (
             &self.world,
-            &self.frame.instances,
-            self.camera.width,
-            self.camera.height,
+            &self.frame,
+            &self.camera,
             &self.cfg.detector,
             &mut self.rng,
         );
+        let dets = ctx.stage("detector", || {
+            render::detect(
+                world,
+                &frame.instances,
+                camera.width,
+                camera.height,
+                det_cfg,
+                rng,
+            )
+        });
         let cam = CameraIntrinsics {
             width: self.camera.width as u32,
             height: self.camera.height as u32,

@@ -407,6 +407,14 @@ impl Service {
             reason: Text::new(&a.reason),
         };
         self.answers.send(msg)?;
+        // The "VLM inference" stage of the latency budget (thesis Table 5.4): request received →
+        // answer published, in run-clock time, for answers the backend computed for this request.
+        if a.status == answer_status::OK && !a.prefetched && a.latency_ms.is_finite() {
+            let took = std::time::Duration::from_secs_f64(f64::from(a.latency_ms.max(0.0)) / 1e3);
+            if let Some(started) = std::time::Instant::now().checked_sub(took) {
+                ctx.record_stage("vlm_inference", started);
+            }
+        }
         Ok(())
     }
 
