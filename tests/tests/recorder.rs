@@ -306,12 +306,9 @@ settings = { name = "py" }
         return;
     };
     for c in &info.channels {
-        assert_eq!(
-            counts.get(&c.topic),
-            Some(&c.messages),
-            "{}: {counts:?}",
-            c.topic
-        );
+        // Channels without messages (topics nobody publishes in this pipeline) count zero.
+        let python = counts.get(&c.topic).copied().unwrap_or(0);
+        assert_eq!(python, c.messages, "{}: {counts:?}", c.topic);
     }
     // Foxglove protobuf channels (images, scans, transforms, poses) were among them.
     for topic in [
