@@ -562,7 +562,12 @@ fn verify(
         "final_answer": if yes { "yes" } else { "no" },
         "attribute_match": attribute_match,
         "relation_match": relation_match,
-        "reason": format!("{} ({note})", if yes { "label, confidence and context agree" } else { "rejected" }),
+        // A rejection says why (the failed checks), so a log or recording explains it.
+        "reason": if yes {
+            format!("label, confidence and context agree ({note})")
+        } else {
+            format!("rejected: {} ({note})", steps.join("; "))
+        },
         "confidence": confidence.clamp(0.0, 1.0),
     })
 }
