@@ -7,8 +7,8 @@ use std::sync::atomic::Ordering;
 
 use ipc_types::{
     ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, LaserScan, LogRecord,
-    MissionStatus, Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent, SceneGraph,
-    SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
+    Message, MissionStatus, Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent, SceneGraph,
+    SliceMessage, SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
 };
 use seeker_runtime::{
     CallbackResult, Ctx, Executor, Runtime, RuntimeOptions, ServiceArgs, ServiceResult, StopReason,
@@ -66,6 +66,40 @@ impl Recorder {
     }
 }
 
+/// Records every message of `topic` with `encode`, stamped with the message's own time.
+fn record_messages<M: Message>(
+    exec: &mut Executor<Recorder>,
+    rt: &Runtime,
+    topic: &str,
+    channel: usize,
+    encode: impl Fn(&M) -> Result<Vec<u8>, EncodeError> + 'static,
+) -> Result<(), seeker_runtime::ports::PortError> {
+    exec.on_message(
+        rt.subscriber::<M>(topic, qos_of(topic))?,
+        move |s, ctx, m| s.push(ctx, channel, m.header().stamp_ns, encode(m)),
+    );
+    Ok(())
+}
+
+/// Records every header + slice sample of `topic` with `encode`, read in place from shared memory.
+fn record_slices<M: SliceMessage>(
+    exec: &mut Executor<Recorder>,
+    rt: &Runtime,
+    topic: &str,
+    channel: usize,
+    encode: impl Fn(&M, &[M::Element]) -> Result<Vec<u8>, EncodeError> + 'static,
+) -> Result<(), seeker_runtime::ports::PortError> {
+    exec.on_slice(
+        rt.slice_subscriber::<M>(topic, qos_of(topic))?,
+        WaitMode::Block,
+        move |s, ctx, x| {
+            let h = x.header();
+            s.push(ctx, channel, h.header().stamp_ns, encode(h, x.payload()))
+        },
+    );
+    Ok(())
+}
+
 fn subscribe(
     exec: &mut Executor<Recorder>,
     rt: &Runtime,
@@ -74,199 +108,38 @@ fn subscribe(
     kind: TopicKind,
     r: &Resolved,
 ) -> Result<(), seeker_runtime::ports::PortError> {
-    let q = qos_of(topic);
-    let w = WaitMode::Block;
+    use TopicKind as K;
+    let (e, t, c) = (exec, topic, channel);
     match kind {
-        TopicKind::Depth => {
+        K::Depth => {
             let d = r.depth_decimation;
-            exec.on_slice(
-                rt.slice_subscriber::<DepthImage>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(
-                        ctx,
-                        channel,
-                        h.header.stamp_ns,
-                        encode::depth(h, x.payload(), d),
-                    )
-                },
-            );
+            record_slices(e, rt, t, c, move |h: &DepthImage, p| encode::depth(h, p, d))
         }
-        TopicKind::Rgb => {
-            exec.on_slice(
-                rt.slice_subscriber::<RgbImage>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(ctx, channel, h.header.stamp_ns, encode::rgb(h, x.payload()))
-                },
-            );
-        }
-        TopicKind::Scan => {
-            exec.on_slice(
-                rt.slice_subscriber::<LaserScan>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(
-                        ctx,
-                        channel,
-                        h.header.stamp_ns,
-                        encode::scan(h, x.payload()),
-                    )
-                },
-            );
-        }
-        TopicKind::Grid => {
-            exec.on_slice(
-                rt.slice_subscriber::<GridMap>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(
-                        ctx,
-                        channel,
-                        h.header.stamp_ns,
-                        encode::grid(h, x.payload()),
-                    )
-                },
-            );
-        }
-        TopicKind::Detections => {
-            exec.on_slice(
-                rt.slice_subscriber::<Detections>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(
-                        ctx,
-                        channel,
-                        h.header.stamp_ns,
-                        encode::detections(h, x.payload()),
-                    )
-                },
-            );
-        }
-        TopicKind::Odometry => {
+        K::Rgb => record_slices::<RgbImage>(e, rt, t, c, encode::rgb),
+        K::Scan => record_slices::<LaserScan>(e, rt, t, c, encode::scan),
+        K::Grid => record_slices::<GridMap>(e, rt, t, c, encode::grid),
+        K::Detections => record_slices::<Detections>(e, rt, t, c, encode::detections),
+        K::Odometry => {
             let child = odom_child_frame(topic);
-            exec.on_message(rt.subscriber::<Odometry>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode::odometry(m, child))
-            });
+            record_messages(e, rt, t, c, move |m: &Odometry| encode::odometry(m, child))
         }
-        TopicKind::Pose => {
-            exec.on_message(rt.subscriber::<PoseStamped>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode::pose_stamped(m))
-            });
+        K::Pose => record_messages::<PoseStamped>(e, rt, t, c, encode::pose_stamped),
+        K::Clock => record_messages::<ClockTick>(e, rt, t, c, encode::clock),
+        K::Profile => record_messages::<ProfileReport>(e, rt, t, c, encode::profile),
+        K::Heartbeat => record_messages::<Heartbeat>(e, rt, t, c, encode::heartbeat),
+        K::Trace => record_slices::<SpanBatch>(e, rt, t, c, encode::trace),
+        K::Log => record_messages::<LogRecord>(e, rt, t, c, encode_nav::log),
+        K::Scene => record_slices::<SceneGraph>(e, rt, t, c, encode_nav::scene),
+        K::Frontiers => record_slices::<FrontierList>(e, rt, t, c, encode_nav::frontiers),
+        K::VlmRequest => record_slices::<VlmRequest>(e, rt, t, c, encode_nav::vlm_request),
+        K::VlmAnswer => record_messages::<VlmAnswer>(e, rt, t, c, encode_nav::vlm_answer),
+        K::Waypoint => record_messages::<Waypoint>(e, rt, t, c, encode_nav::waypoint),
+        K::MissionStatus => {
+            record_messages::<MissionStatus>(e, rt, t, c, encode_nav::mission_status)
         }
-        TopicKind::Clock => {
-            exec.on_message(rt.subscriber::<ClockTick>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode::clock(m))
-            });
-        }
-        TopicKind::Profile => {
-            exec.on_message(
-                rt.subscriber::<ProfileReport>(topic, q)?,
-                move |s, ctx, m| s.push(ctx, channel, m.header.stamp_ns, encode::profile(m)),
-            );
-        }
-        TopicKind::Heartbeat => {
-            exec.on_message(rt.subscriber::<Heartbeat>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode::heartbeat(m))
-            });
-        }
-        TopicKind::Scene => {
-            exec.on_slice(
-                rt.slice_subscriber::<SceneGraph>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(
-                        ctx,
-                        channel,
-                        h.header.stamp_ns,
-                        encode_nav::scene(h, x.payload()),
-                    )
-                },
-            );
-        }
-        TopicKind::Frontiers => {
-            exec.on_slice(
-                rt.slice_subscriber::<FrontierList>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    let bytes = encode_nav::frontiers(h, x.payload());
-                    s.push(ctx, channel, h.header.stamp_ns, bytes)
-                },
-            );
-        }
-        TopicKind::VlmRequest => {
-            exec.on_slice(
-                rt.slice_subscriber::<VlmRequest>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    let bytes = encode_nav::vlm_request(h, x.payload());
-                    s.push(ctx, channel, h.header.stamp_ns, bytes)
-                },
-            );
-        }
-        TopicKind::VlmAnswer => {
-            exec.on_message(rt.subscriber::<VlmAnswer>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode_nav::vlm_answer(m))
-            });
-        }
-        TopicKind::Waypoint => {
-            exec.on_message(rt.subscriber::<Waypoint>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode_nav::waypoint(m))
-            });
-        }
-        TopicKind::MissionStatus => {
-            exec.on_message(
-                rt.subscriber::<MissionStatus>(topic, q)?,
-                move |s, ctx, m| {
-                    s.push(
-                        ctx,
-                        channel,
-                        m.header.stamp_ns,
-                        encode_nav::mission_status(m),
-                    )
-                },
-            );
-        }
-        TopicKind::Task => {
-            exec.on_message(rt.subscriber::<Task>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode_nav::task(m))
-            });
-        }
-        TopicKind::SceneEvent => {
-            exec.on_message(rt.subscriber::<SceneEvent>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode_nav::scene_event(m))
-            });
-        }
-        TopicKind::Log => {
-            exec.on_message(rt.subscriber::<LogRecord>(topic, q)?, move |s, ctx, m| {
-                s.push(ctx, channel, m.header.stamp_ns, encode_nav::log(m))
-            });
-        }
-        TopicKind::Trace => {
-            exec.on_slice(
-                rt.slice_subscriber::<SpanBatch>(topic, q)?,
-                w,
-                move |s, ctx, x| {
-                    let h = x.header();
-                    s.push(
-                        ctx,
-                        channel,
-                        h.header.stamp_ns,
-                        encode::trace(h, x.payload()),
-                    )
-                },
-            );
-        }
+        K::Task => record_messages::<Task>(e, rt, t, c, encode_nav::task),
+        K::SceneEvent => record_messages::<SceneEvent>(e, rt, t, c, encode_nav::scene_event),
     }
-    Ok(())
 }
 
 /// Entry point of `seeker service recorder`.
