@@ -398,10 +398,7 @@ impl Service {
 /// Entry point of `seeker service bev_mapper`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args
-        .config
-        .as_deref()
-        .unwrap_or_else(|| Path::new("<defaults>"));
+    let file = args.config_file();
     cfg.validate(file)?;
     let robot = robot::resolve(&cfg.robot)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;

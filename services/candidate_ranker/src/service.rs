@@ -1,7 +1,7 @@
 //! The process adapter: map, frontiers, graph, odometry, task, planner status and VLM answers in;
 //! waypoints, VLM requests and the detected goal out. Every decision is delegated to [`Ranker`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use ipc_types::{
@@ -277,10 +277,7 @@ pub fn write_summary(summary: &serde_json::Value) -> Option<PathBuf> {
 /// Entry point of `seeker service candidate_ranker`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args
-        .config
-        .as_deref()
-        .unwrap_or_else(|| Path::new("<defaults>"));
+    let file = args.config_file();
     cfg.validate(file)?;
     let robot = robot::resolve(&cfg.robot)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;

@@ -2,7 +2,6 @@
 //! `cmd/velocity` and `mission/status` out at the control rate. Every decision is the
 //! [`Planner`]'s; this module only converts messages and keeps time.
 
-use std::path::Path;
 use std::time::Duration;
 
 use ipc_types::{
@@ -230,10 +229,7 @@ pub fn run(
 /// Entry point of `seeker service local_planner`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args
-        .config
-        .as_deref()
-        .unwrap_or_else(|| Path::new("<defaults>"));
+    let file = args.config_file();
     let robot = robot::resolve(&cfg.robot)?;
     let params = cfg.resolve(&robot, file)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;

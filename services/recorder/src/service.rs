@@ -145,10 +145,7 @@ fn subscribe(
 /// Entry point of `seeker service recorder`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args
-        .config
-        .clone()
-        .unwrap_or_else(|| PathBuf::from("<defaults>"));
+    let file = args.config_file().to_owned();
     let mut r = cfg.resolve(&file)?;
     // A relative `out_dir` lives in the run's output directory when the run has one (`seeker run
     // --out DIR` → `DIR/recordings`), beside its report; otherwise in the working directory.

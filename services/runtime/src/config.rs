@@ -68,6 +68,9 @@ pub fn parse_config<T: DeserializeOwned>(
     })
 }
 
+/// The file name a config read from defaults only is reported under.
+pub const DEFAULTS_NAME: &str = "<defaults>";
+
 /// Loads `T` from `file` (or from an empty table when `None`, so every key takes its default),
 /// then applies `overrides`.
 pub fn load_config<T: DeserializeOwned>(
@@ -82,7 +85,7 @@ pub fn load_config<T: DeserializeOwned>(
             })?;
             parse_config(path, &text, overrides)
         }
-        None => parse_config(Path::new("<defaults>"), "", overrides),
+        None => parse_config(Path::new(DEFAULTS_NAME), "", overrides),
     }
 }
 

@@ -121,3 +121,13 @@ pub struct ServiceArgs {
     /// The run's namespace.
     pub env: RunEnv,
 }
+
+impl ServiceArgs {
+    /// The config file errors should name: the file given, or `<defaults>` when the service runs
+    /// on its defaults (the name [`crate::load_config`] parses them under).
+    pub fn config_file(&self) -> &std::path::Path {
+        self.config
+            .as_deref()
+            .unwrap_or_else(|| std::path::Path::new(crate::config::DEFAULTS_NAME))
+    }
+}

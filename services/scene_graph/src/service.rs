@@ -621,10 +621,7 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, SceneGraph, Counter
 /// Entry point of `seeker service scene_graph`.
 pub fn main(args: ServiceArgs) -> ServiceResult {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args
-        .config
-        .as_deref()
-        .unwrap_or_else(|| Path::new("<defaults>"));
+    let file = args.config_file();
     cfg.validate(file)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
     Ok(run(rt, &cfg)?.0)

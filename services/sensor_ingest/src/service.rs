@@ -309,10 +309,7 @@ pub fn run(rt: Runtime, cfg: Config, robot: &Embodiment) -> Result<Outcome, Serv
 /// Loads and validates the config named by `args`.
 pub fn load(args: &ServiceArgs) -> Result<Config, ConfigError> {
     let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
-    let file = args
-        .config
-        .as_deref()
-        .unwrap_or_else(|| Path::new("<defaults>"));
+    let file = args.config_file();
     cfg.validate(file)?;
     Ok(cfg)
 }
