@@ -100,6 +100,40 @@ fn colour(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
+/// The points of one line in a chart with axes `X` and `Y`.
+type Points<X, Y> = Vec<(<X as Ranged>::ValueType, <Y as Ranged>::ValueType)>;
+
+/// Draws one coloured line per named series and the legend naming them.
+fn lines<'a, DB, X, Y, N>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    series: Vec<(N, Points<X, Y>)>,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    DB::ErrorType: 'static,
+    X: Ranged,
+    Y: Ranged,
+    X::ValueType: Clone + 'static,
+    Y::ValueType: Clone + 'static,
+    N: Into<String>,
+{
+    for (i, (name, pts)) in series.into_iter().enumerate() {
+        let c = colour(i);
+        chart
+            .draw_series(LineSeries::new(pts, c.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FAMILY, 12).into_font())
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 /// Log-spaced duration bins from 1 µs to 10 s: `(centre µs, count)` per bin.
 fn histogram(durations_ns: impl Iterator<Item = u64>) -> Vec<(f64, u32)> {
     const BINS_PER_DECADE: usize = 8;
@@ -173,21 +207,7 @@ pub fn latency(rec: &Recording) -> Image {
                 .label_style((FAMILY, 12).into_font())
                 .draw()
                 .map_err(|e| e.to_string())?;
-            for (i, (name, h)) in series.into_iter().enumerate() {
-                let c = colour(i);
-                chart
-                    .draw_series(LineSeries::new(h, c.stroke_width(2)))
-                    .map_err(|e| e.to_string())?
-                    .label(name)
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-            }
-            chart
-                .configure_series_labels()
-                .label_font((FAMILY, 12).into_font())
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| e.to_string())?;
+            lines(&mut chart, series)?;
         }
         Ok(())
     })
@@ -244,21 +264,7 @@ pub fn cpu(rec: &Recording) -> Image {
             .label_style((FAMILY, 12).into_font())
             .draw()
             .map_err(|e| e.to_string())?;
-        for (i, (name, pts)) in series.into_iter().enumerate() {
-            let c = colour(i);
-            chart
-                .draw_series(LineSeries::new(pts, c.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c));
-        }
-        chart
-            .configure_series_labels()
-            .label_font((FAMILY, 12).into_font())
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        lines(&mut chart, series)?;
         Ok(())
     })
 }
