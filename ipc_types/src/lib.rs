@@ -18,7 +18,8 @@
 //! - [`graph`]: the scene graph (rooms, viewpoints, objects, edges) and its events.
 //! - [`vlm`]: VLM queries and answers.
 //! - [`mission`]: the task, waypoint decisions and the planner's state.
-//! - [`system`]: heartbeats, control requests, the simulation clock and profiles.
+//! - [`system`]: heartbeats, control requests, the simulation clock, profiles, traces, logs and
+//!   injected faults.
 //!
 //! Enumerations are carried as integer constants, never as Rust `enum`s: a corrupt or newer peer can
 //! write any bit pattern into shared memory, and an out-of-range `enum` discriminant is undefined
@@ -52,9 +53,9 @@ pub use name::{Name, Text};
 pub use pose::{Pose3, PoseStamped, Twist2};
 pub use scan::LaserScan;
 pub use system::{
-    ClockTick, Control, Heartbeat, LogRecord, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport,
-    RawBytes, SPAN_BATCH_MAX, Span, SpanBatch, control_command, log_level, service_state,
-    span_flag,
+    ClockTick, Control, FaultCommand, Heartbeat, LogRecord, PROFILE_MAX_ENTRIES, ProfileEntry, ProfileReport,
+    RawBytes, SPAN_BATCH_MAX, Span, SpanBatch, control_command, corrupt_mode, fault_kind, log_level,
+    service_state, span_flag, vlm_fault,
 };
 pub use vlm::{
     VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_kind, vlm_flag, vlm_kind,

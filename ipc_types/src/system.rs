@@ -213,3 +213,77 @@ pub struct LogRecord {
     pub message: Text,
 }
 impl_message!(LogRecord, 1);
+
+/// Values of [`FaultCommand::kind`].
+pub mod fault_kind {
+    /// Drop [`super::FaultCommand::probability`] of the topic's messages at the publisher.
+    pub const DROP: u32 = 1;
+    /// Hold each message for [`super::FaultCommand::delay_ms`] before sending it.
+    pub const DELAY: u32 = 2;
+    /// Corrupt a fraction of the payloads as [`super::FaultCommand::mode`] says ([`super::corrupt_mode`]).
+    pub const CORRUPT: u32 = 3;
+    /// Make the VLM backend misbehave as [`super::FaultCommand::mode`] says ([`super::vlm_fault`]).
+    pub const VLM: u32 = 4;
+    /// The recorder's disk refuses writes (as if full).
+    pub const DISK_FULL: u32 = 5;
+    /// The simulator's clock jumps forward by [`super::FaultCommand::value`] seconds, once.
+    pub const CLOCK_JUMP: u32 = 6;
+    /// End every fault with this [`super::FaultCommand::fault_id`] early (0: every fault).
+    pub const CLEAR: u32 = 7;
+}
+
+/// Values of [`FaultCommand::mode`] for [`fault_kind::CORRUPT`].
+pub mod corrupt_mode {
+    /// Flip one random bit in every 64 bytes of the message (header included).
+    pub const BIT_FLIP: u32 = 1;
+    /// Send a payload one element shorter than the header promises (slice messages).
+    pub const WRONG_SIZE: u32 = 2;
+    /// Write NaN into a random tenth of a float payload (depth images, scans); bit flips elsewhere.
+    pub const NAN: u32 = 3;
+    /// Send with a schema version this build does not read.
+    pub const WRONG_VERSION: u32 = 4;
+}
+
+/// Values of [`FaultCommand::mode`] for [`fault_kind::VLM`].
+pub mod vlm_fault {
+    /// The backend does not answer within the request's deadline.
+    pub const TIMEOUT: u32 = 1;
+    /// The server answers HTTP 500.
+    pub const HTTP_500: u32 = 2;
+    /// The model answers text that is no answer.
+    pub const GARBAGE: u32 = 3;
+    /// The backend answers [`super::FaultCommand::value`] times slower.
+    pub const SLOW: u32 = 4;
+}
+
+/// A transport or service fault to inject (`sys/fault`, orchestrator → services); each service's
+/// runtime applies the ones addressed to it from receipt until `duration_ms` has passed.
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.FaultCommand.v1")]
+pub struct FaultCommand {
+    pub header: MsgHeader,
+    /// Identifies the fault in the scenario and the report.
+    pub fault_id: u32,
+    /// A [`fault_kind`] value.
+    pub kind: u32,
+    /// Service instance the fault is for (`"*"` = every service).
+    pub target: Name,
+    /// Topic the fault applies to (`"*"` = every topic the service publishes); unused by VLM,
+    /// disk and clock faults.
+    pub topic: Name,
+    /// A [`corrupt_mode`] or [`vlm_fault`] value.
+    pub mode: u32,
+    pub _reserved: u32,
+    /// Fraction of messages (or VLM calls) affected, 0–1.
+    pub probability: f64,
+    /// `DELAY`: how long each message is held.
+    pub delay_ms: u64,
+    /// How long the fault lasts from receipt (0 = until cleared).
+    pub duration_ms: u64,
+    /// `SLOW`: the slow-down factor; `CLOCK_JUMP`: seconds.
+    pub value: f64,
+    /// Seed of the fault's random choices, so a scenario repeats exactly.
+    pub seed: u64,
+}
+impl_message!(FaultCommand, 1);

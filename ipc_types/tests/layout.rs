@@ -438,3 +438,21 @@ fn the_log_layout_is_pinned() {
         message: 160
     });
 }
+
+#[test]
+fn the_fault_command_layout_is_pinned() {
+    pin::<FaultCommand>(208, 8, "seeker.FaultCommand.v1");
+    offsets!(FaultCommand {
+        header: 0,
+        fault_id: 88,
+        kind: 92,
+        target: 96,
+        topic: 128,
+        mode: 160,
+        probability: 168,
+        delay_ms: 176,
+        duration_ms: 184,
+        value: 192,
+        seed: 200
+    });
+}

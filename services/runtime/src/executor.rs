@@ -7,8 +7,8 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::{
-    ClockTick, Control, Heartbeat, LogRecord, Message, MsgHeader, Name, ProfileReport,
-    SliceMessage, SpanBatch, control_command, service_state,
+    ClockTick, Control, FaultCommand, Heartbeat, LogRecord, Message, MsgHeader, Name,
+    ProfileReport, SliceMessage, SpanBatch, control_command, service_state,
 };
 use tracing::{debug, info, warn};
 
@@ -189,6 +189,8 @@ pub struct Runtime {
     logs_dropped: u64,
     control: Subscriber<Control>,
     clock: Option<Subscriber<ClockTick>>,
+    /// Faults to inject (`sys/fault`), read with the heartbeat.
+    faults: Subscriber<FaultCommand>,
 }
 
 impl Runtime {
@@ -212,6 +214,7 @@ impl Runtime {
         let log = Publisher::create(&node, topics::LOG, topics::many_to_few())?;
         let control = Subscriber::create(&node, topics::CONTROL, topics::many_to_many())?;
         let control_pub = Publisher::create(&node, topics::CONTROL, topics::many_to_many())?;
+        let faults = Subscriber::create(&node, topics::FAULT, topics::many_to_many())?;
         let mode = opts.clock.unwrap_or(opts.env.clock);
         let (clock, clock_sub) = match mode {
             ClockMode::Wall => (Clock::Wall, None),
@@ -239,6 +242,7 @@ impl Runtime {
             logs_dropped: 0,
             control,
             clock: clock_sub,
+            faults,
         })
     }
 
@@ -295,6 +299,23 @@ impl Runtime {
         if let Err(e) = self.heartbeat.send(hb) {
             debug!(error = %e, "heartbeat not sent");
         }
+    }
+
+    /// Takes the fault commands that arrived and ends the faults whose time is up.
+    fn refresh_faults(&mut self) {
+        let now = Instant::now();
+        loop {
+            match self.faults.receive() {
+                Ok(Some(cmd)) => {
+                    crate::faults::apply(&cmd, &self.ctx.service, now);
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    warn!(error = %e, "fault command refused");
+                }
+            }
+        }
+        crate::faults::expire(now);
     }
 
     /// Takes every clock tick that arrived (simulated clock only).
@@ -800,6 +821,7 @@ impl<S: 'static> Executor<S> {
 
             let now = Instant::now();
             if now >= next_heartbeat {
+                rt.refresh_faults();
                 rt.send_logs();
                 rt.send_heartbeat(service_state::RUNNING);
                 next_heartbeat = now + HEARTBEAT_PERIOD;

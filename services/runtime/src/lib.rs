@@ -11,6 +11,7 @@
 //!   with an event service so that subscribers sleep in a WaitSet instead of polling.
 //! - [`executor`]: [`Runtime`] (node + system ports), [`Executor`] (handlers, timers, the loop) and
 //!   the per-callback [`Ctx`].
+//! - [`faults`]: the fault hook — drops, delays and corruption injected from `sys/fault`.
 //! - [`clock`]: wall time on a robot, `sys/clock` in simulation.
 //! - [`profile`]: per-callback processing time and message age histograms (`sys/profile`).
 //! - [`topics`]: names and QoS of the system topics.
@@ -21,6 +22,7 @@ pub mod clock;
 pub mod config;
 pub mod env;
 pub mod executor;
+pub mod faults;
 pub mod logging;
 pub mod ports;
 pub mod procstat;

@@ -6,7 +6,10 @@
 //! On receipt the subscriber checks the schema version and that the slice length matches what the
 //! header's layout fields promise; anything else is refused with a [`Refusal`] instead of misread.
 
+use core::any::TypeId;
 use core::mem::MaybeUninit;
+use std::collections::VecDeque;
+use std::time::Instant;
 
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -16,7 +19,9 @@ use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut_uninit::SampleMutUninit;
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use ipc_types::{Message, SliceMessage};
+use ipc_types::{Message, MsgHeader, SliceMessage, corrupt_mode};
+
+use crate::faults::{self, Action, Rng};
 
 /// Event id publishers notify with when new data is available.
 const EVENT_DATA: usize = 1;
@@ -275,6 +280,8 @@ pub struct Publisher<M: Message> {
     port: IoxPublisher<ipc::Service, M, ()>,
     notifier: Notifier<ipc::Service>,
     seq: u64,
+    /// Messages held by an injected delay fault, with when they are due.
+    delayed: VecDeque<(Instant, M)>,
 }
 
 impl<M: Message> Publisher<M> {
@@ -296,6 +303,7 @@ impl<M: Message> Publisher<M> {
             port,
             notifier,
             seq: 0,
+            delayed: VecDeque::new(),
         })
     }
 
@@ -305,11 +313,45 @@ impl<M: Message> Publisher<M> {
     }
 
     /// Sends `msg`, setting its schema version and sequence number; returns the subscribers reached.
+    /// An injected fault ([`crate::faults`]) may drop, hold or corrupt it; a dropped or held message
+    /// still takes its sequence number, so subscribers see the gap.
     pub fn send(&mut self, mut msg: M) -> Result<usize, SendError> {
         let h = msg.header_mut();
         h.schema_version = M::SCHEMA_VERSION;
         h.seq = self.seq;
-        self.send_unvalidated(msg)
+        if !faults::armed() && self.delayed.is_empty() {
+            return self.send_unvalidated(msg);
+        }
+        self.release_delayed()?;
+        match faults::on_send(&self.topic) {
+            Action::Pass => self.send_unvalidated(msg),
+            Action::Drop => {
+                self.seq += 1;
+                Ok(0)
+            }
+            Action::Delay(d) => {
+                self.delayed.push_back((Instant::now() + d, msg));
+                self.seq += 1;
+                Ok(0)
+            }
+            Action::Corrupt(mode, mut rng) => {
+                corrupt_header(msg.header_mut(), mode, &mut rng);
+                self.send_unvalidated(msg)
+            }
+        }
+    }
+
+    /// Sends the messages an ended or elapsed delay fault held (called on every send).
+    fn release_delayed(&mut self) -> Result<(), SendError> {
+        let now = Instant::now();
+        while self.delayed.front().is_some_and(|(due, _)| *due <= now) {
+            let (_, msg) = self.delayed.pop_front().expect("front exists");
+            let seq = self.seq;
+            self.send_unvalidated(msg)?;
+            // The held message kept the number it was given.
+            self.seq = seq;
+        }
+        Ok(())
     }
 
     /// Sends `msg` exactly as given (schema version and sequence untouched): for fault injection and
@@ -402,6 +444,8 @@ pub struct SlicePublisher<M: SliceMessage> {
     port: IoxPublisher<ipc::Service, [M::Element], M>,
     notifier: Notifier<ipc::Service>,
     seq: u64,
+    /// Messages held by an injected delay fault, with when they are due.
+    delayed: VecDeque<(Instant, M, Vec<M::Element>)>,
 }
 
 /// A loaned shared-memory sample being filled in place; send it with [`SliceLoan::send`].
@@ -432,12 +476,25 @@ impl<M: SliceMessage> SlicePublisher<M> {
             port,
             notifier,
             seq: 0,
+            delayed: VecDeque::new(),
         })
     }
 
     /// Topic name.
     pub fn topic(&self) -> &str {
         &self.topic
+    }
+
+    /// Sends the messages an ended or elapsed delay fault held (called on every send).
+    fn release_delayed(&mut self) -> Result<(), SendError> {
+        let now = Instant::now();
+        while self.delayed.front().is_some_and(|(due, ..)| *due <= now) {
+            let (_, msg, data) = self.delayed.pop_front().expect("front exists");
+            let seq = self.seq;
+            self.send_unvalidated(msg, &data)?;
+            self.seq = seq;
+        }
+        Ok(())
     }
 
     fn stamp(&self, msg: &mut M) {
@@ -539,7 +596,41 @@ impl<M: SliceMessage> SliceLoan<'_, M> {
         // SAFETY: every element type we publish is plain data (integers, floats, repr(C) structs of
         // them) and callers fill the payload before sending; an unwritten element would only carry
         // stale bytes of a previous sample, never an invalid value of these types.
-        let sample = unsafe { sample.assume_init() };
+        let mut sample = unsafe { sample.assume_init() };
+        if faults::armed() || !publisher.delayed.is_empty() {
+            publisher.release_delayed()?;
+            match faults::on_send(&publisher.topic) {
+                Action::Pass => {}
+                Action::Drop => {
+                    publisher.seq += 1;
+                    return Ok(0);
+                }
+                Action::Delay(d) => {
+                    let held = (
+                        Instant::now() + d,
+                        *sample.user_header(),
+                        sample.payload().to_vec(),
+                    );
+                    publisher.delayed.push_back(held);
+                    publisher.seq += 1;
+                    return Ok(0);
+                }
+                Action::Corrupt(corrupt_mode::WRONG_SIZE, _) => {
+                    // A payload one element off what the header promises.
+                    let header = *sample.user_header();
+                    let mut data = sample.payload().to_vec();
+                    if data.pop().is_none() {
+                        data.push(M::Element::default());
+                    }
+                    drop(sample);
+                    return publisher.send_unvalidated(header, &data);
+                }
+                Action::Corrupt(mode, mut rng) => {
+                    corrupt_header(sample.user_header_mut().header_mut(), mode, &mut rng);
+                    corrupt_payload::<M::Element>(sample.payload_mut(), mode, &mut rng);
+                }
+            }
+        }
         let n = sample.send().map_err(|e| SendError::Send {
             topic: publisher.topic.clone(),
             detail: format!("{e:?}"),
@@ -636,5 +727,55 @@ impl<M: SliceMessage> SliceSubscriber<M> {
 
     pub(crate) fn take_listener(&mut self) -> Option<Listener<ipc::Service>> {
         self.listener.take()
+    }
+}
+
+/// Corrupts a message header for an injected fault: a wrong schema version, or one flipped bit in
+/// its sequence number, flags or stamp (a flipped stamp bit makes the data look stale or from the
+/// future, which receivers must notice).
+fn corrupt_header(h: &mut MsgHeader, mode: u32, rng: &mut Rng) {
+    match mode {
+        corrupt_mode::WRONG_VERSION => h.schema_version = h.schema_version.wrapping_add(1),
+        corrupt_mode::BIT_FLIP => match rng.below(3) {
+            0 => h.seq ^= 1 << rng.below(64),
+            1 => h.flags ^= 1 << rng.below(32),
+            _ => h.stamp_ns ^= 1 << rng.below(64),
+        },
+        _ => {}
+    }
+}
+
+/// Corrupts a payload in place: bit flips or NaNs where the element is a primitive number (every
+/// bit pattern of those is a valid value); structured elements keep their bytes and the fault
+/// hits the header only.
+fn corrupt_payload<E: 'static>(data: &mut [E], mode: u32, rng: &mut Rng) {
+    let id = TypeId::of::<E>();
+    if mode == corrupt_mode::NAN && id == TypeId::of::<f32>() {
+        // SAFETY: E is f32 (checked above), so the slice is a slice of f32.
+        let floats =
+            unsafe { core::slice::from_raw_parts_mut(data.as_mut_ptr().cast::<f32>(), data.len()) };
+        faults::poison_floats(floats, rng);
+        return;
+    }
+    let numeric = [
+        TypeId::of::<u8>(),
+        TypeId::of::<i8>(),
+        TypeId::of::<u16>(),
+        TypeId::of::<i16>(),
+        TypeId::of::<u32>(),
+        TypeId::of::<i32>(),
+        TypeId::of::<u64>(),
+        TypeId::of::<f32>(),
+        TypeId::of::<f64>(),
+    ];
+    if matches!(mode, corrupt_mode::BIT_FLIP | corrupt_mode::NAN) && numeric.contains(&id) {
+        // SAFETY: E is a primitive number: no padding, and every bit pattern is a valid value.
+        let bytes = unsafe {
+            core::slice::from_raw_parts_mut(
+                data.as_mut_ptr().cast::<u8>(),
+                core::mem::size_of_val(data),
+            )
+        };
+        faults::flip_bits(bytes, rng);
     }
 }

@@ -18,6 +18,9 @@ pub const TRACE: &str = "sys/trace";
 /// Every service's log events at INFO and above (`LogRecord`), published every 100 ms.
 pub const LOG: &str = "sys/log";
 
+/// Faults to inject (`FaultCommand`, orchestrator → services; see [`crate::faults`]).
+pub const FAULT: &str = "sys/fault";
+
 /// Most processes in one run (services plus orchestrator and tools).
 pub const MAX_PROCESSES: usize = 48;
 
