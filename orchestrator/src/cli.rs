@@ -22,6 +22,8 @@ pub struct Cli {
 pub enum Command {
     /// Run the pipeline: start every service as its own process and supervise it (the default).
     Run(RunArgs),
+    /// Fault injection: run episodes under a scenario and report detection, recovery and safety.
+    Faults(FaultsArgs),
     /// Run one service in this process (what `seeker run` spawns).
     Service(ServiceCmd),
     /// List the roles a service process can play.
@@ -94,6 +96,33 @@ pub struct RunArgs {
     pub vlm: VlmArgs,
     #[command(flatten)]
     pub episode: crate::episode_args::EpisodeArgs,
+    /// Inject the faults of this scenario (`configs/faults/*.toml`) during the run; the report
+    /// gets a `faults` section with detection and recovery figures.
+    #[arg(long, value_name = "SCENARIO")]
+    pub faults: Option<PathBuf>,
+    /// Seed of the scenario's random choices (default: the scenario's own).
+    #[arg(long, value_name = "N")]
+    pub fault_seed: Option<u64>,
+}
+
+/// `seeker faults`: episodes under a fault scenario, and what each fault did.
+#[derive(Debug, clap::Args)]
+pub struct FaultsArgs {
+    /// The scenario (`configs/faults/*.toml`).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Episodes to run (seeds 1..=N; each draws its own random faults).
+    #[arg(long, default_value_t = 1)]
+    pub episodes: u64,
+    /// Output: faults.json, faults.md and every episode's run under episodes/.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Pipeline file (default: configs/pipeline.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Extra overrides for every episode.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
 }
 
 /// VLM backend selection of `seeker run`: shorthands for `--set services.vlm_prefetcher.settings.…`.
@@ -364,6 +393,7 @@ pub fn main() -> ExitCode {
     let code = match cli.command.unwrap_or(Command::Run(RunArgs::default())) {
         Command::Run(args) => run(args),
         Command::Service(cmd) => service(cmd),
+        Command::Faults(args) => faults(args),
         Command::Roles => {
             for (name, _) in registry::roles() {
                 println!("{name}");
@@ -406,7 +436,22 @@ fn run(args: RunArgs) -> i32 {
         let p = PathBuf::from("configs/pipeline.toml");
         p.exists().then_some(p)
     });
-    let mut overrides = args.overrides.clone();
+    let scenario = match args.faults.as_deref().map(crate::faults::Scenario::load) {
+        None => None,
+        Some(Ok(s)) => Some(s),
+        Some(Err(e)) => {
+            eprintln!("seeker: {e}");
+            return 2;
+        }
+    };
+    let mut overrides = Vec::new();
+    if let Some(s) = &scenario {
+        overrides.extend(s.set.iter().cloned());
+        if let Some(d) = s.max_duration_s {
+            overrides.push(format!("run.max_duration_s={d}"));
+        }
+    }
+    overrides.extend(args.overrides.iter().cloned());
     if let Some(s) = args.max_duration {
         overrides.push(format!("run.max_duration_s={s}"));
     }
@@ -457,7 +502,19 @@ fn run(args: RunArgs) -> i32 {
         // Services run in this working directory too, but an absolute path survives a `cd`.
         std::path::absolute(d).unwrap_or_else(|_| d.clone())
     });
-    match supervisor::run(supervisor::RunOptions { pipeline, exe, out }) {
+    if let Some(dir) = &out {
+        checkpoint_into(&mut pipeline, dir);
+    }
+    let faults = scenario.map(|s| {
+        let seed = args.fault_seed.unwrap_or(s.seed);
+        (s.plan(seed), seed)
+    });
+    match supervisor::run(supervisor::RunOptions {
+        pipeline,
+        exe,
+        out,
+        faults,
+    }) {
         Ok(mut report) => {
             if let Some(dir) = &args.out {
                 match crate::report::read_episode(dir) {
@@ -480,6 +537,60 @@ fn run(args: RunArgs) -> i32 {
                 report.run.reason
             );
             report.run.exit_code
+        }
+        Err(e) => {
+            eprintln!("seeker: {e}");
+            2
+        }
+    }
+}
+
+/// Stateful services checkpoint into `DIR/state/` when the run has an output directory and the
+/// pipeline names no checkpoint of its own; a checkpoint of an earlier run there is removed, so a
+/// restart restores this run's state and a fresh run starts empty.
+fn checkpoint_into(pipeline: &mut Pipeline, dir: &std::path::Path) {
+    let state = dir.join("state");
+    let _ = std::fs::remove_dir_all(&state);
+    for (name, spec) in pipeline.services.iter_mut() {
+        if spec.role != "bev_mapper" || spec.settings.contains_key("checkpoint_path") {
+            continue;
+        }
+        if let Err(e) = std::fs::create_dir_all(&state) {
+            tracing::warn!(error = %e, "no checkpoint directory; restarts start empty");
+            return;
+        }
+        let path = state.join(format!("{name}.ckpt"));
+        spec.settings.insert(
+            "checkpoint_path".into(),
+            toml::Value::String(path.display().to_string()),
+        );
+        spec.settings
+            .entry("checkpoint_period_s")
+            .or_insert(toml::Value::Float(1.0));
+    }
+}
+
+fn faults(args: FaultsArgs) -> i32 {
+    let _span = seeker_runtime::logging::init("orchestrator");
+    let exe = match std::env::current_exe() {
+        Ok(e) => e,
+        Err(e) => {
+            eprintln!("seeker: cannot locate own executable: {e}");
+            return 2;
+        }
+    };
+    let opts = crate::fault_bench::Options {
+        exe,
+        scenario: args.scenario,
+        episodes: args.episodes,
+        out: args.out,
+        config: args.config,
+        overrides: args.overrides,
+    };
+    match crate::fault_bench::run(&opts) {
+        Ok(s) => {
+            print!("{}", crate::fault_bench::markdown(&s));
+            i32::from(!s.passed())
         }
         Err(e) => {
             eprintln!("seeker: {e}");

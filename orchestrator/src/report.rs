@@ -140,6 +140,8 @@ pub struct EpisodeReport {
     pub end_reason: EndReason,
     #[serde(flatten)]
     pub metrics: EpisodeMetrics,
+    /// Breaches of the safety invariants during the episode (collisions are in `metrics`).
+    pub invariant_violations: u64,
 }
 
 /// Why the episode files could not be merged.
@@ -230,6 +232,7 @@ pub fn read_episode(dir: &std::path::Path) -> Result<Option<EpisodeReport>, Epis
         target: rec.target,
         end_reason: rec.end_reason,
         metrics,
+        invariant_violations: 0,
     }))
 }
 
@@ -244,6 +247,11 @@ pub struct Report {
     pub episodes: Vec<EpisodeReport>,
     /// Means over `episodes`.
     pub summary: Summary,
+    /// What the safety monitor saw (every breach of an invariant).
+    pub invariants: crate::monitor::InvariantReport,
+    /// The faults a scenario injected (`seeker run --faults`), with their recovery figures.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub faults: Vec<crate::faults::FaultRecord>,
 }
 
 impl Report {
@@ -262,11 +270,15 @@ impl Report {
             latency_budget: Vec::new(),
             episodes: Vec::new(),
             summary: Summary::default(),
+            invariants: Default::default(),
+            faults: Vec::new(),
         }
     }
 
     /// Adds a judged episode and recomputes the summary.
-    pub fn add_episode(&mut self, e: EpisodeReport) {
+    pub fn add_episode(&mut self, mut e: EpisodeReport) {
+        // One run judges one episode: the run's breaches are the episode's.
+        e.invariant_violations = self.invariants.count();
         self.episodes.push(e);
         let m: Vec<EpisodeMetrics> = self.episodes.iter().map(|e| e.metrics.clone()).collect();
         self.summary = Summary::of(&m);
@@ -388,6 +400,8 @@ mod tests {
             latency_budget: Vec::new(),
             episodes: Vec::new(),
             summary: Summary::default(),
+            invariants: Default::default(),
+            faults: Vec::new(),
         };
         r.add_episode(e);
         assert_eq!((r.summary.episodes, r.summary.sr), (1, 1.0));

@@ -11,11 +11,15 @@ use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use ipc_types::{Control, Heartbeat, MsgHeader, Name, ProfileReport, control_command};
+use ipc_types::{
+    Control, FaultCommand, Heartbeat, MsgHeader, Name, ProfileReport, control_command,
+};
 use seeker_runtime::procstat::ProcUsage;
 use seeker_runtime::{Publisher, RunEnv, Subscriber, topics};
 use tracing::{error, info, warn};
 
+use crate::faults::Injector;
+use crate::monitor::{Limits, Monitor};
 use crate::pipeline::{Pipeline, RestartPolicy, ServiceSpec, settings_overrides};
 use crate::process::{self, ExitStatus};
 use crate::report::{Outcome, Report, ServiceReport};
@@ -65,6 +69,8 @@ pub struct RunOptions {
     pub exe: PathBuf,
     /// The run's output directory (`--out`), handed to every service as `SEEKER_RUN_OUT`.
     pub out: Option<PathBuf>,
+    /// A fault scenario's plan for this run (`seeker run --faults`).
+    pub faults: Option<(Vec<crate::faults::Planned>, u64)>,
 }
 
 #[derive(Debug)]
@@ -115,6 +121,7 @@ struct Ports {
     control_in: Subscriber<Control>,
     heartbeats: Subscriber<Heartbeat>,
     profiles: Subscriber<ProfileReport>,
+    fault_out: Publisher<FaultCommand>,
 }
 
 fn open_ports(env: &RunEnv) -> Result<Ports, SupervisorError> {
@@ -136,13 +143,20 @@ fn open_ports(env: &RunEnv) -> Result<Ports, SupervisorError> {
             .map_err(|e| err(&e))?,
         profiles: Subscriber::create(&node, topics::PROFILE, topics::many_to_few())
             .map_err(|e| err(&e))?,
+        fault_out: Publisher::create(&node, topics::FAULT, topics::many_to_many())
+            .map_err(|e| err(&e))?,
         _node: node,
     })
 }
 
 /// Runs the pipeline until its mission ends, the duration cap, a signal, or a service given up on.
 pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
-    let RunOptions { pipeline, exe, out } = opts;
+    let RunOptions {
+        pipeline,
+        exe,
+        out,
+        faults,
+    } = opts;
     let env = pipeline.env();
     install_signal_handlers();
 
@@ -188,6 +202,8 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
             })
             .collect(),
         ports,
+        monitor: Monitor::new(started_at, planner_limits(&pipeline)),
+        injector: faults.map(|(plan, seed)| Injector::new(plan, seed, started_at)),
     };
     info!(run = %pipeline.run.name, services = sup.children.len(), prefix = %env.prefix, "starting");
 
@@ -196,7 +212,14 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
         Outcome::Failed => error!(%reason, "run failed"),
         _ => info!(?outcome, %reason, "run ending"),
     }
+    if let Some(inj) = &mut sup.injector {
+        inj.finish(Instant::now(), &sup.monitor);
+    }
     sup.shutdown();
+    report.invariants = sup.monitor.report();
+    if let Some(inj) = &sup.injector {
+        report.faults = inj.records.clone();
+    }
     for c in &mut sup.children {
         c.report.cpu_s = (c.usage_done.cpu_time_ns + c.live_usage.cpu_time_ns) as f64 / 1e9;
         c.report.max_rss_mb = c.usage_done.max_rss_kb.max(c.live_usage.max_rss_kb) as f64 / 1024.0;
@@ -221,6 +244,27 @@ struct Supervisor {
     run: crate::pipeline::RunConfig,
     children: Vec<Child>,
     ports: Ports,
+    monitor: Monitor,
+    injector: Option<Injector>,
+}
+
+/// The planner's input age limits, from its settings in the pipeline (defaults otherwise).
+fn planner_limits(p: &Pipeline) -> Limits {
+    let mut l = Limits::default();
+    for (_, spec) in p.services.iter().filter(|(_, s)| s.role == "local_planner") {
+        let get = |k: &str| {
+            spec.settings
+                .get(k)
+                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+        };
+        if let Some(v) = get("max_map_age_ms") {
+            l.max_map_age_ms = v;
+        }
+        if let Some(v) = get("max_pose_age_ms") {
+            l.max_pose_age_ms = v;
+        }
+    }
+    l
 }
 
 impl Supervisor {
@@ -260,6 +304,21 @@ impl Supervisor {
                 self.on_heartbeat(&hb, now);
             }
             self.read_profiles();
+            let all_up = self
+                .children
+                .iter()
+                .all(|c| c.is_up() || matches!(c.state, State::Finished));
+            self.monitor.poll(&self.env, all_up, now);
+            if let Some(inj) = &mut self.injector {
+                let children = &self.children;
+                let pid_of = |name: &str| {
+                    children
+                        .iter()
+                        .find(|c| c.name == name && c.is_up())
+                        .and_then(Child::pid)
+                };
+                inj.tick(now, &self.monitor, &pid_of, &mut self.ports.fault_out);
+            }
             while let Ok(Some(ctl)) = self.ports.control_in.receive() {
                 if ctl.command == control_command::END_RUN {
                     let code = ctl.arg.clamp(0, 255) as i32;
@@ -289,6 +348,9 @@ impl Supervisor {
                 };
                 if let Some((pid, why)) = frozen {
                     warn!(service = %c.name, pid, why, "service not answering; killing it");
+                    if let Some(inj) = &mut self.injector {
+                        inj.on_stalled(&c.name, now);
+                    }
                     c.report.heartbeat_timeouts += 1;
                     c.killed_for = Some(why);
                     c.down_since = Some(now);
@@ -355,6 +417,13 @@ impl Supervisor {
                     let ms = (now - down).as_secs_f64() * 1e3;
                     info!(service = %c.name, pid, recovery_ms = format!("{ms:.0}"), "service is back");
                     c.report.recovery_ms.push(ms);
+                    if let Some(inj) = &mut self.injector {
+                        inj.on_up(&c.name, now);
+                    }
+                    if c.spec.role == "bev_mapper" {
+                        // The restored map's size tells what the restart lost.
+                        self.monitor.count_next_map();
+                    }
                 } else if matches!(c.state, State::Starting { .. }) {
                     info!(service = %c.name, pid, "service is up");
                 }
@@ -381,6 +450,9 @@ impl Supervisor {
         let failed = !status.success();
         let now = Instant::now();
         c.down_since.get_or_insert(now);
+        if let Some(inj) = &mut self.injector {
+            inj.on_exit(&c.name, now);
+        }
         // The dead node's ports and shared memory go before anything reconnects.
         if let Err(e) = shm::remove_dead_nodes(&self.env) {
             warn!(error = %e, "dead node cleanup failed");

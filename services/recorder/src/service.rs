@@ -214,12 +214,13 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         }
     }
     let s = stats.snapshot();
-    let dropped = s.dropped_queue_full + s.dropped_write_failed;
+    let dropped = s.dropped_queue_full + s.dropped_write_failed + s.dropped_disk_full;
     if dropped > 0 || s.encode_errors > 0 {
         warn!(
             written = s.written,
             dropped_queue_full = s.dropped_queue_full,
             dropped_write_failed = s.dropped_write_failed,
+            dropped_disk_full = s.dropped_disk_full,
             encode_errors = s.encode_errors,
             "recorder dropped messages"
         );

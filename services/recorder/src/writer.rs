@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
-use tracing::{error, info};
+use tracing::{error, info, warn};
 
 use crate::channels::ChannelSpec;
 
@@ -104,8 +104,10 @@ pub struct Stats {
     pub queued: AtomicU64,
     /// Messages dropped because the writer queue was full (the disk did not keep up).
     pub dropped_queue_full: AtomicU64,
-    /// Messages dropped because the output failed (disk full, unwritable).
+    /// Messages dropped because the output failed (unwritable).
     pub dropped_write_failed: AtomicU64,
+    /// Messages dropped while the disk was full (the recording goes on once there is room).
+    pub dropped_disk_full: AtomicU64,
     /// Messages that could not be encoded (malformed payloads).
     pub encode_errors: AtomicU64,
     /// Messages written.
@@ -130,6 +132,7 @@ impl Stats {
             queued: g(&self.queued),
             dropped_queue_full: g(&self.dropped_queue_full),
             dropped_write_failed: g(&self.dropped_write_failed),
+            dropped_disk_full: g(&self.dropped_disk_full),
             encode_errors: g(&self.encode_errors),
             written: g(&self.written),
             bytes: g(&self.bytes),
@@ -145,6 +148,7 @@ pub struct StatsSnapshot {
     pub queued: u64,
     pub dropped_queue_full: u64,
     pub dropped_write_failed: u64,
+    pub dropped_disk_full: u64,
     pub encode_errors: u64,
     pub written: u64,
     pub bytes: u64,
@@ -451,6 +455,12 @@ fn writer_loop<O: Output>(
             Ok(r) => {
                 if failure.is_some() {
                     Stats::add(&stats.dropped_write_failed, 1);
+                } else if seeker_runtime::faults::disk_full() {
+                    // Refused before a byte reaches the file, so the recording stays valid and
+                    // resumes when there is room again; the gap is counted.
+                    if stats.dropped_disk_full.fetch_add(1, Ordering::Relaxed) == 0 {
+                        warn!(part = %rec.describe(), "disk full; dropping messages until there is room");
+                    }
                 } else {
                     let len = r.data.len() as u64;
                     match rec.write(&r) {

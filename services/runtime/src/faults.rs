@@ -103,7 +103,8 @@ pub fn apply(cmd: &FaultCommand, service: &str, now: Instant) -> bool {
             duration_ms = cmd.duration_ms,
             "fault injected"
         );
-        t.retain(|a| a.cmd.fault_id != cmd.fault_id || cmd.fault_id == 0);
+        // A repeated command replaces its earlier copy; one fault may span several topics.
+        t.retain(|a| a.cmd.fault_id != cmd.fault_id || a.cmd.topic != cmd.topic);
         t.push(Active {
             cmd: *cmd,
             until: (cmd.duration_ms > 0).then(|| now + Duration::from_millis(cmd.duration_ms)),

@@ -379,6 +379,16 @@ impl Sim {
             return Ok(());
         }
         self.sim_ns += self.dt_ns;
+        // An injected clock jump (NTP step, suspend/resume): time leaps, the world stands still.
+        if let Some(jump_s) = seeker_runtime::faults::take_clock_jump() {
+            let jump_ns = (jump_s.max(0.0) * 1e9) as u64;
+            self.sim_ns += jump_ns;
+            warn!(
+                jump_s,
+                sim_s = self.sim_ns as f64 / 1e9,
+                "clock jumped forward"
+            );
+        }
         if self.cfg.max_episode_s > 0.0 && self.sim_ns as f64 / 1e9 >= self.cfg.max_episode_s {
             info!(
                 sim_s = self.sim_ns as f64 / 1e9,

@@ -127,7 +127,10 @@ impl Workers {
 /// Runs one query on `backend` (what a worker does), timing it on `clock`.
 pub fn run_one(backend: &mut dyn Backend, q: &Query, clock: &RunClock) -> Done {
     let t0 = clock.now_ns();
-    let raw = backend.answer(q);
+    let raw = match seeker_runtime::faults::vlm() {
+        None => backend.answer(q),
+        Some((mode, value)) => injected(backend, q, mode, value),
+    };
     let run_ms = clock.now_ns().saturating_sub(t0) as f64 / 1e6;
     let decision = raw
         .as_ref()
@@ -141,6 +144,40 @@ pub fn run_one(backend: &mut dyn Backend, q: &Query, clock: &RunClock) -> Done {
         decision,
         run_ms,
         backend: backend.name(),
+    }
+}
+
+/// A backend call under an injected VLM fault (`sys/fault`): the failure a real server shows,
+/// fed through the same parsing and fallbacks as a real one.
+fn injected(
+    backend: &mut dyn Backend,
+    q: &Query,
+    mode: u32,
+    value: f64,
+) -> Result<RawAnswer, BackendError> {
+    use ipc_types::vlm_fault;
+    match mode {
+        vlm_fault::TIMEOUT => {
+            // Hold the worker as a hung server would, up to the request's deadline.
+            let ms = u64::from(q.request.deadline_ms).clamp(1, 5_000);
+            std::thread::sleep(Duration::from_millis(ms));
+            Err(BackendError::Timeout(ms))
+        }
+        vlm_fault::HTTP_500 => Err(BackendError::Http(500)),
+        vlm_fault::GARBAGE => Ok(RawAnswer {
+            text: "}}{{ as an AI I cannot ]] \\u0000 lorem ipsum 0x7f".into(),
+            ..RawAnswer::default()
+        }),
+        vlm_fault::SLOW => {
+            // `value` times the backend's own time; an instant backend counts as 200 ms, the
+            // low end of a real model's latency, so that the slow-down is felt.
+            let t = Instant::now();
+            let raw = backend.answer(q);
+            let took = t.elapsed().max(Duration::from_millis(200));
+            std::thread::sleep(took.mul_f64((value - 1.0).max(0.0)));
+            raw
+        }
+        _ => backend.answer(q),
     }
 }
 
