@@ -389,6 +389,10 @@ pub enum BenchCmd {
 
 /// Entry point of the binary.
 pub fn main() -> ExitCode {
+    // Everything a run creates — shared memory, recordings, checkpoints, reports — is its user's
+    // alone (a robot is a shared machine); services inherit the mask.
+    // SAFETY: umask only sets the process's file-creation mask.
+    unsafe { libc::umask(0o077) };
     let cli = Cli::parse();
     let code = match cli.command.unwrap_or(Command::Run(RunArgs::default())) {
         Command::Run(args) => run(args),

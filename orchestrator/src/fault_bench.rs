@@ -207,12 +207,13 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
         .unwrap_or(pipeline.run.max_duration_s);
     // Each episode gets a namespace of its own under the pipeline's (a test's isolated prefix
     // stays its own), or under this process's id for the shared default.
-    let base = &pipeline.run.ipc_prefix;
+    let base = pipeline.run.ipc_prefix.trim_end_matches('_').to_owned();
     let episode_prefix = |k: u64| {
-        if base == "seeker_" {
+        let own = format!("{base}e{k}_");
+        if base == "seeker" || own.len() > 24 {
             format!("flt{}x{k}_", std::process::id() % 100_000)
         } else {
-            format!("{base}e{k}_")
+            own
         }
     };
     let mut rows = Vec::new();

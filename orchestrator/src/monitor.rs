@@ -390,7 +390,6 @@ mod tests {
                 vx_mps: v,
                 ..Twist2::default()
             },
-            ..VelocityCommand::default()
         }
     }
 

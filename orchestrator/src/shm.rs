@@ -110,6 +110,27 @@ fn collect_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
+/// Makes the namespace's shared memory owner-only: iceoryx2 creates a few entries (the global
+/// node registry) readable and writable by everyone, whatever the umask. Returns how many it
+/// changed.
+pub fn restrict_to_owner(env: &RunEnv) -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let mut n = 0;
+    for p in shm_entries(env) {
+        let Ok(meta) = std::fs::metadata(&p) else {
+            continue;
+        };
+        let mode = meta.permissions().mode();
+        if mode & 0o077 != 0 {
+            match std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode & 0o700)) {
+                Ok(()) => n += 1,
+                Err(e) => warn!(path = %p.display(), error = %e, "cannot restrict shared memory"),
+            }
+        }
+    }
+    n
+}
+
 /// Removes everything the namespace left on disk. Only call when no process of the run is alive.
 pub fn remove_leftovers(env: &RunEnv) -> usize {
     let _ = remove_dead_nodes(env);

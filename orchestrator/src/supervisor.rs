@@ -373,6 +373,11 @@ impl Supervisor {
 
             if last_usage_poll.elapsed() >= Duration::from_millis(500) {
                 last_usage_poll = Instant::now();
+                // What iceoryx2 creates world-accessible becomes the user's alone.
+                let changed = shm::restrict_to_owner(&self.env);
+                if changed > 0 {
+                    info!(entries = changed, "shared memory restricted to its owner");
+                }
                 for c in &mut self.children {
                     if let Some(u) = c.pid().and_then(process::live_usage) {
                         c.live_usage = u;
