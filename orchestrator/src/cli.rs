@@ -549,14 +549,20 @@ fn run(args: RunArgs) -> i32 {
     }
 }
 
-/// Stateful services checkpoint into `DIR/state/` when the run has an output directory and the
-/// pipeline names no checkpoint of its own; a checkpoint of an earlier run there is removed, so a
-/// restart restores this run's state and a fresh run starts empty.
+/// Stateful services (bev_mapper: the map, every second; scene_graph: objects and viewpoints,
+/// every 2 s) checkpoint into `DIR/state/` when the run has an output directory and the pipeline
+/// names no checkpoint of its own; a checkpoint of an earlier run there is removed, so a restart
+/// restores this run's state and a fresh run starts empty.
 fn checkpoint_into(pipeline: &mut Pipeline, dir: &std::path::Path) {
     let state = dir.join("state");
     let _ = std::fs::remove_dir_all(&state);
     for (name, spec) in pipeline.services.iter_mut() {
-        if spec.role != "bev_mapper" || spec.settings.contains_key("checkpoint_path") {
+        let period = match spec.role.as_str() {
+            "bev_mapper" => 1.0,
+            "scene_graph" => 2.0,
+            _ => continue,
+        };
+        if spec.settings.contains_key("checkpoint_path") {
             continue;
         }
         if let Err(e) = std::fs::create_dir_all(&state) {
@@ -570,7 +576,7 @@ fn checkpoint_into(pipeline: &mut Pipeline, dir: &std::path::Path) {
         );
         spec.settings
             .entry("checkpoint_period_s")
-            .or_insert(toml::Value::Float(1.0));
+            .or_insert(toml::Value::Float(period));
     }
 }
 

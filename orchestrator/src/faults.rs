@@ -258,7 +258,10 @@ impl FaultSpec {
         if self.kind == Kind::ClockJump && !(self.value.is_finite() && self.value > 0.0) {
             return Err("needs value > 0 (seconds to jump)".into());
         }
-        if self.kind == Kind::Vlm && self.mode == "slow" && !(self.value.is_finite() && self.value > 1.0) {
+        if self.kind == Kind::Vlm
+            && self.mode == "slow"
+            && !(self.value.is_finite() && self.value > 1.0)
+        {
             return Err("slow needs value > 1 (the slow-down factor)".into());
         }
         Ok(())

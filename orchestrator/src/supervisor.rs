@@ -100,7 +100,16 @@ struct Child {
     live_usage: ProcUsage,
     best_profile: Option<ProfileReport>,
     killed_for: Option<&'static str>,
+    /// When the current process sent its first heartbeat.
+    up_since: Option<Instant>,
+    /// Failures in a row of processes that did not stay up for [`STABLE_AFTER`]; the restart
+    /// backoff doubles with these, so a crash loop slows down while a one-off crash of a
+    /// long-running service is restarted at once.
+    quick_failures: u32,
 }
+
+/// A process up this long counts as healthy: its failure restarts with the base backoff.
+const STABLE_AFTER: Duration = Duration::from_secs(5);
 
 impl Child {
     fn pid(&self) -> Option<i32> {
@@ -199,6 +208,8 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
                 live_usage: ProcUsage::default(),
                 best_profile: None,
                 killed_for: None,
+                up_since: None,
+                quick_failures: 0,
             })
             .collect(),
         ports,
@@ -432,6 +443,9 @@ impl Supervisor {
                 } else if matches!(c.state, State::Starting { .. }) {
                     info!(service = %c.name, pid, "service is up");
                 }
+                if matches!(c.state, State::Starting { .. }) {
+                    c.up_since = Some(now);
+                }
                 c.state = State::Running {
                     pid,
                     last_heartbeat: now,
@@ -490,7 +504,12 @@ impl Supervisor {
                 window.as_secs_f64()
             ));
         }
-        let delay = c.spec.restart.backoff(c.restart_times.len() as u32);
+        if c.up_since.take().is_some_and(|t| now - t >= STABLE_AFTER) {
+            c.quick_failures = 0;
+        } else {
+            c.quick_failures += 1;
+        }
+        let delay = c.spec.restart.backoff(c.quick_failures.saturating_sub(1));
         c.restart_times.push_back(now);
         c.state = State::Backoff { until: now + delay };
         None

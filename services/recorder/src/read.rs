@@ -462,6 +462,11 @@ fn recover_into(input: &Path, buf: &[u8], output: &Path) -> Result<Recovered, Re
 /// Recovers every `*.mcap.part` in `dir` (left by a crash of an earlier run); returns what it did.
 /// A `.part` that cannot be recovered is logged and left in place.
 pub fn recover_leftovers(dir: &Path) -> Vec<Recovered> {
+    recover_all(leftovers(dir))
+}
+
+/// The `*.mcap.part` files in `dir`, sorted.
+pub fn leftovers(dir: &Path) -> Vec<PathBuf> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return Vec::new();
     };
@@ -471,6 +476,11 @@ pub fn recover_leftovers(dir: &Path) -> Vec<Recovered> {
         .filter(|p| p.to_string_lossy().ends_with(".mcap.part"))
         .collect();
     parts.sort();
+    parts
+}
+
+/// Recovers each of `parts`; one that cannot be recovered is logged and left in place.
+pub fn recover_all(parts: Vec<PathBuf>) -> Vec<Recovered> {
     let mut done = Vec::new();
     for p in parts {
         match recover(&p) {

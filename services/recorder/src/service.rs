@@ -20,7 +20,7 @@ use crate::channels::{ChannelSpec, TopicKind, channel_spec, odom_child_frame, qo
 use crate::config::{Config, Resolved};
 use crate::encode::{self, EncodeError};
 use crate::encode_nav;
-use crate::read::recover_leftovers;
+use crate::read::{leftovers, recover_all};
 use crate::writer::{
     Record, RecordQueue, Recording, Stats, WriterOptions, free_path, spawn_writer,
 };
@@ -155,9 +155,16 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         r.out_dir = PathBuf::from(base).join(&r.out_dir);
     }
 
-    for done in recover_leftovers(&r.out_dir) {
-        info!(output = %done.output.display(), messages = done.messages, "recovered a recording an earlier crash left");
-    }
+    // What a crash left is recovered beside the new recording, on a thread of its own: a
+    // restarted recorder records again at once instead of after re-indexing its last file.
+    let parts = leftovers(&r.out_dir);
+    let recovery = (!parts.is_empty()).then(|| {
+        std::thread::spawn(move || {
+            for done in recover_all(parts) {
+                info!(output = %done.output.display(), messages = done.messages, "recovered a recording an earlier crash left");
+            }
+        })
+    });
     let specs: Vec<ChannelSpec> = r.topics.iter().map(|(t, k)| channel_spec(t, *k)).collect();
     let opts = WriterOptions {
         flush_period: r.flush_period,
@@ -197,6 +204,10 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         stats: Arc::clone(&stats),
     };
     let reason = exec.run(rt, &mut state)?;
+    if let Some(h) = recovery {
+        // A stop request waits for the recovery: the recovered file must be whole.
+        let _ = h.join();
+    }
     // Closing the queue ends the writer thread, which writes the summary and renames the file.
     drop(state);
     let mut result = Ok(reason);

@@ -102,6 +102,14 @@ impl SceneGraph {
         &self.classifier
     }
 
+    /// Takes a checkpoint's task and revision as this graph's (the next `set_task` of the same
+    /// task keeps the restored memory).
+    pub(crate) fn restore_task(&mut self, task: TaskInfo, revision: u64) {
+        self.task = task;
+        self.revision = revision.max(self.revision) + 1;
+        self.announced_targets.clear();
+    }
+
     /// Sets the task; a new episode id clears the graph. Returns target candidates already known.
     pub fn set_task(&mut self, task: TaskInfo) -> Vec<GraphEvent> {
         if task == self.task {

@@ -18,9 +18,11 @@
 //! - [`graph`]: the assembled graph, its wire form and the decoder.
 //! - [`json`]: the STRIVE JSON of Figure A.1 and the penalized distance (eq. 3.1).
 //! - [`eval`]: the room segmentation benchmark (IPA maps) and label PNGs.
+//! - [`checkpoint`]: the graph's memory saved to a file and restored after a restart.
 //! - [`service`]: the thin process adapter ([`main`]), its config and topics.
 
 pub mod category;
+pub mod checkpoint;
 pub mod eval;
 pub mod graph;
 pub mod json;

@@ -47,7 +47,7 @@ impl Default for ObjectParams {
 }
 
 /// An axis-aligned 3D box in the world frame (m).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Aabb {
     pub min: [f32; 3],
     pub max: [f32; 3],
@@ -102,7 +102,7 @@ impl Aabb {
 }
 
 /// One object node.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ObjectNode {
     /// Stable id, from 1.
     pub id: u32,
@@ -195,6 +195,17 @@ impl ObjectMap {
 
     pub fn nodes(&self) -> &[ObjectNode] {
         &self.nodes
+    }
+
+    /// The nodes and the next id, for a checkpoint.
+    pub fn export(&self) -> (Vec<ObjectNode>, u32) {
+        (self.nodes.clone(), self.next_id)
+    }
+
+    /// Replaces the nodes with a checkpoint's.
+    pub fn import(&mut self, nodes: Vec<ObjectNode>, next_id: u32) {
+        self.nodes = nodes;
+        self.next_id = next_id.max(1);
     }
 
     pub fn get(&self, id: u32) -> Option<&ObjectNode> {

@@ -6,7 +6,7 @@
 //! never once per frame.
 
 use std::collections::VecDeque;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use ipc_types::{
@@ -25,6 +25,7 @@ use serde::Deserialize;
 use tracing::{info, warn};
 
 use crate::category::RoomClassifier;
+use crate::checkpoint;
 use crate::graph::{GraphEvent, GraphParams, SceneGraph, TaskInfo};
 use crate::objects::{ObjectParams, Observation};
 use crate::rooms::{GridView, RoomParams};
@@ -71,6 +72,10 @@ pub struct Config {
     pub max_inner_pocket_m2: f64,
     /// Room segmentation (the benchmarked parameter set).
     pub segment: RoomSegConfig,
+    /// Graph checkpoint file; empty disables checkpoints. Restored at start when it exists.
+    pub checkpoint_path: String,
+    /// Period of checkpoint writes (run clock).
+    pub checkpoint_period_s: f64,
 }
 
 impl Default for Config {
@@ -88,6 +93,8 @@ impl Default for Config {
             novelty_m2: v.novelty_m2,
             max_inner_pocket_m2: RoomParams::default().max_inner_pocket_m2,
             segment: RoomSegConfig::default(),
+            checkpoint_path: String::new(),
+            checkpoint_period_s: 2.0,
         }
     }
 }
@@ -103,6 +110,9 @@ impl Config {
         let pos = |v: f64| v.is_finite() && v > 0.0;
         if self.room_period_ms == 0 {
             return Err(bad("room_period_ms", "must be positive"));
+        }
+        if !pos(self.checkpoint_period_s) {
+            return Err(bad("checkpoint_period_s", "must be a positive number"));
         }
         if self.publish_period_ms == 0 {
             return Err(bad("publish_period_ms", "must be positive"));
@@ -545,7 +555,18 @@ fn push_bounded<T>(q: &mut VecDeque<T>, item: T) {
 
 /// Runs scene_graph on `rt` until it is stopped; returns why, with the final graph and counters.
 pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, SceneGraph, Counters), ServiceError> {
-    let graph = SceneGraph::new(cfg.params(), RoomClassifier::new(Stats::builtin()));
+    let mut graph = SceneGraph::new(cfg.params(), RoomClassifier::new(Stats::builtin()));
+    let ckpt = (!cfg.checkpoint_path.is_empty()).then(|| PathBuf::from(&cfg.checkpoint_path));
+    if let Some(p) = ckpt.as_deref().filter(|p| p.exists()) {
+        match checkpoint::load(p) {
+            Ok(s) => {
+                let objects = s.objects.len();
+                graph.restore(s);
+                info!(path = %p.display(), objects, "graph restored from checkpoint");
+            }
+            Err(e) => warn!(error = %e, "graph checkpoint not restored; starting empty"),
+        }
+    }
     let mut state = Service {
         graph,
         counters: Counters::default(),
@@ -604,8 +625,25 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, SceneGraph, Counter
         Duration::from_millis(cfg.publish_period_ms),
         Service::on_publish_timer,
     );
+    if let Some(path) = ckpt.clone() {
+        exec.every(
+            "checkpoint",
+            Duration::from_secs_f64(cfg.checkpoint_period_s),
+            move |s: &mut Service, _ctx| {
+                if let Err(e) = checkpoint::save(&s.graph.snapshot(), &path) {
+                    warn!(error = %e, "graph checkpoint not written");
+                }
+                Ok(())
+            },
+        );
+    }
     info!("scene_graph starting");
     let reason = exec.run(rt, &mut state)?;
+    if let Some(p) = &ckpt
+        && let Err(e) = checkpoint::save(&state.graph.snapshot(), p)
+    {
+        warn!(error = %e, "final graph checkpoint not written");
+    }
     let c = state.counters;
     info!(
         frames = c.frames_joined,

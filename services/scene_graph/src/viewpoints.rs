@@ -32,7 +32,7 @@ impl Default for ViewpointParams {
 }
 
 /// One viewpoint node.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Viewpoint {
     /// Stable id, from 1.
     pub id: u32,
@@ -72,6 +72,19 @@ impl Viewpoints {
 
     pub fn nodes(&self) -> &[Viewpoint] {
         &self.nodes
+    }
+
+    /// The nodes and the covered cells (sorted), for a checkpoint.
+    pub fn export(&self) -> (Vec<Viewpoint>, Vec<(i32, i32)>) {
+        let mut covered: Vec<(i32, i32)> = self.covered.iter().copied().collect();
+        covered.sort_unstable();
+        (self.nodes.clone(), covered)
+    }
+
+    /// Replaces the nodes and coverage with a checkpoint's.
+    pub fn import(&mut self, nodes: Vec<Viewpoint>, covered: Vec<(i32, i32)>) {
+        self.nodes = nodes;
+        self.covered = covered.into_iter().collect();
     }
 
     pub fn clear(&mut self) {
