@@ -3,7 +3,7 @@
 //! directory. The replay backend answers from it. It never holds credentials: only what the
 //! backend returned.
 
-use std::io::{BufRead, Write};
+use std::io::Write;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -117,20 +117,31 @@ impl AnswerLog {
 /// from a crash, is skipped).
 pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
     let p = path.display().to_string();
-    let f = std::fs::File::open(path).map_err(|source| LogError::Io {
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
         path: p.clone(),
         source,
     })?;
-    let lines: Vec<String> = std::io::BufReader::new(f)
-        .lines()
-        .collect::<Result<_, _>>()
-        .map_err(|source| LogError::Io {
-            path: p.clone(),
-            source,
-        })?;
+    // Split bytes, not text: a crash can cut the last line inside a multi-byte character, and
+    // that line is skipped like any other truncated one instead of failing the whole read.
+    let mut lines: Vec<&[u8]> = bytes.split(|&b| b == b'\n').collect();
+    if bytes.is_empty() || bytes.ends_with(b"\n") {
+        lines.pop();
+    }
     let n = lines.len();
     let mut out = Vec::new();
-    for (i, line) in lines.iter().enumerate() {
+    for (i, raw) in lines.iter().enumerate() {
+        let last = i + 1 == n;
+        let line = match std::str::from_utf8(raw.strip_suffix(b"\r").unwrap_or(raw)) {
+            Ok(line) => line,
+            Err(_) if last => break,
+            Err(e) => {
+                return Err(LogError::Line {
+                    path: p,
+                    line: i + 1,
+                    message: format!("not UTF-8: {e}"),
+                });
+            }
+        };
         if line.trim().is_empty() {
             continue;
         }
@@ -143,7 +154,7 @@ pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
                     message: format!("unknown kind {:?}", r.kind),
                 });
             }
-            Err(_) if i + 1 == n => break,
+            Err(_) if last => break,
             Err(e) => {
                 return Err(LogError::Line {
                     path: p,
