@@ -13,9 +13,10 @@ use seeker_vlm_prefetcher::backend::{BackendError, RawAnswer};
 use seeker_vlm_prefetcher::parse::{Decision, ParseError, extract_json, parse};
 use seeker_vlm_prefetcher::query::{Kind, Options};
 
+/// 256 cases each, proptest's default, which keeps a debug run well under a second per property;
+/// `PROPTEST_CASES=20000` makes a longer hunt.
 fn config() -> ProptestConfig {
     ProptestConfig {
-        cases: 256,
         // Failures are turned into plain regression tests below instead.
         failure_persistence: None,
         ..ProptestConfig::default()
