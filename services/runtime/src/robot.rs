@@ -103,6 +103,28 @@ impl Embodiment {
             key: key.to_owned(),
             message: message.to_owned(),
         };
+        // TOML reads `nan` and `inf` as numbers; a pose or a limit made of them poisons every
+        // transform and check downstream without an error, so none is accepted.
+        let finite = [
+            ("body_height_m", self.body_height_m),
+            ("max_lateral_speed_mps", self.max_lateral_speed_mps),
+            ("max_step_height_m", self.max_step_height_m),
+            ("camera.x_m", self.camera.x_m),
+            ("camera.y_m", self.camera.y_m),
+            ("camera.z_m", self.camera.z_m),
+            ("camera.pitch_down_deg", self.camera.pitch_down_deg),
+            ("camera.min_depth_m", self.camera.min_depth_m),
+            ("lidar.x_m", self.lidar.x_m),
+            ("lidar.y_m", self.lidar.y_m),
+            ("lidar.z_m", self.lidar.z_m),
+            ("lidar.fov_deg", self.lidar.fov_deg),
+            ("lidar.min_range_m", self.lidar.min_range_m),
+        ];
+        for (key, v) in finite {
+            if !v.is_finite() {
+                return Err(bad(key, "must be a finite number"));
+            }
+        }
         let positive = [
             ("footprint_radius_m", self.footprint_radius_m),
             ("max_speed_mps", self.max_speed_mps),
@@ -122,6 +144,13 @@ impl Embodiment {
         }
         if self.camera.hfov_deg >= 180.0 {
             return Err(bad("camera.hfov_deg", "must be below 180"));
+        }
+        // A subnormal field of view passes as positive but gives an infinite focal length.
+        if !self.camera.focal_px().is_finite() {
+            return Err(bad(
+                "camera.hfov_deg",
+                "too small: the focal length is infinite",
+            ));
         }
         if self.camera.min_depth_m >= self.camera.max_depth_m {
             return Err(bad(
