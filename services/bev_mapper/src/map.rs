@@ -6,6 +6,10 @@ use std::collections::HashMap;
 
 use crate::params::MapParams;
 
+/// Farthest from the world origin a position may lie and still move the window: tile indices of
+/// positions beyond it overflow the window arithmetic, and no building is a million km across.
+pub const MAX_POSITION_M: f64 = 1e9;
+
 /// Inclusive cell rectangle `[c0, c1] × [r0, r1]` in window coordinates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CellBox {
@@ -284,9 +288,10 @@ impl GlobalMap {
 
     /// Makes sure `(x, y)` lies at least `margin_m` inside the window, moving the window by
     /// whole tiles (archiving what leaves, restoring what returns) when it does not. Returns
-    /// whether the window moved. Non-finite positions are ignored.
+    /// whether the window moved. Non-finite positions and positions farther than
+    /// [`MAX_POSITION_M`] from the origin (a corrupt pose) are ignored.
     pub fn ensure_contains(&mut self, x_m: f64, y_m: f64, margin_m: f64) -> bool {
-        if !(x_m.is_finite() && y_m.is_finite()) {
+        if !(x_m.abs() <= MAX_POSITION_M && y_m.abs() <= MAX_POSITION_M) {
             return false;
         }
         let t_m = self.params.tile_cells as f64 * self.params.resolution_m;
@@ -378,18 +383,32 @@ impl GlobalMap {
         });
     }
 
-    /// The window and the archive stitched into one grid over the tiles that hold data (the
-    /// window's tiles always count). A map that outgrew the window loses nothing here.
-    pub fn whole(&self) -> WholeMap {
-        let t = self.params.tile_cells;
-        let tiles = (self.n / t) as i64;
+    /// Tile range `(gx0, gy0, gx1, gy1)`, inclusive, of [`GlobalMap::whole`].
+    fn whole_tiles(&self) -> (i64, i64, i64, i64) {
+        let tiles = (self.n / self.params.tile_cells) as i64;
         let (mut gx0, mut gy0) = (self.tile_x0, self.tile_y0);
         let (mut gx1, mut gy1) = (self.tile_x0 + tiles - 1, self.tile_y0 + tiles - 1);
         for &(gx, gy) in self.archive.keys() {
             (gx0, gy0, gx1, gy1) = (gx0.min(gx), gy0.min(gy), gx1.max(gx), gy1.max(gy));
         }
-        let (tw, th) = ((gx1 - gx0 + 1) as usize, (gy1 - gy0 + 1) as usize);
-        let (width, height) = (tw * t, th * t);
+        (gx0, gy0, gx1, gy1)
+    }
+
+    /// Width and height in cells of [`GlobalMap::whole`], without building it: data far apart
+    /// makes a grid too large to allocate.
+    pub fn whole_size(&self) -> (usize, usize) {
+        let t = self.params.tile_cells;
+        let (gx0, gy0, gx1, gy1) = self.whole_tiles();
+        ((gx1 - gx0 + 1) as usize * t, (gy1 - gy0 + 1) as usize * t)
+    }
+
+    /// The window and the archive stitched into one grid over the tiles that hold data (the
+    /// window's tiles always count). A map that outgrew the window loses nothing here.
+    pub fn whole(&self) -> WholeMap {
+        let t = self.params.tile_cells;
+        let tiles = (self.n / t) as i64;
+        let (gx0, gy0, gx1, gy1) = self.whole_tiles();
+        let (width, height) = self.whole_size();
         let mut cells = vec![WholeMap::UNKNOWN; width * height];
         let state = |o: u8, e: u8| {
             if o != 0 {
@@ -521,6 +540,17 @@ mod tests {
         let n = m.size();
         assert_eq!(m.occupancy()[r * n + c], 1);
         assert_eq!(m.explored()[r * n + c + 1], 1);
+    }
+
+    #[test]
+    fn a_position_beyond_any_building_leaves_the_window_where_it_is() {
+        let mut m = GlobalMap::new(small());
+        m.ensure_contains(0.0, 0.0, 0.5);
+        let before = (m.origin_m(), m.epoch());
+        for (x, y) in [(1e39, 0.0), (0.0, -1e300), (f64::NAN, 0.0)] {
+            assert!(!m.ensure_contains(x, y, 0.5), "({x}, {y})");
+        }
+        assert_eq!((m.origin_m(), m.epoch()), before);
     }
 
     #[test]
