@@ -742,7 +742,13 @@ fn map(what: MapCmd) -> i32 {
                     return 1;
                 }
             };
-            let whole = built.mapper.map.whole();
+            let whole = match map_build::whole_map(&built) {
+                Ok(w) => w,
+                Err(e) => {
+                    eprintln!("seeker map build: {e}");
+                    return 1;
+                }
+            };
             if let Err(e) = map_build::write_png(&whole, &out) {
                 eprintln!("seeker map build: {e}");
                 return 1;

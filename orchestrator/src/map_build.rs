@@ -50,7 +50,14 @@ pub enum MapBuildError {
     /// The PNG could not be written.
     #[error("{path}: {message}")]
     Png { path: String, message: String },
+    /// The scans span more than [`MAX_MAP_CELLS`] (a corrupt pose far from the others).
+    #[error("the map would be {width} x {height} cells, more than {MAX_MAP_CELLS}")]
+    TooLarge { width: usize, height: usize },
 }
+
+/// Most cells [`whole_map`] builds: 16384² (819 m square at 5 cm), far more than a building,
+/// far less than the terabytes one stray pose a million metres off would ask for.
+pub const MAX_MAP_CELLS: usize = 1 << 28;
 
 /// The planar laser pose as a wire pose (yaw about z, on the floor).
 fn planar_pose(x: f64, y: f64, yaw: f64) -> Pose3 {
@@ -111,6 +118,15 @@ pub fn build_file(path: &Path, opts: &BuildOptions) -> Result<Built, MapBuildErr
         return Err(MapBuildError::NoScans(path.display().to_string()));
     }
     Ok(build(&log, opts))
+}
+
+/// The window and archive of `built` as one grid; refused when larger than [`MAX_MAP_CELLS`].
+pub fn whole_map(built: &Built) -> Result<WholeMap, MapBuildError> {
+    let (width, height) = built.mapper.map.whole_size();
+    if width.saturating_mul(height) > MAX_MAP_CELLS {
+        return Err(MapBuildError::TooLarge { width, height });
+    }
+    Ok(built.mapper.map.whole())
 }
 
 /// Writes `map` as an 8-bit gray PNG, row 0 = maximum y: free 255, occupied 0, unknown 128.
