@@ -208,6 +208,15 @@ impl Pipeline {
                     ));
                 }
             }
+            if let Some(key) = non_bare_key(&spec.settings) {
+                return Err(invalid(
+                    &format!("services.{name}.settings"),
+                    format!(
+                        "key {key:?}: settings keys are bare (letters, digits, `_`, `-`): they \
+                         reach the service as `dotted.key=value` overrides"
+                    ),
+                ));
+            }
             if spec.restart.window_s.is_nan() || spec.restart.window_s <= 0.0 {
                 return Err(invalid(
                     &format!("services.{name}.restart.window_s"),
@@ -248,6 +257,20 @@ impl Pipeline {
     }
 }
 
+/// The first key of `t`, at any depth, that is not a bare TOML key (`"a.b"`, `"x=y"`, `""`).
+fn non_bare_key(t: &Table) -> Option<String> {
+    t.iter().find_map(|(k, v)| {
+        let bare = !k.is_empty()
+            && k.bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-');
+        match v {
+            _ if !bare => Some(k.clone()),
+            Value::Table(inner) => non_bare_key(inner).map(|i| format!("{k}.{i}")),
+            _ => None,
+        }
+    })
+}
+
 /// Topological order (dependencies first, ties by name); `Err(name)` names a service on a cycle.
 fn start_order(services: &BTreeMap<String, ServiceSpec>) -> Result<Vec<String>, String> {
     let mut done: BTreeSet<&str> = BTreeSet::new();
@@ -283,6 +306,8 @@ pub fn settings_overrides(settings: &Table) -> Vec<String> {
                 format!("{prefix}.{k}")
             };
             match v {
+                // An empty table is a value too (`prior = {}`): dropping it would change the config.
+                Value::Table(inner) if inner.is_empty() => out.push(format!("{key}={{}}")),
                 Value::Table(inner) => walk(&key, inner, out),
                 other => out.push(format!("{key}={other}")),
             }
