@@ -309,10 +309,15 @@ impl Ingest {
         Ok(out)
     }
 
-    /// Copies the pixels of an admitted RGB frame into `dst`.
-    pub fn fill_rgb(&mut self, out: &RgbImage, src: &[u8], dst: &mut [MaybeUninit<u8>]) {
-        copy_into(src, dst);
-        self.accept(Stream::Rgb, out.header.stamp_ns);
+    /// Copies the pixels of an admitted RGB frame into `dst`; a `src` of another length than
+    /// `dst` is dropped as [`DropReason::WrongSize`].
+    pub fn fill_rgb(
+        &mut self,
+        out: &RgbImage,
+        src: &[u8],
+        dst: &mut [MaybeUninit<u8>],
+    ) -> Result<(), DropReason> {
+        self.copy_payload(Stream::Rgb, out.header.stamp_ns, src, dst)
     }
 
     /// Checks an instance-mask header (size of the camera, stamp order).
@@ -331,15 +336,34 @@ impl Ingest {
         Ok(out)
     }
 
-    /// Copies the ids of an admitted instance mask into `dst`.
+    /// Copies the ids of an admitted instance mask into `dst`; a `src` of another length than
+    /// `dst` is dropped as [`DropReason::WrongSize`].
     pub fn fill_instances(
         &mut self,
         out: &InstanceMask,
         src: &[u16],
         dst: &mut [MaybeUninit<u16>],
-    ) {
-        copy_into(src, dst);
-        self.accept(Stream::Instances, out.header.stamp_ns);
+    ) -> Result<(), DropReason> {
+        self.copy_payload(Stream::Instances, out.header.stamp_ns, src, dst)
+    }
+
+    /// Copies a payload of the same length as `dst` (the loaned sample) and accepts the frame. A
+    /// shorter `src` would leave part of the sample uninitialised, a longer one would be cut.
+    fn copy_payload<T: Copy>(
+        &mut self,
+        stream: Stream,
+        stamp_ns: u64,
+        src: &[T],
+        dst: &mut [MaybeUninit<T>],
+    ) -> Result<(), DropReason> {
+        if src.len() != dst.len() {
+            return Err(self.reject(stream, stamp_ns, DropReason::WrongSize));
+        }
+        for (d, s) in dst.iter_mut().zip(src) {
+            d.write(*s);
+        }
+        self.accept(stream, stamp_ns);
+        Ok(())
     }
 
     /// Checks a detection list: stamp order for the list, then each detection on its own (boxes
@@ -428,14 +452,6 @@ impl Ingest {
         self.invalid_samples += invalid as u64;
         check_invalid_share(invalid, src.len(), self.cfg.max_invalid_fraction)
             .map_err(|r| self.reject(stream, stamp_ns, r))
-    }
-}
-
-/// Copies `src` into the uninitialised `dst` of the same length.
-fn copy_into<T: Copy>(src: &[T], dst: &mut [MaybeUninit<T>]) {
-    debug_assert_eq!(src.len(), dst.len());
-    for (d, s) in dst.iter_mut().zip(src) {
-        d.write(*s);
     }
 }
 

@@ -99,9 +99,13 @@ impl Service {
         };
         let mut loan = self.rgb.loan(out)?;
         loan.header_mut().header.seq = out.header.seq;
-        self.ingest
-            .fill_rgb(&out, s.payload(), loan.payload_uninit_mut());
-        loan.send()?;
+        if self
+            .ingest
+            .fill_rgb(&out, s.payload(), loan.payload_uninit_mut())
+            .is_ok()
+        {
+            loan.send()?;
+        }
         Ok(())
     }
 
@@ -111,9 +115,13 @@ impl Service {
         };
         let mut loan = self.instances.loan(out)?;
         loan.header_mut().header.seq = out.header.seq;
-        self.ingest
-            .fill_instances(&out, s.payload(), loan.payload_uninit_mut());
-        loan.send()?;
+        if self
+            .ingest
+            .fill_instances(&out, s.payload(), loan.payload_uninit_mut())
+            .is_ok()
+        {
+            loan.send()?;
+        }
         Ok(())
     }
 

@@ -151,7 +151,7 @@ fn frames(
         let d = ing.admit_depth(now_ns, &depth)?;
         ing.fill_depth(&d, &depth_src, &mut depth_dst)?;
         let c = ing.admit_rgb(now_ns, &rgb)?;
-        ing.fill_rgb(&c, &rgb_src, &mut rgb_dst);
+        ing.fill_rgb(&c, &rgb_src, &mut rgb_dst)?;
         let ns = started.elapsed().as_nanos() as u64;
         black_box((&depth_dst, &rgb_dst, d, c));
         if i >= opts.warmup as u64 {
