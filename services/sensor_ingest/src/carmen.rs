@@ -168,7 +168,12 @@ pub fn parse_line(line: &str) -> Result<Line, LineError> {
             }
             let mut ranges_m = Vec::with_capacity(n);
             for i in 2..2 + n {
-                ranges_m.push(num(&fields, i)? as f32);
+                // Ranges are kept as f32: a finite f64 beyond f32::MAX would become infinite.
+                let r = num(&fields, i)? as f32;
+                if !r.is_finite() {
+                    return Err(LineError::BadNumber(i));
+                }
+                ranges_m.push(r);
             }
             let p = 2 + n;
             Ok(Line::Record(Record::Laser(LaserRecord {
