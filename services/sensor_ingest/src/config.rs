@@ -16,6 +16,9 @@ pub enum Source {
     Carmen,
 }
 
+/// Most odometry poses `pose_history_len` may keep.
+pub const MAX_POSE_HISTORY_LEN: usize = 100_000;
+
 /// sensor_ingest configuration; every key has a default, units are in the names.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -112,6 +115,13 @@ impl Config {
         }
         if self.pose_history_len < 2 {
             return Err(bad("pose_history_len", "must be at least 2 to interpolate"));
+        }
+        // The history is allocated up front: an absurd length fails the allocation at start.
+        if self.pose_history_len > MAX_POSE_HISTORY_LEN {
+            return Err(bad(
+                "pose_history_len",
+                "must be at most 100000 (over 15 min of odometry at 100 Hz)",
+            ));
         }
         if self.source == Source::Carmen && self.carmen_log.is_empty() {
             return Err(bad("carmen_log", "required when source = \"carmen\""));
