@@ -227,7 +227,16 @@ impl World {
                 f.format
             )));
         }
-        let n = f.width * f.height;
+        let n = f
+            .width
+            .checked_mul(f.height)
+            .filter(|&n| n <= MAX_WORLD_CELLS)
+            .ok_or_else(|| {
+                err(format!(
+                    "map of {} x {} cells, more than the {MAX_WORLD_CELLS} a world may have",
+                    f.width, f.height
+                ))
+            })?;
         let cells = unrle(&f.cells_rle, n)
             .ok_or_else(|| err("cell data does not match the map size".into()))?;
         let labels = unrle(&f.rooms_rle, n)
@@ -269,6 +278,10 @@ impl World {
 
 const WORLD_FORMAT: &str = "seeker.world.v1";
 
+/// Most cells a saved world may have (16384², 819 m square at 5 cm): a few bytes of run-length
+/// data can claim terabytes.
+pub const MAX_WORLD_CELLS: usize = 1 << 28;
+
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct WorldFile {
@@ -300,14 +313,18 @@ fn rle(values: impl Iterator<Item = u16>) -> Vec<[u32; 2]> {
 }
 
 fn unrle(runs: &[[u32; 2]], n: usize) -> Option<Vec<u16>> {
+    // The runs are checked to cover exactly `n` cells before anything is allocated.
+    let total = runs
+        .iter()
+        .try_fold(0usize, |sum, &[_, k]| sum.checked_add(k as usize))?;
+    if total != n || runs.iter().any(|&[v, _]| v > u16::MAX as u32) {
+        return None;
+    }
     let mut out = Vec::with_capacity(n);
     for &[v, k] in runs {
-        if out.len() + k as usize > n || v > u16::MAX as u32 {
-            return None;
-        }
         out.extend(std::iter::repeat_n(v as u16, k as usize));
     }
-    (out.len() == n).then_some(out)
+    Some(out)
 }
 
 /// A start in free space with the most clearance among a few hundred samples (deterministic).
