@@ -152,6 +152,79 @@ fn guarded<T>(path: &Path, f: impl FnOnce() -> Result<T, ReadError>) -> Result<T
     }
 }
 
+/// Largest record the reader takes. `mcap` sizes its buffer by a record's claimed length before
+/// reading it, and its message stream sets no limit on the records inside chunks: one corrupt
+/// length field asked for exabytes and aborted the process, beyond `catch_unwind`. 256 MiB is
+/// far above the recorder's 4 MiB chunks.
+pub const RECORD_LENGTH_LIMIT: usize = 1 << 28;
+
+/// Walks every record, chunks unpacked, under [`RECORD_LENGTH_LIMIT`]: how many messages come
+/// before the first record over it, and why; `None` when no record is (other damage is left to
+/// the reader, which stops there first).
+fn oversized_record(buf: &[u8]) -> Option<(u64, String)> {
+    use mcap::McapError;
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_record_length_limit(RECORD_LENGTH_LIMIT),
+    );
+    let (mut rest, mut messages) = (buf, 0u64);
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = need.min(rest.len());
+                reader.insert(n).copy_from_slice(&rest[..n]);
+                reader.notify_read(n);
+                rest = &rest[n..];
+            }
+            Ok(LinearReadEvent::Record { opcode, .. }) => {
+                messages += u64::from(opcode == mcap::records::op::MESSAGE);
+            }
+            Err(
+                e @ (McapError::RecordTooLarge { .. }
+                | McapError::ChunkTooLarge(_)
+                | McapError::ChunkBufferTooLarge(_)),
+            ) => return Some((messages, e.to_string())),
+            Err(_) => return None,
+        }
+    }
+    None
+}
+
+/// The messages of `buf` in file order, stopping before a record over [`RECORD_LENGTH_LIMIT`]
+/// (reported as an error item) so that the reader never allocates for it.
+fn bounded_messages<'a>(
+    path: &'a Path,
+    buf: &'a [u8],
+    ignore_end_magic: bool,
+) -> Result<impl Iterator<Item = Result<mcap::Message<'a>, ReadError>> + 'a, ReadError> {
+    let malformed = |messages: u64, detail: String| ReadError::Malformed {
+        path: path.to_owned(),
+        messages,
+        detail,
+    };
+    let oversized = oversized_record(buf);
+    let mut stream = if ignore_end_magic {
+        mcap::MessageStream::new_with_options(buf, Options::IgnoreEndMagic.into())
+    } else {
+        mcap::MessageStream::new(buf)
+    }
+    .map_err(|e| malformed(0, e.to_string()))?;
+    let limit = oversized.as_ref().map_or(u64::MAX, |(n, _)| *n);
+    let mut n = 0u64;
+    let mut tail = oversized.map(|(n, detail)| malformed(n, detail));
+    Ok(std::iter::from_fn(move || {
+        if n == limit {
+            return tail.take().map(Err);
+        }
+        let m = stream.next()?;
+        let item = m.map_err(|e| malformed(n, e.to_string()));
+        n += 1;
+        Some(item)
+    }))
+}
+
 fn check_magic(path: &Path, buf: &[u8]) -> Result<(), ReadError> {
     if !buf.starts_with(b"\x89MCAP0\r\n") {
         return Err(ReadError::NotMcap {
@@ -241,12 +314,7 @@ struct Scan {
 }
 
 fn scan(path: &Path, buf: &[u8]) -> Result<Scan, ReadError> {
-    let malformed = |messages: u64, e: mcap::McapError| ReadError::Malformed {
-        path: path.to_owned(),
-        messages,
-        detail: e.to_string(),
-    };
-    let stream = mcap::MessageStream::new(buf).map_err(|e| malformed(0, e))?;
+    let stream = bounded_messages(path, buf, false)?;
     let mut out = Scan {
         messages: 0,
         time_range_ns: None,
@@ -256,7 +324,7 @@ fn scan(path: &Path, buf: &[u8]) -> Result<Scan, ReadError> {
     };
     let mut schemas = std::collections::BTreeSet::new();
     for m in stream {
-        let m = m.map_err(|e| malformed(out.messages, e))?;
+        let m = m?;
         out.messages += 1;
         out.time_range_ns = Some(match out.time_range_ns {
             None => (m.log_time, m.log_time),
@@ -300,18 +368,9 @@ pub fn for_each_message(
     let buf = read_file(path)?;
     guarded(path, || {
         check_magic(path, &buf)?;
-        let stream = mcap::MessageStream::new(&buf).map_err(|e| ReadError::Malformed {
-            path: path.to_owned(),
-            messages: 0,
-            detail: e.to_string(),
-        })?;
         let mut n = 0u64;
-        for m in stream {
-            let m = m.map_err(|e| ReadError::Malformed {
-                path: path.to_owned(),
-                messages: n,
-                detail: e.to_string(),
-            })?;
+        for m in bounded_messages(path, &buf, false)? {
+            let m = m?;
             n += 1;
             if topics.is_empty() || topics.contains(&m.channel.topic.as_str()) {
                 f(&m.channel.topic, m.log_time, &m.data);
@@ -401,12 +460,7 @@ fn recover_into(input: &Path, buf: &[u8], output: &Path) -> Result<Recovered, Re
     };
     // Recovery reads to the first damaged record: a crashed writer leaves no end magic and
     // usually half a chunk.
-    let stream = mcap::MessageStream::new_with_options(buf, Options::IgnoreEndMagic.into())
-        .map_err(|e| ReadError::Malformed {
-            path: input.to_owned(),
-            messages: 0,
-            detail: e.to_string(),
-        })?;
+    let stream = bounded_messages(input, buf, true)?;
     let tmp = crate::writer::part_path(&output.with_extension("recovering"));
     let file = std::fs::File::create(&tmp).map_err(|source| ReadError::Write {
         path: tmp.clone(),
@@ -440,10 +494,11 @@ fn recover_into(input: &Path, buf: &[u8], output: &Path) -> Result<Recovered, Re
                 out.messages += 1;
                 out.last_log_time_ns = Some(out.last_log_time_ns.unwrap_or(0).max(m.log_time));
             }
-            Err(e) => {
-                out.truncated = Some(e.to_string());
+            Err(ReadError::Malformed { detail, .. }) => {
+                out.truncated = Some(detail);
                 break;
             }
+            Err(e) => return Err(e),
         }
     }
     out.channels = channels.len();
