@@ -201,7 +201,9 @@ fn add_profile(rec: &mut Recording, log_ns: u64, p: ProfileJson) {
 }
 
 fn add_trace(rec: &mut Recording, t: TraceJson) {
-    service(rec, &t.service, t.pid).spans_dropped += t.dropped;
+    // A corrupt count must not overflow the total (a panic in a debug build).
+    let s = service(rec, &t.service, t.pid);
+    s.spans_dropped = s.spans_dropped.saturating_add(t.dropped);
     for [start_ns, dur_ns, entry, flags] in t.spans {
         // The runtime numbers callbacks with a u16; anything larger is corruption, not a callback.
         if entry > u64::from(u16::MAX) {
