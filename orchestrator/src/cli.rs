@@ -123,6 +123,9 @@ pub struct FaultsArgs {
     /// Extra overrides for every episode.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub overrides: Vec<String>,
+    /// Also run every seed without faults and report the success ratio side by side.
+    #[arg(long)]
+    pub baseline: bool,
 }
 
 /// VLM backend selection of `seeker run`: shorthands for `--set services.vlm_prefetcher.settings.…`.
@@ -596,6 +599,7 @@ fn faults(args: FaultsArgs) -> i32 {
         out: args.out,
         config: args.config,
         overrides: args.overrides,
+        baseline: args.baseline,
     };
     match crate::fault_bench::run(&opts) {
         Ok(s) => {

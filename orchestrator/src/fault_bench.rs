@@ -22,6 +22,8 @@ pub struct Options {
     pub out: PathBuf,
     pub config: Option<PathBuf>,
     pub overrides: Vec<String>,
+    /// Also run every seed without faults (success ratio side by side).
+    pub baseline: bool,
 }
 
 /// One episode's outcome.
@@ -97,6 +99,10 @@ pub struct FaultSummary {
     pub leftover_processes: usize,
     /// Every fault of every episode as the runs reported them.
     pub faults: Vec<Value>,
+    /// `--baseline`: the same seeds without faults, their success rate, and the ratio.
+    pub baseline_success_rate: Option<f64>,
+    pub success_ratio: Option<f64>,
+    pub baseline_episodes: Vec<EpisodeRow>,
 }
 
 impl FaultSummary {
@@ -217,84 +223,16 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
         }
     };
     let mut rows = Vec::new();
+    let mut baseline = Vec::new();
     let mut records: Vec<Value> = Vec::new();
     for k in 1..=o.episodes {
         let name = format!("{}-{k}", scenario.name);
-        let dir = o.out.join("episodes").join(&name);
-        std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
-        let prefix = episode_prefix(k);
-        let log = std::fs::File::create(dir.join("seeker.log")).map_err(io_err(&dir))?;
-        let err = log.try_clone().map_err(io_err(&dir))?;
-        let mut cmd = Command::new(&o.exe);
-        cmd.arg("run");
-        if let Some(c) = &o.config {
-            cmd.arg("--config").arg(c);
-        }
-        let fault_seed = scenario.seed.wrapping_add(k - 1);
-        cmd.arg("--out")
-            .arg(&dir)
-            .arg("--faults")
-            .arg(&o.scenario)
-            .args(["--fault-seed", &fault_seed.to_string()])
-            .args(["--seed", &k.to_string()])
-            .args(["--set", &format!("run.ipc_prefix=\"{prefix}\"")]);
-        for ov in &o.overrides {
-            cmd.args(["--set", ov]);
-        }
         eprintln!("seeker faults: episode {k}/{} ({name})", o.episodes);
-        let started = Instant::now();
-        let mut child = cmd
-            .stdin(Stdio::null())
-            .stdout(log)
-            .stderr(err)
-            .spawn()
-            .map_err(io_err(&o.exe))?;
-        // A run that outlives its own cap by a minute hangs.
-        let deadline = started + Duration::from_secs_f64(cap + 60.0);
-        let mut hung = false;
-        let status = loop {
-            match child.try_wait() {
-                Ok(Some(s)) => break Some(s),
-                Ok(None) if Instant::now() >= deadline => {
-                    hung = true;
-                    let _ = child.kill();
-                    break child.wait().ok();
-                }
-                Ok(None) => std::thread::sleep(Duration::from_millis(100)),
-                Err(_) => break None,
-            }
-        };
-        let wall_s = started.elapsed().as_secs_f64();
-        let mut row = EpisodeRow {
-            name: name.clone(),
-            seed: k,
-            exit_code: status.and_then(|s| s.code()),
-            hung,
-            leftover_shm: shm_entries(&prefix),
-            leftover_processes: processes_of(&prefix),
-            wall_s,
-            ..EpisodeRow::default()
-        };
-        let report: Value = std::fs::read(dir.join("report.json"))
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .unwrap_or(Value::Null);
-        row.outcome = report["run"]["outcome"]
-            .as_str()
-            .unwrap_or("none")
-            .to_owned();
-        if let Some(e) = report["episodes"].get(0) {
-            row.success = e["success"].as_bool();
-            row.collisions = e["collisions"].as_u64().unwrap_or(0);
-            row.invariant_violations = e["invariant_violations"].as_u64().unwrap_or(0);
-        } else {
-            row.invariant_violations = report["invariants"]["violations"]
-                .as_array()
-                .map_or(0, |v| v.len() as u64);
-        }
+        let fault_seed = scenario.seed.wrapping_add(k - 1);
+        let (row, report) = episode(o, &name, k, Some(fault_seed), &episode_prefix(k), cap)?;
+        let dir = o.out.join("episodes").join(&name);
         let mut gaps = recording_gaps(&dir.join("recordings")).into_iter();
         if let Some(fs) = report["faults"].as_array() {
-            row.faults = fs.len();
             for f in fs {
                 let mut f = f.clone();
                 if f["kind"] == "kill"
@@ -308,14 +246,130 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
             }
         }
         rows.push(row);
+        if o.baseline {
+            // The same seed without faults, for the success ratio side by side.
+            let name = format!("{name}-baseline");
+            let (row, _) = episode(o, &name, k, None, &episode_prefix(k), cap)?;
+            baseline.push(row);
+        }
     }
-    let summary = summarise(&scenario.name, rows, records);
+    let mut summary = summarise(&scenario.name, rows, records);
+    if o.baseline {
+        summary.set_baseline(baseline);
+    }
     let json_path = o.out.join("faults.json");
     let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
     std::fs::write(&json_path, json + "\n").map_err(io_err(&json_path))?;
     let md_path = o.out.join("faults.md");
     std::fs::write(&md_path, markdown(&summary)).map_err(io_err(&md_path))?;
     Ok(summary)
+}
+
+/// Runs one episode (`fault_seed: None` = without faults) and reads what it left.
+fn episode(
+    o: &Options,
+    name: &str,
+    k: u64,
+    fault_seed: Option<u64>,
+    prefix: &str,
+    cap: f64,
+) -> Result<(EpisodeRow, Value), FaultBenchError> {
+    let dir = o.out.join("episodes").join(name);
+    std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
+    let log = std::fs::File::create(dir.join("seeker.log")).map_err(io_err(&dir))?;
+    let err = log.try_clone().map_err(io_err(&dir))?;
+    let mut cmd = Command::new(&o.exe);
+    cmd.arg("run");
+    if let Some(c) = &o.config {
+        cmd.arg("--config").arg(c);
+    }
+    cmd.arg("--out").arg(&dir);
+    if let Some(seed) = fault_seed {
+        cmd.arg("--faults")
+            .arg(&o.scenario)
+            .args(["--fault-seed", &seed.to_string()]);
+    } else if let Some(d) = Scenario::load(&o.scenario)?.max_duration_s {
+        // The baseline runs under the scenario's cap and overrides too, only without faults.
+        cmd.args(["--max-duration", &d.to_string()]);
+        for ov in Scenario::load(&o.scenario)?.set {
+            cmd.args(["--set", &ov]);
+        }
+    }
+    cmd.args(["--seed", &k.to_string()])
+        .args(["--set", &format!("run.ipc_prefix=\"{prefix}\"")]);
+    for ov in &o.overrides {
+        cmd.args(["--set", ov]);
+    }
+    let started = Instant::now();
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(err)
+        .spawn()
+        .map_err(io_err(&o.exe))?;
+    // A run that outlives its own cap by a minute hangs.
+    let deadline = started + Duration::from_secs_f64(cap + 60.0);
+    let mut hung = false;
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(s)) => break Some(s),
+            Ok(None) if Instant::now() >= deadline => {
+                hung = true;
+                let _ = child.kill();
+                break child.wait().ok();
+            }
+            Ok(None) => std::thread::sleep(Duration::from_millis(100)),
+            Err(_) => break None,
+        }
+    };
+    let mut row = EpisodeRow {
+        name: name.to_owned(),
+        seed: k,
+        exit_code: status.and_then(|s| s.code()),
+        hung,
+        leftover_shm: shm_entries(prefix),
+        leftover_processes: processes_of(prefix),
+        wall_s: started.elapsed().as_secs_f64(),
+        ..EpisodeRow::default()
+    };
+    let report: Value = std::fs::read(dir.join("report.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or(Value::Null);
+    row.outcome = report["run"]["outcome"]
+        .as_str()
+        .unwrap_or("none")
+        .to_owned();
+    if let Some(e) = report["episodes"].get(0) {
+        row.success = e["success"].as_bool();
+        row.collisions = e["collisions"].as_u64().unwrap_or(0);
+        row.invariant_violations = e["invariant_violations"].as_u64().unwrap_or(0);
+    } else {
+        row.invariant_violations = report["invariants"]["violations"]
+            .as_array()
+            .map_or(0, |v| v.len() as u64);
+    }
+    row.faults = report["faults"].as_array().map_or(0, Vec::len);
+    Ok((row, report))
+}
+
+fn success_rate(rows: &[EpisodeRow]) -> f64 {
+    let judged: Vec<bool> = rows.iter().filter_map(|e| e.success).collect();
+    if judged.is_empty() {
+        0.0
+    } else {
+        judged.iter().filter(|s| **s).count() as f64 / judged.len() as f64
+    }
+}
+
+impl FaultSummary {
+    /// Adds the fault-free runs of the same seeds and the success ratio.
+    pub fn set_baseline(&mut self, rows: Vec<EpisodeRow>) {
+        let sr = success_rate(&rows);
+        self.baseline_success_rate = Some(sr);
+        self.success_ratio = (sr > 0.0).then(|| self.success_rate / sr);
+        self.baseline_episodes = rows;
+    }
 }
 
 /// Groups the fault records by kind and target.
@@ -355,14 +409,9 @@ pub fn summarise(scenario: &str, episodes: Vec<EpisodeRow>, faults: Vec<Value>) 
             }
         })
         .collect();
-    let judged: Vec<bool> = episodes.iter().filter_map(|e| e.success).collect();
     FaultSummary {
         scenario: scenario.to_owned(),
-        success_rate: if judged.is_empty() {
-            0.0
-        } else {
-            judged.iter().filter(|s| **s).count() as f64 / judged.len() as f64
-        },
+        success_rate: success_rate(&episodes),
         collisions: episodes.iter().map(|e| e.collisions).sum(),
         invariant_violations: episodes.iter().map(|e| e.invariant_violations).sum(),
         hangs: episodes.iter().filter(|e| e.hung).count(),
@@ -371,6 +420,7 @@ pub fn summarise(scenario: &str, episodes: Vec<EpisodeRow>, faults: Vec<Value>) 
         by_fault,
         episodes,
         faults,
+        ..FaultSummary::default()
     }
 }
 
@@ -392,6 +442,14 @@ pub fn markdown(s: &FaultSummary) -> String {
         s.leftover_shm,
         s.leftover_processes
     );
+    if let Some(b) = s.baseline_success_rate {
+        t += &format!(
+            "Without faults (same seeds): success {:.0} % · ratio {}\n\n",
+            100.0 * b,
+            s.success_ratio
+                .map_or("– (no fault-free success)".into(), |r| format!("{r:.2}"))
+        );
+    }
     t += "| fault | target | trials | detected | detect ms p50 / p99 / max | publishing again ms p50 / p99 / max | robot stopped | moving again ms p50 / max | cells kept | recording gap s |\n\
           |---|---|---|---|---|---|---|---|---|---|\n";
     for g in &s.by_fault {

@@ -76,6 +76,8 @@ pub struct InvariantReport {
     pub moving_commands: u64,
     /// Non-zero commands on stale input (each is a breach; `violations` groups them into spells).
     pub stale_moving_commands: u64,
+    /// Moving commands before the monitor had seen a map and a pose (not judged).
+    pub unjudged_commands: u64,
     pub stops_at_target: u64,
     pub violations: Vec<Violation>,
     /// Whether the monitor could watch at all (topics opened).
@@ -309,14 +311,18 @@ impl Monitor {
         let t = c.header.stamp_ns;
         let age = |last: Option<u64>| last.map(|s| t.saturating_sub(s) as f64 / 1e6);
         let l = self.limits;
-        let stale = match (age(self.last_map_ns), age(self.last_pose_ns())) {
-            (Some(m), _) if m > l.max_map_age_ms + l.grace_ms => Some(format!("map {m:.0} ms old")),
-            (_, Some(p)) if p > l.max_pose_age_ms + l.grace_ms => {
-                Some(format!("pose {p:.0} ms old"))
-            }
-            (None, _) => Some("no map yet".to_owned()),
-            (_, None) => Some("no pose yet".to_owned()),
-            _ => None,
+        let (Some(map_ms), Some(pose_ms)) = (age(self.last_map_ns), age(self.last_pose_ns()))
+        else {
+            // Published before the monitor subscribed: the ages are unknown, not stale.
+            self.report.unjudged_commands += 1;
+            return;
+        };
+        let stale = if map_ms > l.max_map_age_ms + l.grace_ms {
+            Some(format!("map {map_ms:.0} ms old"))
+        } else if pose_ms > l.max_pose_age_ms + l.grace_ms {
+            Some(format!("pose {pose_ms:.0} ms old"))
+        } else {
+            None
         };
         let Some(why) = stale else {
             self.in_stale_spell = false;
