@@ -31,6 +31,9 @@ pub struct Config {
     pub chunk_size_bytes: u64,
     /// zstd level (1 = fastest; the recorder must stay a small share of one core).
     pub zstd_level: u32,
+    /// A file that reaches this size (MiB) is finished and the recording continues in the next
+    /// (`<name>-1.mcap`, …); 0 keeps one file.
+    pub max_file_mb: f64,
 }
 
 impl Default for Config {
@@ -45,6 +48,7 @@ impl Default for Config {
             queue_capacity: 256,
             chunk_size_bytes: 4 * 1024 * 1024,
             zstd_level: 1,
+            max_file_mb: 0.0,
         }
     }
 }
@@ -86,6 +90,8 @@ pub struct Resolved {
     pub queue_capacity: usize,
     pub chunk_size_bytes: u64,
     pub zstd_level: u32,
+    /// Rotation size in bytes (0 = never).
+    pub max_file_bytes: u64,
 }
 
 impl Config {
@@ -137,6 +143,19 @@ impl Config {
                 format!("{}: must be within 1..=22", self.zstd_level),
             ));
         }
+        // A file smaller than a chunk would rotate on every flush.
+        let min_mb = (self.chunk_size_bytes.max(1024) as f64) / (1024.0 * 1024.0);
+        if !(self.max_file_mb == 0.0
+            || (self.max_file_mb.is_finite() && self.max_file_mb >= min_mb))
+        {
+            return Err(invalid(
+                "max_file_mb",
+                format!(
+                    "{}: must be 0 (one file) or at least one chunk ({min_mb:.2} MiB)",
+                    self.max_file_mb
+                ),
+            ));
+        }
         Ok(Resolved {
             out_dir: self.out_dir.clone(),
             name: self.name.clone(),
@@ -147,6 +166,7 @@ impl Config {
             queue_capacity: self.queue_capacity,
             chunk_size_bytes: self.chunk_size_bytes.max(1024),
             zstd_level: self.zstd_level,
+            max_file_bytes: (self.max_file_mb * 1024.0 * 1024.0) as u64,
         })
     }
 }

@@ -21,9 +21,7 @@ use crate::config::{Config, Resolved};
 use crate::encode::{self, EncodeError};
 use crate::encode_nav;
 use crate::read::{leftovers, recover_all};
-use crate::writer::{
-    Record, RecordQueue, Recording, Stats, WriterOptions, free_path, spawn_writer,
-};
+use crate::writer::{Record, RecordQueue, Rotating, Stats, WriterOptions, spawn_writer};
 
 /// The recorder's state: the writer queue, or nothing once the output could not be opened (then
 /// every message is dropped and counted, and the rest of the pipeline runs on).
@@ -173,10 +171,9 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         fsync: r.fsync,
     };
     let stats = Arc::new(Stats::default());
-    let path = free_path(&r.out_dir, &r.name);
-    let writer = match Recording::create(&path, &specs, &opts) {
+    let writer = match Rotating::create(&r.out_dir, &r.name, &specs, &opts, r.max_file_bytes) {
         Ok(rec) => {
-            info!(part = %rec.part().display(), topics = specs.len(), "recording");
+            info!(part = %rec.part().display(), topics = specs.len(), max_file_bytes = r.max_file_bytes, "recording");
             Some(spawn_writer(
                 rec,
                 r.queue_capacity,

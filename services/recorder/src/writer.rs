@@ -386,6 +386,100 @@ impl Output for Recording {
     }
 }
 
+/// A recording that continues in a new file (`<name>-1.mcap`, `<name>-2.mcap`, …) once the file
+/// being written reaches `max_bytes`: every file is a complete, indexed recording of its stretch,
+/// and a long run never grows one file past what a disk or a viewer handles. The size is checked
+/// at each flush, so a file ends within one flush period's data past the limit.
+pub struct Rotating {
+    current: Recording,
+    dir: PathBuf,
+    name: String,
+    channels: Vec<ChannelSpec>,
+    opts: WriterOptions,
+    max_bytes: u64,
+    /// Messages in the file being written.
+    in_current: u64,
+    /// Files already finished, oldest first.
+    pub finished: Vec<PathBuf>,
+}
+
+impl Rotating {
+    /// Starts the first file; `max_bytes = 0` never rotates.
+    pub fn create(
+        dir: &Path,
+        name: &str,
+        channels: &[ChannelSpec],
+        opts: &WriterOptions,
+        max_bytes: u64,
+    ) -> Result<Self, WriteError> {
+        let current = Recording::create(&free_path(dir, name), channels, opts)?;
+        Ok(Self {
+            current,
+            dir: dir.to_owned(),
+            name: name.to_owned(),
+            channels: channels.to_vec(),
+            opts: opts.clone(),
+            max_bytes,
+            in_current: 0,
+            finished: Vec::new(),
+        })
+    }
+
+    /// The file being written.
+    pub fn part(&self) -> &Path {
+        self.current.part()
+    }
+
+    fn rotate_if_full(&mut self) -> Result<(), WriteError> {
+        if self.max_bytes == 0 {
+            return Ok(());
+        }
+        let size = std::fs::metadata(self.current.part()).map_or(0, |m| m.len());
+        if size < self.max_bytes {
+            return Ok(());
+        }
+        // The next file exists before the full one is finished, so nothing waits on the rename.
+        let next = Recording::create(
+            &free_path(&self.dir, &self.name),
+            &self.channels,
+            &self.opts,
+        )?;
+        let full = std::mem::replace(&mut self.current, next);
+        self.in_current = 0;
+        let path = full.finish()?;
+        info!(path = %path.display(), bytes = size, next = %self.current.part().display(), "recording rotated");
+        self.finished.push(path);
+        Ok(())
+    }
+}
+
+impl Output for Rotating {
+    fn write(&mut self, r: &Record) -> Result<(), WriteError> {
+        self.current.write(r)?;
+        self.in_current += 1;
+        Ok(())
+    }
+    fn flush(&mut self) -> Result<(), WriteError> {
+        self.current.flush()?;
+        self.rotate_if_full()
+    }
+    fn finish(mut self) -> Result<PathBuf, WriteError> {
+        // A file opened by a rotation right before the end holds nothing: it goes.
+        if self.in_current == 0
+            && let Some(last) = self.finished.pop()
+        {
+            let part = self.current.part().to_owned();
+            drop(self.current);
+            let _ = std::fs::remove_file(part);
+            return Ok(last);
+        }
+        self.current.finish()
+    }
+    fn describe(&self) -> String {
+        self.current.part().display().to_string()
+    }
+}
+
 /// The sending side of a writer thread's queue: never blocks, drops and counts when full.
 #[derive(Clone)]
 pub struct RecordQueue {
@@ -621,6 +715,64 @@ mod tests {
         assert_eq!(s.written, 10);
         assert_eq!(s.write_errors, 1);
         assert_eq!(s.dropped_write_failed, 15);
+    }
+
+    #[test]
+    fn a_long_recording_rotates_into_valid_files_that_together_hold_every_message() {
+        let dir = std::env::temp_dir().join(format!("seeker-rec-rotate-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let opts = WriterOptions {
+            chunk_size_bytes: 16 * 1024,
+            ..WriterOptions::default()
+        };
+        let mut rec = Rotating::create(&dir, "r", &channels(), &opts, 64 * 1024).unwrap();
+        // Incompressible payloads, so the files really grow.
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for i in 0..400u64 {
+            let data = (0..1024)
+                .map(|_| {
+                    x ^= x << 13;
+                    x ^= x >> 7;
+                    x ^= x << 17;
+                    x as u8
+                })
+                .collect();
+            rec.write(&Record {
+                channel: 0,
+                log_time_ns: i,
+                publish_time_ns: i,
+                data,
+            })
+            .unwrap();
+            if i % 20 == 19 {
+                rec.flush().unwrap();
+            }
+        }
+        let mut files = rec.finished.clone();
+        let last = rec.finish().unwrap();
+        if files.last() != Some(&last) {
+            files.push(last);
+        }
+        // No empty file is left behind by a rotation at the very end.
+        let on_disk = std::fs::read_dir(&dir).unwrap().count();
+        assert_eq!(on_disk, files.len());
+        assert!(files.len() >= 4, "{files:?}");
+        let mut total = 0;
+        let mut last_end = None;
+        for f in &files {
+            let info = crate::read::validate(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            total += info.messages;
+            let (start, end) = info.time_range_ns.unwrap();
+            // Each file continues where the previous ended.
+            if let Some(prev) = last_end {
+                assert_eq!(start, prev + 1, "{}", f.display());
+            }
+            last_end = Some(end);
+        }
+        assert_eq!(total, 400);
+        assert_eq!(files[0], dir.join("r.mcap"));
+        assert_eq!(files[1], dir.join("r-1.mcap"));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
