@@ -13,6 +13,9 @@ pub enum TopicKind {
     Depth,
     /// `RgbImage` + `[u8]` → `foxglove.RawImage` (`rgb8`).
     Rgb,
+    /// `RgbImage` + `[u8]` → `foxglove.CompressedImage` (PNG): small images viewed often, like
+    /// the BEV crop the VLM sees (lossless; the camera stays raw, PNG at its rate costs too much).
+    RgbPng,
     /// `LaserScan` + `[f32]` → `foxglove.LaserScan`.
     Scan,
     /// `Odometry` → `foxglove.FrameTransform` (world → child frame).
@@ -56,7 +59,8 @@ pub fn kind_of(topic: &str) -> Option<TopicKind> {
     use TopicKind::*;
     Some(match topic {
         "raw/depth" | "sensor/depth" => Depth,
-        "raw/rgb" | "sensor/rgb" | "map/crop" => Rgb,
+        "raw/rgb" | "sensor/rgb" => Rgb,
+        "map/crop" => RgbPng,
         "raw/scan" | "sensor/scan" => Scan,
         "raw/odom" | "sensor/odom" => Odometry,
         "sim/truth_pose" | "sensor/pose" | "decision/goal" => Pose,
@@ -142,6 +146,7 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
     use foxglove::messages as fg;
     let (message_encoding, schema) = match kind {
         TopicKind::Depth | TopicKind::Rgb => ("protobuf", foxglove_schema::<fg::RawImage>()),
+        TopicKind::RgbPng => ("protobuf", foxglove_schema::<fg::CompressedImage>()),
         TopicKind::Scan => ("protobuf", foxglove_schema::<fg::LaserScan>()),
         TopicKind::Odometry => ("protobuf", foxglove_schema::<fg::FrameTransform>()),
         TopicKind::Pose => ("protobuf", foxglove_schema::<fg::PosesInFrame>()),

@@ -64,6 +64,7 @@ pub const DEFAULT_TOPICS: &[&str] = &[
     "sim/truth_pose",
     "mission/task",
     "map/frontiers",
+    "map/crop",
     "graph/scene",
     "graph/events",
     "vlm/request",

@@ -23,6 +23,9 @@ pub enum EncodeError {
     /// JSON encoding failed.
     #[error("json: {0}")]
     Json(#[from] serde_json::Error),
+    /// Image compression failed.
+    #[error("image: {0}")]
+    Image(String),
 }
 
 pub(crate) fn timestamp(stamp_ns: u64) -> fg::Timestamp {
@@ -97,6 +100,48 @@ pub fn rgb(h: &RgbImage, bytes: &[u8]) -> Result<Vec<u8>, EncodeError> {
         encoding: "rgb8".into(),
         step: h.stride_bytes,
         data: bytes[..len].to_vec().into(),
+    })
+}
+
+/// An RGB image as a PNG `foxglove.CompressedImage` (fastest compression: the recorder's budget).
+pub fn rgb_png(h: &RgbImage, bytes: &[u8]) -> Result<Vec<u8>, EncodeError> {
+    let (w, ht, stride) = (
+        h.camera.width as usize,
+        h.camera.height as usize,
+        h.stride_bytes as usize,
+    );
+    check_len(bytes.len(), stride * ht)?;
+    if stride < 3 * w || w == 0 || ht == 0 {
+        return Err(EncodeError::Length {
+            got: stride,
+            expected: 3 * w,
+        });
+    }
+    let mut png = Vec::with_capacity(w * ht);
+    {
+        let mut enc = png::Encoder::new(&mut png, w as u32, ht as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        enc.set_compression(png::Compression::Fast);
+        let mut writer = enc
+            .write_header()
+            .map_err(|e| EncodeError::Image(e.to_string()))?;
+        let mut stream = writer
+            .stream_writer()
+            .map_err(|e| EncodeError::Image(e.to_string()))?;
+        for row in bytes.chunks_exact(stride).take(ht) {
+            std::io::Write::write_all(&mut stream, &row[..3 * w])
+                .map_err(|e| EncodeError::Image(e.to_string()))?;
+        }
+        stream
+            .finish()
+            .map_err(|e| EncodeError::Image(e.to_string()))?;
+    }
+    protobuf(&fg::CompressedImage {
+        timestamp: Some(timestamp(h.header.stamp_ns)),
+        frame_id: frame(&h.header, "camera"),
+        data: png.into(),
+        format: "png".into(),
     })
 }
 
@@ -391,6 +436,38 @@ mod tests {
             },
             ..DepthImage::default()
         }
+    }
+
+    #[test]
+    fn a_png_crop_decodes_to_the_same_pixels_and_a_short_payload_is_refused() {
+        // 3 × 2 pixels in rows padded to 12 bytes.
+        let h = RgbImage {
+            camera: CameraIntrinsics {
+                width: 3,
+                height: 2,
+                ..CameraIntrinsics::default()
+            },
+            stride_bytes: 12,
+            ..RgbImage::default()
+        };
+        let mut bytes = vec![0u8; 24];
+        for (i, b) in bytes.iter_mut().enumerate() {
+            *b = (i * 10) as u8;
+        }
+        let msg = fg::CompressedImage::decode(rgb_png(&h, &bytes).unwrap().as_slice()).unwrap();
+        assert_eq!(msg.format, "png");
+        let mut dec = png::Decoder::new(std::io::Cursor::new(msg.data.to_vec()))
+            .read_info()
+            .unwrap();
+        let mut out = vec![0u8; dec.output_buffer_size().unwrap()];
+        let info = dec.next_frame(&mut out).unwrap();
+        assert_eq!((info.width, info.height), (3, 2));
+        let want: Vec<u8> = [&bytes[0..9], &bytes[12..21]].concat();
+        assert_eq!(&out[..info.buffer_size()], want.as_slice());
+        assert!(matches!(
+            rgb_png(&h, &bytes[..20]),
+            Err(EncodeError::Length { .. })
+        ));
     }
 
     #[test]

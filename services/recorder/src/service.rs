@@ -114,6 +114,7 @@ fn subscribe(
             record_slices(e, rt, t, c, move |h: &DepthImage, p| encode::depth(h, p, d))
         }
         K::Rgb => record_slices::<RgbImage>(e, rt, t, c, encode::rgb),
+        K::RgbPng => record_slices::<RgbImage>(e, rt, t, c, encode::rgb_png),
         K::Scan => record_slices::<LaserScan>(e, rt, t, c, encode::scan),
         K::Grid => record_slices::<GridMap>(e, rt, t, c, encode::grid),
         K::Detections => record_slices::<Detections>(e, rt, t, c, encode::detections),
