@@ -212,6 +212,13 @@ fn the_prior_backend_answers_candidate_and_next_room_queries_against_the_publish
         "prior",
         "report.json includes the VLM summary"
     );
+    // Each query kind's inference time is a profile entry of its own.
+    let by_name = &t.report()["services"]["vlm_prefetcher"]["callbacks_by_name"];
+    assert_eq!(
+        by_name["stage:vlm:select_candidate"]["count"], 1,
+        "{by_name:#}"
+    );
+    assert!(by_name["stage:vlm:next_room"]["count"].as_u64() >= Some(1));
     let log = std::fs::read_to_string(t.dir.join("out/vlm_answers.jsonl")).unwrap();
     assert!(log.lines().count() >= 3, "{log}");
 }

@@ -72,6 +72,18 @@ impl Kind {
         }
     }
 
+    /// Its profile stage (`stage:vlm:<kind>` in `sys/profile`, within the 32-byte entry name), one per kind so the
+    /// latency of each query type is its own histogram.
+    pub fn stage_name(self) -> &'static str {
+        match self {
+            Kind::NextRoom => "vlm:next_room",
+            Kind::EarlyStop => "vlm:early_stop",
+            Kind::VerifyTarget => "vlm:verify_target",
+            Kind::SelectCandidate => "vlm:select_candidate",
+            Kind::PixelGoal => "vlm:pixel_goal",
+        }
+    }
+
     /// The kind named `name` (as [`Kind::name`] writes it).
     pub fn from_name(name: &str) -> Option<Self> {
         Kind::ALL.into_iter().find(|k| k.name() == name)

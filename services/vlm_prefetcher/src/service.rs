@@ -413,6 +413,9 @@ impl Service {
             let took = std::time::Duration::from_secs_f64(f64::from(a.latency_ms.max(0.0)) / 1e3);
             if let Some(started) = std::time::Instant::now().checked_sub(took) {
                 ctx.record_stage("vlm_inference", started);
+                if let Some(kind) = crate::query::Kind::from_wire(a.kind) {
+                    ctx.record_stage(kind.stage_name(), started);
+                }
             }
         }
         Ok(())
