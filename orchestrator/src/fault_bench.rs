@@ -99,13 +99,111 @@ pub struct FaultSummary {
     pub leftover_processes: usize,
     /// Every fault of every episode as the runs reported them.
     pub faults: Vec<Value>,
+    /// The issue's targets beside the measured figures (filled by [`FaultSummary::judge`]).
+    pub targets: Vec<TargetRow>,
     /// `--baseline`: the same seeds without faults, their success rate, and the ratio.
     pub baseline_success_rate: Option<f64>,
     pub success_ratio: Option<f64>,
     pub baseline_episodes: Vec<EpisodeRow>,
 }
 
+/// One target of the fault benchmark and whether the run met it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TargetRow {
+    pub target: String,
+    pub measured: String,
+    /// `None` when this run has nothing to judge it by.
+    pub met: Option<bool>,
+}
+
 impl FaultSummary {
+    /// Judges the figures against the targets (heartbeat timeout of the pipeline for freezes).
+    pub fn judge(&mut self, heartbeat_timeout_ms: f64) {
+        let mut rows = Vec::new();
+        let mut row = |target: String, measured: String, met: Option<bool>| {
+            rows.push(TargetRow {
+                target,
+                measured,
+                met,
+            })
+        };
+        for g in self.by_fault.iter().filter(|g| g.kind == "kill") {
+            let enough = g.trials >= 20;
+            row(
+                format!("kill {}: detected ≤ 200 ms (p99, ≥ 20 trials)", g.target),
+                format!("{} ms p99 over {} trials", ms(g.detect_ms.p99), g.trials),
+                g.detect_ms.p99.map(|p| p <= 200.0 && enough),
+            );
+            row(
+                format!(
+                    "kill {}: publishing again ≤ 1 s (p99, ≥ 20 trials)",
+                    g.target
+                ),
+                format!("{} ms p99", ms(g.publishing_again_ms.p99)),
+                g.publishing_again_ms.p99.map(|p| p <= 1000.0 && enough),
+            );
+            if let Some(k) = g.min_cells_kept {
+                row(
+                    format!("kill {}: ≥ 95 % of explored cells kept", g.target),
+                    format!("{:.1} % (worst)", 100.0 * k),
+                    Some(k >= 0.95),
+                );
+            }
+            if let Some(gap) = g.max_recording_gap_s {
+                row(
+                    format!("kill {}: ≤ 1 s of recording lost", g.target),
+                    format!("{gap:.2} s (worst gap)"),
+                    Some(gap <= 1.0),
+                );
+            }
+        }
+        for g in self.by_fault.iter().filter(|g| g.kind == "freeze") {
+            let limit = heartbeat_timeout_ms + 100.0;
+            row(
+                format!(
+                    "freeze {}: detected within the heartbeat timeout + 100 ms",
+                    g.target
+                ),
+                format!(
+                    "{} ms max over {} detected (limit {limit:.0} ms)",
+                    ms(g.detect_ms.max),
+                    g.detected
+                ),
+                g.detect_ms.max.map(|m| m <= limit),
+            );
+        }
+        row(
+            "success ≥ 90 % of the fault-free success rate".into(),
+            match (self.baseline_success_rate, self.success_ratio) {
+                (Some(b), Some(r)) => format!(
+                    "{:.0} % vs {:.0} % (ratio {r:.2})",
+                    100.0 * self.success_rate,
+                    100.0 * b
+                ),
+                (Some(_), None) => "no fault-free success to compare with".into(),
+                _ => "not measured (run with --baseline)".into(),
+            },
+            self.success_ratio.map(|r| r >= 0.9),
+        );
+        row(
+            "0 collisions, 0 invariant violations".into(),
+            format!(
+                "{} collisions, {} violations",
+                self.collisions, self.invariant_violations
+            ),
+            Some(self.collisions == 0 && self.invariant_violations == 0),
+        );
+        row(
+            "no hang, no leftover process or shared memory".into(),
+            format!(
+                "{} hangs, {} processes, {} shm entries",
+                self.hangs, self.leftover_processes, self.leftover_shm
+            ),
+            Some(self.hangs == 0 && self.leftover_processes == 0 && self.leftover_shm == 0),
+        );
+        self.targets = rows;
+    }
+
     /// No hang, nothing left behind, no collision, no invariant breach.
     pub fn passed(&self) -> bool {
         self.hangs == 0
@@ -257,6 +355,7 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
     if o.baseline {
         summary.set_baseline(baseline);
     }
+    summary.judge(pipeline.run.heartbeat_timeout_ms as f64);
     let json_path = o.out.join("faults.json");
     let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
     std::fs::write(&json_path, json + "\n").map_err(io_err(&json_path))?;
@@ -450,6 +549,18 @@ pub fn markdown(s: &FaultSummary) -> String {
                 .map_or("– (no fault-free success)".into(), |r| format!("{r:.2}"))
         );
     }
+    if !s.targets.is_empty() {
+        t += "| target | measured | met |\n|---|---|---|\n";
+        for r in &s.targets {
+            let met = match r.met {
+                Some(true) => "yes",
+                Some(false) => "**no**",
+                None => "–",
+            };
+            t += &format!("| {} | {} | {met} |\n", r.target, r.measured);
+        }
+        t += "\n";
+    }
     t += "| fault | target | trials | detected | detect ms p50 / p99 / max | publishing again ms p50 / p99 / max | robot stopped | moving again ms p50 / max | cells kept | recording gap s |\n\
           |---|---|---|---|---|---|---|---|---|---|\n";
     for g in &s.by_fault {
@@ -520,7 +631,22 @@ mod tests {
                 ..EpisodeRow::default()
             },
         ];
-        let s = summarise("x", eps, faults);
+        let mut s = summarise("x", eps, faults);
+        s.judge(1000.0);
+        let t = |name: &str| {
+            s.targets
+                .iter()
+                .find(|r| r.target.starts_with(name))
+                .unwrap()
+        };
+        assert_eq!(
+            t("kill bev_mapper: detected").met,
+            Some(false),
+            "2 trials are too few"
+        );
+        assert_eq!(t("kill bev_mapper: ≥ 95 %").met, Some(true));
+        assert_eq!(t("success").met, None);
+        assert_eq!(t("0 collisions").met, Some(false));
         assert_eq!(s.by_fault.len(), 2);
         let kill = &s.by_fault[1];
         assert_eq!(
