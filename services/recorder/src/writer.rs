@@ -418,7 +418,7 @@ impl Rotating {
             dir: dir.to_owned(),
             name: name.to_owned(),
             channels: channels.to_vec(),
-            opts: opts.clone(),
+            opts: *opts,
             max_bytes,
             in_current: 0,
             finished: Vec::new(),
