@@ -14,16 +14,6 @@ use seeker_runtime::config::{ConfigError, apply_override};
 use seeker_sensor_ingest::carmen;
 use toml::Table;
 
-/// 256 cases, proptest's default, where a case is cheap; `PROPTEST_CASES` raises it for a longer
-/// hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
-
 /// One edit of a valid file: bytes, or the value of a `key = value` line.
 #[derive(Debug, Clone)]
 enum Edit {
@@ -180,7 +170,7 @@ const HOSTILE_NUMBERS: &[&str] = &[
 ];
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config())]
 
     #[test]
     fn any_text_as_a_pipeline_is_a_validated_pipeline_or_a_typed_error(text in any::<String>()) {

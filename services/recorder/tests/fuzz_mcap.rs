@@ -3,7 +3,7 @@
 //! read returns a value or a typed [`ReadError`] and never panics; a truncated recording is
 //! refused; recovery keeps a clean prefix of the messages and writes a file that validates.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::OnceLock;
 
 use ipc_types::{Heartbeat, Name, Odometry, service_state};
@@ -13,20 +13,8 @@ use seeker_recorder::channels::{ChannelSpec, TopicKind, channel_spec};
 use seeker_recorder::read::{self, ReadError};
 use seeker_recorder::writer::{Record, WriterOptions};
 use seeker_recorder::{encode, read::write_to_vec};
-
-/// 64 cases: every case writes, reads and recovers files. `PROPTEST_CASES` raises it for a
-/// longer hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: std::env::var("PROPTEST_CASES")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(64),
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
+use seeker_testkit::Scratch;
+use seeker_testkit::{ByteEdit as Edit, apply, byte_edits};
 
 fn channels() -> Vec<ChannelSpec> {
     vec![
@@ -86,35 +74,6 @@ fn messages(path: &Path) -> Result<Vec<(String, u64, Vec<u8>)>, ReadError> {
     Ok(out)
 }
 
-/// A temporary folder removed on drop.
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-impl Scratch {
-    fn new() -> Self {
-        use std::sync::atomic::{AtomicU64, Ordering};
-        static NEXT: AtomicU64 = AtomicU64::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "seeker-fuzz-mcap-{}-{}",
-            std::process::id(),
-            NEXT.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-
-    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
-        let path = self.0.join(name);
-        std::fs::write(&path, bytes).unwrap();
-        path
-    }
-}
-
 /// The reader's errors for damaged input (the file itself is always readable here).
 fn is_refusal(e: &ReadError) -> bool {
     matches!(
@@ -125,7 +84,7 @@ fn is_refusal(e: &ReadError) -> bool {
 
 /// Runs every read on `bytes`; returns whether `validate` accepted them.
 fn read_all(bytes: &[u8]) -> bool {
-    let dir = Scratch::new();
+    let dir = Scratch::new("fuzz-mcap");
     let path = dir.write("r.mcap", bytes);
     let check = |r: Result<(), ReadError>| {
         if let Err(e) = r {
@@ -153,46 +112,12 @@ fn read_all(bytes: &[u8]) -> bool {
     ok
 }
 
-/// One byte-level edit of a valid input.
-#[derive(Debug, Clone)]
-enum Edit {
-    Flip(Index, u8),
-    Set(Index, u8),
-    Insert(Index, u8),
-    Remove(Index),
-    Truncate(Index),
-}
-
 fn edits() -> impl Strategy<Value = Vec<Edit>> {
-    let edit = prop_oneof![
-        3 => (any::<Index>(), 0u8..8).prop_map(|(i, b)| Edit::Flip(i, b)),
-        1 => (any::<Index>(), prop::sample::select(vec![0u8, 0xff, 0x7f, 0x80])).prop_map(|(i, v)| Edit::Set(i, v)),
-        1 => (any::<Index>(), any::<u8>()).prop_map(|(i, v)| Edit::Insert(i, v)),
-        1 => any::<Index>().prop_map(Edit::Remove),
-        1 => any::<Index>().prop_map(Edit::Truncate),
-    ];
-    prop::collection::vec(edit, 1..4)
-}
-
-fn apply(mut bytes: Vec<u8>, edits: &[Edit]) -> Vec<u8> {
-    for e in edits {
-        let n = bytes.len();
-        match e {
-            Edit::Insert(i, v) => bytes.insert(i.index(n + 1), *v),
-            _ if n == 0 => {}
-            Edit::Flip(i, b) => bytes[i.index(n)] ^= 1 << b,
-            Edit::Set(i, v) => bytes[i.index(n)] = *v,
-            Edit::Remove(i) => {
-                bytes.remove(i.index(n));
-            }
-            Edit::Truncate(i) => bytes.truncate(i.index(n)),
-        }
-    }
-    bytes
+    byte_edits(b"", 4)
 }
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config_with_cases(64))]
 
     #[test]
     fn any_bytes_with_or_without_the_mcap_magic_are_refused_with_a_typed_error(
@@ -208,7 +133,7 @@ proptest! {
     fn a_truncated_recording_is_refused_and_recovers_a_prefix_of_its_messages(cut in any::<Index>()) {
         let full = recording();
         let at = cut.index(full.len());
-        let dir = Scratch::new();
+        let dir = Scratch::new("fuzz-mcap");
         let path = dir.write("cut.mcap", &full[..at]);
         match read::validate(&path) {
             Err(e) => prop_assert!(is_refusal(&e), "{:?}", e),
@@ -233,7 +158,7 @@ proptest! {
 
 #[test]
 fn the_valid_recording_validates_with_every_message() {
-    let dir = Scratch::new();
+    let dir = Scratch::new("fuzz-mcap");
     let path = dir.write("r.mcap", recording());
     let info = read::validate(&path).unwrap();
     assert_eq!(info.messages, MESSAGES);
@@ -254,7 +179,7 @@ mod regressions {
         let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
         let first_chunk = summary.chunk_indexes[0].chunk_start_offset as usize;
         bytes[first_chunk + 62] ^= 1 << 4;
-        let dir = Scratch::new();
+        let dir = Scratch::new("fuzz-mcap");
         let path = dir.write("flipped.mcap", &bytes);
         for r in [read::validate(&path).map(drop), messages(&path).map(drop)] {
             let e = r.unwrap_err();

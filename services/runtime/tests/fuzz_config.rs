@@ -11,16 +11,6 @@ use seeker_runtime::robot::{BUILTIN_ROBOTS, Embodiment, Locomotion};
 use serde::{Deserialize, Serialize};
 use toml::{Table, Value};
 
-/// 256 cases each, proptest's default, which keeps a debug run well under a second per property;
-/// `PROPTEST_CASES=20000` makes a longer hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
-
 /// A config of the shape services use: defaults, nested tables, enums, lists, units in names.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -237,7 +227,7 @@ fn load_service_config(text: &str, overrides: &[String]) {
 }
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config())]
 
     #[test]
     fn any_text_as_a_config_is_a_config_or_a_typed_error(text in any::<String>()) {

@@ -16,53 +16,10 @@ use seeker_runtime::robot::{BUILTIN_ROBOTS, Embodiment};
 use seeker_sensor_ingest::carmen::{self, Line, LineError, Record};
 use seeker_sensor_ingest::frames::{planar, to_pose3};
 use seeker_sensor_ingest::{Config, DropReason, Ingest, Stream};
-
-/// 256 cases, proptest's default; `PROPTEST_CASES` raises it for a longer hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
-
-/// One byte-level edit of a valid input.
-#[derive(Debug, Clone)]
-enum Edit {
-    Flip(Index, u8),
-    Insert(Index, u8),
-    Remove(Index),
-    Truncate(Index),
-}
+use seeker_testkit::{ByteEdit as Edit, apply, byte_edits};
 
 fn edits() -> impl Strategy<Value = Vec<Edit>> {
-    let edit = prop_oneof![
-        (any::<Index>(), 0u8..8).prop_map(|(i, b)| Edit::Flip(i, b)),
-        (
-            any::<Index>(),
-            prop::sample::select(b" \n\t-.e0123456789naif".to_vec())
-        )
-            .prop_map(|(i, v)| Edit::Insert(i, v)),
-        any::<Index>().prop_map(Edit::Remove),
-        any::<Index>().prop_map(Edit::Truncate),
-    ];
-    prop::collection::vec(edit, 1..6)
-}
-
-fn apply(mut bytes: Vec<u8>, edits: &[Edit]) -> Vec<u8> {
-    for e in edits {
-        let n = bytes.len();
-        match e {
-            Edit::Insert(i, v) => bytes.insert(i.index(n + 1), *v),
-            _ if n == 0 => {}
-            Edit::Flip(i, b) => bytes[i.index(n)] ^= 1 << b,
-            Edit::Remove(i) => {
-                bytes.remove(i.index(n));
-            }
-            Edit::Truncate(i) => bytes.truncate(i.index(n)),
-        }
-    }
-    bytes
+    byte_edits(b" \n\t-.e0123456789naif", 6)
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
@@ -221,7 +178,7 @@ fn ingest_config_with(line: Index, value: &str) -> String {
 }
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config())]
 
     #[test]
     fn the_ingest_config_with_one_hostile_value_is_valid_or_a_typed_error(

@@ -2,97 +2,17 @@
 //! garbage or near-misses of valid ones. Each loads into a consistent plan or fails with a
 //! [`MapError`] / [`WorldError`]; none panics or allocates what the file merely claims.
 
-use std::path::PathBuf;
 use std::sync::OnceLock;
 
 use proptest::prelude::*;
-use proptest::sample::Index;
 use seeker_sim::world::{
     Cell, FloorPlan, MapError, World, WorldConfig, WorldError, WorldSource, ipa, ros_map,
 };
-
-/// 64 cases: every case writes and reads files. `PROPTEST_CASES` raises it for a longer hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: std::env::var("PROPTEST_CASES")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(64),
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
-
-/// One byte-level edit of a valid input.
-#[derive(Debug, Clone)]
-enum Edit {
-    Flip(Index, u8),
-    Set(Index, u8),
-    Insert(Index, u8),
-    Remove(Index),
-    Truncate(Index),
-}
+use seeker_testkit::Scratch;
+use seeker_testkit::{ByteEdit as Edit, apply, byte_edits};
 
 fn edits() -> impl Strategy<Value = Vec<Edit>> {
-    let edit = prop_oneof![
-        (any::<Index>(), 0u8..8).prop_map(|(i, b)| Edit::Flip(i, b)),
-        (any::<Index>(), any::<u8>()).prop_map(|(i, v)| Edit::Set(i, v)),
-        (
-            any::<Index>(),
-            prop::sample::select(b" \n-:[],#'\"0123456789e.".to_vec())
-        )
-            .prop_map(|(i, v)| Edit::Insert(i, v)),
-        any::<Index>().prop_map(Edit::Remove),
-        any::<Index>().prop_map(Edit::Truncate),
-    ];
-    prop::collection::vec(edit, 1..6)
-}
-
-fn apply(mut bytes: Vec<u8>, edits: &[Edit]) -> Vec<u8> {
-    for e in edits {
-        let n = bytes.len();
-        match e {
-            Edit::Insert(i, v) => bytes.insert(i.index(n + 1), *v),
-            _ if n == 0 => {}
-            Edit::Flip(i, b) => bytes[i.index(n)] ^= 1 << b,
-            Edit::Set(i, v) => bytes[i.index(n)] = *v,
-            Edit::Remove(i) => {
-                bytes.remove(i.index(n));
-            }
-            Edit::Truncate(i) => bytes.truncate(i.index(n)),
-        }
-    }
-    bytes
-}
-
-/// A temporary folder removed on drop.
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-impl Scratch {
-    fn new() -> Self {
-        use std::sync::atomic::{AtomicU64, Ordering};
-        static NEXT: AtomicU64 = AtomicU64::new(0);
-        let dir = std::env::temp_dir().join(format!(
-            "seeker-fuzz-maps-{}-{}",
-            std::process::id(),
-            NEXT.fetch_add(1, Ordering::Relaxed)
-        ));
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-
-    fn write(&self, name: &str, bytes: &[u8]) -> PathBuf {
-        let path = self.0.join(name);
-        std::fs::write(&path, bytes).unwrap();
-        path
-    }
+    byte_edits(b" \n-:[],#'\"0123456789e.", 6)
 }
 
 const YAML: &str = "image: m.pgm\nresolution: 0.05\norigin: [-1.5, 2.0, 0.0]\nnegate: 0\n\
@@ -175,7 +95,7 @@ fn is_map_error(e: &MapError) -> bool {
 }
 
 fn load_ros(yaml: &[u8], image_name: &str, image: &[u8]) {
-    let dir = Scratch::new();
+    let dir = Scratch::new("fuzz-maps");
     dir.write(image_name, image);
     let path = dir.write("m.yaml", yaml);
     match ros_map::load(&path) {
@@ -185,7 +105,7 @@ fn load_ros(yaml: &[u8], image_name: &str, image: &[u8]) {
 }
 
 fn load_ipa(map: &[u8], ground_truth: Option<&[u8]>) {
-    let dir = Scratch::new();
+    let dir = Scratch::new("fuzz-maps");
     let path = dir.write("m.png", map);
     if let Some(gt) = ground_truth {
         dir.write("m_gt_segmentation.png", gt);
@@ -210,15 +130,15 @@ fn saved_world() -> &'static str {
             ..WorldConfig::default()
         };
         let w = World::build(&WorldSource::Generated(3), &cfg).unwrap();
-        let dir = Scratch::new();
-        let path = dir.0.join("w.json");
+        let dir = Scratch::new("fuzz-maps");
+        let path = dir.path().join("w.json");
         w.save(&path).unwrap();
         std::fs::read_to_string(&path).unwrap()
     })
 }
 
 fn load_world(bytes: &[u8]) {
-    let dir = Scratch::new();
+    let dir = Scratch::new("fuzz-maps");
     let path = dir.write("w.json", bytes);
     match World::load(&path) {
         Ok(w) => {
@@ -245,7 +165,7 @@ fn with_field(text: &str, key: &str, value: &str) -> String {
 }
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config_with_cases(64))]
 
     #[test]
     fn any_text_as_a_map_yaml_is_a_plan_or_a_map_error(yaml in any::<String>()) {
@@ -294,7 +214,7 @@ proptest! {
 
     #[test]
     fn a_valid_png_map_loads_with_its_size(image in some_png()) {
-        let dir = Scratch::new();
+        let dir = Scratch::new("fuzz-maps");
         dir.write("m.png", &image);
         let path = dir.write("m.yaml", YAML.replace("m.pgm", "m.png").as_bytes());
         let plan = ros_map::load(&path).unwrap();
@@ -342,7 +262,7 @@ mod regressions {
     use super::*;
 
     fn load_error(text: &str) -> String {
-        let dir = Scratch::new();
+        let dir = Scratch::new("fuzz-maps");
         let path = dir.write("w.json", text.as_bytes());
         match World::load(&path) {
             Err(e @ WorldError::File { .. }) => e.to_string(),

@@ -3,25 +3,15 @@
 //! log either give a value or a typed error, and never panic. Accepted answers stay within the
 //! options offered, and valid answers round-trip.
 
-use std::path::PathBuf;
-
 use proptest::prelude::*;
 use proptest::sample::Index;
+use seeker_testkit::Scratch;
+use seeker_testkit::{ByteEdit as Edit, apply, byte_edits};
 use seeker_vlm_prefetcher::answer_log::{self, AnswerLog, LogError, Record};
 use seeker_vlm_prefetcher::backend::openai::parse_completion;
 use seeker_vlm_prefetcher::backend::{BackendError, RawAnswer};
 use seeker_vlm_prefetcher::parse::{Decision, ParseError, extract_json, parse};
 use seeker_vlm_prefetcher::query::{Kind, Options};
-
-/// 256 cases each, proptest's default, which keeps a debug run well under a second per property;
-/// `PROPTEST_CASES=20000` makes a longer hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
 
 fn options() -> Options {
     Options {
@@ -33,47 +23,8 @@ fn options() -> Options {
     }
 }
 
-/// One byte-level edit of a valid input.
-#[derive(Debug, Clone)]
-enum Edit {
-    Flip(Index, u8),
-    Set(Index, u8),
-    Insert(Index, u8),
-    Remove(Index),
-    Truncate(Index),
-}
-
 fn edits() -> impl Strategy<Value = Vec<Edit>> {
-    let edit = prop_oneof![
-        (any::<Index>(), 0u8..8).prop_map(|(i, b)| Edit::Flip(i, b)),
-        (any::<Index>(), any::<u8>()).prop_map(|(i, v)| Edit::Set(i, v)),
-        // Bytes that matter to the parsers more often than chance would pick them.
-        (
-            any::<Index>(),
-            prop::sample::select(b"{}[]\",:<>_0123456789 \n\\".to_vec())
-        )
-            .prop_map(|(i, v)| Edit::Insert(i, v)),
-        any::<Index>().prop_map(Edit::Remove),
-        any::<Index>().prop_map(Edit::Truncate),
-    ];
-    prop::collection::vec(edit, 1..6)
-}
-
-fn apply(mut bytes: Vec<u8>, edits: &[Edit]) -> Vec<u8> {
-    for e in edits {
-        let n = bytes.len();
-        match e {
-            Edit::Insert(i, v) => bytes.insert(i.index(n + 1), *v),
-            _ if n == 0 => {}
-            Edit::Flip(i, b) => bytes[i.index(n)] ^= 1 << b,
-            Edit::Set(i, v) => bytes[i.index(n)] = *v,
-            Edit::Remove(i) => {
-                bytes.remove(i.index(n));
-            }
-            Edit::Truncate(i) => bytes.truncate(i.index(n)),
-        }
-    }
-    bytes
+    byte_edits(b"{}[]\",:<>_0123456789 \n\\", 6)
 }
 
 /// The properties every accepted answer has, whatever text it came from.
@@ -118,7 +69,7 @@ const VALID_ANSWERS: &[&str] = &[
 ];
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config())]
 
     #[test]
     fn any_text_as_any_kind_of_answer_is_a_decision_or_a_typed_error(text in any::<String>()) {
@@ -204,8 +155,8 @@ proptest! {
 
     #[test]
     fn any_bytes_as_an_answer_log_are_records_or_a_typed_error(bytes in prop::collection::vec(any::<u8>(), 0..400)) {
-        let dir = scratch();
-        let path = dir.path.join("vlm_answers.jsonl");
+        let dir = Scratch::new("fuzz-vlm");
+        let path = dir.path().join("vlm_answers.jsonl");
         std::fs::write(&path, &bytes).unwrap();
         match answer_log::read(&path) {
             Ok(records) => {
@@ -223,8 +174,8 @@ proptest! {
         texts in prop::collection::vec(any::<String>(), 1..5),
         cut in any::<Index>(),
     ) {
-        let dir = scratch();
-        let path = dir.path.join("vlm_answers.jsonl");
+        let dir = Scratch::new("fuzz-vlm");
+        let path = dir.path().join("vlm_answers.jsonl");
         let records = log_of(&path, &texts);
         let full = std::fs::read(&path).unwrap();
         // A crash can stop the writer after any byte, inside a multi-byte character too.
@@ -236,29 +187,6 @@ proptest! {
         let back = answer_log::read(&path).unwrap();
         prop_assert_eq!(back, records[..whole].to_vec());
     }
-}
-
-/// A temporary folder removed on drop.
-struct Scratch {
-    path: PathBuf,
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.path);
-    }
-}
-
-fn scratch() -> Scratch {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    let path = std::env::temp_dir().join(format!(
-        "vlm-fuzz-{}-{}",
-        std::process::id(),
-        NEXT.fetch_add(1, Ordering::Relaxed)
-    ));
-    std::fs::create_dir_all(&path).unwrap();
-    Scratch { path }
 }
 
 /// Writes one record per text through the real log writer; returns them.
@@ -297,8 +225,8 @@ mod regressions {
     /// writing a non-ASCII answer) failed the whole read instead of being skipped.
     #[test]
     fn a_log_cut_inside_a_multi_byte_character_keeps_the_lines_before_it() {
-        let dir = scratch();
-        let path = dir.path.join("vlm_answers.jsonl");
+        let dir = Scratch::new("fuzz-vlm");
+        let path = dir.path().join("vlm_answers.jsonl");
         let records = log_of(&path, &["first".into(), "®￼Ἐ𐐀𞅎".into()]);
         let full = std::fs::read(&path).unwrap();
         let second_line = full.iter().position(|&b| b == b'\n').unwrap() + 1;
@@ -309,8 +237,8 @@ mod regressions {
 
     #[test]
     fn a_line_that_is_not_utf8_before_the_last_is_an_error_naming_it() {
-        let dir = scratch();
-        let path = dir.path.join("vlm_answers.jsonl");
+        let dir = Scratch::new("fuzz-vlm");
+        let path = dir.path().join("vlm_answers.jsonl");
         log_of(&path, &["first".into()]);
         let mut bytes = b"{\"kind\": \"\xff\"}\n".to_vec();
         bytes.extend(std::fs::read(&path).unwrap());

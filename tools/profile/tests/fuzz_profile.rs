@@ -2,52 +2,16 @@
 //! corrupt file) put there, `seeker profile` loads what it can, counts the rest as skipped and
 //! writes its report and trace without panicking.
 
-use std::path::PathBuf;
-
 use proptest::prelude::*;
 use proptest::sample::Index;
 use seeker_profile::{ProfileError, chrome_trace, load, markdown};
 use seeker_recorder::channels::{TopicKind, channel_spec};
 use seeker_recorder::read::write_to_vec;
 use seeker_recorder::writer::{Record, WriterOptions};
-
-/// 64 cases: every case writes and reads a recording. `PROPTEST_CASES` raises it for a longer
-/// hunt.
-fn config() -> ProptestConfig {
-    ProptestConfig {
-        cases: std::env::var("PROPTEST_CASES")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(64),
-        // Failures are turned into plain regression tests below instead.
-        failure_persistence: None,
-        ..ProptestConfig::default()
-    }
-}
+use seeker_testkit::Scratch;
 
 const PROFILE: &str = r#"{"service":"bev_mapper","pid":42,"cpu_time_ns":5000000,"max_rss_kb":2048,"entries":[{"name":"sensor/depth","count":10,"errors":1,"refused":0,"proc_p99_ns":900000}]}"#;
 const TRACE: &str = r#"{"service":"bev_mapper","pid":42,"dropped":3,"spans":[[1000000000,5000,0,0],[1000010000,7000,0,1]]}"#;
-
-/// A temporary folder removed on drop.
-struct Scratch(PathBuf);
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn scratch() -> Scratch {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static NEXT: AtomicU64 = AtomicU64::new(0);
-    let dir = std::env::temp_dir().join(format!(
-        "seeker-fuzz-profile-{}-{}",
-        std::process::id(),
-        NEXT.fetch_add(1, Ordering::Relaxed)
-    ));
-    std::fs::create_dir_all(&dir).unwrap();
-    Scratch(dir)
-}
 
 /// Loads a recording of `payloads` (channel 0 = `sys/profile`, 1 = `sys/trace`) and renders it.
 fn load_payloads(payloads: &[(u16, Vec<u8>)]) {
@@ -66,8 +30,8 @@ fn load_payloads(payloads: &[(u16, Vec<u8>)]) {
         })
         .collect();
     let bytes = write_to_vec(&channels, &records, &WriterOptions::default()).unwrap();
-    let dir = scratch();
-    let path = dir.0.join("r.mcap");
+    let dir = Scratch::new("fuzz-profile");
+    let path = dir.path().join("r.mcap");
     std::fs::write(&path, bytes).unwrap();
     match load(&path) {
         Ok(rec) => {
@@ -125,7 +89,7 @@ fn mutate_numbers(text: &str, edits: &[(Index, &str)]) -> String {
 }
 
 proptest! {
-    #![proptest_config(config())]
+    #![proptest_config(seeker_testkit::config_with_cases(64))]
 
     #[test]
     fn any_payload_bytes_are_loaded_or_skipped(
