@@ -12,18 +12,8 @@ use seeker_orchestrator::map_build::{
 use seeker_orchestrator::pipeline::{DEFAULT_PIPELINE, Pipeline, settings_overrides};
 use seeker_runtime::config::{ConfigError, apply_override};
 use seeker_sensor_ingest::carmen;
+use seeker_testkit::{TomlEdit, apply_toml, toml_edits};
 use toml::Table;
-
-/// One edit of a valid file: bytes, or the value of a `key = value` line.
-#[derive(Debug, Clone)]
-enum Edit {
-    Flip(Index, u8),
-    Insert(Index, u8),
-    Remove(Index),
-    Truncate(Index),
-    /// Replaces the value of the n-th `key = value` line.
-    Value(Index, &'static str),
-}
 
 /// Values that are valid TOML but wrong for many keys.
 const HOSTILE_VALUES: &[&str] = &[
@@ -48,49 +38,12 @@ const HOSTILE_VALUES: &[&str] = &[
     "{ \"a.b\" = 1, \"c=d\" = 2, \"\" = 3 }",
 ];
 
-fn edits() -> impl Strategy<Value = Vec<Edit>> {
-    let edit = prop_oneof![
-        (any::<Index>(), 0u8..8).prop_map(|(i, b)| Edit::Flip(i, b)),
-        (
-            any::<Index>(),
-            prop::sample::select(b"[]{}=\".,#\n 0123456789".to_vec())
-        )
-            .prop_map(|(i, v)| Edit::Insert(i, v)),
-        any::<Index>().prop_map(Edit::Remove),
-        any::<Index>().prop_map(Edit::Truncate),
-        (any::<Index>(), prop::sample::select(HOSTILE_VALUES)).prop_map(|(i, v)| Edit::Value(i, v)),
-    ];
-    prop::collection::vec(edit, 1..5)
+fn edits() -> impl Strategy<Value = Vec<TomlEdit>> {
+    toml_edits(HOSTILE_VALUES, 5)
 }
 
-fn apply(text: &str, edits: &[Edit]) -> String {
-    let mut bytes = text.as_bytes().to_vec();
-    for e in edits {
-        let n = bytes.len();
-        match e {
-            Edit::Insert(i, v) => bytes.insert(i.index(n + 1), *v),
-            Edit::Value(i, v) => {
-                let text = String::from_utf8_lossy(&bytes).into_owned();
-                let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
-                let assignments: Vec<usize> = (0..lines.len())
-                    .filter(|&k| lines[k].contains(" = "))
-                    .collect();
-                if !assignments.is_empty() {
-                    let k = assignments[i.index(assignments.len())];
-                    let key = lines[k].split(" = ").next().unwrap_or("").to_owned();
-                    lines[k] = format!("{key} = {v}");
-                }
-                bytes = lines.join("\n").into_bytes();
-            }
-            _ if n == 0 => {}
-            Edit::Flip(i, b) => bytes[i.index(n)] ^= 1 << b,
-            Edit::Remove(i) => {
-                bytes.remove(i.index(n));
-            }
-            Edit::Truncate(i) => bytes.truncate(i.index(n)),
-        }
-    }
-    String::from_utf8_lossy(&bytes).into_owned()
+fn apply(text: &str, edits: &[TomlEdit]) -> String {
+    apply_toml(text, edits)
 }
 
 /// What a validated pipeline promises.

@@ -167,14 +167,7 @@ const HOSTILE_VALUES: &[&str] = &[
 /// The shipped config with the value of one `key = value` line replaced.
 fn ingest_config_with(line: Index, value: &str) -> String {
     let text = include_str!("../../../configs/services/sensor_ingest.toml");
-    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
-    let assignments: Vec<usize> = (0..lines.len())
-        .filter(|&k| !lines[k].starts_with('#') && lines[k].contains(" = "))
-        .collect();
-    let k = assignments[line.index(assignments.len())];
-    let key = lines[k].split(" = ").next().unwrap_or("").to_owned();
-    lines[k] = format!("{key} = {value}");
-    lines.join("\n")
+    seeker_testkit::with_value(text, &line, value)
 }
 
 proptest! {

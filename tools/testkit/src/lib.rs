@@ -84,6 +84,58 @@ pub fn apply(mut bytes: Vec<u8>, edits: &[ByteEdit]) -> Vec<u8> {
     bytes
 }
 
+/// One edit of a valid TOML file: a byte edit, or a hostile value for one `key = value` line
+/// (valid TOML, wrong for the key: `nan`, `-1`, `[]`, …), so the typed loader's checks are reached
+/// instead of only its syntax errors.
+#[derive(Debug, Clone)]
+pub enum TomlEdit {
+    Byte(ByteEdit),
+    /// Replaces the value of the n-th `key = value` line.
+    Value(Index, &'static str),
+}
+
+/// 1 to `max_edits - 1` edits of a TOML file, byte edits and `hostile` values about equally often.
+pub fn toml_edits(
+    hostile: &'static [&'static str],
+    max_edits: usize,
+) -> impl Strategy<Value = Vec<TomlEdit>> {
+    let edit = prop_oneof![
+        byte_edits(b"[]{}=\".,#\n 0123456789", 2).prop_map(|mut e| TomlEdit::Byte(e.remove(0))),
+        (any::<Index>(), prop::sample::select(hostile)).prop_map(|(i, v)| TomlEdit::Value(i, v)),
+    ];
+    prop::collection::vec(edit, 1..max_edits.max(2))
+}
+
+/// `text` with its `which`-th `key = value` line's value replaced by `value` (comments are not
+/// assignments; unchanged when it has none).
+pub fn with_value(text: &str, which: &Index, value: &str) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let assignments: Vec<usize> = (0..lines.len())
+        .filter(|&k| !lines[k].trim_start().starts_with('#') && lines[k].contains(" = "))
+        .collect();
+    if !assignments.is_empty() {
+        let k = assignments[which.index(assignments.len())];
+        let key = lines[k].split(" = ").next().unwrap_or("").to_owned();
+        lines[k] = format!("{key} = {value}");
+    }
+    lines.join("\n")
+}
+
+/// `text` with `edits` applied in order (bytes that stop being UTF-8 are replaced).
+pub fn apply_toml(text: &str, edits: &[TomlEdit]) -> String {
+    let mut text = text.to_owned();
+    for e in edits {
+        text = match e {
+            TomlEdit::Byte(b) => {
+                String::from_utf8_lossy(&apply(text.into_bytes(), std::slice::from_ref(b)))
+                    .into_owned()
+            }
+            TomlEdit::Value(i, v) => with_value(&text, i, v),
+        };
+    }
+    text
+}
+
 /// A fresh directory under the system temp dir, removed on drop (also when the test panics).
 #[derive(Debug)]
 pub struct Scratch(PathBuf);
