@@ -371,12 +371,10 @@ fn chaos_fault(kind: Kind, target: String, duration_s: f64, rng: &mut Rng) -> Fa
                 _ => ("sim", "raw/*"),
             };
             let modes = ["bit_flip", "wrong_size", "nan", "wrong_version"];
-            (
-                publisher.to_owned(),
-                topic,
-                modes[rng.below(modes.len())],
-                0.0,
-            )
+            let mode = modes[rng.below(modes.len())];
+            // Only a corruption has a mode (the draw is kept so a seed still plans the same).
+            let mode = if kind == Kind::Corrupt { mode } else { "" };
+            (publisher.to_owned(), topic, mode, 0.0)
         }
         Kind::Vlm => {
             let modes = ["timeout", "http_500", "garbage", "slow"];
