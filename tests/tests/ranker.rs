@@ -112,7 +112,25 @@ fn the_ranker_alone_sends_the_robot_to_the_nearest_frontier_when_no_vlm_answers(
     assert_eq!((w.x_m, w.y_m), (1.0, -2.0));
     assert_eq!(w.source.as_str(), "fallback");
     assert_eq!(w.policy.as_str(), "intentnav");
-    drop((odom, task, frontiers, waypoints, requests, rt));
+    // A planner that subscribes only now (started late, or restarted) still gets the decision in
+    // force: the ranker repeats it every second.
+    let late = rt
+        .subscriber::<Waypoint>("decision/waypoint", Qos::default())
+        .unwrap();
+    let mut repeated = None;
+    assert!(
+        wait_until(Duration::from_secs(5), || {
+            while let Ok(Some(x)) = late.receive() {
+                repeated = Some(x);
+            }
+            repeated.is_some()
+        }),
+        "no repeat of the decision for a late subscriber: {}",
+        t.log()
+    );
+    let r = repeated.unwrap();
+    assert_eq!((r.decision_id, r.ref_id), (w.decision_id, w.ref_id));
+    drop((odom, task, frontiers, waypoints, requests, late, rt));
 
     run.signal(libc::SIGINT);
     assert!(

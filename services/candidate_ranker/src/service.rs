@@ -72,7 +72,15 @@ struct Service {
     waypoint: Publisher<Waypoint>,
     goal: Publisher<PoseStamped>,
     request: SlicePublisher<VlmRequest>,
+    /// The decision in force and when it was last sent (run clock): re-sent every
+    /// [`WAYPOINT_RESEND`], so a planner that started (or restarted) after it was decided still
+    /// gets it; the planner ignores a repeat of the waypoint it has.
+    last_waypoint: Option<(Waypoint, u64)>,
+    episode: u64,
 }
+
+/// How often the decision in force is repeated on `decision/waypoint`.
+const WAYPOINT_RESEND: Duration = Duration::from_secs(1);
 
 /// The window of `map/bev` around the robot as a navigation grid, or `None` when the map has no
 /// occupancy or explored layer or a bad geometry.
@@ -133,6 +141,7 @@ impl Service {
                 Out::Waypoint(mut w) => {
                     w.header = ctx.header("world");
                     self.waypoint.send(w)?;
+                    self.last_waypoint = Some((w, ctx.now_ns()));
                 }
                 Out::Request(mut r, cands) => {
                     r.header = ctx.header("world");
@@ -161,6 +170,11 @@ impl Service {
     }
 
     fn on_task(&mut self, ctx: &mut Ctx, t: &Task) -> CallbackResult {
+        if self.episode != t.episode_id {
+            // A decision of the previous episode is not repeated into this one.
+            self.episode = t.episode_id;
+            self.last_waypoint = None;
+        }
         self.ranker.on_task(t, ctx.now_ns());
         self.flush(ctx)
     }
@@ -203,7 +217,16 @@ impl Service {
 
     fn on_tick(&mut self, ctx: &mut Ctx) -> CallbackResult {
         self.ranker.tick(ctx.now_ns());
-        self.flush(ctx)
+        self.flush(ctx)?;
+        let now = ctx.now_ns();
+        if let Some((w, sent)) = &mut self.last_waypoint
+            && now.saturating_sub(*sent) >= WAYPOINT_RESEND.as_nanos() as u64
+        {
+            w.header = ctx.header("world");
+            self.waypoint.send(*w)?;
+            *sent = now;
+        }
+        Ok(())
     }
 }
 
@@ -223,6 +246,8 @@ pub fn run(
         waypoint: rt.publisher(DECISION_WAYPOINT, q)?,
         goal: rt.publisher(DECISION_GOAL, q)?,
         request: rt.slice_publisher(VLM_REQUEST, Qos::sized(MAX_CANDIDATES))?,
+        last_waypoint: None,
+        episode: 0,
     };
     let mut exec = Executor::new();
     exec.on_message(rt.subscriber(SENSOR_ODOM, q)?, Service::on_odom)
