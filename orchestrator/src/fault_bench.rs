@@ -239,21 +239,6 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> FaultBenchError + '_ {
     }
 }
 
-/// `/dev/shm` entries of a namespace.
-pub fn shm_entries(prefix: &str) -> usize {
-    std::fs::read_dir("/dev/shm")
-        .map(|rd| {
-            rd.filter_map(Result::ok)
-                .filter(|e| {
-                    e.file_name()
-                        .to_str()
-                        .is_some_and(|n| n.starts_with(prefix))
-                })
-                .count()
-        })
-        .unwrap_or(0)
-}
-
 /// Live processes whose environment names this namespace (only this user's are readable).
 pub fn processes_of(prefix: &str) -> usize {
     let needle = format!("{}={prefix}", seeker_runtime::env::ENV_PREFIX);
@@ -327,7 +312,15 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
         let name = format!("{}-{k}", scenario.name);
         eprintln!("seeker faults: episode {k}/{} ({name})", o.episodes);
         let fault_seed = scenario.seed.wrapping_add(k - 1);
-        let (row, report) = episode(o, &name, k, Some(fault_seed), &episode_prefix(k), cap)?;
+        let (row, report) = episode(
+            o,
+            &scenario,
+            &name,
+            k,
+            Some(fault_seed),
+            &episode_prefix(k),
+            cap,
+        )?;
         let dir = o.out.join("episodes").join(&name);
         let mut gaps = recording_gaps(&dir.join("recordings")).into_iter();
         if let Some(fs) = report["faults"].as_array() {
@@ -347,7 +340,7 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
         if o.baseline {
             // The same seed without faults, for the success ratio side by side.
             let name = format!("{name}-baseline");
-            let (row, _) = episode(o, &name, k, None, &episode_prefix(k), cap)?;
+            let (row, _) = episode(o, &scenario, &name, k, None, &episode_prefix(k), cap)?;
             baseline.push(row);
         }
     }
@@ -367,6 +360,7 @@ pub fn run(o: &Options) -> Result<FaultSummary, FaultBenchError> {
 /// Runs one episode (`fault_seed: None` = without faults) and reads what it left.
 fn episode(
     o: &Options,
+    scenario: &Scenario,
     name: &str,
     k: u64,
     fault_seed: Option<u64>,
@@ -387,11 +381,13 @@ fn episode(
         cmd.arg("--faults")
             .arg(&o.scenario)
             .args(["--fault-seed", &seed.to_string()]);
-    } else if let Some(d) = Scenario::load(&o.scenario)?.max_duration_s {
+    } else {
         // The baseline runs under the scenario's cap and overrides too, only without faults.
-        cmd.args(["--max-duration", &d.to_string()]);
-        for ov in Scenario::load(&o.scenario)?.set {
-            cmd.args(["--set", &ov]);
+        if let Some(d) = scenario.max_duration_s {
+            cmd.args(["--max-duration", &d.to_string()]);
+        }
+        for ov in &scenario.set {
+            cmd.args(["--set", ov]);
         }
     }
     cmd.args(["--seed", &k.to_string()])
@@ -426,7 +422,7 @@ fn episode(
         seed: k,
         exit_code: status.and_then(|s| s.code()),
         hung,
-        leftover_shm: shm_entries(prefix),
+        leftover_shm: crate::shm::shm_entries(&seeker_runtime::RunEnv::with_prefix(prefix)).len(),
         leftover_processes: processes_of(prefix),
         wall_s: started.elapsed().as_secs_f64(),
         ..EpisodeRow::default()

@@ -686,7 +686,7 @@ impl Injector {
     }
 
     /// Resumes every frozen service (before shutdown) and fills in what only the whole run shows.
-    pub fn finish(&mut self, now: Instant, monitor: &Monitor) {
+    pub fn finish(&mut self, monitor: &Monitor) {
         for r in &mut self.records {
             if let (Some(_), Some(pid)) = (r.resume_at.take(), r.pid) {
                 process::signal_group(pid, libc::SIGCONT);
@@ -721,7 +721,6 @@ impl Injector {
                 r.explored_cells_after = monitor.explored_after(back);
             }
         }
-        let _ = now;
     }
 }
 

@@ -311,8 +311,7 @@ impl Monitor {
         let t = c.header.stamp_ns;
         let age = |last: Option<u64>| last.map(|s| t.saturating_sub(s) as f64 / 1e6);
         let l = self.limits;
-        let (Some(map_ms), Some(pose_ms)) = (age(self.last_map_ns), age(self.last_pose_ns()))
-        else {
+        let (Some(map_ms), Some(pose_ms)) = (age(self.last_map_ns), age(self.last_odom_ns)) else {
             // Published before the monitor subscribed: the ages are unknown, not stale.
             self.report.unjudged_commands += 1;
             return;
@@ -339,10 +338,6 @@ impl Monitor {
                 detail: format!("moving at {:.2} m/s with the {why}", c.twist_base.vx_mps),
             });
         }
-    }
-
-    fn last_pose_ns(&self) -> Option<u64> {
-        self.last_odom_ns
     }
 
     /// The report so far.

@@ -215,6 +215,7 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
         ports,
         monitor: Monitor::new(started_at, planner_limits(&pipeline)),
         injector: faults.map(|(plan, seed)| Injector::new(plan, seed, started_at)),
+        shm_check: true,
     };
     info!(run = %pipeline.run.name, services = sup.children.len(), prefix = %env.prefix, "starting");
 
@@ -224,7 +225,7 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
         _ => info!(?outcome, %reason, "run ending"),
     }
     if let Some(inj) = &mut sup.injector {
-        inj.finish(Instant::now(), &sup.monitor);
+        inj.finish(&sup.monitor);
     }
     sup.shutdown();
     report.invariants = sup.monitor.report();
@@ -257,6 +258,8 @@ struct Supervisor {
     ports: Ports,
     monitor: Monitor,
     injector: Option<Injector>,
+    /// A process came up since the last look at the namespace's `/dev/shm` permissions.
+    shm_check: bool,
 }
 
 /// The planner's input age limits, from its settings in the pipeline (defaults otherwise).
@@ -384,10 +387,13 @@ impl Supervisor {
 
             if last_usage_poll.elapsed() >= Duration::from_millis(500) {
                 last_usage_poll = Instant::now();
-                // What iceoryx2 creates world-accessible becomes the user's alone.
-                let changed = shm::restrict_to_owner(&self.env);
-                if changed > 0 {
-                    info!(entries = changed, "shared memory restricted to its owner");
+                // What iceoryx2 creates world-accessible becomes the user's alone. Entries appear
+                // when a process creates its node, so look only after one came up.
+                if std::mem::take(&mut self.shm_check) {
+                    let changed = shm::restrict_to_owner(&self.env);
+                    if changed > 0 {
+                        info!(entries = changed, "shared memory restricted to its owner");
+                    }
                 }
                 for c in &mut self.children {
                     if let Some(u) = c.pid().and_then(process::live_usage) {
@@ -445,6 +451,7 @@ impl Supervisor {
                 }
                 if matches!(c.state, State::Starting { .. }) {
                     c.up_since = Some(now);
+                    self.shm_check = true;
                 }
                 c.state = State::Running {
                     pid,
