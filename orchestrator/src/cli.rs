@@ -24,6 +24,8 @@ pub enum Command {
     Run(RunArgs),
     /// Fault injection: run episodes under a scenario and report detection, recovery and safety.
     Faults(FaultsArgs),
+    /// Replay a recording into a fresh pipeline (optionally several times, comparing decisions).
+    Replay(crate::replay_cmd::ReplayArgs),
     /// Run one service in this process (what `seeker run` spawns).
     Service(ServiceCmd),
     /// List the roles a service process can play.
@@ -401,6 +403,7 @@ pub fn main() -> ExitCode {
         Command::Run(args) => run(args),
         Command::Service(cmd) => service(cmd),
         Command::Faults(args) => faults(args),
+        Command::Replay(args) => crate::replay_cmd::run(args),
         Command::Roles => {
             for (name, _) in registry::roles() {
                 println!("{name}");

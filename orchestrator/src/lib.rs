@@ -26,6 +26,7 @@ pub mod monitor;
 pub mod pipeline;
 pub mod process;
 pub mod registry;
+pub mod replay_cmd;
 pub mod report;
 pub mod shm;
 pub mod supervisor;

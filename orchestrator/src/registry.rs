@@ -12,6 +12,7 @@ pub fn roles() -> Vec<(&'static str, ServiceMain)> {
         ("scene_graph", seeker_scene_graph::main),
         ("local_planner", seeker_local_planner::main),
         ("recorder", seeker_recorder::main),
+        ("replay", seeker_recorder::replay::main),
         ("vlm_prefetcher", seeker_vlm_prefetcher::main),
     ];
     roles.extend_from_slice(seeker_fixtures::ROLES);

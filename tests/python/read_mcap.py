@@ -2,7 +2,7 @@
 
 Reads every message of the file given as the only argument through the summary-indexed reader,
 decodes protobuf messages with their embedded descriptors (mcap-protobuf-support) and JSON
-messages with json.loads, and prints {"topic": count, ...} as one JSON object. Any message that
+messages with json.loads, checks the framing of seeker.ipc replay records, and prints {"topic": count, ...} as one JSON object. Any message that
 fails to decode makes the script exit non-zero with the reason.
 """
 
@@ -32,6 +32,12 @@ def main(path: str) -> int:
                 protobuf += 1
             elif channel.message_encoding == "json":
                 json.loads(message.data)
+            elif channel.message_encoding == "seeker.ipc":
+                # Replay channels: a little-endian u32 header size, then header and payload.
+                size = int.from_bytes(message.data[:4], "little") if len(message.data) >= 4 else -1
+                if size <= 0 or len(message.data) < 4 + size:
+                    print(f"{channel.topic}: replay record shorter than its header", file=sys.stderr)
+                    return 3
             else:
                 print(f"{channel.topic}: unexpected encoding {channel.message_encoding}", file=sys.stderr)
                 return 4

@@ -7,6 +7,7 @@ use seeker_runtime::ConfigError;
 use serde::Deserialize;
 
 use crate::channels::{TopicKind, kind_of};
+use crate::ipc_record::{DEFAULT_REPLAY_TOPICS, IpcType};
 
 /// Recorder configuration (`[services.recorder.settings]`).
 #[derive(Debug, Clone, Deserialize)]
@@ -19,6 +20,9 @@ pub struct Config {
     pub name: String,
     /// Topics to record; each must be one the recorder knows a schema for (see `channels`).
     pub topics: Vec<String>,
+    /// Topics also recorded byte for byte on `replay/<topic>` channels, for `seeker replay`
+    /// (see `ipc_record`); empty: the recording cannot be replayed.
+    pub replay_topics: Vec<String>,
     /// Depth images keep every n-th pixel of every n-th row (1 = full resolution).
     pub depth_decimation: u32,
     /// Longest time written data may sit in memory before it is flushed to the file.
@@ -42,6 +46,10 @@ impl Default for Config {
             out_dir: PathBuf::from("recordings"),
             name: "seeker".into(),
             topics: DEFAULT_TOPICS.iter().map(|t| (*t).to_owned()).collect(),
+            replay_topics: DEFAULT_REPLAY_TOPICS
+                .iter()
+                .map(|t| (*t).to_owned())
+                .collect(),
             depth_decimation: 2,
             flush_period_ms: 500,
             fsync: false,
@@ -85,6 +93,7 @@ pub struct Resolved {
     pub out_dir: PathBuf,
     pub name: String,
     pub topics: Vec<(String, TopicKind)>,
+    pub replay_topics: Vec<(String, IpcType)>,
     pub depth_decimation: u32,
     pub flush_period: Duration,
     pub fsync: bool,
@@ -125,6 +134,22 @@ impl Config {
             }
             topics.push((t.clone(), kind));
         }
+        let mut replay_topics = Vec::with_capacity(self.replay_topics.len());
+        for (i, t) in self.replay_topics.iter().enumerate() {
+            let Some(ty) = IpcType::of_topic(t) else {
+                return Err(invalid(
+                    &format!("replay_topics.{i}"),
+                    format!("{t:?}: not a topic a replay publishes"),
+                ));
+            };
+            if replay_topics.iter().any(|(seen, _)| seen == t) {
+                return Err(invalid(
+                    &format!("replay_topics.{i}"),
+                    format!("{t:?}: listed twice"),
+                ));
+            }
+            replay_topics.push((t.clone(), ty));
+        }
         if self.depth_decimation == 0 {
             return Err(invalid("depth_decimation", "must be at least 1".into()));
         }
@@ -161,6 +186,7 @@ impl Config {
             out_dir: self.out_dir.clone(),
             name: self.name.clone(),
             topics,
+            replay_topics,
             depth_decimation: self.depth_decimation,
             flush_period: Duration::from_millis(self.flush_period_ms),
             fsync: self.fsync,

@@ -9,13 +9,17 @@
 //! - [`encode`]: seeker messages → Foxglove protobuf or JSON bytes (pure).
 //! - [`writer`]: the MCAP writer, the `.part` → rename lifecycle and the bounded writer thread.
 //! - [`read`]: `seeker mcap info`, full validation, and recovery of a crashed recording.
+//! - [`ipc_record`]: the byte-exact `replay/<topic>` channels.
 //! - [`service`]: the process adapter (`seeker service recorder`).
+//! - [`replay`]: `seeker service replay`, which publishes a recording into a fresh pipeline.
 
 pub mod channels;
 pub mod config;
 pub mod encode;
 pub mod encode_nav;
+pub mod ipc_record;
 pub mod read;
+pub mod replay;
 pub mod service;
 pub mod writer;
 

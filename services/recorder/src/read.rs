@@ -380,6 +380,45 @@ pub fn for_each_message(
     })
 }
 
+/// What [`for_each_record`] tells about each message besides its bytes.
+#[derive(Debug, Clone, Copy)]
+pub struct MessageMeta<'a> {
+    pub topic: &'a str,
+    pub message_encoding: &'a str,
+    /// Schema name (empty for a channel without schema).
+    pub schema: &'a str,
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+}
+
+/// Like [`for_each_message`] for every message, with its channel's encoding and schema; `f`
+/// returns `false` to stop early. Returns the messages delivered.
+pub fn for_each_record(
+    path: &Path,
+    mut f: impl FnMut(&MessageMeta<'_>, &[u8]) -> bool,
+) -> Result<u64, ReadError> {
+    let buf = read_file(path)?;
+    guarded(path, || {
+        check_magic(path, &buf)?;
+        let mut n = 0u64;
+        for m in bounded_messages(path, &buf, false)? {
+            let m = m?;
+            n += 1;
+            let meta = MessageMeta {
+                topic: &m.channel.topic,
+                message_encoding: &m.channel.message_encoding,
+                schema: m.channel.schema.as_ref().map_or("", |s| s.name.as_str()),
+                log_time_ns: m.log_time,
+                publish_time_ns: m.publish_time,
+            };
+            if !f(&meta, &m.data) {
+                break;
+            }
+        }
+        Ok(n)
+    })
+}
+
 /// Reads every message of `path`, decompressing every chunk, and checks the summary's counts:
 /// the file is either fully readable or refused with the reason.
 pub fn validate(path: &Path) -> Result<FileInfo, ReadError> {

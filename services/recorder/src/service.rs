@@ -6,9 +6,9 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use ipc_types::{
-    ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, LaserScan, LogRecord,
-    Message, MissionStatus, Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent, SceneGraph,
-    SliceMessage, SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
+    ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, InstanceMask, LaserScan,
+    LogRecord, Message, MissionStatus, Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent,
+    SceneGraph, SliceMessage, SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
 };
 use seeker_runtime::{
     CallbackResult, Ctx, Executor, Runtime, RuntimeOptions, ServiceArgs, ServiceResult, StopReason,
@@ -20,6 +20,7 @@ use crate::channels::{ChannelSpec, TopicKind, channel_spec, odom_child_frame, qo
 use crate::config::{Config, Resolved};
 use crate::encode::{self, EncodeError};
 use crate::encode_nav;
+use crate::ipc_record::{self, IpcType, ReplaySlice};
 use crate::read::{leftovers, recover_all};
 use crate::writer::{Record, RecordQueue, Rotating, Stats, WriterOptions, spawn_writer};
 
@@ -64,81 +65,228 @@ impl Recorder {
     }
 }
 
-/// Records every message of `topic` with `encode`, stamped with the message's own time.
+/// An encoder of a fixed-size message into one channel's bytes.
+type FixedEnc<M> = Box<dyn Fn(&M) -> Result<Vec<u8>, EncodeError>>;
+/// An encoder of a header + slice message into one channel's bytes.
+type SliceEnc<M> = Box<dyn Fn(&M, &[<M as SliceMessage>::Element]) -> Result<Vec<u8>, EncodeError>>;
+
+/// Records every message of `topic` on each `(channel, encoder)`, stamped with its own time.
 fn record_messages<M: Message>(
     exec: &mut Executor<Recorder>,
     rt: &Runtime,
     topic: &str,
-    channel: usize,
-    encode: impl Fn(&M) -> Result<Vec<u8>, EncodeError> + 'static,
+    encoders: Vec<(usize, FixedEnc<M>)>,
 ) -> Result<(), seeker_runtime::ports::PortError> {
     exec.on_message(
         rt.subscriber::<M>(topic, qos_of(topic))?,
-        move |s, ctx, m| s.push(ctx, channel, m.header().stamp_ns, encode(m)),
+        move |s, ctx, m| {
+            let mut result = Ok(());
+            for (c, enc) in &encoders {
+                let r = s.push(ctx, *c, m.header().stamp_ns, enc(m));
+                result = result.and(r);
+            }
+            result
+        },
     );
     Ok(())
 }
 
-/// Records every header + slice sample of `topic` with `encode`, read in place from shared memory.
+/// Records every header + slice sample of `topic` on each `(channel, encoder)`, read in place
+/// from shared memory: one subscription however many channels the topic feeds.
 fn record_slices<M: SliceMessage>(
     exec: &mut Executor<Recorder>,
     rt: &Runtime,
     topic: &str,
-    channel: usize,
-    encode: impl Fn(&M, &[M::Element]) -> Result<Vec<u8>, EncodeError> + 'static,
+    encoders: Vec<(usize, SliceEnc<M>)>,
 ) -> Result<(), seeker_runtime::ports::PortError> {
     exec.on_slice(
         rt.slice_subscriber::<M>(topic, qos_of(topic))?,
         WaitMode::Block,
         move |s, ctx, x| {
             let h = x.header();
-            s.push(ctx, channel, h.header().stamp_ns, encode(h, x.payload()))
+            let mut result = Ok(());
+            for (c, enc) in &encoders {
+                let r = s.push(ctx, *c, h.header().stamp_ns, enc(h, x.payload()));
+                result = result.and(r);
+            }
+            result
         },
     );
     Ok(())
 }
 
+fn fixed<M: Message>(
+    c: usize,
+    f: impl Fn(&M) -> Result<Vec<u8>, EncodeError> + 'static,
+) -> Vec<(usize, FixedEnc<M>)> {
+    vec![(c, Box::new(f))]
+}
+
+fn slices<M: SliceMessage>(
+    c: usize,
+    f: impl Fn(&M, &[M::Element]) -> Result<Vec<u8>, EncodeError> + 'static,
+) -> Vec<(usize, SliceEnc<M>)> {
+    vec![(c, Box::new(f))]
+}
+
+/// The replay channel's encoder of a fixed-size message, if the topic has one.
+fn replay_fixed<M: Message>(replay: Option<usize>) -> Vec<(usize, FixedEnc<M>)> {
+    replay
+        .map(|c| {
+            (
+                c,
+                Box::new(|m: &M| Ok(ipc_record::encode_fixed(m))) as FixedEnc<M>,
+            )
+        })
+        .into_iter()
+        .collect()
+}
+
+/// The replay channel's encoder of a header + slice message, if the topic has one.
+fn replay_slices<M: ReplaySlice>(replay: Option<usize>, d: u32) -> Vec<(usize, SliceEnc<M>)> {
+    replay
+        .map(|c| {
+            let f: SliceEnc<M> = Box::new(move |h: &M, p: &[M::Element]| h.replay_record(p, d));
+            (c, f)
+        })
+        .into_iter()
+        .collect()
+}
+
 fn subscribe(
     exec: &mut Executor<Recorder>,
     rt: &Runtime,
-    channel: usize,
     topic: &str,
-    kind: TopicKind,
+    ch: &TopicChannels,
     r: &Resolved,
 ) -> Result<(), seeker_runtime::ports::PortError> {
     use TopicKind as K;
-    let (e, t, c) = (exec, topic, channel);
+    let (e, t) = (exec, topic);
+    let d = r.depth_decimation;
+    let rp = ch.replay.map(|(c, _)| c);
+    let Some((c, kind)) = ch.viewer else {
+        // Recorded for replay only.
+        return match ch.replay.map(|(_, ty)| ty) {
+            Some(IpcType::Depth) => record_slices(e, rt, t, replay_slices::<DepthImage>(rp, d)),
+            Some(IpcType::Rgb) => record_slices(e, rt, t, replay_slices::<RgbImage>(rp, d)),
+            Some(IpcType::Instances) => {
+                record_slices(e, rt, t, replay_slices::<InstanceMask>(rp, d))
+            }
+            Some(IpcType::Detections) => {
+                record_slices(e, rt, t, replay_slices::<Detections>(rp, d))
+            }
+            Some(IpcType::Scan) => record_slices(e, rt, t, replay_slices::<LaserScan>(rp, d)),
+            Some(IpcType::Odometry) => record_messages(e, rt, t, replay_fixed::<Odometry>(rp)),
+            Some(IpcType::Task) => record_messages(e, rt, t, replay_fixed::<Task>(rp)),
+            Some(IpcType::MissionStatus) => {
+                record_messages(e, rt, t, replay_fixed::<MissionStatus>(rp))
+            }
+            Some(IpcType::Clock) => record_messages(e, rt, t, replay_fixed::<ClockTick>(rp)),
+            None => Ok(()),
+        };
+    };
+    // A topic's viewer kind and replay type name the same message type (`topic_types_agree`).
     match kind {
         K::Depth => {
-            let d = r.depth_decimation;
-            record_slices(e, rt, t, c, move |h: &DepthImage, p| encode::depth(h, p, d))
+            let mut v = slices(c, move |h: &DepthImage, p| encode::depth(h, p, d));
+            v.extend(replay_slices(rp, d));
+            record_slices(e, rt, t, v)
         }
-        K::Rgb => record_slices::<RgbImage>(e, rt, t, c, encode::rgb),
-        K::RgbPng => record_slices::<RgbImage>(e, rt, t, c, encode::rgb_png),
-        K::Scan => record_slices::<LaserScan>(e, rt, t, c, encode::scan),
-        K::Grid => record_slices::<GridMap>(e, rt, t, c, encode::grid),
-        K::Detections => record_slices::<Detections>(e, rt, t, c, encode::detections),
+        K::Rgb => {
+            let mut v = slices::<RgbImage>(c, encode::rgb);
+            v.extend(replay_slices(rp, d));
+            record_slices(e, rt, t, v)
+        }
+        K::RgbPng => record_slices(e, rt, t, slices::<RgbImage>(c, encode::rgb_png)),
+        K::Scan => {
+            let mut v = slices::<LaserScan>(c, encode::scan);
+            v.extend(replay_slices(rp, d));
+            record_slices(e, rt, t, v)
+        }
+        K::Grid => record_slices(e, rt, t, slices::<GridMap>(c, encode::grid)),
+        K::Detections => {
+            let mut v = slices::<Detections>(c, encode::detections);
+            v.extend(replay_slices(rp, d));
+            record_slices(e, rt, t, v)
+        }
         K::Odometry => {
             let child = odom_child_frame(topic);
-            record_messages(e, rt, t, c, move |m: &Odometry| encode::odometry(m, child))
+            let mut v = fixed(c, move |m: &Odometry| encode::odometry(m, child));
+            v.extend(replay_fixed(rp));
+            record_messages(e, rt, t, v)
         }
-        K::Pose => record_messages::<PoseStamped>(e, rt, t, c, encode::pose_stamped),
-        K::Clock => record_messages::<ClockTick>(e, rt, t, c, encode::clock),
-        K::Profile => record_messages::<ProfileReport>(e, rt, t, c, encode::profile),
-        K::Heartbeat => record_messages::<Heartbeat>(e, rt, t, c, encode::heartbeat),
-        K::Trace => record_slices::<SpanBatch>(e, rt, t, c, encode::trace),
-        K::Log => record_messages::<LogRecord>(e, rt, t, c, encode_nav::log),
-        K::Scene => record_slices::<SceneGraph>(e, rt, t, c, encode_nav::scene),
-        K::Frontiers => record_slices::<FrontierList>(e, rt, t, c, encode_nav::frontiers),
-        K::VlmRequest => record_slices::<VlmRequest>(e, rt, t, c, encode_nav::vlm_request),
-        K::VlmAnswer => record_messages::<VlmAnswer>(e, rt, t, c, encode_nav::vlm_answer),
-        K::Waypoint => record_messages::<Waypoint>(e, rt, t, c, encode_nav::waypoint),
+        K::Pose => record_messages(e, rt, t, fixed::<PoseStamped>(c, encode::pose_stamped)),
+        K::Clock => {
+            let mut v = fixed::<ClockTick>(c, encode::clock);
+            v.extend(replay_fixed(rp));
+            record_messages(e, rt, t, v)
+        }
+        K::Profile => record_messages(e, rt, t, fixed::<ProfileReport>(c, encode::profile)),
+        K::Heartbeat => record_messages(e, rt, t, fixed::<Heartbeat>(c, encode::heartbeat)),
+        K::Trace => record_slices(e, rt, t, slices::<SpanBatch>(c, encode::trace)),
+        K::Log => record_messages(e, rt, t, fixed::<LogRecord>(c, encode_nav::log)),
+        K::Scene => record_slices(e, rt, t, slices::<SceneGraph>(c, encode_nav::scene)),
+        K::Frontiers => record_slices(e, rt, t, slices::<FrontierList>(c, encode_nav::frontiers)),
+        K::VlmRequest => record_slices(e, rt, t, slices::<VlmRequest>(c, encode_nav::vlm_request)),
+        K::VlmAnswer => record_messages(e, rt, t, fixed::<VlmAnswer>(c, encode_nav::vlm_answer)),
+        K::Waypoint => record_messages(e, rt, t, fixed::<Waypoint>(c, encode_nav::waypoint)),
         K::MissionStatus => {
-            record_messages::<MissionStatus>(e, rt, t, c, encode_nav::mission_status)
+            let mut v = fixed::<MissionStatus>(c, encode_nav::mission_status);
+            v.extend(replay_fixed(rp));
+            record_messages(e, rt, t, v)
         }
-        K::Task => record_messages::<Task>(e, rt, t, c, encode_nav::task),
-        K::SceneEvent => record_messages::<SceneEvent>(e, rt, t, c, encode_nav::scene_event),
+        K::Task => {
+            let mut v = fixed::<Task>(c, encode_nav::task);
+            v.extend(replay_fixed(rp));
+            record_messages(e, rt, t, v)
+        }
+        K::SceneEvent => record_messages(e, rt, t, fixed::<SceneEvent>(c, encode_nav::scene_event)),
     }
+}
+
+/// Channel specs (viewer channels first, then `replay/<topic>`) and each topic's channels.
+pub fn plan_channels(r: &Resolved) -> (Vec<ChannelSpec>, Vec<(String, TopicChannels)>) {
+    let mut specs: Vec<ChannelSpec> = r.topics.iter().map(|(t, k)| channel_spec(t, *k)).collect();
+    let mut topics: Vec<(String, TopicChannels)> = r
+        .topics
+        .iter()
+        .enumerate()
+        .map(|(i, (t, k))| {
+            (
+                t.clone(),
+                TopicChannels {
+                    viewer: Some((i, *k)),
+                    replay: None,
+                },
+            )
+        })
+        .collect();
+    for (t, ty) in &r.replay_topics {
+        let c = specs.len();
+        specs.push(ChannelSpec {
+            topic: format!("{}{t}", ipc_record::TOPIC_PREFIX),
+            message_encoding: ipc_record::ENCODING,
+            schema: ty.schema(),
+        });
+        match topics.iter_mut().find(|(seen, _)| seen == t) {
+            Some((_, ch)) => ch.replay = Some((c, *ty)),
+            None => topics.push((
+                t.clone(),
+                TopicChannels {
+                    viewer: None,
+                    replay: Some((c, *ty)),
+                },
+            )),
+        }
+    }
+    (specs, topics)
+}
+
+/// What one topic is recorded on: its viewer channel, its replay channel, or both.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TopicChannels {
+    pub viewer: Option<(usize, TopicKind)>,
+    pub replay: Option<(usize, IpcType)>,
 }
 
 /// Entry point of `seeker service recorder`.
@@ -164,7 +312,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
             }
         })
     });
-    let specs: Vec<ChannelSpec> = r.topics.iter().map(|(t, k)| channel_spec(t, *k)).collect();
+    let (specs, topics) = plan_channels(&r);
     let opts = WriterOptions {
         flush_period: r.flush_period,
         chunk_size_bytes: r.chunk_size_bytes,
@@ -190,8 +338,8 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
 
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
     let mut exec = Executor::new();
-    for (i, (topic, kind)) in r.topics.iter().enumerate() {
-        subscribe(&mut exec, &rt, i, topic, *kind, &r)?;
+    for (topic, ch) in &topics {
+        subscribe(&mut exec, &rt, topic, ch, &r)?;
     }
     let (queue, handle) = match writer {
         Some(w) => (Some(w.queue), Some(w.handle)),

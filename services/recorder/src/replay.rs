@@ -1,0 +1,510 @@
+//! The replay service (`seeker service replay`, started by `seeker replay`): publishes the
+//! `replay/<topic>` channels of a recording (see [`crate::ipc_record`]) into a fresh pipeline,
+//! in the order the recorder received them and paced by their recorded run-clock time, and is
+//! the run's clock (`sys/clock`) while it does. Every decision the pipeline takes meanwhile
+//! (`decision/waypoint`, each decision once) goes to `decisions.jsonl` in the run's output
+//! directory, so two replays of one recording can be compared decision by decision.
+//!
+//! The file is read on a thread of its own (decompression off the publishing loop) through a
+//! bounded queue. A damaged record, or a channel whose layout version this build does not know,
+//! is logged and skipped; a file damaged part-way is replayed up to the damage.
+
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
+use std::time::{Duration, Instant};
+
+use ipc_types::{
+    ClockTick, DepthImage, Detections, InstanceMask, LaserScan, MissionStatus, Odometry, RgbImage,
+    SliceMessage, Task, Waypoint,
+};
+use seeker_runtime::ports::{PortError, Publisher, SlicePublisher};
+use seeker_runtime::{
+    CallbackResult, ClockMode, Ctx, Executor, Qos, Runtime, RuntimeOptions, ServiceArgs,
+    ServiceResult, StopReason, load_config, topics,
+};
+use serde::Deserialize;
+use tracing::{info, warn};
+
+use crate::channels::qos_of;
+use crate::ipc_record::{self, DecodeError, IpcType};
+use crate::read::{self, ReadError};
+
+/// Replay settings (`[services.replay.settings]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The recording (`.mcap`) to replay.
+    pub file: PathBuf,
+    /// Multiple of real time; 0 publishes as fast as the queue delivers.
+    pub speed: f64,
+    /// Recorded topics not to publish (those a service of the pipeline produces itself).
+    pub skip: Vec<String>,
+    /// Recorded topic → topic to publish it on (e.g. `"sensor/depth" = "raw/depth"`).
+    pub remap: BTreeMap<String, String>,
+    /// End the run (exit code 0) once the recording is replayed and `drain_ms` has passed.
+    pub end_run_at_eof: bool,
+    /// Wall time left for the pipeline's last decisions after the last message.
+    pub drain_ms: u64,
+    /// Write `decisions.jsonl`.
+    pub decisions: bool,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            file: PathBuf::new(),
+            speed: 1.0,
+            skip: Vec::new(),
+            remap: BTreeMap::new(),
+            end_run_at_eof: true,
+            drain_ms: 1_000,
+            decisions: true,
+        }
+    }
+}
+
+/// The decisions file in the run's output directory.
+pub const DECISIONS_FILE: &str = "decisions.jsonl";
+/// Records read ahead of the publishing loop.
+const READ_AHEAD: usize = 64;
+/// The publishing loop's period: fine enough for 10 ms message spacing at 10× real time.
+const TICK: Duration = Duration::from_millis(1);
+/// Most records one tick publishes, and the most time it spends, so heartbeats and stop requests
+/// get through however far behind the replay is.
+const BATCH: usize = 256;
+const BATCH_TIME: Duration = Duration::from_millis(50);
+/// Without a recorded clock, a tick is synthesised whenever recorded time advanced this far.
+const SYNTH_CLOCK_NS: u64 = 10_000_000;
+
+/// Why a replay cannot start.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ReplayError {
+    #[error("replay: no file given (settings.file)")]
+    NoFile,
+    #[error("replay: speed {0} must be finite and ≥ 0")]
+    Speed(f64),
+    #[error("{0}")]
+    Read(#[from] ReadError),
+    #[error(
+        "{file}: no replay channels (recorded with `replay_topics = []`, or by another tool); \
+         nothing to replay"
+    )]
+    NoReplayChannels { file: PathBuf },
+}
+
+/// One recorded message for the publishing loop.
+#[derive(Debug)]
+pub struct Item {
+    /// Target topic (after remapping).
+    pub topic: String,
+    pub ty: IpcType,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+/// What the reader thread sends: messages, then the end (and why it ended early, if it did).
+#[derive(Debug)]
+pub enum Feed {
+    Item(Item),
+    End(Option<String>),
+}
+
+/// The replay channels of `file` as (target topic, type), in channel order: from the summary,
+/// or for a file without one (truncated, not recovered) from the messages up to the damage.
+pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
+    let mut channels: Vec<(String, String, String)> = Vec::new();
+    match read::info(&cfg.file) {
+        Ok(info) => {
+            for c in info.channels {
+                let schema = c.schema.map(|(n, _)| n).unwrap_or_default();
+                channels.push((c.topic, c.message_encoding, schema));
+            }
+        }
+        Err(e @ ReadError::Malformed { .. }) => {
+            warn!(error = %e, "recording damaged; replaying what can be read");
+            let _ = read::for_each_record(&cfg.file, |m, _| {
+                if !channels.iter().any(|(t, _, _)| t == m.topic) {
+                    channels.push((m.topic.into(), m.message_encoding.into(), m.schema.into()));
+                }
+                true
+            });
+        }
+        Err(e) => return Err(e.into()),
+    }
+    let mut found: Vec<(String, IpcType)> = Vec::new();
+    for (topic, encoding, schema) in &channels {
+        let Some(src) = topic.strip_prefix(ipc_record::TOPIC_PREFIX) else {
+            continue;
+        };
+        if encoding != ipc_record::ENCODING || cfg.skip.iter().any(|s| s == src) {
+            continue;
+        }
+        let Some(ty) = IpcType::of_schema(schema) else {
+            warn!(
+                topic,
+                schema, "replay channel skipped: its layout is not one this build reads"
+            );
+            continue;
+        };
+        let dst = cfg
+            .remap
+            .get(src)
+            .cloned()
+            .unwrap_or_else(|| src.to_owned());
+        if !found.iter().any(|(t, _)| *t == dst) {
+            found.push((dst, ty));
+        }
+    }
+    if found.is_empty() {
+        return Err(ReplayError::NoReplayChannels {
+            file: cfg.file.clone(),
+        });
+    }
+    Ok(found)
+}
+
+/// Reads `cfg.file` into `tx` (blocking when the loop is behind); ends with [`Feed::End`].
+pub fn spawn_reader(cfg: &Config, tx: SyncSender<Feed>) -> std::thread::JoinHandle<()> {
+    let cfg = cfg.clone();
+    std::thread::spawn(move || {
+        let result = read::for_each_record(&cfg.file, |m, data| {
+            let Some(src) = m.topic.strip_prefix(ipc_record::TOPIC_PREFIX) else {
+                return true;
+            };
+            if m.message_encoding != ipc_record::ENCODING || cfg.skip.iter().any(|s| s == src) {
+                return true;
+            }
+            let Some(ty) = IpcType::of_schema(m.schema) else {
+                return true;
+            };
+            let topic = cfg
+                .remap
+                .get(src)
+                .cloned()
+                .unwrap_or_else(|| src.to_owned());
+            tx.send(Feed::Item(Item {
+                topic,
+                ty,
+                log_time_ns: m.log_time_ns,
+                data: data.to_vec(),
+            }))
+            .is_ok()
+        });
+        let _ = tx.send(Feed::End(result.err().map(|e| e.to_string())));
+    })
+}
+
+/// A publisher of one replayed topic.
+enum Port {
+    Depth(SlicePublisher<DepthImage>),
+    Rgb(SlicePublisher<RgbImage>),
+    Instances(SlicePublisher<InstanceMask>),
+    Detections(SlicePublisher<Detections>),
+    Scan(SlicePublisher<LaserScan>),
+    Odometry(Publisher<Odometry>),
+    Task(Publisher<Task>),
+    MissionStatus(Publisher<MissionStatus>),
+    Clock(Publisher<ClockTick>),
+}
+
+/// Why one record was not published.
+#[derive(Debug, thiserror::Error)]
+enum PublishError {
+    #[error("damaged record: {0}")]
+    Decode(#[from] DecodeError),
+    #[error("{0}")]
+    Send(#[from] seeker_runtime::ports::SendError),
+}
+
+fn slice_port<M: SliceMessage>(rt: &Runtime, topic: &str) -> Result<SlicePublisher<M>, PortError> {
+    // The subscribers' QoS, so that whoever opens the topic first fixes the same one.
+    rt.slice_publisher::<M>(topic, qos_of(topic))
+}
+
+impl Port {
+    fn open(rt: &Runtime, topic: &str, ty: IpcType) -> Result<Self, PortError> {
+        let fixed_qos = if topic == topics::CLOCK {
+            topics::clock()
+        } else {
+            qos_of(topic)
+        };
+        Ok(match ty {
+            IpcType::Depth => Port::Depth(slice_port(rt, topic)?),
+            IpcType::Rgb => Port::Rgb(slice_port(rt, topic)?),
+            IpcType::Instances => Port::Instances(slice_port(rt, topic)?),
+            IpcType::Detections => Port::Detections(slice_port(rt, topic)?),
+            IpcType::Scan => Port::Scan(slice_port(rt, topic)?),
+            IpcType::Odometry => Port::Odometry(rt.publisher(topic, fixed_qos)?),
+            IpcType::Task => Port::Task(rt.publisher(topic, fixed_qos)?),
+            IpcType::MissionStatus => Port::MissionStatus(rt.publisher(topic, fixed_qos)?),
+            IpcType::Clock => Port::Clock(rt.publisher(topic, fixed_qos)?),
+        })
+    }
+
+    /// Publishes a record exactly as recorded (header, sequence number and stamp included), so
+    /// that joins by sequence (depth ↔ mask ↔ detections) and stamps hold as they did.
+    fn publish(&mut self, rec: &[u8]) -> Result<(), PublishError> {
+        use ipc_record::decode_fixed;
+        match self {
+            Port::Depth(p) => send_slice(p, rec),
+            Port::Rgb(p) => send_slice(p, rec),
+            Port::Instances(p) => send_slice(p, rec),
+            Port::Detections(p) => send_slice(p, rec),
+            Port::Scan(p) => send_slice(p, rec),
+            Port::Odometry(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
+            Port::Task(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
+            Port::MissionStatus(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
+            Port::Clock(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
+        }
+    }
+}
+
+fn send_slice<M: SliceMessage>(p: &mut SlicePublisher<M>, rec: &[u8]) -> Result<(), PublishError> {
+    let (h, payload) = ipc_record::decode_slice::<M>(rec)?;
+    p.send_unvalidated(h, &payload)?;
+    Ok(())
+}
+
+/// One decision as `decisions.jsonl` holds it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Decision {
+    pub stamp_ns: u64,
+    pub decision_id: u64,
+    pub kind: u32,
+    pub ref_id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub policy: String,
+    pub source: String,
+}
+
+impl From<&Waypoint> for Decision {
+    fn from(w: &Waypoint) -> Self {
+        Self {
+            stamp_ns: w.header.stamp_ns,
+            decision_id: w.decision_id,
+            kind: w.kind,
+            ref_id: w.ref_id,
+            x_m: w.x_m,
+            y_m: w.y_m,
+            policy: w.policy.as_str().to_owned(),
+            source: w.source.as_str().to_owned(),
+        }
+    }
+}
+
+/// Reads a `decisions.jsonl`; lines that do not parse are an error naming the line.
+pub fn read_decisions(path: &std::path::Path) -> Result<Vec<Decision>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            serde_json::from_str(l).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))
+        })
+        .collect()
+}
+
+/// The replay's state.
+struct Replay {
+    rx: Receiver<Feed>,
+    ports: HashMap<String, Port>,
+    speed: f64,
+    start: Option<Instant>,
+    t0_ns: Option<u64>,
+    last_ns: u64,
+    /// Wall time from the first to the last message published.
+    replay_wall: Duration,
+    /// A message read but not yet due.
+    pending: Option<Item>,
+    ended: Option<Instant>,
+    end_run: bool,
+    drain: Duration,
+    published: u64,
+    damaged: u64,
+    /// No recorded clock: ticks are synthesised from the messages' times.
+    synth_clock: Option<(Publisher<ClockTick>, u64)>,
+    decisions: Option<(std::fs::File, PathBuf)>,
+    last_decision: Option<u64>,
+    decisions_seen: u64,
+}
+
+impl Replay {
+    fn on_tick(&mut self, ctx: &mut Ctx) -> CallbackResult {
+        let start = *self.start.get_or_insert_with(Instant::now);
+        if let Some(at) = self.ended {
+            if self.end_run && at.elapsed() >= self.drain && !ctx.stopping() {
+                let span_s = self.last_ns.saturating_sub(self.t0_ns.unwrap_or(0)) as f64 / 1e9;
+                let wall_s = self.replay_wall.as_secs_f64();
+                info!(
+                    published = self.published,
+                    damaged = self.damaged,
+                    decisions = self.decisions_seen,
+                    recorded_s = span_s,
+                    wall_s,
+                    real_time_factor = span_s / wall_s.max(1e-9),
+                    "recording replayed"
+                );
+                ctx.end_run(0);
+            }
+            return Ok(());
+        }
+        let tick_start = Instant::now();
+        for _ in 0..BATCH {
+            if tick_start.elapsed() >= BATCH_TIME {
+                return Ok(());
+            }
+            let item = match self.pending.take() {
+                Some(i) => i,
+                None => match self.rx.try_recv() {
+                    Ok(Feed::Item(i)) => i,
+                    Ok(Feed::End(why)) => {
+                        if let Some(why) = why {
+                            warn!(why, "recording damaged; replayed up to the damage");
+                        }
+                        self.ended = Some(Instant::now());
+                        self.replay_wall = start.elapsed();
+                        return Ok(());
+                    }
+                    Err(TryRecvError::Empty) => return Ok(()),
+                    Err(TryRecvError::Disconnected) => {
+                        self.ended = Some(Instant::now());
+                        self.replay_wall = start.elapsed();
+                        return Ok(());
+                    }
+                },
+            };
+            let t0 = *self.t0_ns.get_or_insert(item.log_time_ns);
+            if self.speed > 0.0 {
+                let due_s = item.log_time_ns.saturating_sub(t0) as f64 / 1e9 / self.speed;
+                if due_s > start.elapsed().as_secs_f64() {
+                    self.pending = Some(item);
+                    return Ok(());
+                }
+            }
+            self.last_ns = self.last_ns.max(item.log_time_ns);
+            self.synth_tick(item.log_time_ns)?;
+            let Some(port) = self.ports.get_mut(&item.topic) else {
+                continue;
+            };
+            match port.publish(&item.data) {
+                Ok(()) => self.published += 1,
+                Err(PublishError::Decode(e)) => {
+                    self.damaged += 1;
+                    warn!(topic = item.topic, error = %e, "recorded message skipped");
+                }
+                Err(PublishError::Send(e)) => return Err(e.into()),
+            }
+        }
+        Ok(())
+    }
+
+    fn synth_tick(&mut self, t_ns: u64) -> CallbackResult {
+        if let Some((p, last)) = &mut self.synth_clock
+            && t_ns >= *last + SYNTH_CLOCK_NS
+        {
+            *last = t_ns;
+            p.send(ClockTick {
+                sim_time_ns: t_ns,
+                real_time_factor: self.speed,
+                ..ClockTick::default()
+            })?;
+        }
+        Ok(())
+    }
+
+    fn on_waypoint(&mut self, _ctx: &mut Ctx, w: &Waypoint) -> CallbackResult {
+        // The ranker repeats the decision in force; each decision is written once.
+        if self.last_decision == Some(w.decision_id) {
+            return Ok(());
+        }
+        self.last_decision = Some(w.decision_id);
+        self.decisions_seen += 1;
+        if let Some((f, path)) = &mut self.decisions {
+            let line = serde_json::to_string(&Decision::from(w)).map_err(std::io::Error::other)?;
+            if let Err(e) = writeln!(f, "{line}") {
+                warn!(error = %e, path = %path.display(), "decision not written");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Entry point of `seeker service replay`.
+pub fn main(args: ServiceArgs) -> ServiceResult {
+    let cfg: Config = load_config(args.config.as_deref(), &args.overrides)?;
+    if cfg.file.as_os_str().is_empty() {
+        return Err(ReplayError::NoFile.into());
+    }
+    if !(cfg.speed.is_finite() && cfg.speed >= 0.0) {
+        return Err(ReplayError::Speed(cfg.speed).into());
+    }
+    let channels = plan(&cfg)?;
+    info!(file = %cfg.file.display(), speed = cfg.speed, channels = channels.len(), "replaying");
+    // The replay is the run's clock: it never waits for `sys/clock` itself.
+    let mut opts = RuntimeOptions::new(&args.name, args.env.clone());
+    opts.clock = Some(ClockMode::Wall);
+    let rt = Runtime::new(opts)?;
+    let mut ports = HashMap::new();
+    for (topic, ty) in &channels {
+        ports.insert(topic.clone(), Port::open(&rt, topic, *ty)?);
+    }
+    let synth_clock = if ports.contains_key(topics::CLOCK) {
+        None
+    } else {
+        Some((rt.publisher(topics::CLOCK, topics::clock())?, 0))
+    };
+    let decisions = if cfg.decisions {
+        let dir = std::env::var_os(seeker_runtime::env::ENV_RUN_OUT)
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from("."));
+        let path = dir.join(DECISIONS_FILE);
+        match std::fs::File::create(&path) {
+            Ok(f) => Some((f, path)),
+            Err(e) => {
+                warn!(error = %e, path = %path.display(), "decisions will not be written");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let (tx, rx) = sync_channel(READ_AHEAD);
+    let reader = spawn_reader(&cfg, tx);
+    let mut state = Replay {
+        rx,
+        ports,
+        speed: cfg.speed,
+        start: None,
+        t0_ns: None,
+        last_ns: 0,
+        replay_wall: Duration::ZERO,
+        pending: None,
+        ended: None,
+        end_run: cfg.end_run_at_eof,
+        drain: Duration::from_millis(cfg.drain_ms),
+        published: 0,
+        damaged: 0,
+        synth_clock,
+        decisions,
+        last_decision: None,
+        decisions_seen: 0,
+    };
+    let mut exec = Executor::new();
+    exec.on_message(
+        rt.subscriber::<Waypoint>("decision/waypoint", Qos::default())?,
+        Replay::on_waypoint,
+    );
+    exec.every("replay", TICK, Replay::on_tick);
+    let reason = exec.run(rt, &mut state)?;
+    // Unblock and end the reader, which may be waiting on a full queue.
+    drop(state);
+    let _ = reader.join();
+    Ok(match reason {
+        StopReason::Failed(why) => StopReason::Failed(why),
+        other => other,
+    })
+}

@@ -1,0 +1,206 @@
+//! `seeker replay`: a recording of a short closed-loop episode, replayed into a fresh pipeline of
+//! real processes, drives the mapper and the ranker to decisions; damaged and unreplayable
+//! recordings get a clear answer.
+
+use std::process::Command;
+use std::time::Duration;
+
+mod harness;
+
+use harness::{SEEKER, TestRun};
+
+/// A short episode: simulator, ingest, mapper, a geometric ranker (no VLM), planner, recorder.
+const EPISODE: &str = r#"
+[services.sim]
+role = "sim"
+settings = { world = "generated:1", robot = "wheeled", speed = 2.0, max_episode_s = 8.0 }
+
+[services.sensor_ingest]
+role = "sensor_ingest"
+after = ["sim"]
+settings = { robot = "wheeled" }
+
+[services.bev_mapper]
+role = "bev_mapper"
+after = ["sensor_ingest"]
+
+[services.candidate_ranker]
+role = "candidate_ranker"
+after = ["bev_mapper"]
+settings = { policy = "nearest_frontier" }
+
+[services.local_planner]
+role = "local_planner"
+after = ["candidate_ranker"]
+
+[services.recorder]
+role = "recorder"
+after = ["local_planner"]
+settings = { name = "episode" }
+"#;
+
+fn replay(t: &TestRun, args: &[&str]) -> (i32, String) {
+    let out = Command::new(SEEKER)
+        .arg("replay")
+        .args(args)
+        .current_dir(&t.dir)
+        .env("SEEKER_LOG", "info")
+        .output()
+        .expect("run seeker replay");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
+
+/// The number after `key=` in the replay's summary line.
+fn logged(text: &str, key: &str) -> Option<u64> {
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.contains("recording replayed"))?;
+    let at = line.find(&format!("{key}="))? + key.len() + 1;
+    line[at..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
+}
+
+#[test]
+fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
+    let t = TestRun::new("itreplay");
+    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", EPISODE);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
+    let file = t.dir.join("out/recordings/episode.mcap");
+    let info = seeker_recorder::read::validate(&file).unwrap_or_else(|e| panic!("{e}"));
+    let recorded: u64 = info
+        .channels
+        .iter()
+        .filter(|c| {
+            c.topic.starts_with("replay/")
+                // The planner runs in the replay, so its recorded status is not published.
+                && c.topic != "replay/mission/status"
+        })
+        .map(|c| c.messages)
+        .sum();
+    for topic in [
+        "replay/sensor/depth",
+        "replay/sensor/scan",
+        "replay/sensor/odom",
+    ] {
+        let c = info.channels.iter().find(|c| c.topic == topic);
+        assert!(
+            c.is_some_and(|c| c.messages > 0),
+            "{topic}: {:?}",
+            info.channels
+        );
+    }
+    t.assert_nothing_left();
+
+    let (code, text) = replay(
+        &t,
+        &[
+            file.to_str().expect("utf-8 path"),
+            "--config",
+            "pipeline.toml",
+            "--services",
+            "bev_mapper,candidate_ranker,local_planner",
+            "--speed",
+            "4",
+            "--out",
+            "replayed",
+        ],
+    );
+    assert_eq!(code, 0, "{text}");
+    // Every replay record went out, none was damaged.
+    assert_eq!(logged(&text, "published"), Some(recorded), "{text}");
+    assert_eq!(logged(&text, "damaged"), Some(0), "{text}");
+    // The replayed map produced frontiers and the ranker decided on them.
+    let decisions =
+        seeker_recorder::replay::read_decisions(&t.dir.join("replayed/decisions.jsonl"))
+            .unwrap_or_else(|e| panic!("{e}"));
+    assert!(!decisions.is_empty(), "no decisions: {text}");
+    assert!(decisions.iter().all(|d| d.policy == "nearest_frontier"));
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(t.dir.join("replayed/report.json")).expect("report"),
+    )
+    .expect("report is JSON");
+    assert_eq!(report["run"]["exit_code"], 0, "{report}");
+    t.assert_nothing_left();
+
+    // A recording cut mid-file (a crash without recovery) replays up to the cut.
+    let bytes = std::fs::read(&file).expect("read recording");
+    let cut = t.dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).expect("write cut file");
+    let (code, text) = replay(
+        &t,
+        &[
+            cut.to_str().expect("utf-8 path"),
+            "--config",
+            "pipeline.toml",
+            "--services",
+            "bev_mapper",
+            "--speed",
+            "0",
+            "--out",
+            "cut",
+        ],
+    );
+    assert_eq!(code, 0, "{text}");
+    let published = logged(&text, "published").expect("summary line");
+    assert!(
+        published > 0 && published < recorded,
+        "{published} of {recorded}: {text}"
+    );
+    assert!(text.contains("replaying what can be read"), "{text}");
+    t.assert_nothing_left();
+}
+
+#[test]
+fn files_that_cannot_be_replayed_are_refused_with_the_reason() {
+    let t = TestRun::new("itreplaybad");
+    t.pipeline("max_duration_s = 20.0", "");
+    let junk = t.dir.join("junk.mcap");
+    std::fs::write(&junk, b"definitely not an mcap file").expect("write");
+    let (code, text) = replay(
+        &t,
+        &[junk.to_str().expect("utf-8"), "--config", "pipeline.toml"],
+    );
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("not an MCAP file"), "{text}");
+
+    // A valid recording without replay channels: refused before any process starts.
+    let rec_dir = t.dir.join("rec");
+    let services = format!(
+        r#"
+[services.talker]
+role = "fixture.talker"
+settings = {{ topic = "t/data", payload_bytes = 64, rate_hz = 50.0 }}
+
+[services.recorder]
+role = "recorder"
+after = ["talker"]
+settings = {{ out_dir = "{}", name = "plain", topics = ["sys/heartbeat"], replay_topics = [] }}
+"#,
+        rec_dir.display()
+    );
+    t.pipeline("max_duration_s = 2.0", &services);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(30)), 0, "{}", t.log());
+    let plain = rec_dir.join("plain.mcap");
+    t.pipeline(
+        "max_duration_s = 20.0",
+        "[services.idle]\nrole = \"fixture.listener\"\nsettings = { topic = \"t/none\" }\n",
+    );
+    let (code, text) = replay(
+        &t,
+        &[plain.to_str().expect("utf-8"), "--config", "pipeline.toml"],
+    );
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("no replay channels"), "{text}");
+    t.assert_nothing_left();
+}
