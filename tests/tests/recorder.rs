@@ -124,7 +124,7 @@ settings = { topic = "t/data", payload_bytes = 64, rate_hz = 50.0 }
 [services.recorder]
 role = "recorder"
 after = ["talker"]
-settings = { name = "run", topics = ["sys/heartbeat"] }
+settings = { name = "run", topics = ["sys/heartbeat"], replay_topics = [] }
 "#;
     t.pipeline("max_duration_s = 3.0", services);
     let mut run = t.run(&[]);

@@ -2,19 +2,17 @@
 //! rates (wheeled robot: 640×480 depth + RGB + detections at 10 Hz, 360-beam LiDAR at 3.35 Hz,
 //! odometry, ground truth and clock at 50 Hz, heartbeats of 3 services at 10 Hz, profiles at
 //! 1 Hz), as a share of one core (target ≤ 10 %). Encoding, zstd chunking, flushing and the file
-//! writes are measured on one thread with rendered camera frames; the zero-copy receive is not
+//! writes are measured on one thread, the byte-exact replay channels (`replay/<topic>`) included, with rendered camera frames; the zero-copy receive is not
 //! (one shared-memory hop per message, see `seeker bench ipc`).
 
 use std::time::{Duration, Instant};
 
 use ipc_types::{
-    CameraIntrinsics, ClockTick, DepthImage, Detection, Detections, Heartbeat, LaserScan, Name,
-    Odometry, PoseStamped, ProfileReport, RgbImage, service_state,
+    CameraIntrinsics, ClockTick, DepthImage, Detection, Detections, Heartbeat, InstanceMask,
+    LaserScan, Name, Odometry, PoseStamped, ProfileReport, RgbImage, service_state,
 };
-use seeker_recorder::channels::{channel_spec, kind_of};
-use seeker_recorder::config::DEFAULT_TOPICS;
-use seeker_recorder::encode;
 use seeker_recorder::writer::{Record, Recording, WriterOptions};
+use seeker_recorder::{encode, ipc_record};
 use seeker_runtime::procstat::self_usage;
 use seeker_runtime::robot;
 use seeker_sim::render::{self, CameraFrame, CameraModel};
@@ -105,16 +103,16 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         ..CameraIntrinsics::default()
     };
 
-    let topics: Vec<_> = DEFAULT_TOPICS
-        .iter()
-        .map(|t| channel_spec(t, kind_of(t).expect("default topics are known")))
-        .collect();
-    let idx = |t: &str| {
-        DEFAULT_TOPICS
-            .iter()
-            .position(|d| *d == t)
-            .expect("default topic")
-    };
+    // The channels the recorder opens on its defaults: viewer channels, then the replay channels.
+    let mut defaults = seeker_recorder::Config::default();
+    defaults.depth_decimation = opts.depth_decimation;
+    let resolved = defaults
+        .resolve(std::path::Path::new("<defaults>"))
+        .map_err(|e| e.to_string())?;
+    let (topics, _) = seeker_recorder::service::plan_channels(&resolved);
+    let names: Vec<String> = topics.iter().map(|c| c.topic.clone()).collect();
+    let idx = |t: &str| names.iter().position(|d| d == t).expect("default topic");
+    let rp = |t: &str| idx(&format!("{}{t}", ipc_record::TOPIC_PREFIX));
     let dir = std::env::temp_dir().join(format!("seeker-bench-record-{}", std::process::id()));
     let path = dir.join("bench.mcap");
     let wopts = WriterOptions::default();
@@ -122,6 +120,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
 
     let services = ["sim", "sensor_ingest", "recorder"];
     let (mut depth_ns, mut rgb_ns, mut flush_ns) = (Vec::new(), Vec::new(), Vec::new());
+    let mut replay_ns = Vec::new();
     let mut messages = 0u64;
     let mut raw_bytes = 0u64;
     let cpu0 = self_usage().cpu_time_ns;
@@ -160,6 +159,12 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             t,
             encode::odometry(&odom, "base").map_err(err)?,
         )?;
+        put(
+            &mut rec,
+            rp("sensor/odom"),
+            t,
+            ipc_record::encode_fixed(&odom),
+        )?;
         let truth = PoseStamped {
             header,
             ..PoseStamped::default()
@@ -180,6 +185,12 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             idx("sys/clock"),
             t,
             encode::clock(&tick).map_err(err)?,
+        )?;
+        put(
+            &mut rec,
+            rp("sys/clock"),
+            t,
+            ipc_record::encode_fixed(&tick),
         )?;
         if t.is_multiple_of(100_000_000) {
             let f = &frames[frame_no % frames.len()];
@@ -228,6 +239,40 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 t,
                 encode::detections(&dh, &dets).map_err(err)?,
             )?;
+            // The replay channels of the same frame: depth and mask decimated, RGB whole.
+            let s = Instant::now();
+            let dec = opts.depth_decimation;
+            put(
+                &mut rec,
+                rp("sensor/depth"),
+                t,
+                ipc_record::encode_depth(&d, &f.depth_m, dec).map_err(err)?,
+            )?;
+            put(
+                &mut rec,
+                rp("sensor/rgb"),
+                t,
+                ipc_record::encode_slice(&r, &f.rgb).map_err(err)?,
+            )?;
+            let mask = InstanceMask {
+                header,
+                image_seq: frame_no as u64,
+                width: w,
+                height: h,
+            };
+            put(
+                &mut rec,
+                rp("sensor/instances"),
+                t,
+                ipc_record::encode_instances(&mask, &f.instances, dec).map_err(err)?,
+            )?;
+            put(
+                &mut rec,
+                rp("sensor/detections"),
+                t,
+                ipc_record::encode_slice(&dh, &dets).map_err(err)?,
+            )?;
+            replay_ns.push(s.elapsed().as_nanos() as u64);
             for s in services {
                 let hb = Heartbeat {
                     header,
@@ -258,6 +303,12 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 idx("sensor/scan"),
                 t,
                 encode::scan(&sh, &ranges).map_err(err)?,
+            )?;
+            put(
+                &mut rec,
+                rp("sensor/scan"),
+                t,
+                ipc_record::encode_slice(&sh, &ranges).map_err(err)?,
             )?;
         }
         if t.is_multiple_of(1_000_000_000) {
@@ -306,6 +357,11 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 None,
             ),
             summarize(&format!("rgb {w}x{h} encode+write"), &rgb_ns, None),
+            summarize(
+                "replay records of one camera frame (depth, rgb, mask, detections)",
+                &replay_ns,
+                None,
+            ),
             summarize("flush (zstd chunk + write)", &flush_ns, Some(cpu_pct)),
         ],
         ratios: vec![
