@@ -41,6 +41,9 @@ pub mod control_command {
     pub const SHUTDOWN: u32 = 1;
     /// Service → orchestrator: the mission is over; end the run with exit code [`super::Control::arg`].
     pub const END_RUN: u32 = 2;
+    /// Service → clock source on `sys/sync` (lock-step clock): the tick at run time
+    /// [`super::Control::arg`] ns addressed to [`super::Control::target`] is fully handled.
+    pub const STEP_DONE: u32 = 3;
 }
 
 /// A control request on `sys/control`.

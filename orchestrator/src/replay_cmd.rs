@@ -34,6 +34,11 @@ pub struct ReplayArgs {
     /// `--repeat`). Default: `replay-<recording name>`.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Lock-step clock: each tick is handed to the services one after another (pipeline order),
+    /// each reading its inputs and firing its timers only then, so a replay repeats exactly what
+    /// the services saw, at the cost of speed.
+    #[arg(long)]
+    pub lockstep: bool,
     /// Replay this many times and compare the decisions (exit code 4 when they differ).
     #[arg(long, default_value_t = 1)]
     pub repeat: u32,
@@ -86,6 +91,7 @@ pub fn replay_pipeline(
     speed: f64,
     services: &[String],
     remap: &[(String, String)],
+    lockstep: bool,
 ) -> Result<(), String> {
     let names: Vec<String> = pipeline.services.iter().map(|(n, _)| n.clone()).collect();
     for s in services {
@@ -132,6 +138,13 @@ pub fn replay_pipeline(
         map.insert(from.clone(), Value::String(to.clone()));
     }
     settings.insert("remap".into(), Value::Table(map));
+    if lockstep {
+        pipeline.run.clock = seeker_runtime::ClockMode::Lockstep;
+        settings.insert(
+            "lockstep".into(),
+            Value::Array(kept.iter().cloned().map(Value::String).collect()),
+        );
+    }
     pipeline.services.push((
         "replay".into(),
         ServiceSpec {
@@ -276,6 +289,7 @@ pub fn run(args: ReplayArgs) -> i32 {
             args.speed,
             &args.services,
             &remap,
+            args.lockstep,
         ) {
             eprintln!("seeker replay: {e}");
             return 2;
@@ -388,7 +402,8 @@ mod tests {
     #[test]
     fn the_replay_pipeline_drops_what_the_recording_replaces() {
         let mut p = Pipeline::load(None, &[]).unwrap();
-        replay_pipeline(&mut p, Path::new("r.mcap"), 2.0, &[], &[]).unwrap();
+        replay_pipeline(&mut p, Path::new("r.mcap"), 2.0, &[], &[], true).unwrap();
+        assert_eq!(p.run.clock, seeker_runtime::ClockMode::Lockstep);
         let roles: Vec<&str> = p.services.iter().map(|(_, s)| s.role.as_str()).collect();
         for gone in REPLACED_ROLES {
             assert!(!roles.contains(gone), "{roles:?}");
@@ -409,8 +424,15 @@ mod tests {
     #[test]
     fn an_unknown_service_is_refused_by_name() {
         let mut p = Pipeline::load(None, &[]).unwrap();
-        let e =
-            replay_pipeline(&mut p, Path::new("r.mcap"), 1.0, &["nope".into()], &[]).unwrap_err();
+        let e = replay_pipeline(
+            &mut p,
+            Path::new("r.mcap"),
+            1.0,
+            &["nope".into()],
+            &[],
+            false,
+        )
+        .unwrap_err();
         assert!(e.contains("nope"), "{e}");
     }
 }

@@ -1,6 +1,6 @@
 //! `seeker replay`: a recording of a short closed-loop episode, replayed into a fresh pipeline of
-//! real processes, drives the mapper and the ranker to decisions; damaged and unreplayable
-//! recordings get a clear answer.
+//! real processes, drives the mapper and the ranker to decisions, the same decisions on every
+//! replay under the lock-step clock; damaged and unreplayable recordings get a clear answer.
 
 use std::process::Command;
 use std::time::Duration;
@@ -130,6 +130,36 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     )
     .expect("report is JSON");
     assert_eq!(report["run"]["exit_code"], 0, "{report}");
+    t.assert_nothing_left();
+
+    // Under the lock-step clock two replays take the very same decisions.
+    let (code, text) = replay(
+        &t,
+        &[
+            file.to_str().expect("utf-8 path"),
+            "--config",
+            "pipeline.toml",
+            "--services",
+            "bev_mapper,candidate_ranker,local_planner",
+            "--speed",
+            "0",
+            "--lockstep",
+            "--repeat",
+            "2",
+            "--out",
+            "lockstep",
+        ],
+    );
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("2 replays took the same"), "{text}");
+    assert_eq!(logged(&text, "step_timeouts"), Some(0), "{text}");
+    let a = seeker_recorder::replay::read_decisions(&t.dir.join("lockstep/1/decisions.jsonl"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let b = seeker_recorder::replay::read_decisions(&t.dir.join("lockstep/2/decisions.jsonl"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(!a.is_empty(), "{text}");
+    // Stamps too: each decision was taken at the same run-clock instant.
+    assert_eq!(a, b);
     t.assert_nothing_left();
 
     // A recording cut mid-file (a crash without recovery) replays up to the cut.

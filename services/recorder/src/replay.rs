@@ -16,10 +16,10 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
 use std::time::{Duration, Instant};
 
 use ipc_types::{
-    ClockTick, DepthImage, Detections, InstanceMask, LaserScan, MissionStatus, Odometry, RgbImage,
-    SliceMessage, Task, Waypoint,
+    ClockTick, Control, DepthImage, Detections, InstanceMask, LaserScan, MissionStatus, Name,
+    Odometry, RgbImage, SliceMessage, Task, Waypoint, control_command,
 };
-use seeker_runtime::ports::{PortError, Publisher, SlicePublisher};
+use seeker_runtime::ports::{PortError, Publisher, SlicePublisher, Subscriber};
 use seeker_runtime::{
     CallbackResult, ClockMode, Ctx, Executor, Qos, Runtime, RuntimeOptions, ServiceArgs,
     ServiceResult, StopReason, load_config, topics,
@@ -49,6 +49,11 @@ pub struct Config {
     pub drain_ms: u64,
     /// Write `decisions.jsonl`.
     pub decisions: bool,
+    /// Services to step one after another under the lock-step clock (`run.clock = "lockstep"`),
+    /// in pipeline order; empty: every tick goes to every service at once.
+    pub lockstep: Vec<String>,
+    /// Lock-step: how long to wait for a service's acknowledgement before going on without it.
+    pub step_timeout_ms: u64,
 }
 
 impl Default for Config {
@@ -61,6 +66,8 @@ impl Default for Config {
             end_run_at_eof: true,
             drain_ms: 1_000,
             decisions: true,
+            lockstep: Vec::new(),
+            step_timeout_ms: 2_000,
         }
     }
 }
@@ -325,8 +332,16 @@ struct Replay {
     drain: Duration,
     published: u64,
     damaged: u64,
-    /// No recorded clock: ticks are synthesised from the messages' times.
-    synth_clock: Option<(Publisher<ClockTick>, u64)>,
+    /// The run's clock.
+    clock: Publisher<ClockTick>,
+    /// True when the recording has no clock: ticks are synthesised from the messages' times.
+    synth_clock: bool,
+    last_tick_ns: u64,
+    /// Lock-step: the services in order, their acknowledgements, and steps they missed.
+    lockstep: Vec<String>,
+    sync: Option<Subscriber<Control>>,
+    step_timeout: Duration,
+    step_timeouts: u64,
     decisions: Option<(std::fs::File, PathBuf)>,
     last_decision: Option<u64>,
     decisions_seen: u64,
@@ -343,6 +358,7 @@ impl Replay {
                     published = self.published,
                     damaged = self.damaged,
                     decisions = self.decisions_seen,
+                    step_timeouts = self.step_timeouts,
                     recorded_s = span_s,
                     wall_s,
                     real_time_factor = span_s / wall_s.max(1e-9),
@@ -386,7 +402,19 @@ impl Replay {
                 }
             }
             self.last_ns = self.last_ns.max(item.log_time_ns);
-            self.synth_tick(item.log_time_ns)?;
+            if item.ty == IpcType::Clock {
+                match ipc_record::decode_fixed::<ClockTick>(&item.data) {
+                    Ok(tick) => self.tick(Some(tick), tick.sim_time_ns)?,
+                    Err(e) => {
+                        self.damaged += 1;
+                        warn!(error = %e, "recorded clock tick skipped");
+                    }
+                }
+                continue;
+            }
+            if self.synth_clock && item.log_time_ns >= self.last_tick_ns + SYNTH_CLOCK_NS {
+                self.tick(None, item.log_time_ns)?;
+            }
             let Some(port) = self.ports.get_mut(&item.topic) else {
                 continue;
             };
@@ -402,17 +430,48 @@ impl Replay {
         Ok(())
     }
 
-    fn synth_tick(&mut self, t_ns: u64) -> CallbackResult {
-        if let Some((p, last)) = &mut self.synth_clock
-            && t_ns >= *last + SYNTH_CLOCK_NS
-        {
-            *last = t_ns;
-            p.send(ClockTick {
-                sim_time_ns: t_ns,
-                real_time_factor: self.speed,
-                ..ClockTick::default()
-            })?;
+    /// Advances the run's clock to `t_ns`: the recorded tick as it was (or a synthesised one),
+    /// or, under the lock-step clock, the tick handed to each service in turn, each step waited
+    /// for until the service acknowledges it.
+    fn tick(&mut self, recorded: Option<ClockTick>, t_ns: u64) -> CallbackResult {
+        self.last_tick_ns = t_ns;
+        let tick = recorded.unwrap_or(ClockTick {
+            sim_time_ns: t_ns,
+            real_time_factor: self.speed,
+            ..ClockTick::default()
+        });
+        let Some(sync) = &self.sync else {
+            self.clock.send_unvalidated(tick)?;
+            self.published += 1;
+            return Ok(());
+        };
+        for service in &self.lockstep {
+            let mut addressed = tick;
+            addressed.header.frame_id = Name::new(service);
+            self.clock.send(addressed)?;
+            let deadline = Instant::now() + self.step_timeout;
+            'wait: loop {
+                while let Ok(Some(ack)) = sync.receive() {
+                    if ack.command == control_command::STEP_DONE
+                        && ack.target.as_str() == service
+                        && ack.arg as u64 >= t_ns
+                    {
+                        break 'wait;
+                    }
+                }
+                if Instant::now() >= deadline {
+                    self.step_timeouts += 1;
+                    warn!(
+                        service,
+                        t_s = t_ns as f64 / 1e9,
+                        "no step acknowledgement; going on"
+                    );
+                    break;
+                }
+                std::thread::sleep(Duration::from_micros(50));
+            }
         }
+        self.published += 1;
         Ok(())
     }
 
@@ -450,12 +509,17 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     let rt = Runtime::new(opts)?;
     let mut ports = HashMap::new();
     for (topic, ty) in &channels {
-        ports.insert(topic.clone(), Port::open(&rt, topic, *ty)?);
+        if *ty != IpcType::Clock {
+            ports.insert(topic.clone(), Port::open(&rt, topic, *ty)?);
+        }
     }
-    let synth_clock = if ports.contains_key(topics::CLOCK) {
+    let synth_clock = !channels.iter().any(|(_, ty)| *ty == IpcType::Clock);
+    let clock = rt.publisher(topics::CLOCK, topics::clock())?;
+    let sync = if cfg.lockstep.is_empty() {
         None
     } else {
-        Some((rt.publisher(topics::CLOCK, topics::clock())?, 0))
+        info!(services = ?cfg.lockstep, "lock-step clock");
+        Some(rt.subscriber::<Control>(topics::SYNC, topics::many_to_many())?)
     };
     let decisions = if cfg.decisions {
         let dir = std::env::var_os(seeker_runtime::env::ENV_RUN_OUT)
@@ -488,7 +552,13 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         drain: Duration::from_millis(cfg.drain_ms),
         published: 0,
         damaged: 0,
+        clock,
         synth_clock,
+        last_tick_ns: 0,
+        lockstep: cfg.lockstep.clone(),
+        sync,
+        step_timeout: Duration::from_millis(cfg.step_timeout_ms),
+        step_timeouts: 0,
         decisions,
         last_decision: None,
         decisions_seen: 0,

@@ -23,6 +23,10 @@ pub enum ClockMode {
     Wall,
     /// The simulator's `sys/clock` topic (may run faster than real time).
     Sim,
+    /// `sys/clock`, stepped (repeatable replays): a service reads its inputs only when a tick
+    /// addressed to it (`frame_id` = its name) arrives, then fires its timers and acknowledges the
+    /// step on `sys/sync`; the clock source hands each tick to the services one after another.
+    Lockstep,
 }
 
 /// The run's shared-memory namespace: every process of one run uses the same prefix and root path,
@@ -48,7 +52,7 @@ pub enum EnvError {
     #[error("invalid iceoryx2 root path {0:?}: must be absolute and shorter than 80 bytes")]
     InvalidRoot(PathBuf),
     /// `SEEKER_CLOCK` has a value other than `wall` or `sim`.
-    #[error("invalid {ENV_CLOCK}={0:?}: expected `wall` or `sim`")]
+    #[error("invalid {ENV_CLOCK}={0:?}: expected `wall`, `sim` or `lockstep`")]
     InvalidClock(String),
 }
 
@@ -72,6 +76,7 @@ impl RunEnv {
         env.clock = match std::env::var(ENV_CLOCK).as_deref() {
             Err(_) | Ok("wall") => ClockMode::Wall,
             Ok("sim") => ClockMode::Sim,
+            Ok("lockstep") => ClockMode::Lockstep,
             Ok(other) => return Err(EnvError::InvalidClock(other.to_owned())),
         };
         Ok(env)
@@ -82,6 +87,7 @@ impl RunEnv {
         let clock = match self.clock {
             ClockMode::Wall => "wall",
             ClockMode::Sim => "sim",
+            ClockMode::Lockstep => "lockstep",
         };
         [
             (ENV_PREFIX, self.prefix.clone()),

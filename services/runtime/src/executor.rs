@@ -191,6 +191,9 @@ pub struct Runtime {
     clock: Option<Subscriber<ClockTick>>,
     /// Faults to inject (`sys/fault`), read with the heartbeat.
     faults: Subscriber<FaultCommand>,
+    /// Lock-step clock: the acknowledgement publisher, and the addressed tick not yet handled.
+    sync: Option<Publisher<Control>>,
+    step_due: Option<u64>,
 }
 
 impl Runtime {
@@ -218,10 +221,18 @@ impl Runtime {
         let mode = opts.clock.unwrap_or(opts.env.clock);
         let (clock, clock_sub) = match mode {
             ClockMode::Wall => (Clock::Wall, None),
-            ClockMode::Sim => (
+            ClockMode::Sim | ClockMode::Lockstep => (
                 Clock::Sim { latest_ns: 0 },
                 Some(Subscriber::create(&node, topics::CLOCK, topics::clock())?),
             ),
+        };
+        let sync = match mode {
+            ClockMode::Lockstep => Some(Publisher::create(
+                &node,
+                topics::SYNC,
+                topics::many_to_many(),
+            )?),
+            _ => None,
         };
         let ctx = Ctx {
             service: opts.name.clone(),
@@ -243,7 +254,31 @@ impl Runtime {
             control,
             clock: clock_sub,
             faults,
+            sync,
+            step_due: None,
         })
+    }
+
+    /// True under the lock-step clock.
+    fn lockstep(&self) -> bool {
+        self.sync.is_some()
+    }
+
+    /// Lock-step clock: tells the clock source the tick at `t_ns` is handled (inputs read,
+    /// timers fired, outputs sent).
+    fn send_step_done(&mut self, t_ns: u64) {
+        let msg = Control {
+            header: self.ctx.header("none"),
+            command: control_command::STEP_DONE,
+            target: Name::new(&self.ctx.service),
+            arg: t_ns as i64,
+            ..Control::default()
+        };
+        if let Some(p) = &mut self.sync
+            && let Err(e) = p.send(msg)
+        {
+            warn!(error = %e, "step acknowledgement not sent");
+        }
     }
 
     /// The iceoryx2 node, to create the service's own ports.
@@ -318,10 +353,20 @@ impl Runtime {
         crate::faults::expire(now);
     }
 
-    /// Takes every clock tick that arrived (simulated clock only).
+    /// Takes every clock tick that arrived (simulated clock only). Under the lock-step clock only
+    /// ticks addressed to this service (or to every service: empty `frame_id`) count, and the
+    /// newest becomes the step to handle.
     fn refresh_clock(&mut self) {
         if let Some(sub) = &self.clock {
+            let lockstep = self.sync.is_some();
             while let Ok(Some(tick)) = sub.receive() {
+                if lockstep {
+                    let to = tick.header.frame_id.as_str();
+                    if !(to.is_empty() || to == self.ctx.service) {
+                        continue;
+                    }
+                    self.step_due = Some(tick.sim_time_ns.max(self.step_due.unwrap_or(0)));
+                }
                 self.ctx.clock.observe_tick(tick.sim_time_ns);
             }
         }
@@ -691,8 +736,12 @@ impl<S: 'static> Executor<S> {
                 timers_armed = true;
             }
 
-            // Low-latency inputs whose next message is due: poll instead of sleeping.
+            // Low-latency inputs whose next message is due: poll instead of sleeping (not under
+            // the lock-step clock, where inputs are read on steps only).
             for (i, input) in inputs.iter_mut().enumerate() {
+                if rt.lockstep() {
+                    break;
+                }
                 let (Some(from), WaitMode::LowLatency { max_spin, .. }) =
                     (input.spin_from(), input.mode)
                 else {
@@ -792,19 +841,36 @@ impl<S: 'static> Executor<S> {
                 let _ = l.try_wait(|_| {});
             }
             let woke = Instant::now();
-            for &i in &fired {
-                let _ = listeners[i].try_wait(|_| {});
-                // Catch up with the simulator's clock before every input: while an earlier
-                // callback ran, the simulator may have stepped and published data stamped at
-                // its new time; judged against the old time that data would look like the future.
-                rt.refresh_clock();
-                let n = (inputs[i].drain)(state, &mut rt.ctx, &mut profiler);
-                if n > 0 {
-                    inputs[i].note_arrival(woke);
+            let mut step = None;
+            if rt.lockstep() {
+                // Inputs wait in their queues for the next step addressed to this service; then
+                // every input is read in registration order, so what a step sees does not depend
+                // on when messages arrived within it.
+                for &i in &fired {
+                    let _ = listeners[i].try_wait(|_| {});
                 }
+                rt.refresh_clock();
+                step = rt.step_due.take();
+                if step.is_some() {
+                    for input in inputs.iter_mut() {
+                        (input.drain)(state, &mut rt.ctx, &mut profiler);
+                    }
+                }
+            } else {
+                for &i in &fired {
+                    let _ = listeners[i].try_wait(|_| {});
+                    // Catch up with the simulator's clock before every input: while an earlier
+                    // callback ran, the simulator may have stepped and published data stamped at
+                    // its new time; judged against the old time that data would look like the
+                    // future.
+                    rt.refresh_clock();
+                    let n = (inputs[i].drain)(state, &mut rt.ctx, &mut profiler);
+                    if n > 0 {
+                        inputs[i].note_arrival(woke);
+                    }
+                }
+                rt.refresh_clock();
             }
-
-            rt.refresh_clock();
             if timers_armed && rt.ctx.stop.is_none() {
                 let now_ns = rt.ctx.now_ns();
                 for t in &mut timers {
@@ -817,6 +883,9 @@ impl<S: 'static> Executor<S> {
                         t.next_ns += (missed + 1) * t.period_ns;
                     }
                 }
+            }
+            if let Some(t) = step {
+                rt.send_step_done(t);
             }
 
             let now = Instant::now();

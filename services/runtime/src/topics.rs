@@ -20,6 +20,8 @@ pub const LOG: &str = "sys/log";
 
 /// Faults to inject (`FaultCommand`, orchestrator → services; see [`crate::faults`]).
 pub const FAULT: &str = "sys/fault";
+/// Step acknowledgements of the lock-step clock (`Control`, `STEP_DONE`): services → replay.
+pub const SYNC: &str = "sys/sync";
 
 /// Most processes in one run (services plus orchestrator and tools).
 pub const MAX_PROCESSES: usize = 48;
