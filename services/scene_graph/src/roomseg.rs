@@ -6,8 +6,12 @@
 //! ([`seeker_sim::world::segment::segment_rooms`]): dilating walls by r is thresholding the
 //! distance transform at r, so one Euclidean distance transform serves every dilation step. This
 //! module adapts grids to it and keeps one config for the live graph and the benchmark.
+//!
+//! Only the window around the free cells ([`FreeWindow`]) is copied out and segmented: a full map
+//! is mostly walls and unknown space around the building, and nothing outside the window can
+//! change a label (see [`segment_plan`]).
 
-use seeker_sim::world::segment::{SegmentConfig, segment_rooms};
+use seeker_sim::world::segment::{FreeWindow, SegmentConfig, segment_rooms};
 use seeker_sim::world::{Cell, FloorPlan};
 
 /// The segmentation parameters: one set for the live graph and the benchmark.
@@ -75,20 +79,20 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) 
         blob.clear();
         while let Some(i) = stack.pop() {
             blob.push(i);
-            let (c, r) = ((i % w) as i64, (i / w) as i64);
-            for dr in -1..=1 {
-                for dc in -1..=1 {
-                    let (cc, rr) = (c + dc, r + dr);
-                    if cc < 0 || rr < 0 || cc >= w as i64 || rr >= h as i64 {
-                        continue;
-                    }
-                    let j = rr as usize * w + cc as usize;
+            let (c, r) = (i % w, i / w);
+            for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+                for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                    let j = rr * w + cc;
                     if !seen[j] && plan.cells[j] == Cell::Occupied {
                         seen[j] = true;
                         stack.push(j);
                     }
                 }
             }
+        }
+        // Walls: too large to be clutter, whatever their shape.
+        if blob.len() > max_cells {
+            continue;
         }
         // Blobs touching unknown space may be walls seen only in part; keep them.
         let touches_unknown = blob.iter().any(|&i| {
@@ -104,7 +108,7 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) 
             hi - lo + 1
         };
         let long = span(&|i| i % w).max(span(&|i| i / w));
-        if blob.len() <= max_cells && long <= max_len_cells && !touches_unknown {
+        if long <= max_len_cells && !touches_unknown {
             for &i in &blob {
                 plan.cells[i] = Cell::Free;
             }
@@ -124,17 +128,53 @@ pub struct Segmentation {
 }
 
 /// Segments `plan` with `cfg`.
+///
+/// Only the window around the free cells is copied out (cells past the plan's edge unknown, as
+/// [`FloorPlan::get`] has them), and the labels are the same as over the whole plan: a blob can
+/// only be clutter when every cell around it is free (an unknown neighbour or the plan's edge keeps
+/// it), so clutter lies inside the free cells' bounding box, and a blob reaching the window's ring
+/// is kept there too, as it touches the unknown space past the window. The segmentation proper is
+/// exact over a window ([`segment_rooms`]).
 pub fn segment_plan(plan: &FloorPlan, cfg: &RoomSegConfig) -> Segmentation {
-    let cell_m2 = plan.resolution_m * plan.resolution_m;
-    let max_clutter = (cfg.clutter_max_area_m2.max(0.0) / cell_m2) as usize;
-    let pwr = if max_clutter > 0 {
-        let mut p = plan.clone();
-        let max_len = (cfg.clutter_max_length_m.max(0.0) / plan.resolution_m) as usize;
-        remove_clutter(&mut p, max_clutter, max_len);
-        segment_rooms(&p, &cfg.segment())
-    } else {
-        segment_rooms(plan, &cfg.segment())
+    let window = FreeWindow::of(plan.width, plan.height, |i| plan.cells[i] == Cell::Free);
+    segment_window(
+        plan.width,
+        plan.height,
+        plan.resolution_m,
+        window,
+        |c, r| plan.get(c, r),
+        cfg,
+    )
+}
+
+/// Segments the `window` (if any free cell) of a `width × height` grid given cell by cell as
+/// `cell(col, row)`.
+fn segment_window(
+    width: usize,
+    height: usize,
+    resolution_m: f64,
+    window: Option<FreeWindow>,
+    cell: impl Fn(i64, i64) -> Cell,
+    cfg: &RoomSegConfig,
+) -> Segmentation {
+    let mut labels = vec![0u16; width * height];
+    let Some(win) = window else {
+        return Segmentation {
+            width,
+            height,
+            labels,
+            count: 0,
+            doors: Vec::new(),
+        };
     };
+    let mut crop = FloorPlan::new(win.width, win.height, resolution_m, Cell::Unknown);
+    crop.cells = win.cells(cell);
+    let cell_m2 = resolution_m * resolution_m;
+    let max_clutter = (cfg.clutter_max_area_m2.max(0.0) / cell_m2) as usize;
+    let max_len = (cfg.clutter_max_length_m.max(0.0) / resolution_m) as usize;
+    remove_clutter(&mut crop, max_clutter, max_len);
+    let pwr = segment_rooms(&crop, &cfg.segment());
+    win.scatter(&pwr.rooms.labels, width, &mut labels);
     let mut doors: Vec<(u16, u16)> = pwr
         .doors
         .iter()
@@ -144,9 +184,9 @@ pub fn segment_plan(plan: &FloorPlan, cfg: &RoomSegConfig) -> Segmentation {
     doors.sort_unstable();
     doors.dedup();
     Segmentation {
-        width: plan.width,
-        height: plan.height,
-        labels: pwr.rooms.labels,
+        width,
+        height,
+        labels,
         count: pwr.rooms.count,
         doors,
     }
@@ -160,11 +200,15 @@ pub fn segment_cells(
     cell: impl Fn(usize) -> Cell,
     cfg: &RoomSegConfig,
 ) -> Segmentation {
-    let mut plan = FloorPlan::new(width, height, resolution_m, Cell::Unknown);
-    for (i, c) in plan.cells.iter_mut().enumerate() {
-        *c = cell(i);
-    }
-    segment_plan(&plan, cfg)
+    let window = FreeWindow::of(width, height, |i| cell(i) == Cell::Free);
+    let at = |c: i64, r: i64| {
+        if c < 0 || r < 0 || c as usize >= width || r as usize >= height {
+            Cell::Unknown
+        } else {
+            cell(r as usize * width + c as usize)
+        }
+    };
+    segment_window(width, height, resolution_m, window, at, cfg)
 }
 
 #[cfg(test)]
@@ -201,6 +245,45 @@ mod tests {
         let right = s.labels[(h / 2) * w + 3 * w / 4];
         assert!(left != 0 && right != 0 && left != right);
         assert_eq!(s.labels[0], 0, "walls carry no room");
+    }
+
+    #[test]
+    fn a_building_amid_walls_and_unknown_space_segments_as_on_its_own() {
+        let (w, h, mut cells) = two_rooms(0.05);
+        // A cabinet (clutter) and a pillar touching the outer wall (not clutter).
+        for row in (h / 2 - 15)..(h / 2 + 15) {
+            for col in (w / 4 - 5)..(w / 4 + 5) {
+                cells[row * w + col] = Cell::Occupied;
+            }
+        }
+        for row in 2..6 {
+            cells[row * w + 3 * w / 4] = Cell::Occupied;
+        }
+        let cfg = RoomSegConfig::default();
+        let alone = segment_cells(w, h, 0.05, |i| cells[i], &cfg);
+        let (bw, bh, dc, dr) = (w + 300, h + 200, 120, 50);
+        let big = |i: usize| {
+            let (c, r) = (i % bw, i / bw);
+            if (dc..dc + w).contains(&c) && (dr..dr + h).contains(&r) {
+                cells[(r - dr) * w + c - dc]
+            } else if c < dc {
+                Cell::Occupied
+            } else {
+                Cell::Unknown
+            }
+        };
+        let amid = segment_cells(bw, bh, 0.05, big, &cfg);
+        assert_eq!((amid.count, &amid.doors), (alone.count, &alone.doors));
+        for (i, &l) in amid.labels.iter().enumerate() {
+            let (c, r) = (i % bw, i / bw);
+            let inside = (dc..dc + w).contains(&c) && (dr..dr + h).contains(&r);
+            let expected = if inside {
+                alone.labels[(r - dr) * w + c - dc]
+            } else {
+                0
+            };
+            assert_eq!(l, expected, "({c}, {r})");
+        }
     }
 
     #[test]

@@ -17,7 +17,7 @@
 //! Every free cell a room reaches carries its label, doorway cells included. Deterministic: the
 //! same plan and config always give the same labels, in raster order from row 0.
 
-use std::collections::{BTreeMap, BTreeSet, HashSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 
 use super::floorplan::{Cell, Door, FloorPlan, PlanWithRooms, RoomMap};
 
@@ -50,61 +50,23 @@ impl Default for SegmentConfig {
 }
 
 /// Splits the plan's free space into rooms and finds the doors between them.
+///
+/// Only the window around the free cells is worked on ([`FreeWindow`]): labels, distances and
+/// doors are the same as over the whole plan, but a plan that is mostly wall or unknown (a robot
+/// map with the building in the middle) costs what its building costs.
 pub fn segment_rooms(plan: &FloorPlan, cfg: &SegmentConfig) -> PlanWithRooms {
     let (w, h) = (plan.width, plan.height);
-    let free: Vec<bool> = plan.cells.iter().map(|c| *c == Cell::Free).collect();
-    let cell_m2 = plan.resolution_m * plan.resolution_m;
-
-    let sq_dist = squared_distance_to_walls(&free, w, h);
-    let min_core_cells = (MIN_CORE_AREA_M2 / cell_m2).ceil() as usize;
-    let mut best: Option<(usize, f64, Vec<u32>)> = None;
-    for door_width_m in door_widths(cfg) {
-        let radius_cells = door_width_m / 2.0 / plan.resolution_m;
-        let core_sq = radius_cells * radius_cells;
-        let core: Vec<bool> = sq_dist.iter().map(|&d| d > core_sq).collect();
-        let (mut labels, count) = label_components(&core, w, h, false);
-        let mut size = vec![0usize; count as usize + 1];
-        for &l in &labels {
-            size[l as usize] += 1;
-        }
-        for l in labels.iter_mut() {
-            if size[*l as usize] < min_core_cells {
-                *l = 0;
-            }
-        }
-        let rooms = size[1..].iter().filter(|&&s| s >= min_core_cells).count();
-        if best.as_ref().is_none_or(|(n, _, _)| rooms > *n) {
-            best = Some((rooms, door_width_m, labels));
-        }
+    let mut labels = vec![0u16; w * h];
+    let (mut count, mut doors, mut door_width_m) = (0, Vec::new(), 0.0);
+    if let Some(win) = FreeWindow::of(w, h, |i| plan.cells[i] == Cell::Free) {
+        let free = win.cells(|c, r| plan.get(c, r) == Cell::Free);
+        let seg = segment_free(&free, win.width, win.height, plan.resolution_m, cfg);
+        count = seg.count;
+        door_width_m = seg.door_width_m;
+        let room_labels: Vec<u16> = seg.labels.iter().map(|&l| l as u16).collect();
+        win.scatter(&room_labels, w, &mut labels);
+        doors = doors_between_rooms(plan, &seg.labels, win.width, win.height, win.offset());
     }
-    let (_, door_width_m, mut labels) = best.unwrap_or_else(|| (0, 0.0, vec![0; w * h]));
-    let core_count = relabel_compact(&mut labels) as u32;
-
-    grow_labels(&mut labels, &free, w, h);
-
-    // Free areas no core reached (narrow corridors, alcoves) become rooms of their own.
-    let unreached: Vec<bool> = free
-        .iter()
-        .zip(&labels)
-        .map(|(&f, &l)| f && l == 0)
-        .collect();
-    let (extra, _) = label_components(&unreached, w, h, false);
-    for (l, e) in labels.iter_mut().zip(&extra) {
-        if *e != 0 {
-            *l = core_count + e;
-        }
-    }
-
-    merge_small_rooms(&mut labels, w, h, cfg.min_room_area_m2 / cell_m2);
-    let count = relabel_compact(&mut labels);
-
-    let rooms = RoomMap {
-        width: w,
-        height: h,
-        labels: labels.iter().map(|&l| l as u16).collect(),
-        count: count as u16,
-    };
-    let doors = doors_between_rooms(plan, &rooms);
     tracing::debug!(
         rooms = count,
         doors = doors.len(),
@@ -113,10 +75,262 @@ pub fn segment_rooms(plan: &FloorPlan, cfg: &SegmentConfig) -> PlanWithRooms {
     );
     PlanWithRooms {
         plan: plan.clone(),
-        rooms,
+        rooms: RoomMap {
+            width: w,
+            height: h,
+            labels,
+            count: count as u16,
+        },
         doors,
         room_kinds: vec![None; count],
     }
+}
+
+/// The bounding box of a grid's free cells grown by one cell on every side, so that its outer ring
+/// holds no free cell (cells past the grid's edge count as not free): every free cell's 8
+/// neighbours lie inside, and passes over the window need no bounds checks. A wall outside the
+/// window is never nearer to a free cell than the ring (clamping a cell to the window moves it
+/// towards every cell inside), so the distance transform over the window is exact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FreeWindow {
+    /// Grid column of the window's first column (−1 when the free space reaches column 0).
+    pub col0: i64,
+    /// Grid row of the window's first row (−1 when the free space reaches row 0).
+    pub row0: i64,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl FreeWindow {
+    /// The window around the cells of a `w × h` grid for which `free(index)` holds; `None` when
+    /// there are none.
+    pub fn of(w: usize, h: usize, free: impl Fn(usize) -> bool) -> Option<Self> {
+        let (mut c0, mut r0, mut c1, mut r1) = (usize::MAX, usize::MAX, 0, 0);
+        for row in 0..h {
+            let base = row * w;
+            let Some(first) = (0..w).find(|&c| free(base + c)) else {
+                continue;
+            };
+            let last = (first..w).rev().find(|&c| free(base + c)).unwrap_or(first);
+            c0 = c0.min(first);
+            c1 = c1.max(last);
+            r0 = r0.min(row);
+            r1 = r1.max(row);
+        }
+        (c0 != usize::MAX).then(|| Self {
+            col0: c0 as i64 - 1,
+            row0: r0 as i64 - 1,
+            width: c1 - c0 + 3,
+            height: r1 - r0 + 3,
+        })
+    }
+
+    /// Grid (column, row) of the window's first cell.
+    pub fn offset(&self) -> (i64, i64) {
+        (self.col0, self.row0)
+    }
+
+    /// `f(col, row)` in grid coordinates for every window cell, in raster order.
+    pub fn cells<T>(&self, f: impl Fn(i64, i64) -> T) -> Vec<T> {
+        let mut out = Vec::with_capacity(self.width * self.height);
+        for r in 0..self.height as i64 {
+            for c in 0..self.width as i64 {
+                out.push(f(self.col0 + c, self.row0 + r));
+            }
+        }
+        out
+    }
+
+    /// Writes the window's `labels` into the `grid_w`-wide `grid` it came from; the ring holds no
+    /// label and is skipped, and the rest of the grid is left as it is.
+    pub fn scatter<T: Copy>(&self, labels: &[T], grid_w: usize, grid: &mut [T]) {
+        let (iw, ih) = (self.width - 2, self.height - 2);
+        let (c0, r0) = ((self.col0 + 1) as usize, (self.row0 + 1) as usize);
+        for r in 0..ih {
+            grid[(r0 + r) * grid_w + c0..][..iw]
+                .copy_from_slice(&labels[(r + 1) * self.width + 1..][..iw]);
+        }
+    }
+}
+
+/// Rooms of a window's free space: labels 1..=count per window cell (0 = none), in raster order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FreeSegmentation {
+    pub labels: Vec<u32>,
+    pub count: usize,
+    /// The doorway width whose cores seeded the rooms (m).
+    pub door_width_m: f64,
+}
+
+/// Steps 1–4 of the module doc over a `w × h` free mask whose outer ring is not free (a
+/// [`FreeWindow`]).
+pub fn segment_free(
+    free: &[bool],
+    w: usize,
+    h: usize,
+    resolution_m: f64,
+    cfg: &SegmentConfig,
+) -> FreeSegmentation {
+    let cell_m2 = resolution_m * resolution_m;
+    let sq_dist = squared_distance_to_walls(free, w, h);
+    let min_core_cells = (MIN_CORE_AREA_M2 / cell_m2).ceil() as usize;
+    let widths = door_widths(cfg);
+    let thresholds: Vec<f64> = widths
+        .iter()
+        .map(|&d| {
+            let radius_cells = d / 2.0 / resolution_m;
+            radius_cells * radius_cells
+        })
+        .collect();
+    let cores = core_counts(&sq_dist, w, &thresholds, min_core_cells);
+    // The most cores; the narrowest width on ties.
+    let Some(best) = (0..cores.len()).reduce(|b, k| if cores[k] > cores[b] { k } else { b }) else {
+        return FreeSegmentation {
+            labels: vec![0; w * h],
+            count: 0,
+            door_width_m: 0.0,
+        };
+    };
+    let core: Vec<bool> = sq_dist.iter().map(|&d| d > thresholds[best]).collect();
+    let (mut labels, sizes) = label_regions(&core, w);
+    // Cores too small are clutter; the rest keep their raster order.
+    let mut renumber = vec![0u32; sizes.len()];
+    let mut core_count = 0;
+    for (l, &s) in sizes.iter().enumerate().skip(1) {
+        if s as usize >= min_core_cells {
+            core_count += 1;
+            renumber[l] = core_count;
+        }
+    }
+    for l in labels.iter_mut() {
+        *l = renumber[*l as usize];
+    }
+
+    grow_labels(&mut labels, free, w);
+
+    // Free areas no core reached (narrow corridors, alcoves) become rooms of their own.
+    let unreached: Vec<bool> = free
+        .iter()
+        .zip(&labels)
+        .map(|(&f, &l)| f && l == 0)
+        .collect();
+    let (extra, _) = label_regions(&unreached, w);
+    for (l, e) in labels.iter_mut().zip(&extra) {
+        if *e != 0 {
+            *l = core_count + e;
+        }
+    }
+
+    merge_small_rooms(&mut labels, w, h, cfg.min_room_area_m2 / cell_m2);
+    let count = relabel_compact(&mut labels);
+    FreeSegmentation {
+        labels,
+        count,
+        door_width_m: widths[best],
+    }
+}
+
+/// For each threshold (ascending), how many 4-connected components of at least `min_cells` cells
+/// the cells with a squared distance above it form. One sweep serves every doorway width: cells
+/// join band by band from the farthest inwards and merge with their neighbours by union–find (the
+/// component tree of the distance map), the count of large components kept up to date as they
+/// merge, instead of one labelling pass over the grid per width. `sq_dist` is a window's (no free
+/// cell on the outer ring).
+fn core_counts(sq_dist: &[f64], w: usize, thresholds: &[f64], min_cells: usize) -> Vec<usize> {
+    let n = thresholds.len();
+    // A cell's band: how many thresholds its distance exceeds, i.e. how many widths' cores hold it.
+    let band = |d: f64| thresholds.partition_point(|&t| d > t);
+    // Cells of band b (≥ 1) at order[first[b]..first[b + 1]], raster order within a band.
+    let mut first = vec![0usize; n + 2];
+    for &d in sq_dist {
+        let b = band(d);
+        if b > 0 {
+            first[b + 1] += 1;
+        }
+    }
+    for b in 1..first.len() {
+        first[b] += first[b - 1];
+    }
+    let mut next = first.clone();
+    let mut order = vec![0u32; first[n + 1]];
+    for (i, &d) in sq_dist.iter().enumerate() {
+        let b = band(d);
+        if b > 0 {
+            order[next[b]] = i as u32;
+            next[b] += 1;
+        }
+    }
+
+    const OUT: u32 = u32::MAX;
+    let mut parent = vec![OUT; sq_dist.len()];
+    let mut size = vec![0u32; sq_dist.len()];
+    let large = |s: u32| usize::from(s as usize >= min_cells);
+    let mut count = 0usize;
+    let mut counts = vec![0usize; n];
+    for b in (1..=n).rev() {
+        for &i in &order[first[b]..first[b + 1]] {
+            parent[i as usize] = i;
+            size[i as usize] = 1;
+            count += large(1);
+            let i = i as usize;
+            for j in [i + 1, i - 1, i + w, i - w] {
+                if parent[j] == OUT {
+                    continue;
+                }
+                let (a, c) = (find(&mut parent, i as u32), find(&mut parent, j as u32));
+                if a == c {
+                    continue;
+                }
+                let (sa, sc) = (size[a as usize], size[c as usize]);
+                let (root, child) = if sa >= sc { (a, c) } else { (c, a) };
+                parent[child as usize] = root;
+                size[root as usize] = sa + sc;
+                count = count + large(sa + sc) - large(sa) - large(sc);
+            }
+        }
+        counts[b - 1] = count;
+    }
+    counts
+}
+
+/// The root of `x` in a union–find forest, halving the path on the way.
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        let p = parent[parent[x as usize] as usize];
+        parent[x as usize] = p;
+        x = p;
+    }
+    x
+}
+
+/// Labels the 4-connected regions of `mask` 1..=count in raster order of their first cell, and
+/// returns each label's size (index 0 unused). The outer ring of the `w`-wide grid must be false
+/// (a [`FreeWindow`]), so neighbours need no bounds checks.
+fn label_regions(mask: &[bool], w: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut labels = vec![0u32; mask.len()];
+    let mut sizes = vec![0u32];
+    let mut stack: Vec<u32> = Vec::new();
+    for start in 0..mask.len() {
+        if !mask[start] || labels[start] != 0 {
+            continue;
+        }
+        let l = sizes.len() as u32;
+        let mut size = 0;
+        labels[start] = l;
+        stack.push(start as u32);
+        while let Some(i) = stack.pop() {
+            size += 1;
+            let i = i as usize;
+            for j in [i + 1, i - 1, i + w, i - w] {
+                if mask[j] && labels[j] == 0 {
+                    labels[j] = l;
+                    stack.push(j as u32);
+                }
+            }
+        }
+        sizes.push(size);
+    }
+    (labels, sizes)
 }
 
 /// The doorway widths to try, narrowest first; at least the minimum.
@@ -242,15 +456,25 @@ pub(crate) fn neighbours(i: usize, w: usize, h: usize, eight: bool) -> impl Iter
     })
 }
 
-/// Grows non-zero labels over 4-connected free cells, nearest seed first (ties: raster order).
-fn grow_labels(labels: &mut [u32], free: &[bool], w: usize, h: usize) {
-    let mut queue: VecDeque<usize> = (0..w * h).filter(|&i| labels[i] != 0).collect();
-    while let Some(i) = queue.pop_front() {
+/// Grows non-zero labels over 4-connected free cells, nearest seed first (ties: raster order):
+/// one breadth-first wavefront from every seed at once, neighbours in the order right, left,
+/// down, up. The outer ring of the `w`-wide grid must not be free (a [`FreeWindow`]).
+fn grow_labels(labels: &mut [u32], free: &[bool], w: usize) {
+    let mut queue: Vec<u32> = Vec::with_capacity(free.iter().filter(|&&f| f).count());
+    queue.extend(
+        (0..labels.len())
+            .filter(|&i| labels[i] != 0)
+            .map(|i| i as u32),
+    );
+    let mut head = 0;
+    while let Some(&i) = queue.get(head) {
+        head += 1;
+        let i = i as usize;
         let l = labels[i];
-        for j in neighbours(i, w, h, false) {
+        for j in [i + 1, i - 1, i + w, i - w] {
             if free[j] && labels[j] == 0 {
                 labels[j] = l;
-                queue.push_back(j);
+                queue.push(j as u32);
             }
         }
     }
@@ -373,21 +597,27 @@ pub(crate) fn door_from_cells(plan: &FloorPlan, cells: &[(i64, i64)], rooms: (u1
     }
 }
 
-/// One door per 8-connected stretch of cells where two rooms touch (4-neighbours, distinct labels).
-pub(crate) fn doors_between_rooms(plan: &FloorPlan, rooms: &RoomMap) -> Vec<Door> {
-    let (w, h) = (rooms.width, rooms.height);
+/// One door per 8-connected stretch of cells where two rooms touch (4-neighbours, distinct labels),
+/// over the `labels` of a `w × h` window whose first cell is plan cell `offset` (column, row).
+pub(crate) fn doors_between_rooms(
+    plan: &FloorPlan,
+    labels: &[u32],
+    w: usize,
+    h: usize,
+    offset: (i64, i64),
+) -> Vec<Door> {
     let mut border: Vec<((u16, u16), usize)> = Vec::new();
     for row in 0..h {
         for col in 0..w {
             let i = row * w + col;
-            let a = rooms.labels[i];
+            let a = labels[i] as u16;
             if a == 0 {
                 continue;
             }
             let right = (col + 1 < w).then_some(i + 1);
             let up = (row + 1 < h).then_some(i + w);
             for j in [right, up].into_iter().flatten() {
-                let b = rooms.labels[j];
+                let b = labels[j] as u16;
                 if b != 0 && b != a {
                     let pair = (a.min(b), a.max(b));
                     border.push((pair, i));
@@ -419,7 +649,7 @@ pub(crate) fn doors_between_rooms(plan: &FloorPlan, rooms: &RoomMap) -> Vec<Door
             }
             let cells: Vec<(i64, i64)> = cluster
                 .iter()
-                .map(|&i| ((i % w) as i64, (i / w) as i64))
+                .map(|&i| ((i % w) as i64 + offset.0, (i / w) as i64 + offset.1))
                 .collect();
             doors.push(door_from_cells(plan, &cells, pair));
         }
@@ -459,6 +689,106 @@ mod tests {
         let mask = [true, false, false, true];
         assert_eq!(label_components(&mask, 2, 2, false).1, 2);
         assert_eq!(label_components(&mask, 2, 2, true).1, 1);
+    }
+
+    /// A plan of four rooms of different sizes joined by doorways of 0.8 to 1.6 m, so the core
+    /// count changes across the tried widths.
+    fn four_rooms() -> FloorPlan {
+        let mut plan = FloorPlan::new(120, 90, 0.05, Cell::Occupied);
+        for r in 2..88 {
+            for c in 2..118 {
+                let wall = (c == 60 && !(20..36).contains(&r))
+                    || (r == 40 && c < 60 && !(10..26).contains(&c))
+                    || (r == 50 && c > 60 && !(80..88).contains(&c));
+                if !wall {
+                    plan.cells[r * 120 + c] = Cell::Free;
+                }
+            }
+        }
+        plan
+    }
+
+    #[test]
+    fn one_sweep_counts_the_cores_of_every_width() {
+        let plan = four_rooms();
+        let win = FreeWindow::of(plan.width, plan.height, |i| plan.cells[i] == Cell::Free).unwrap();
+        let free = win.cells(|c, r| plan.get(c, r) == Cell::Free);
+        let sq = squared_distance_to_walls(&free, win.width, win.height);
+        let thresholds: Vec<f64> = (0..30).map(|k| k as f64 * 4.0).collect();
+        let min_cells = 20;
+        let swept = core_counts(&sq, win.width, &thresholds, min_cells);
+        let per_width: Vec<usize> = thresholds
+            .iter()
+            .map(|&t| {
+                let core: Vec<bool> = sq.iter().map(|&d| d > t).collect();
+                let (labels, n) = label_components(&core, win.width, win.height, false);
+                let mut size = vec![0usize; n as usize + 1];
+                for &l in &labels {
+                    size[l as usize] += 1;
+                }
+                size[1..].iter().filter(|&&s| s >= min_cells).count()
+            })
+            .collect();
+        assert_eq!(swept, per_width);
+        assert!(swept.iter().any(|&n| n != swept[0]), "{swept:?}");
+    }
+
+    #[test]
+    fn walls_and_unknown_around_the_free_space_change_nothing() {
+        let plan = four_rooms();
+        let inner = segment_rooms(&plan, &SegmentConfig::default());
+        assert!(inner.rooms.count >= 3, "{}", inner.rooms.count);
+        // The same building in the middle of a larger map, walls left and above, unknown below.
+        let (w, h, dc, dr) = (300, 250, 70, 40);
+        let mut big = FloorPlan::new(w, h, 0.05, Cell::Unknown);
+        for r in 0..h {
+            for c in 0..w {
+                if r < dr || c < dc {
+                    big.cells[r * w + c] = Cell::Occupied;
+                }
+            }
+        }
+        for r in 0..plan.height {
+            for c in 0..plan.width {
+                big.cells[(r + dr) * w + c + dc] = plan.cells[r * plan.width + c];
+            }
+        }
+        let outer = segment_rooms(&big, &SegmentConfig::default());
+        assert_eq!(outer.rooms.count, inner.rooms.count);
+        for r in 0..h {
+            for c in 0..w {
+                let inside =
+                    (dr..dr + plan.height).contains(&r) && (dc..dc + plan.width).contains(&c);
+                let expected = if inside {
+                    inner.rooms.labels[(r - dr) * plan.width + c - dc]
+                } else {
+                    0
+                };
+                assert_eq!(big_label(&outer, c, r), expected, "({c}, {r})");
+            }
+        }
+        assert_eq!(outer.doors.len(), inner.doors.len());
+        for (a, b) in outer.doors.iter().zip(&inner.doors) {
+            assert_eq!(a.rooms, b.rooms);
+            assert!((a.x_m - b.x_m - dc as f64 * 0.05).abs() < 1e-9);
+            assert!((a.y_m - b.y_m - dr as f64 * 0.05).abs() < 1e-9);
+        }
+        // Free space up to the plan's edge: the edge is a wall.
+        let mut open = FloorPlan::new(40, 30, 0.05, Cell::Free);
+        open.cells[15 * 40 + 20] = Cell::Occupied;
+        let p = segment_rooms(&open, &SegmentConfig::default());
+        assert_eq!(p.rooms.count, 1);
+        assert!(
+            p.rooms
+                .labels
+                .iter()
+                .enumerate()
+                .all(|(i, &l)| (l == 0) == (i == 15 * 40 + 20))
+        );
+    }
+
+    fn big_label(p: &PlanWithRooms, c: usize, r: usize) -> u16 {
+        p.rooms.labels[r * p.rooms.width + c]
     }
 
     #[test]
