@@ -6,7 +6,9 @@
 //! 2. for each candidate doorway width `d` in [`SegmentConfig`]'s range, free cells farther than
 //!    `d/2` from any wall are room *cores*: a doorway narrower than `d` has none, so cores stop short
 //!    of it on both sides. The width giving the most cores of at least [`MIN_CORE_AREA_M2`] wins
-//!    (the narrowest on ties), which adapts to buildings with wide doors;
+//!    (the narrowest on ties), which adapts to buildings with wide doors. The cores are counted
+//!    for every width in one union–find sweep over the cells in decreasing distance order, and
+//!    only the winner's are labelled;
 //! 3. 4-connected cores seed rooms, which grow back over all free space they reach (multi-source
 //!    breadth-first search, so each cell joins the core fewest steps away); free areas no core
 //!    reaches become rooms of their own;
@@ -15,7 +17,9 @@
 //! 5. where two rooms meet, each connected stretch of border is a [`Door`].
 //!
 //! Every free cell a room reaches carries its label, doorway cells included. Deterministic: the
-//! same plan and config always give the same labels, in raster order from row 0.
+//! same plan and config always give the same labels, in raster order from row 0. All steps run on
+//! the [`FreeWindow`] around the free cells, so walls and unknown space around a building cost
+//! nothing.
 
 use std::collections::{BTreeMap, BTreeSet, HashSet};
 
