@@ -17,6 +17,45 @@ pub(crate) const OCCUPIED: [u8; 3] = [0, 0, 0];
 pub(crate) const UNKNOWN: [u8; 3] = [128, 128, 128];
 /// Colour by `(occupied << 1) | explored`.
 const CELL_RGB: [[u8; 3]; 4] = [UNKNOWN, FREE, OCCUPIED, OCCUPIED];
+/// Cells the map layer colours per table look-up.
+const QUAD: usize = 4;
+/// The packed RGB of four neighbouring cells by their four [`CELL_RGB`] codes, cell `k`'s code
+/// in bits `2k..2k+2` of the index: one 12-byte copy paints four pixels.
+const QUAD_RGB: [[u8; 3 * QUAD]; 1 << (2 * QUAD)] = quad_table();
+
+const fn quad_table() -> [[u8; 3 * QUAD]; 1 << (2 * QUAD)] {
+    let mut t = [[0u8; 3 * QUAD]; 1 << (2 * QUAD)];
+    let mut key = 0;
+    while key < t.len() {
+        let mut k = 0;
+        while k < QUAD {
+            let rgb = CELL_RGB[(key >> (2 * k)) & 3];
+            let mut ch = 0;
+            while ch < 3 {
+                t[key][3 * k + ch] = rgb[ch];
+                ch += 1;
+            }
+            k += 1;
+        }
+        key += 1;
+    }
+    t
+}
+
+/// Bit 0 of each byte of `v` set where that byte is non-zero (layers store any non-zero as set).
+#[inline]
+fn nonzero_bytes(v: u32) -> u32 {
+    ((((v & 0x7f7f_7f7f) + 0x7f7f_7f7f) | v) >> 7) & 0x0101_0101
+}
+
+/// The [`QUAD_RGB`] index of four cells from their occupancy and explored bytes.
+#[inline]
+fn quad_key(occ: &[u8; QUAD], exp: &[u8; QUAD]) -> usize {
+    // One code per byte, then the four 2-bit codes gathered into the low byte.
+    let c =
+        (nonzero_bytes(u32::from_le_bytes(*occ)) << 1) | nonzero_bytes(u32::from_le_bytes(*exp));
+    ((c | (c >> 6) | (c >> 12) | (c >> 18)) & 0xff) as usize
+}
 const FRONTIER: [u8; 3] = [0, 200, 0];
 const ROBOT: [u8; 3] = [230, 0, 0];
 const TRAJECTORY: [u8; 3] = [0, 0, 255];
@@ -105,8 +144,9 @@ pub fn render(map: &GlobalMap, o: &Overlay<'_>, px: &mut [u8]) {
 
 /// The crop's map layer alone: free, occupied and unknown cells around `robot`.
 ///
-/// Drawn row by row through a four-entry colour table; the crop columns outside the window are
-/// found once, not per pixel.
+/// Drawn row by row, four cells per look-up in a table of their packed colours (a per-pixel
+/// three-byte copy costs more than the table); the crop columns outside the window are found
+/// once, not per pixel.
 pub fn render_map_layer(map: &GlobalMap, robot: &RobotPose, px: &mut [u8]) {
     let n = map.size() as i64;
     let (c0, r0) = crop_origin(map, robot);
@@ -133,10 +173,15 @@ pub fn render_map_layer(map: &GlobalMap, robot: &RobotPose, px: &mut [u8]) {
         let base = mr as usize * n as usize;
         let m0 = (c0 + col_lo as i64) as usize;
         let m1 = (c0 + col_hi as i64) as usize;
-        let cells = occ[base + m0..base + m1]
-            .iter()
-            .zip(&exp[base + m0..base + m1]);
-        for (p, (&o, &e)) in mid.chunks_exact_mut(3).zip(cells) {
+        let (occ_row, exp_row) = (&occ[base + m0..base + m1], &exp[base + m0..base + m1]);
+        let (px4, px_rest) = mid.as_chunks_mut::<{ 3 * QUAD }>();
+        let (o4, o_rest) = occ_row.as_chunks::<QUAD>();
+        let (e4, e_rest) = exp_row.as_chunks::<QUAD>();
+        for ((p, o), e) in px4.iter_mut().zip(o4).zip(e4) {
+            *p = QUAD_RGB[quad_key(o, e)];
+        }
+        let cells = o_rest.iter().zip(e_rest);
+        for (p, (&o, &e)) in px_rest.chunks_exact_mut(3).zip(cells) {
             let k = (((o != 0) as usize) << 1) | (e != 0) as usize;
             p.copy_from_slice(&CELL_RGB[k]);
         }
