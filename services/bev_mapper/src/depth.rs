@@ -62,10 +62,10 @@ pub fn complete_columns(depth: &mut [f32], w: usize, h: usize, fg_min: f32, jump
     for v in (mid.max(1)..h).rev() {
         // Edges are rare: find them with a branch-light pass over the two rows, fill runs after.
         let (upper, lower) = depth[(v - 1) * w..(v + 1) * w].split_at(w);
-        let any = upper
-            .iter()
-            .zip(lower)
-            .any(|(&above, &here)| above > fg_min && here > 0.0 && above < here - jump);
+        // An or-fold over the whole rows (no early exit) vectorises.
+        let any = upper.iter().zip(lower).fold(false, |any, (&above, &here)| {
+            any | ((above > fg_min) & (here > 0.0) & (above < here - jump))
+        });
         if !any {
             continue;
         }
@@ -102,6 +102,9 @@ pub struct DepthScratch {
     near_d2: Vec<f32>,
     near_dx: Vec<f32>,
     near_dy: Vec<f32>,
+    /// Cell codes of the current and the previous image row.
+    codes: Vec<u32>,
+    above: Vec<u32>,
 }
 
 /// What one frame added.
@@ -121,10 +124,13 @@ const OBSTACLE_BIT: u32 = 1 << 31;
 /// (optical frame → world), with the floor at world height `floor_z_m` (h₀).
 ///
 /// Column rays are rotated once per frame and the buffers are reused, so a frame allocates
-/// nothing. A pixel whose cell and class equal the last written pixel's in its row writes
-/// nothing: at 0.05 m cells and at most 4.9 m range a 640-pixel, 79° row puts 4 to 20
-/// neighbouring pixels into one cell. Marking a cell is idempotent, so the map is exactly the
-/// one the per-pixel update gives ([`crate::reference::depth_integrate`], checked by the tests).
+/// nothing. Cells are indexed in 32-bit integers. An obstacle pixel whose cell equals the
+/// previous pixel's in its row, or the pixel's above it, marks nothing: at 0.05 m cells and at
+/// most 4.9 m range a 640-pixel, 79° row puts 4 to 20 neighbouring pixels into one cell, and a
+/// wall column repeats its cell for up to a few hundred rows. A floor pixel just stores its
+/// explored byte (cheaper than the test). Pixels beyond the near-field reach skip its test.
+/// Marking a cell is idempotent, so the map is exactly the one the per-pixel update gives
+/// ([`crate::reference::depth_integrate`], checked by the tests).
 pub fn integrate(
     map: &mut GlobalMap,
     k: &Intrinsics,
@@ -189,12 +195,39 @@ pub fn integrate(
     s.near.clear();
     s.near.resize(bins, f32::INFINITY);
     let near2 = p.near_max_m * p.near_max_m;
+    // Horizontal offsets of the viewing rays: column u adds xₙ(u) · a to the row's offset
+    // (h_row), so |h_row + xₙ · a|, a quadratic in xₙ, has its minimum over the row's columns in
+    // closed form. A pixel deeper than near reach over that minimum lies beyond the near field
+    // and skips its test; the 0.1 % margin covers the f32 rounding of the per-pixel offsets.
+    let a = pose.rotate([1.0, 0.0, 0.0]);
+    let (a0, a1) = (a[0], a[1]);
+    let a2 = a0 * a0 + a1 * a1;
+    let (xn_lo, xn_hi) = ((0.5 - k.cx) / k.fx, (w as f64 - 0.5 - k.cx) / k.fx);
+    let near_depth = |h: [f64; 3]| -> f32 {
+        let xn = if a2 > 0.0 {
+            (-(h[0] * a0 + h[1] * a1) / a2).clamp(xn_lo, xn_hi)
+        } else {
+            0.0
+        };
+        let m = (h[0] + xn * a0).hypot(h[1] + xn * a1);
+        if m > 0.0 {
+            (p.near_max_m as f64 / m * 1.001) as f32
+        } else {
+            f32::INFINITY
+        }
+    };
 
     let mut stats = DepthStats::default();
     let mut bbox: Option<CellBox> = None;
     let mut outside = 0u64;
+    s.codes.clear();
+    s.codes.resize(w, SKIP);
+    s.above.clear();
+    s.above.resize(w, SKIP);
+    let n32 = n as u32;
     for v in 0..h {
         let r = pose.rotate([0.0, (v as f64 + 0.5 - k.cy) / k.fy, 1.0]);
+        let near_d = near_depth(r);
         let r = [r[0] as f32, r[1] as f32, r[2] as f32];
         let row = &s.depth[v * w..(v + 1) * w];
         let (cx, cy, cz) = (&s.col_x[..w], &s.col_y[..w], &s.col_z[..w]);
@@ -203,9 +236,12 @@ pub fn integrate(
             &mut s.near_dx[..w],
             &mut s.near_dy[..w],
         );
-        let (mut rc0, mut rc1, mut rr0, mut rr1) = (usize::MAX, 0usize, usize::MAX, 0usize);
+        let (codes, above) = (&mut s.codes[..w], &s.above[..w]);
+        let (mut rc0, mut rc1, mut rr0, mut rr1) = (u32::MAX, 0u32, u32::MAX, 0u32);
+        let (mut floor_points, mut obstacle_points) = (0u32, 0u32);
         let mut last = SKIP;
         for u in 0..w {
+            codes[u] = SKIP;
             let d = row[u];
             if d <= 0.0 {
                 continue;
@@ -222,25 +258,29 @@ pub fn integrate(
                 outside += 1;
                 continue;
             }
-            let (c, rr) = (cf as usize, rf as usize);
-            let code = (rr * n + c) as u32 | if floor { 0 } else { OBSTACLE_BIT };
+            // In [0, n) here: the 32-bit conversion is exact and far cheaper than a
+            // saturating one to usize.
+            let (c, rr) = (cf as i32 as u32, rf as i32 as u32);
+            let code = (rr * n32 + c) | if floor { 0 } else { OBSTACLE_BIT };
+            codes[u] = code;
+            floor_points += floor as u32;
+            obstacle_points += !floor as u32;
             if floor {
-                stats.floor_points += 1;
-            } else {
-                stats.obstacle_points += 1;
+                // One byte store: cheaper than the unpredictable test of whether this pixel's
+                // cell is its neighbour's.
+                map.set_explored_raw((rr * n32 + c) as usize);
+                rc0 = rc0.min(c);
+                rc1 = rc1.max(c);
+                rr0 = rr0.min(rr);
+                rr1 = rr1.max(rr);
+            } else if code != last && code != above[u] {
+                // A run of pixels in one cell, or a cell the pixel above already marked, marks
+                // nothing.
+                map.mark_occupied(c as usize, rr as usize);
             }
-            // Runs of pixels in one cell write it once.
-            if code != last {
-                last = code;
-                if floor {
-                    map.set_explored_raw(rr * n + c);
-                    rc0 = rc0.min(c);
-                    rc1 = rc1.max(c);
-                    rr0 = rr0.min(rr);
-                    rr1 = rr1.max(rr);
-                } else {
-                    map.mark_occupied(c, rr);
-                }
+            last = code;
+            if d > near_d {
+                continue;
             }
             let (dx, dy) = (x - t[0], y - t[1]);
             let d2 = dx * dx + dy * dy;
@@ -250,15 +290,18 @@ pub fn integrate(
                 ndy[u] = dy;
             }
         }
-        if rc0 != usize::MAX {
+        stats.floor_points += floor_points as usize;
+        stats.obstacle_points += obstacle_points as usize;
+        if rc0 != u32::MAX {
             let b = CellBox {
-                c0: rc0,
-                r0: rr0,
-                c1: rc1,
-                r1: rr1,
+                c0: rc0 as usize,
+                r0: rr0 as usize,
+                c1: rc1 as usize,
+                r1: rr1 as usize,
             };
             bbox = Some(bbox.map_or(b, |o| o.union(b)));
         }
+        std::mem::swap(&mut s.codes, &mut s.above);
     }
     counters.points_outside_window += outside;
     if let Some(b) = bbox {
