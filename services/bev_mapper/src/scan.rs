@@ -47,9 +47,9 @@ const FRAC_BITS: u32 = 32;
 ///
 /// Beam directions come from a rotation recurrence re-anchored every [`ANCHOR_EVERY`] beams
 /// (one `sin_cos` per 64 beams, not per beam); rays march in integer fixed point at the same
-/// half-cell step as [`crate::reference::scan_integrate`] and touch memory once per cell, not
-/// per sample. The cells equal the reference's except where a sample lies within micrometres of
-/// a cell edge (tested: a few cells, each next to its twin).
+/// half-cell step as [`crate::reference::scan_integrate`], with no data-dependent branch for a
+/// sample that repeats the last cell. The cells equal the reference's except where a sample
+/// lies within micrometres of a cell edge (tested: a few cells, each next to its twin).
 #[allow(clippy::too_many_arguments)]
 pub fn integrate(
     map: &mut GlobalMap,
@@ -147,6 +147,7 @@ pub fn integrate(
     let limit = (n as i64) << FRAC_BITS;
     let half_step_cells = 0.5f64;
     let (occ, exp) = map.layers_mut();
+    let mut visited = 0usize;
     for (i, &(ex, ey, r)) in scratch.ends.iter().enumerate() {
         if r <= 0.0 {
             continue;
@@ -184,11 +185,11 @@ pub fn integrate(
             px += dx;
             py += dy;
             let idx = rr * n + c;
-            if idx == last {
-                continue;
-            }
+            // A repeat of the last cell (every other sample at half-cell steps) is counted
+            // without a branch: it was not occupied and is explored already, so the tests below
+            // fall through for it.
+            visited += (idx != last) as usize;
             last = idx;
-            stats.cells_visited += 1;
             if occ[idx] != 0 {
                 break;
             }
@@ -201,6 +202,7 @@ pub fn integrate(
             }
         }
     }
+    stats.cells_visited = visited;
     if c0 != usize::MAX {
         map.touch_box(crate::map::CellBox { c0, r0, c1, r1 });
     }
