@@ -1,6 +1,7 @@
 //! Map quality against the simulator's ground truth: depth frames rendered along a path through a
 //! generated home are fed to the mapper, and its explored-free cells are compared with the
-//! world's true free space inside the explored region.
+//! world's true free space inside the explored region, its occupied cells with the true walls,
+//! and the true walls it saw with its occupied cells.
 
 use ipc_types::{CameraIntrinsics, DepthImage, MsgHeader, Pose3};
 use seeker_bev_mapper::{MapParams, Mapper, RobotPose};
@@ -123,4 +124,38 @@ fn explored_free_space_matches_the_true_free_space_of_a_generated_home() {
     assert!(iou >= 0.95, "IoU {iou:.4}");
     assert!(occ_total > 1000);
     assert!(occ_near_wall as f64 >= 0.95 * occ_total as f64);
+
+    // Recall: a true wall cell with explored, truly free floor beside it faced the camera, so
+    // the map marks it occupied, or the cell beside it (the simulator's wall faces lie on cell
+    // edges, where either side is right).
+    let (occ, exp) = (m.occupancy(), m.explored());
+    let (mut seen, mut marked) = (0usize, 0usize);
+    for r in 1..n - 1 {
+        for c in 1..n - 1 {
+            let (x, y) = m.center_of(c, r);
+            if plan.at(x, y) != Cell::Occupied {
+                continue;
+            }
+            let floor_beside =
+                [(c - 1, r), (c + 1, r), (c, r - 1), (c, r + 1)]
+                    .iter()
+                    .any(|&(cc, rr)| {
+                        let (xx, yy) = m.center_of(cc, rr);
+                        let j = rr * n + cc;
+                        exp[j] != 0 && occ[j] == 0 && plan.at(xx, yy) == Cell::Free
+                    });
+            if !floor_beside {
+                continue;
+            }
+            seen += 1;
+            let hit = (r - 1..=r + 1).any(|rr| (c - 1..=c + 1).any(|cc| occ[rr * n + cc] != 0));
+            marked += hit as usize;
+        }
+    }
+    eprintln!("{marked}/{seen} seen wall cells marked occupied");
+    assert!(seen > 500, "the path saw few walls: {seen} cells");
+    assert!(
+        marked as f64 >= 0.95 * seen as f64,
+        "{marked} of {seen} seen wall cells marked occupied"
+    );
 }
