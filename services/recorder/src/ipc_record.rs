@@ -372,9 +372,11 @@ mod tests {
 
     #[test]
     fn a_fixed_record_round_trips() {
-        let mut t = ClockTick::default();
-        t.sim_time_ns = 99;
-        t.real_time_factor = 2.0;
+        let t = ClockTick {
+            sim_time_ns: 99,
+            real_time_factor: 2.0,
+            ..ClockTick::default()
+        };
         assert_eq!(decode_fixed::<ClockTick>(&encode_fixed(&t)).unwrap(), t);
     }
 

@@ -214,7 +214,6 @@ enum Port {
     Odometry(Publisher<Odometry>),
     Task(Publisher<Task>),
     MissionStatus(Publisher<MissionStatus>),
-    Clock(Publisher<ClockTick>),
 }
 
 /// Why one record was not published.
@@ -232,13 +231,10 @@ fn slice_port<M: SliceMessage>(rt: &Runtime, topic: &str) -> Result<SlicePublish
 }
 
 impl Port {
-    fn open(rt: &Runtime, topic: &str, ty: IpcType) -> Result<Self, PortError> {
-        let fixed_qos = if topic == topics::CLOCK {
-            topics::clock()
-        } else {
-            qos_of(topic)
-        };
-        Ok(match ty {
+    /// The publisher of `topic`; `None` for the clock, which the replay publishes itself.
+    fn open(rt: &Runtime, topic: &str, ty: IpcType) -> Result<Option<Self>, PortError> {
+        let fixed_qos = qos_of(topic);
+        Ok(Some(match ty {
             IpcType::Depth => Port::Depth(slice_port(rt, topic)?),
             IpcType::Rgb => Port::Rgb(slice_port(rt, topic)?),
             IpcType::Instances => Port::Instances(slice_port(rt, topic)?),
@@ -247,8 +243,8 @@ impl Port {
             IpcType::Odometry => Port::Odometry(rt.publisher(topic, fixed_qos)?),
             IpcType::Task => Port::Task(rt.publisher(topic, fixed_qos)?),
             IpcType::MissionStatus => Port::MissionStatus(rt.publisher(topic, fixed_qos)?),
-            IpcType::Clock => Port::Clock(rt.publisher(topic, fixed_qos)?),
-        })
+            IpcType::Clock => return Ok(None),
+        }))
     }
 
     /// Publishes a record exactly as recorded (header, sequence number and stamp included), so
@@ -264,7 +260,6 @@ impl Port {
             Port::Odometry(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
             Port::Task(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
             Port::MissionStatus(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
-            Port::Clock(p) => Ok(p.send_unvalidated(decode_fixed(rec)?).map(drop)?),
         }
     }
 }
@@ -509,8 +504,8 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     let rt = Runtime::new(opts)?;
     let mut ports = HashMap::new();
     for (topic, ty) in &channels {
-        if *ty != IpcType::Clock {
-            ports.insert(topic.clone(), Port::open(&rt, topic, *ty)?);
+        if let Some(port) = Port::open(&rt, topic, *ty)? {
+            ports.insert(topic.clone(), port);
         }
     }
     let synth_clock = !channels.iter().any(|(_, ty)| *ty == IpcType::Clock);

@@ -104,8 +104,10 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
     };
 
     // The channels the recorder opens on its defaults: viewer channels, then the replay channels.
-    let mut defaults = seeker_recorder::Config::default();
-    defaults.depth_decimation = opts.depth_decimation;
+    let defaults = seeker_recorder::Config {
+        depth_decimation: opts.depth_decimation,
+        ..seeker_recorder::Config::default()
+    };
     let resolved = defaults
         .resolve(std::path::Path::new("<defaults>"))
         .map_err(|e| e.to_string())?;
