@@ -365,18 +365,11 @@ pub fn for_each_message(
     topics: &[&str],
     mut f: impl FnMut(&str, u64, &[u8]),
 ) -> Result<u64, ReadError> {
-    let buf = read_file(path)?;
-    guarded(path, || {
-        check_magic(path, &buf)?;
-        let mut n = 0u64;
-        for m in bounded_messages(path, &buf, false)? {
-            let m = m?;
-            n += 1;
-            if topics.is_empty() || topics.contains(&m.channel.topic.as_str()) {
-                f(&m.channel.topic, m.log_time, &m.data);
-            }
+    for_each_record(path, |m, data| {
+        if topics.is_empty() || topics.contains(&m.topic) {
+            f(m.topic, m.log_time_ns, data);
         }
-        Ok(n)
+        true
     })
 }
 
