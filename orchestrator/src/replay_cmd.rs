@@ -257,6 +257,16 @@ pub fn run(args: ReplayArgs) -> i32 {
     {
         overrides.push(format!("run.max_duration_s={}", span_s / args.speed + 60.0));
     }
+    // Under the lock-step clock the replay's loop waits on the services' steps (up to
+    // `step_timeout_ms` each); its heartbeat must not be judged by a live run's 1 s.
+    if args.lockstep
+        && !args
+            .overrides
+            .iter()
+            .any(|o| o.starts_with("run.heartbeat_timeout_ms="))
+    {
+        overrides.push("run.heartbeat_timeout_ms=10000".into());
+    }
     let stem = args
         .file
         .file_stem()

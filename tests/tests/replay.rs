@@ -162,6 +162,45 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     assert_eq!(a, b);
     t.assert_nothing_left();
 
+    // A service that stops acknowledging (here: one that hangs in a callback) is no longer
+    // waited for; the others are stepped to the end.
+    t.pipeline(
+        "max_duration_s = 60.0\nclock = \"sim\"",
+        &format!(
+            "{EPISODE}\n[services.stuck]\nrole = \"fixture.hang_after_init\"\nsettings = {{ hang_after_ms = 1000 }}\nrestart = {{ policy = \"never\" }}\n"
+        ),
+    );
+    let (code, text) = replay(
+        &t,
+        &[
+            file.to_str().expect("utf-8 path"),
+            "--config",
+            "pipeline.toml",
+            "--services",
+            "bev_mapper,candidate_ranker,stuck",
+            "--speed",
+            "0",
+            "--lockstep",
+            "--out",
+            "stuck",
+        ],
+    );
+    assert_eq!(code, 0, "{text}");
+    // Without the planner its recorded status is published too: every replay record.
+    let all: u64 = info
+        .channels
+        .iter()
+        .filter(|c| c.topic.starts_with("replay/"))
+        .map(|c| c.messages)
+        .sum();
+    assert_eq!(logged(&text, "published"), Some(all), "{text}");
+    assert!(
+        logged(&text, "step_timeouts").is_some_and(|n| n >= 1),
+        "{text}"
+    );
+    assert!(text.contains("not waited for"), "{text}");
+    t.assert_nothing_left();
+
     // A recording cut mid-file (a crash without recovery) replays up to the cut.
     let bytes = std::fs::read(&file).expect("read recording");
     let cut = t.dir.join("cut.mcap");

@@ -52,7 +52,8 @@ pub struct Config {
     /// Services to step one after another under the lock-step clock (`run.clock = "lockstep"`),
     /// in pipeline order; empty: every tick goes to every service at once.
     pub lockstep: Vec<String>,
-    /// Lock-step: how long to wait for a service's acknowledgement before going on without it.
+    /// Lock-step: how long to wait for a service's acknowledgement before going on without it
+    /// (below the run's heartbeat timeout, which the replay's own loop must meet).
     pub step_timeout_ms: u64,
 }
 
@@ -67,7 +68,7 @@ impl Default for Config {
             drain_ms: 1_000,
             decisions: true,
             lockstep: Vec::new(),
-            step_timeout_ms: 2_000,
+            step_timeout_ms: 1_000,
         }
     }
 }
@@ -337,6 +338,7 @@ struct Replay {
     sync: Option<Subscriber<Control>>,
     step_timeout: Duration,
     step_timeouts: u64,
+    lagging: std::collections::HashSet<String>,
     decisions: Option<(std::fs::File, PathBuf)>,
     last_decision: Option<u64>,
     decisions_seen: u64,
@@ -440,27 +442,40 @@ impl Replay {
             self.published += 1;
             return Ok(());
         };
-        for service in &self.lockstep {
+        for i in 0..self.lockstep.len() {
+            let service = self.lockstep[i].clone();
             let mut addressed = tick;
-            addressed.header.frame_id = Name::new(service);
+            addressed.header.frame_id = Name::new(&service);
             self.clock.send(addressed)?;
+            // A service that missed a step (crashed, restarting, frozen) still gets every tick
+            // but is not waited for until it acknowledges one again.
+            if self.lagging.contains(&service) {
+                continue;
+            }
             let deadline = Instant::now() + self.step_timeout;
-            'wait: loop {
+            loop {
+                let mut done = false;
                 while let Ok(Some(ack)) = sync.receive() {
-                    if ack.command == control_command::STEP_DONE
-                        && ack.target.as_str() == service
-                        && ack.arg as u64 >= t_ns
-                    {
-                        break 'wait;
+                    if ack.command != control_command::STEP_DONE {
+                        continue;
                     }
+                    let who = ack.target.as_str();
+                    if self.lagging.remove(who) {
+                        info!(service = who, "acknowledging steps again");
+                    }
+                    done |= who == service && ack.arg as u64 >= t_ns;
+                }
+                if done {
+                    break;
                 }
                 if Instant::now() >= deadline {
                     self.step_timeouts += 1;
                     warn!(
                         service,
                         t_s = t_ns as f64 / 1e9,
-                        "no step acknowledgement; going on"
+                        "no step acknowledgement; not waited for until it acknowledges again"
                     );
+                    self.lagging.insert(service);
                     break;
                 }
                 std::thread::sleep(Duration::from_micros(50));
@@ -554,6 +569,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         sync,
         step_timeout: Duration::from_millis(cfg.step_timeout_ms),
         step_timeouts: 0,
+        lagging: Default::default(),
         decisions,
         last_decision: None,
         decisions_seen: 0,
