@@ -39,9 +39,12 @@ after = ["local_planner"]
 settings = { name = "episode" }
 "#;
 
-fn replay(t: &TestRun, args: &[&str]) -> (i32, String) {
+/// `seeker replay <file> --config pipeline.toml <args…>` in the run directory: exit code and output.
+fn replay(t: &TestRun, file: &std::path::Path, args: &[&str]) -> (i32, String) {
     let out = Command::new(SEEKER)
         .arg("replay")
+        .arg(file)
+        .args(["--config", "pipeline.toml"])
         .args(args)
         .current_dir(&t.dir)
         .env("SEEKER_LOG", "info")
@@ -103,10 +106,8 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
 
     let (code, text) = replay(
         &t,
+        &file,
         &[
-            file.to_str().expect("utf-8 path"),
-            "--config",
-            "pipeline.toml",
             "--services",
             "bev_mapper,candidate_ranker,local_planner",
             "--speed",
@@ -135,10 +136,8 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     // Under the lock-step clock two replays take the very same decisions.
     let (code, text) = replay(
         &t,
+        &file,
         &[
-            file.to_str().expect("utf-8 path"),
-            "--config",
-            "pipeline.toml",
             "--services",
             "bev_mapper,candidate_ranker,local_planner",
             "--speed",
@@ -172,10 +171,8 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     );
     let (code, text) = replay(
         &t,
+        &file,
         &[
-            file.to_str().expect("utf-8 path"),
-            "--config",
-            "pipeline.toml",
             "--services",
             "bev_mapper,candidate_ranker,stuck",
             "--speed",
@@ -207,17 +204,8 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).expect("write cut file");
     let (code, text) = replay(
         &t,
-        &[
-            cut.to_str().expect("utf-8 path"),
-            "--config",
-            "pipeline.toml",
-            "--services",
-            "bev_mapper",
-            "--speed",
-            "0",
-            "--out",
-            "cut",
-        ],
+        &cut,
+        &["--services", "bev_mapper", "--speed", "0", "--out", "cut"],
     );
     assert_eq!(code, 0, "{text}");
     let published = logged(&text, "published").expect("summary line");
@@ -235,10 +223,7 @@ fn files_that_cannot_be_replayed_are_refused_with_the_reason() {
     t.pipeline("max_duration_s = 20.0", "");
     let junk = t.dir.join("junk.mcap");
     std::fs::write(&junk, b"definitely not an mcap file").expect("write");
-    let (code, text) = replay(
-        &t,
-        &[junk.to_str().expect("utf-8"), "--config", "pipeline.toml"],
-    );
+    let (code, text) = replay(&t, &junk, &[]);
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("not an MCAP file"), "{text}");
 
@@ -265,10 +250,7 @@ settings = {{ out_dir = "{}", name = "plain", topics = ["sys/heartbeat"], replay
         "max_duration_s = 20.0",
         "[services.idle]\nrole = \"fixture.listener\"\nsettings = { topic = \"t/none\" }\n",
     );
-    let (code, text) = replay(
-        &t,
-        &[plain.to_str().expect("utf-8"), "--config", "pipeline.toml"],
-    );
+    let (code, text) = replay(&t, &plain, &[]);
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("no replay channels"), "{text}");
     t.assert_nothing_left();
