@@ -56,17 +56,18 @@ const REPLACED_ROLES: &[&str] = &["sim", "sensor_ingest", "recorder"];
 /// Topics a service of the replayed pipeline produces itself, so the recording's copy is not
 /// published beside it.
 fn produced_by(role: &str) -> &'static [&'static str] {
+    use seeker_sensor_ingest::topics as ingest;
     match role {
-        "local_planner" => &["mission/status"],
+        "local_planner" => &[seeker_local_planner::service::MISSION_STATUS],
         "sensor_ingest" => &[
-            "sensor/depth",
-            "sensor/rgb",
-            "sensor/instances",
-            "sensor/detections",
-            "sensor/scan",
-            "sensor/odom",
+            ingest::SENSOR_DEPTH,
+            ingest::SENSOR_RGB,
+            ingest::SENSOR_INSTANCES,
+            ingest::SENSOR_DETECTIONS,
+            ingest::SENSOR_SCAN,
+            ingest::SENSOR_ODOM,
         ],
-        "sim" => &["sys/clock", "mission/task"],
+        "sim" => &[seeker_runtime::topics::CLOCK, "mission/task"],
         _ => &[],
     }
 }

@@ -87,6 +87,33 @@ pub const DEFAULT_TOPICS: &[&str] = &[
     "sys/heartbeat",
 ];
 
+/// Each entry of the list `key` with what `lookup` says of it; an unknown or repeated entry is
+/// an error naming its index.
+fn resolve_list<T>(
+    file: &Path,
+    key: &str,
+    list: &[String],
+    lookup: impl Fn(&str) -> Option<T>,
+    unknown: &str,
+) -> Result<Vec<(String, T)>, ConfigError> {
+    let mut out: Vec<(String, T)> = Vec::with_capacity(list.len());
+    for (i, t) in list.iter().enumerate() {
+        let invalid = |message: String| ConfigError::Invalid {
+            file: file.to_owned(),
+            key: format!("{key}.{i}"),
+            message,
+        };
+        let Some(v) = lookup(t) else {
+            return Err(invalid(format!("{t:?}: {unknown}")));
+        };
+        if out.iter().any(|(seen, _)| seen == t) {
+            return Err(invalid(format!("{t:?}: listed twice")));
+        }
+        out.push((t.clone(), v));
+    }
+    Ok(out)
+}
+
 /// A validated configuration.
 #[derive(Debug, Clone)]
 pub struct Resolved {
@@ -118,38 +145,20 @@ impl Config {
                 format!("{:?}: must be a non-empty file name without `/`", self.name),
             ));
         }
-        let mut topics = Vec::with_capacity(self.topics.len());
-        for (i, t) in self.topics.iter().enumerate() {
-            let Some(kind) = kind_of(t) else {
-                return Err(invalid(
-                    &format!("topics.{i}"),
-                    format!("{t:?}: no schema known for this topic"),
-                ));
-            };
-            if topics.iter().any(|(seen, _)| seen == t) {
-                return Err(invalid(
-                    &format!("topics.{i}"),
-                    format!("{t:?}: listed twice"),
-                ));
-            }
-            topics.push((t.clone(), kind));
-        }
-        let mut replay_topics = Vec::with_capacity(self.replay_topics.len());
-        for (i, t) in self.replay_topics.iter().enumerate() {
-            let Some(ty) = IpcType::of_topic(t) else {
-                return Err(invalid(
-                    &format!("replay_topics.{i}"),
-                    format!("{t:?}: not a topic a replay publishes"),
-                ));
-            };
-            if replay_topics.iter().any(|(seen, _)| seen == t) {
-                return Err(invalid(
-                    &format!("replay_topics.{i}"),
-                    format!("{t:?}: listed twice"),
-                ));
-            }
-            replay_topics.push((t.clone(), ty));
-        }
+        let topics = resolve_list(
+            file,
+            "topics",
+            &self.topics,
+            kind_of,
+            "no schema known for this topic",
+        )?;
+        let replay_topics = resolve_list(
+            file,
+            "replay_topics",
+            &self.replay_topics,
+            IpcType::of_topic,
+            "not a topic a replay publishes",
+        )?;
         if self.depth_decimation == 0 {
             return Err(invalid("depth_decimation", "must be at least 1".into()));
         }

@@ -225,8 +225,9 @@ pub fn decode_fixed<M: Message>(rec: &[u8]) -> Result<M, DecodeError> {
     Ok(m)
 }
 
-/// A header + slice message from its record; the payload length must match the header.
-pub fn decode_slice<M: SliceMessage>(rec: &[u8]) -> Result<(M, Vec<M::Element>), DecodeError> {
+/// A header + slice record split into its header and payload bytes, the payload checked to be
+/// whole elements, as many as the header promises.
+pub fn split_slice<M: SliceMessage>(rec: &[u8]) -> Result<(M, &[u8]), DecodeError> {
     let (h, body) = split::<M>(rec)?;
     let el = size_of::<M::Element>();
     if el == 0 || body.len() % el != 0 {
@@ -242,12 +243,36 @@ pub fn decode_slice<M: SliceMessage>(rec: &[u8]) -> Result<(M, Vec<M::Element>),
             expected: h.expected_len(),
         });
     }
-    let mut payload = vec![M::Element::default(); n];
-    // SAFETY: `payload` holds exactly `body.len()` bytes of elements that are valid for every bit
-    // pattern (as in `read_value`); one copy instead of one read per element.
-    unsafe {
-        std::ptr::copy_nonoverlapping(body.as_ptr(), payload.as_mut_ptr().cast::<u8>(), body.len());
+    Ok((h, body))
+}
+
+/// Copies a payload checked by [`split_slice`] into `dst` (a loaned shared-memory sample or a
+/// buffer): one copy of the bytes, no per-element reads.
+pub fn copy_payload<T: Copy + ZeroCopySend>(
+    body: &[u8],
+    dst: &mut [std::mem::MaybeUninit<T>],
+) -> Result<(), DecodeError> {
+    if body.len() != std::mem::size_of_val(dst) {
+        return Err(DecodeError::Length {
+            got: body.len() / size_of::<T>().max(1),
+            expected: dst.len(),
+        });
     }
+    // SAFETY: `dst` has exactly `body.len()` bytes, and the elements are valid for every bit
+    // pattern (as in `read_value`), so every slot is initialised by the copy.
+    unsafe {
+        std::ptr::copy_nonoverlapping(body.as_ptr(), dst.as_mut_ptr().cast::<u8>(), body.len());
+    }
+    Ok(())
+}
+
+/// A header + slice message from its record; the payload length must match the header.
+pub fn decode_slice<M: SliceMessage>(rec: &[u8]) -> Result<(M, Vec<M::Element>), DecodeError> {
+    let (h, body) = split_slice::<M>(rec)?;
+    let mut payload = Vec::with_capacity(h.expected_len());
+    copy_payload(body, &mut payload.spare_capacity_mut()[..h.expected_len()])?;
+    // SAFETY: `copy_payload` initialised the first `expected_len` elements.
+    unsafe { payload.set_len(h.expected_len()) };
     Ok((h, payload))
 }
 

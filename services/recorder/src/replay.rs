@@ -73,6 +73,22 @@ impl Default for Config {
     }
 }
 
+impl Config {
+    /// The recorded topic a channel replays, if it is a replay channel not skipped.
+    fn source<'a>(&self, channel_topic: &'a str, encoding: &str) -> Option<&'a str> {
+        let src = channel_topic.strip_prefix(ipc_record::TOPIC_PREFIX)?;
+        (encoding == ipc_record::ENCODING && !self.skip.iter().any(|s| s == src)).then_some(src)
+    }
+
+    /// The topic a recorded topic is published on.
+    fn target(&self, src: &str) -> String {
+        self.remap
+            .get(src)
+            .cloned()
+            .unwrap_or_else(|| src.to_owned())
+    }
+}
+
 /// The decisions file in the run's output directory.
 pub const DECISIONS_FILE: &str = "decisions.jsonl";
 /// Records read ahead of the publishing loop.
@@ -144,12 +160,9 @@ pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
     }
     let mut found: Vec<(String, IpcType)> = Vec::new();
     for (topic, encoding, schema) in &channels {
-        let Some(src) = topic.strip_prefix(ipc_record::TOPIC_PREFIX) else {
+        let Some(src) = cfg.source(topic, encoding) else {
             continue;
         };
-        if encoding != ipc_record::ENCODING || cfg.skip.iter().any(|s| s == src) {
-            continue;
-        }
         let Some(ty) = IpcType::of_schema(schema) else {
             warn!(
                 topic,
@@ -157,11 +170,7 @@ pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
             );
             continue;
         };
-        let dst = cfg
-            .remap
-            .get(src)
-            .cloned()
-            .unwrap_or_else(|| src.to_owned());
+        let dst = cfg.target(src);
         if !found.iter().any(|(t, _)| *t == dst) {
             found.push((dst, ty));
         }
@@ -179,22 +188,14 @@ pub fn spawn_reader(cfg: &Config, tx: SyncSender<Feed>) -> std::thread::JoinHand
     let cfg = cfg.clone();
     std::thread::spawn(move || {
         let result = read::for_each_record(&cfg.file, |m, data| {
-            let Some(src) = m.topic.strip_prefix(ipc_record::TOPIC_PREFIX) else {
+            let (Some(src), Some(ty)) = (
+                cfg.source(m.topic, m.message_encoding),
+                IpcType::of_schema(m.schema),
+            ) else {
                 return true;
             };
-            if m.message_encoding != ipc_record::ENCODING || cfg.skip.iter().any(|s| s == src) {
-                return true;
-            }
-            let Some(ty) = IpcType::of_schema(m.schema) else {
-                return true;
-            };
-            let topic = cfg
-                .remap
-                .get(src)
-                .cloned()
-                .unwrap_or_else(|| src.to_owned());
             tx.send(Feed::Item(Item {
-                topic,
+                topic: cfg.target(src),
                 ty,
                 log_time_ns: m.log_time_ns,
                 data: data.to_vec(),
@@ -265,9 +266,16 @@ impl Port {
     }
 }
 
+/// Copies the recorded payload straight into a loaned shared-memory sample (no intermediate
+/// buffer) and sends it with the recorded header.
 fn send_slice<M: SliceMessage>(p: &mut SlicePublisher<M>, rec: &[u8]) -> Result<(), PublishError> {
-    let (h, payload) = ipc_record::decode_slice::<M>(rec)?;
-    p.send_unvalidated(h, &payload)?;
+    let (h, body) = ipc_record::split_slice::<M>(rec)?;
+    let mut loan = p.loan(h)?;
+    // `loan` numbered the header; the recorded one goes out as it was (sequence numbers join
+    // depth, masks and detections).
+    *loan.header_mut() = h;
+    ipc_record::copy_payload(body, loan.payload_uninit_mut())?;
+    loan.send()?;
     Ok(())
 }
 
