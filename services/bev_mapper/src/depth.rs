@@ -22,9 +22,34 @@ pub struct Intrinsics {
 /// Copies `src` into `dst`, keeping depths in `[min, max]` and zeroing the rest (invalid),
 /// counting NaN, infinite, negative and out-of-range samples.
 pub fn filter_depth(src: &[f32], dst: &mut Vec<f32>, min: f32, max: f32, c: &mut Counters) {
-    dst.clear();
+    // Every element is overwritten below: resizing without clearing keeps a steady frame size
+    // from zero-filling the buffer first.
     dst.resize(src.len(), 0.0);
-    let (mut nan, mut inf, mut neg, mut out) = (0u64, 0u64, 0u64, 0u64);
+    // Like `project_row`: an AVX2 build of the same loop where the CPU has it.
+    #[cfg(target_arch = "x86_64")]
+    let n = if std::arch::is_x86_feature_detected!("avx2") {
+        #[target_feature(enable = "avx2")]
+        fn avx2(src: &[f32], dst: &mut [f32], min: f32, max: f32) -> [u64; 4] {
+            classify(src, dst, min, max)
+        }
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { avx2(src, dst, min, max) }
+    } else {
+        classify(src, dst, min, max)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let n = classify(src, dst, min, max);
+    c.samples_nan += n[0];
+    c.samples_infinite += n[1];
+    c.samples_negative += n[2];
+    c.samples_out_of_range += n[3];
+}
+
+/// The range filter of [`filter_depth`]; returns the NaN, infinite, negative and out-of-range
+/// counts.
+#[inline(always)]
+fn classify(src: &[f32], dst: &mut [f32], min: f32, max: f32) -> [u64; 4] {
+    let mut n = [0u64; 4];
     // Branch-free in chunks (the classification vectorises); per-chunk u32 counts cannot
     // overflow.
     for (s, o) in src.chunks(4096).zip(dst.chunks_mut(4096)) {
@@ -38,15 +63,12 @@ pub fn filter_depth(src: &[f32], dst: &mut Vec<f32>, min: f32, max: f32, c: &mut
             n3 += (finite && d < 0.0) as u32;
             n4 += (!ok && finite && d > 0.0) as u32;
         }
-        nan += n1 as u64;
-        inf += n2 as u64;
-        neg += n3 as u64;
-        out += n4 as u64;
+        n[0] += n1 as u64;
+        n[1] += n2 as u64;
+        n[2] += n3 as u64;
+        n[3] += n4 as u64;
     }
-    c.samples_nan += nan;
-    c.samples_infinite += inf;
-    c.samples_negative += neg;
-    c.samples_out_of_range += out;
+    n
 }
 
 /// Depth-column completion (§C.2): each column is scanned from the bottom row up to the image
@@ -105,6 +127,8 @@ pub struct DepthScratch {
     /// Cell codes of the current and the previous image row.
     codes: Vec<u32>,
     above: Vec<u32>,
+    /// Cells of obstacle pixels that are not repeats, marked at the end of the frame.
+    new_obstacles: Vec<u32>,
 }
 
 /// What one frame added.
@@ -224,84 +248,61 @@ pub fn integrate(
     s.codes.resize(w, SKIP);
     s.above.clear();
     s.above.resize(w, SKIP);
-    let n32 = n as u32;
+    s.new_obstacles.clear();
     for v in 0..h {
         let r = pose.rotate([0.0, (v as f64 + 0.5 - k.cy) / k.fy, 1.0]);
-        let near_d = near_depth(r);
-        let r = [r[0] as f32, r[1] as f32, r[2] as f32];
-        let row = &s.depth[v * w..(v + 1) * w];
-        let (cx, cy, cz) = (&s.col_x[..w], &s.col_y[..w], &s.col_z[..w]);
-        let (nd2, ndx, ndy) = (
-            &mut s.near_d2[..w],
-            &mut s.near_dx[..w],
-            &mut s.near_dy[..w],
+        let ray = RowRay {
+            t,
+            r: [r[0] as f32, r[1] as f32, r[2] as f32],
+            inv_res,
+            n: n as u32,
+            floor_top,
+            obst_top,
+            near_d: near_depth(r),
+            near2,
+        };
+        let sums = project_row(
+            &ray,
+            &s.depth[v * w..(v + 1) * w],
+            [&s.col_x, &s.col_y, &s.col_z],
+            &mut s.codes,
+            [&mut s.near_d2, &mut s.near_dx, &mut s.near_dy],
         );
-        let (codes, above) = (&mut s.codes[..w], &s.above[..w]);
-        let (mut rc0, mut rc1, mut rr0, mut rr1) = (u32::MAX, 0u32, u32::MAX, 0u32);
-        let (mut floor_points, mut obstacle_points) = (0u32, 0u32);
-        let mut last = SKIP;
-        for u in 0..w {
-            codes[u] = SKIP;
-            let d = row[u];
-            if d <= 0.0 {
-                continue;
-            }
-            let z = t[2] + d * (r[2] + cz[u]);
-            let floor = z < floor_top;
-            if !floor && z >= obst_top {
-                continue;
-            }
-            let x = t[0] + d * (r[0] + cx[u]);
-            let y = t[1] + d * (r[1] + cy[u]);
-            let (cf, rf) = (x * inv_res, y * inv_res);
-            if !(cf >= 0.0 && rf >= 0.0 && cf < nf && rf < nf) {
-                outside += 1;
-                continue;
-            }
-            // In [0, n) here: the 32-bit conversion is exact and far cheaper than a
-            // saturating one to usize.
-            let (c, rr) = (cf as i32 as u32, rf as i32 as u32);
-            let code = (rr * n32 + c) | if floor { 0 } else { OBSTACLE_BIT };
-            codes[u] = code;
-            floor_points += floor as u32;
-            obstacle_points += !floor as u32;
-            if floor {
-                // One byte store: cheaper than the unpredictable test of whether this pixel's
-                // cell is its neighbour's.
-                map.set_explored_raw((rr * n32 + c) as usize);
-                rc0 = rc0.min(c);
-                rc1 = rc1.max(c);
-                rr0 = rr0.min(rr);
-                rr1 = rr1.max(rr);
-            } else if code != last && code != above[u] {
-                // A run of pixels in one cell, or a cell the pixel above already marked, marks
-                // nothing.
-                map.mark_occupied(c as usize, rr as usize);
-            }
-            last = code;
-            if d > near_d {
-                continue;
-            }
-            let (dx, dy) = (x - t[0], y - t[1]);
-            let d2 = dx * dx + dy * dy;
-            if d2 <= near2 && d2 < nd2[u] {
-                nd2[u] = d2;
-                ndx[u] = dx;
-                ndy[u] = dy;
-            }
-        }
-        stats.floor_points += floor_points as usize;
-        stats.obstacle_points += obstacle_points as usize;
-        if rc0 != u32::MAX {
+        outside += sums.outside as u64;
+        stats.floor_points += sums.floor as usize;
+        stats.obstacle_points += sums.obstacle as usize;
+        if sums.c0 != u32::MAX {
             let b = CellBox {
-                c0: rc0 as usize,
-                r0: rr0 as usize,
-                c1: rc1 as usize,
-                r1: rr1 as usize,
+                c0: sums.c0 as usize,
+                r0: sums.r0 as usize,
+                c1: sums.c1 as usize,
+                r1: sums.r1 as usize,
             };
             bbox = Some(bbox.map_or(b, |o| o.union(b)));
         }
+        // The writes, in pixel order. A floor pixel just stores its explored byte (cheaper
+        // than the unpredictable test of whether its cell is its neighbour's); an obstacle
+        // pixel in the cell of the previous written pixel of its row, or of the pixel above,
+        // marks nothing.
+        let (_, explored) = map.layers_mut();
+        let mut last = SKIP;
+        for (&code, &above) in s.codes[..w].iter().zip(&s.above[..w]) {
+            if code == SKIP {
+                continue;
+            }
+            if code & OBSTACLE_BIT == 0 {
+                explored[code as usize] = 1;
+            } else if code != last && code != above {
+                s.new_obstacles.push(code & !OBSTACLE_BIT);
+            }
+            last = code;
+        }
         std::mem::swap(&mut s.codes, &mut s.above);
+    }
+    // Occupancy marks are idempotent and order-free, so they wait for the end of the frame.
+    let n32 = n as u32;
+    for &i in &s.new_obstacles {
+        map.mark_occupied((i % n32) as usize, (i / n32) as usize);
     }
     counters.points_outside_window += outside;
     if let Some(b) = bbox {
@@ -354,6 +355,139 @@ pub fn integrate(
     stats
 }
 
+/// The back-projection constants of one image row: camera position in map-local metres (z
+/// above the floor), the row's rotated ray offset, and the bands and limits of [`integrate`].
+struct RowRay {
+    t: [f32; 3],
+    r: [f32; 3],
+    inv_res: f32,
+    n: u32,
+    floor_top: f32,
+    obst_top: f32,
+    /// Depth beyond which no pixel of the row lies within the near-field reach.
+    near_d: f32,
+    near2: f32,
+}
+
+/// What [`project_row`] counted; `c0..=c1`, `r0..=r1` bound the row's floor cells (`c0 ==
+/// u32::MAX` when it has none).
+struct RowSums {
+    floor: u32,
+    obstacle: u32,
+    outside: u32,
+    c0: u32,
+    c1: u32,
+    r0: u32,
+    r1: u32,
+}
+
+/// Back-projects one row into cell codes (`SKIP`, a floor cell index, or an obstacle cell index
+/// with [`OBSTACLE_BIT`]) and folds its pixels into the per-column nearest near-field points.
+///
+/// Branch-free on purpose: every pixel computes every quantity and the outcome is selected, so
+/// the loop vectorises (the data-dependent writes into the map are a separate, cheap pass).
+///
+/// On x86-64 the body is also compiled for AVX2 and chosen at run time where the CPU has it:
+/// baseline x86-64 (SSE2) lacks the 32-bit multiply, min and blend the loop needs and the
+/// compiler keeps it scalar there, while AVX2 runs 8 pixels at a time. Results are bit-identical
+/// (no fused multiply-adds are formed). aarch64 has NEON as its baseline and needs no variant.
+fn project_row(
+    k: &RowRay,
+    row: &[f32],
+    col: [&[f32]; 3],
+    codes: &mut [u32],
+    near: [&mut [f32]; 3],
+) -> RowSums {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        #[target_feature(enable = "avx2")]
+        fn avx2(
+            k: &RowRay,
+            row: &[f32],
+            col: [&[f32]; 3],
+            codes: &mut [u32],
+            near: [&mut [f32]; 3],
+        ) -> RowSums {
+            project_row_body(k, row, col, codes, near)
+        }
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { avx2(k, row, col, codes, near) };
+    }
+    project_row_body(k, row, col, codes, near)
+}
+
+#[inline(always)]
+fn project_row_body(
+    k: &RowRay,
+    row: &[f32],
+    col: [&[f32]; 3],
+    codes: &mut [u32],
+    near: [&mut [f32]; 3],
+) -> RowSums {
+    let w = row.len();
+    let (cx, cy, cz) = (&col[0][..w], &col[1][..w], &col[2][..w]);
+    let codes = &mut codes[..w];
+    let [nd2, ndx, ndy] = near;
+    let (nd2, ndx, ndy) = (&mut nd2[..w], &mut ndx[..w], &mut ndy[..w]);
+    let nf = k.n as f32;
+    let last_cell = nf - 1.0;
+    let (mut floor, mut obstacle, mut outside) = (0u32, 0u32, 0u32);
+    let (mut c0, mut c1, mut r0, mut r1) = (u32::MAX, 0u32, u32::MAX, 0u32);
+    for u in 0..w {
+        let d = row[u];
+        let z = k.t[2] + d * (k.r[2] + cz[u]);
+        let x = k.t[0] + d * (k.r[0] + cx[u]);
+        let y = k.t[1] + d * (k.r[1] + cy[u]);
+        let (cf, rf) = (x * k.inv_res, y * k.inv_res);
+        let is_floor = z < k.floor_top;
+        let keep = (d > 0.0) & (is_floor | (z < k.obst_top));
+        let inside = (cf >= 0.0) & (rf >= 0.0) & (cf < nf) & (rf < nf);
+        let ok = keep & inside;
+        // Clamped into [0, n − 1] (a NaN compares false and becomes the bound), the
+        // truncation equals the pixel's cell whenever `inside` holds.
+        let cc = if cf < last_cell { cf } else { last_cell };
+        let rc = if rf < last_cell { rf } else { last_cell };
+        let cc = if cc > 0.0 { cc } else { 0.0 };
+        let rc = if rc > 0.0 { rc } else { 0.0 };
+        // SAFETY: `cc` and `rc` are finite and within [0, n − 1] ⊂ i32 after the clamps above.
+        let (ci, ri) = unsafe {
+            (
+                cc.to_int_unchecked::<i32>() as u32,
+                rc.to_int_unchecked::<i32>() as u32,
+            )
+        };
+        let cell = ri * k.n + ci;
+        codes[u] = if ok {
+            cell | if is_floor { 0 } else { OBSTACLE_BIT }
+        } else {
+            SKIP
+        };
+        outside += (keep & !inside) as u32;
+        let f = ok & is_floor;
+        floor += f as u32;
+        obstacle += (ok & !is_floor) as u32;
+        c0 = c0.min(if f { ci } else { u32::MAX });
+        c1 = c1.max(if f { ci } else { 0 });
+        r0 = r0.min(if f { ri } else { u32::MAX });
+        r1 = r1.max(if f { ri } else { 0 });
+        let (dx, dy) = (x - k.t[0], y - k.t[1]);
+        let d2 = dx * dx + dy * dy;
+        let closer = ok & (d <= k.near_d) & (d2 <= k.near2) & (d2 < nd2[u]);
+        nd2[u] = if closer { d2 } else { nd2[u] };
+        ndx[u] = if closer { dx } else { ndx[u] };
+        ndy[u] = if closer { dy } else { ndy[u] };
+    }
+    RowSums {
+        floor,
+        obstacle,
+        outside,
+        c0,
+        c1,
+        r0,
+        r1,
+    }
+}
+
 /// An angle wrapped to (−π, π].
 pub fn wrap(a: f64) -> f64 {
     let mut a = a % std::f64::consts::TAU;
@@ -395,6 +529,71 @@ mod tests {
         let before = d.clone();
         complete_columns(&mut d, 1, 8, 0.58, 0.08);
         assert_eq!(d, before);
+    }
+
+    #[test]
+    fn the_runtime_selected_row_projection_equals_the_portable_one() {
+        // Pseudo-random depths (some invalid) and rays that put pixels inside, outside and
+        // across both height bands; the dispatched build (AVX2 where present) must give the
+        // same codes, near-field points and sums as the portable body.
+        let w = 203;
+        let mut state = 7u32;
+        let mut next = move || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1 << 24) as f32
+        };
+        let row: Vec<f32> = (0..w)
+            .map(|_| {
+                if next() < 0.1 {
+                    0.0
+                } else {
+                    0.5 + 4.5 * next()
+                }
+            })
+            .collect();
+        let col: [Vec<f32>; 3] = [
+            (0..w).map(|_| next() * 2.0 - 1.0).collect(),
+            (0..w).map(|_| next() * 2.0 - 1.0).collect(),
+            (0..w).map(|_| next() * 0.6 - 0.3).collect(),
+        ];
+        let k = RowRay {
+            t: [3.0, 3.0, 0.9],
+            r: [0.1, 0.9, -0.2],
+            inv_res: 20.0,
+            n: 200,
+            floor_top: 0.2,
+            obst_top: 1.5,
+            near_d: 2.5,
+            near2: 4.0,
+        };
+        let run = |dispatched: bool| {
+            let mut codes = vec![0u32; w];
+            let mut near = [vec![f32::INFINITY; w], vec![0.0; w], vec![0.0; w]];
+            let [a, b, c] = &mut near;
+            let cols = [&col[0][..], &col[1][..], &col[2][..]];
+            let sums = if dispatched {
+                project_row(&k, &row, cols, &mut codes, [a, b, c])
+            } else {
+                project_row_body(&k, &row, cols, &mut codes, [a, b, c])
+            };
+            let sums = (
+                sums.floor,
+                sums.obstacle,
+                sums.outside,
+                sums.c0,
+                sums.c1,
+                sums.r0,
+                sums.r1,
+            );
+            (codes, near, sums)
+        };
+        let (codes, near, sums) = run(false);
+        assert!(
+            sums.0 > 0 && sums.1 > 0 && sums.2 > 0,
+            "all outcomes occur: {sums:?}"
+        );
+        assert!(codes.contains(&SKIP));
+        assert_eq!(run(true), (codes, near, sums));
     }
 
     #[test]

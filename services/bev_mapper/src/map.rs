@@ -94,7 +94,8 @@ pub struct GlobalMap {
     explored: Vec<u8>,
     /// Number of occupied cells within the robot radius of each cell (derived, §C.7 dilation).
     inflated: Vec<u16>,
-    disc: Vec<(isize, isize)>,
+    /// The dilation disc as row spans: half-width in cells of rows −r..=r.
+    disc_half: Vec<isize>,
     archive: HashMap<(i64, i64), Tile>,
     dirty: Option<CellBox>,
     /// Bumped whenever cell indices change meaning (recentre, restore): incremental state resets.
@@ -107,14 +108,16 @@ impl GlobalMap {
     pub fn new(params: MapParams) -> Self {
         let n = params.size_cells;
         let r = (params.robot_radius_m / params.resolution_m).round() as isize;
-        let mut disc = Vec::new();
-        for dr in -r..=r {
-            for dc in -r..=r {
-                if dr * dr + dc * dc <= r * r {
-                    disc.push((dc, dr));
+        // Row dr of the disc {dr² + dc² ≤ r²} spans |dc| ≤ ⌊√(r² − dr²)⌋.
+        let disc_half = (-r..=r)
+            .map(|dr| {
+                let mut h = 0;
+                while (h + 1) * (h + 1) + dr * dr <= r * r {
+                    h += 1;
                 }
-            }
-        }
+                h
+            })
+            .collect();
         Self {
             params,
             n,
@@ -124,7 +127,7 @@ impl GlobalMap {
             occupancy: vec![0; n * n],
             explored: vec![0; n * n],
             inflated: vec![0; n * n],
-            disc,
+            disc_half,
             archive: HashMap::new(),
             dirty: None,
             epoch: 0,
@@ -260,16 +263,23 @@ impl GlobalMap {
     }
 
     fn stamp(&mut self, c: usize, r: usize, add: bool) {
+        // Span by span: a new obstacle cell is the mapper's most frequent write, and contiguous
+        // runs without per-cell bounds checks vectorise.
         let n = self.n as isize;
-        for &(dc, dr) in &self.disc {
-            let (cc, rr) = (c as isize + dc, r as isize + dr);
-            if cc >= 0 && rr >= 0 && cc < n && rr < n {
-                let j = (rr * n + cc) as usize;
-                self.inflated[j] = if add {
-                    self.inflated[j].saturating_add(1)
-                } else {
-                    self.inflated[j].saturating_sub(1)
-                };
+        let rad = (self.disc_half.len() / 2) as isize;
+        let (c, r) = (c as isize, r as isize);
+        for (k, &hw) in self.disc_half.iter().enumerate() {
+            let rr = r + k as isize - rad;
+            let (c0, c1) = ((c - hw).max(0), (c + hw).min(n - 1));
+            if rr < 0 || rr >= n || c0 > c1 {
+                continue;
+            }
+            let base = (rr * n) as usize;
+            let span = &mut self.inflated[base + c0 as usize..=base + c1 as usize];
+            if add {
+                span.iter_mut().for_each(|v| *v = v.saturating_add(1));
+            } else {
+                span.iter_mut().for_each(|v| *v = v.saturating_sub(1));
             }
         }
     }
