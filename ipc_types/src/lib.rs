@@ -54,8 +54,8 @@ pub use pose::{Pose3, PoseStamped, Twist2};
 pub use scan::LaserScan;
 pub use system::{
     ClockTick, Control, FaultCommand, Heartbeat, LogRecord, PROFILE_MAX_ENTRIES, ProfileEntry,
-    ProfileReport, RawBytes, SPAN_BATCH_MAX, Span, SpanBatch, control_command, corrupt_mode,
-    fault_kind, log_level, service_state, span_flag, vlm_fault,
+    ProfileReport, RawBytes, SPAN_BATCH_MAX, Span, SpanBatch, StepDone, control_command,
+    corrupt_mode, fault_kind, log_level, service_state, span_flag, vlm_fault,
 };
 pub use vlm::{
     VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_kind, vlm_flag, vlm_kind,

@@ -41,9 +41,6 @@ pub mod control_command {
     pub const SHUTDOWN: u32 = 1;
     /// Service → orchestrator: the mission is over; end the run with exit code [`super::Control::arg`].
     pub const END_RUN: u32 = 2;
-    /// Service → clock source on `sys/sync` (lock-step clock): the tick at run time
-    /// [`super::Control::arg`] ns addressed to [`super::Control::target`] is fully handled.
-    pub const STEP_DONE: u32 = 3;
 }
 
 /// A control request on `sys/control`.
@@ -61,6 +58,32 @@ pub struct Control {
     pub arg: i64,
 }
 impl_message!(Control, 1);
+
+/// Service → clock source on `sys/sync` (lock-step clock): the tick at run time `t_ns`
+/// addressed to `service` is fully handled.
+///
+/// `next_due_ns` and the topic sets let the clock source skip steps that would do nothing: a
+/// service whose next timer is later than a tick, and on whose input topics nothing was
+/// published since its last step, handles that tick with no callback at all. Topic sets are
+/// 64-bit sets of topic bits (the runtime's `topics::topic_bit`, a hash of the topic name).
+#[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("seeker.StepDone.v1")]
+pub struct StepDone {
+    pub header: MsgHeader,
+    /// The service that stepped.
+    pub service: Name,
+    /// Run-clock time of the tick it handled.
+    pub t_ns: u64,
+    /// Run-clock time its next timer is due; 0 = unknown (step it on every tick), `u64::MAX`
+    /// = it has no timers.
+    pub next_due_ns: u64,
+    /// Topics it published on since its previous acknowledgement.
+    pub published_topics: u64,
+    /// Topics it reads in its steps.
+    pub input_topics: u64,
+}
+impl_message!(StepDone, 1);
 
 /// The simulator's clock on `sys/clock`; services in simulation read time from it.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]

@@ -164,6 +164,15 @@ fn system_layouts_are_pinned() {
         target: 96,
         arg: 128
     });
+    pin::<StepDone>(152, 8, "seeker.StepDone.v1");
+    offsets!(StepDone {
+        header: 0,
+        service: 88,
+        t_ns: 120,
+        next_due_ns: 128,
+        published_topics: 136,
+        input_topics: 144
+    });
     pin::<ClockTick>(104, 8, "seeker.ClockTick.v1");
     offsets!(ClockTick {
         header: 0,

@@ -270,8 +270,9 @@ impl Service {
         };
         let (occ, exp) = (m.occupancy(), m.explored());
         let mut loan = self.bev.loan(header)?;
-        let cells = n * n;
-        loan.fill_with(|i| if i < cells { occ[i] } else { exp[i - cells] });
+        // Two plain copies: an element-wise fill that picks the layer per cell cost ~6 ms for
+        // the 1344² map.
+        loan.write_parts(&[occ, exp]);
         loan.send()?;
         let drops =
             self.mapper.counters.frames_dropped() + self.mapper.counters.samples_malformed();

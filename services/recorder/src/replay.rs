@@ -16,8 +16,8 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
 use std::time::{Duration, Instant};
 
 use ipc_types::{
-    ClockTick, Control, DepthImage, Detections, InstanceMask, LaserScan, MissionStatus, Name,
-    Odometry, RgbImage, SliceMessage, Task, Waypoint, control_command,
+    ClockTick, DepthImage, Detections, InstanceMask, LaserScan, MissionStatus, Name, Odometry,
+    RgbImage, SliceMessage, StepDone, Task, Waypoint,
 };
 use seeker_runtime::ports::{PortError, Publisher, SlicePublisher, Subscriber};
 use seeker_runtime::{
@@ -322,7 +322,8 @@ pub fn read_decisions(path: &std::path::Path) -> Result<Vec<Decision>, String> {
 /// The replay's state.
 struct Replay {
     rx: Receiver<Feed>,
-    ports: HashMap<String, Port>,
+    /// Publishers by recorded topic, with their lock-step topic bit.
+    ports: HashMap<String, (Port, u64)>,
     speed: f64,
     start: Option<Instant>,
     t0_ns: Option<u64>,
@@ -341,20 +342,194 @@ struct Replay {
     /// True when the recording has no clock: ticks are synthesised from the messages' times.
     synth_clock: bool,
     last_tick_ns: u64,
-    /// Lock-step: the services in order, their acknowledgements, and steps they missed.
-    lockstep: Vec<String>,
-    sync: Option<Subscriber<Control>>,
-    step_timeout: Duration,
-    step_timeouts: u64,
-    lagging: std::collections::HashSet<String>,
+    /// Lock-step clock (`None`: free-running).
+    stepper: Option<Stepper>,
+    /// `decision/waypoint`, read by [`Replay::take_decisions`].
+    waypoints: Subscriber<Waypoint>,
     decisions: Option<(std::fs::File, PathBuf)>,
     last_decision: Option<u64>,
     decisions_seen: u64,
 }
 
+/// One service under the lock-step clock, as its acknowledgements describe it.
+#[derive(Debug, Clone)]
+struct Stepped {
+    name: String,
+    /// Run-clock time its next timer is due (0: not known, step it on every tick).
+    next_due_ns: u64,
+    /// Topics it reads (a topic-bit set; known from its first acknowledgement).
+    inputs: u64,
+    /// Topics published on since its last step.
+    pending: u64,
+    /// It missed a step: still ticked, not waited for until it acknowledges again.
+    lagging: bool,
+}
+
+/// What the lock-step clock knows of its services: which must be stepped at a tick.
+///
+/// A service is skipped at a tick when the step would run no callback: its next timer is later
+/// and nothing was published on its input topics since its last step (by the replay or by any
+/// stepped service), so none of its queues can hold anything new. Skipping changes no result,
+/// only the number of round trips.
+#[derive(Debug)]
+struct StepBook {
+    services: Vec<Stepped>,
+}
+
+impl StepBook {
+    fn new(names: &[String]) -> Self {
+        Self {
+            services: names
+                .iter()
+                .map(|name| Stepped {
+                    name: name.clone(),
+                    next_due_ns: 0,
+                    inputs: u64::MAX,
+                    pending: 0,
+                    lagging: false,
+                })
+                .collect(),
+        }
+    }
+
+    /// Whether service `i` must get the tick at `t_ns`.
+    fn needs_step(&self, i: usize, t_ns: u64) -> bool {
+        let s = &self.services[i];
+        s.lagging || s.next_due_ns == 0 || t_ns >= s.next_due_ns || s.pending & s.inputs != 0
+    }
+
+    /// Service `i` is handed a tick: it will read everything published so far.
+    fn stepping(&mut self, i: usize) {
+        self.services[i].pending = 0;
+    }
+
+    /// Notes messages on the topics `bits`, sent by service `by` (`None`: the replay).
+    fn published_on(&mut self, bits: u64, by: Option<usize>) {
+        for (k, s) in self.services.iter_mut().enumerate() {
+            if Some(k) != by {
+                s.pending |= bits;
+            }
+        }
+    }
+
+    /// Books an acknowledgement; true when it is service `i`'s of the tick at `t_ns`.
+    fn acknowledged(&mut self, ack: &StepDone, i: usize, t_ns: u64) -> bool {
+        let who = ack.service.as_str();
+        let Some(k) = self.services.iter().position(|s| s.name == who) else {
+            return false;
+        };
+        self.published_on(ack.published_topics, Some(k));
+        let s = &mut self.services[k];
+        if s.lagging {
+            s.lagging = false;
+            info!(service = who, "acknowledging steps again");
+        }
+        s.inputs = ack.input_topics;
+        if k == i && ack.t_ns >= t_ns {
+            // The step just handed out read every input; what the service sent itself is news
+            // to it only on topics it also reads.
+            s.next_due_ns = ack.next_due_ns;
+            s.pending |= ack.published_topics;
+            true
+        } else {
+            // A late acknowledgement of an earlier step says nothing about what the service has
+            // read since: step it on every tick until it answers one in turn.
+            s.next_due_ns = 0;
+            false
+        }
+    }
+
+    /// Service `i` missed its step.
+    fn missed(&mut self, i: usize) {
+        let s = &mut self.services[i];
+        s.lagging = true;
+        s.next_due_ns = 0;
+    }
+}
+
+/// The lock-step clock: hands each tick to the services in pipeline order and waits for each
+/// acknowledgement before the next service gets it (skipping steps that would do nothing, see
+/// [`StepBook`]).
+struct Stepper {
+    book: StepBook,
+    sync: Subscriber<StepDone>,
+    timeout: Duration,
+    timeouts: u64,
+    steps: u64,
+    skipped: u64,
+}
+
+impl Stepper {
+    fn new(names: &[String], sync: Subscriber<StepDone>, timeout: Duration) -> Self {
+        Self {
+            book: StepBook::new(names),
+            sync,
+            timeout,
+            timeouts: 0,
+            steps: 0,
+            skipped: 0,
+        }
+    }
+
+    fn step_all(
+        &mut self,
+        clock: &mut Publisher<ClockTick>,
+        tick: ClockTick,
+        t_ns: u64,
+    ) -> CallbackResult {
+        for i in 0..self.book.services.len() {
+            if !self.book.needs_step(i, t_ns) {
+                self.skipped += 1;
+                continue;
+            }
+            let mut addressed = tick;
+            addressed.header.frame_id = Name::new(&self.book.services[i].name);
+            self.book.stepping(i);
+            clock.send(addressed)?;
+            self.steps += 1;
+            // A service that missed a step (crashed, restarting, frozen) still gets every tick
+            // but is not waited for until it acknowledges one again.
+            if self.book.services[i].lagging {
+                continue;
+            }
+            let deadline = Instant::now() + self.timeout;
+            loop {
+                let mut done = false;
+                while let Ok(Some(ack)) = self.sync.receive() {
+                    done |= self.book.acknowledged(&ack, i, t_ns);
+                }
+                if done {
+                    break;
+                }
+                if Instant::now() >= deadline {
+                    self.timeouts += 1;
+                    warn!(
+                        service = self.book.services[i].name,
+                        t_s = t_ns as f64 / 1e9,
+                        "no step acknowledgement; not waited for until it acknowledges again"
+                    );
+                    self.book.missed(i);
+                    break;
+                }
+                // Woken by the acknowledgement's notification (a notification that came before
+                // the wait still wakes it); the bound only re-checks the deadline.
+                let left = deadline.saturating_duration_since(Instant::now());
+                match self.sync.listener() {
+                    Some(l) => {
+                        let _ = l.timed_wait(|_| {}, left.min(Duration::from_millis(10)));
+                    }
+                    None => std::thread::sleep(Duration::from_micros(50)),
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Replay {
     fn on_tick(&mut self, ctx: &mut Ctx) -> CallbackResult {
         let start = *self.start.get_or_insert_with(Instant::now);
+        self.take_decisions()?;
         if let Some(at) = self.ended {
             if self.end_run && at.elapsed() >= self.drain && !ctx.stopping() {
                 let span_s = self.last_ns.saturating_sub(self.t0_ns.unwrap_or(0)) as f64 / 1e9;
@@ -363,7 +538,9 @@ impl Replay {
                     published = self.published,
                     damaged = self.damaged,
                     decisions = self.decisions_seen,
-                    step_timeouts = self.step_timeouts,
+                    step_timeouts = self.stepper.as_ref().map_or(0, |s| s.timeouts),
+                    steps = self.stepper.as_ref().map_or(0, |s| s.steps),
+                    steps_skipped = self.stepper.as_ref().map_or(0, |s| s.skipped),
                     recorded_s = span_s,
                     wall_s,
                     real_time_factor = span_s / wall_s.max(1e-9),
@@ -375,6 +552,7 @@ impl Replay {
         }
         let tick_start = Instant::now();
         for _ in 0..BATCH {
+            self.take_decisions()?;
             if tick_start.elapsed() >= BATCH_TIME {
                 return Ok(());
             }
@@ -420,11 +598,16 @@ impl Replay {
             if self.synth_clock && item.log_time_ns >= self.last_tick_ns + SYNTH_CLOCK_NS {
                 self.tick(None, item.log_time_ns)?;
             }
-            let Some(port) = self.ports.get_mut(&item.topic) else {
+            let Some((port, bit)) = self.ports.get_mut(&item.topic) else {
                 continue;
             };
             match port.publish(&item.data) {
-                Ok(()) => self.published += 1,
+                Ok(()) => {
+                    self.published += 1;
+                    if let Some(st) = &mut self.stepper {
+                        st.book.published_on(*bit, None);
+                    }
+                }
                 Err(PublishError::Decode(e)) => {
                     self.damaged += 1;
                     warn!(topic = item.topic, error = %e, "recorded message skipped");
@@ -445,55 +628,33 @@ impl Replay {
             real_time_factor: self.speed,
             ..ClockTick::default()
         });
-        let Some(sync) = &self.sync else {
+        let Some(stepper) = &mut self.stepper else {
             self.clock.send_unvalidated(tick)?;
             self.published += 1;
             return Ok(());
         };
-        for i in 0..self.lockstep.len() {
-            let service = self.lockstep[i].clone();
-            let mut addressed = tick;
-            addressed.header.frame_id = Name::new(&service);
-            self.clock.send(addressed)?;
-            // A service that missed a step (crashed, restarting, frozen) still gets every tick
-            // but is not waited for until it acknowledges one again.
-            if self.lagging.contains(&service) {
-                continue;
-            }
-            let deadline = Instant::now() + self.step_timeout;
-            loop {
-                let mut done = false;
-                while let Ok(Some(ack)) = sync.receive() {
-                    if ack.command != control_command::STEP_DONE {
-                        continue;
-                    }
-                    let who = ack.target.as_str();
-                    if self.lagging.remove(who) {
-                        info!(service = who, "acknowledging steps again");
-                    }
-                    done |= who == service && ack.arg as u64 >= t_ns;
-                }
-                if done {
-                    break;
-                }
-                if Instant::now() >= deadline {
-                    self.step_timeouts += 1;
-                    warn!(
-                        service,
-                        t_s = t_ns as f64 / 1e9,
-                        "no step acknowledgement; not waited for until it acknowledges again"
-                    );
-                    self.lagging.insert(service);
-                    break;
-                }
-                std::thread::sleep(Duration::from_micros(50));
-            }
-        }
+        stepper.step_all(&mut self.clock, tick, t_ns)?;
         self.published += 1;
         Ok(())
     }
 
-    fn on_waypoint(&mut self, _ctx: &mut Ctx, w: &Waypoint) -> CallbackResult {
+    /// Reads the decisions taken since the last call. Polled after every replayed record rather
+    /// than left to the executor: the replay's batches run for up to [`BATCH_TIME`], and at many
+    /// times real time the topic's two-sample queue would drop decisions meanwhile.
+    fn take_decisions(&mut self) -> CallbackResult {
+        loop {
+            match self.waypoints.receive() {
+                Ok(Some(w)) => self.note_decision(&w)?,
+                Ok(None) => return Ok(()),
+                Err(e @ seeker_runtime::ports::ReceiveError::Transport { .. }) => {
+                    return Err(e.into());
+                }
+                Err(e) => warn!(error = %e, "decision refused"),
+            }
+        }
+    }
+
+    fn note_decision(&mut self, w: &Waypoint) -> CallbackResult {
         // The ranker repeats the decision in force; each decision is written once.
         if self.last_decision == Some(w.decision_id) {
             return Ok(());
@@ -528,16 +689,21 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     let mut ports = HashMap::new();
     for (topic, ty) in &channels {
         if let Some(port) = Port::open(&rt, topic, *ty)? {
-            ports.insert(topic.clone(), port);
+            ports.insert(topic.clone(), (port, topics::topic_bit(topic)));
         }
     }
     let synth_clock = !channels.iter().any(|(_, ty)| *ty == IpcType::Clock);
     let clock = rt.publisher(topics::CLOCK, topics::clock())?;
-    let sync = if cfg.lockstep.is_empty() {
+    let stepper = if cfg.lockstep.is_empty() {
         None
     } else {
         info!(services = ?cfg.lockstep, "lock-step clock");
-        Some(rt.subscriber::<Control>(topics::SYNC, topics::many_to_many())?)
+        let sync = rt.subscriber::<StepDone>(topics::SYNC, topics::many_to_many())?;
+        Some(Stepper::new(
+            &cfg.lockstep,
+            sync,
+            Duration::from_millis(cfg.step_timeout_ms),
+        ))
     };
     let decisions = if cfg.decisions {
         let dir = std::env::var_os(seeker_runtime::env::ENV_RUN_OUT)
@@ -557,6 +723,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     let (tx, rx) = sync_channel(READ_AHEAD);
     let reader = spawn_reader(&cfg, tx);
     let mut state = Replay {
+        waypoints: rt.subscriber::<Waypoint>("decision/waypoint", Qos::default())?,
         rx,
         ports,
         speed: cfg.speed,
@@ -573,20 +740,12 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         clock,
         synth_clock,
         last_tick_ns: 0,
-        lockstep: cfg.lockstep.clone(),
-        sync,
-        step_timeout: Duration::from_millis(cfg.step_timeout_ms),
-        step_timeouts: 0,
-        lagging: Default::default(),
+        stepper,
         decisions,
         last_decision: None,
         decisions_seen: 0,
     };
     let mut exec = Executor::new();
-    exec.on_message(
-        rt.subscriber::<Waypoint>("decision/waypoint", Qos::default())?,
-        Replay::on_waypoint,
-    );
     exec.every("replay", TICK, Replay::on_tick);
     let reason = exec.run(rt, &mut state)?;
     // Unblock and end the reader, which may be waiting on a full queue.
@@ -596,4 +755,66 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         StopReason::Failed(why) => StopReason::Failed(why),
         other => other,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ack(service: &str, t_ns: u64, next_due_ns: u64, published: u64, inputs: u64) -> StepDone {
+        StepDone {
+            service: Name::new(service),
+            t_ns,
+            next_due_ns,
+            published_topics: published,
+            input_topics: inputs,
+            ..StepDone::default()
+        }
+    }
+
+    #[test]
+    fn a_service_is_stepped_only_for_news_on_its_inputs_or_a_due_timer() {
+        let (odom, map, status) = (1u64 << 3, 1u64 << 9, 1u64 << 20);
+        let mut b = StepBook::new(&["mapper".into(), "planner".into()]);
+        // Unknown until the first acknowledgement: stepped on every tick.
+        assert!(b.needs_step(0, 10) && b.needs_step(1, 10));
+        b.stepping(0);
+        assert!(b.acknowledged(&ack("mapper", 10, 200, 0, odom), 0, 10));
+        b.stepping(1);
+        assert!(b.acknowledged(&ack("planner", 10, 50, status, odom | map), 1, 10));
+        // Nobody reads the planner's status and no timer is due.
+        assert!(!b.needs_step(0, 20) && !b.needs_step(1, 20));
+        // The replay publishes odometry: both read it.
+        b.published_on(odom, None);
+        assert!(b.needs_step(0, 30) && b.needs_step(1, 30));
+        b.stepping(0);
+        assert!(b.acknowledged(&ack("mapper", 30, 200, map, odom), 0, 30));
+        // Its map is news to the planner (stepped after it in the same tick), not to itself.
+        assert!(!b.needs_step(0, 40));
+        assert!(b.services[1].pending & map != 0);
+        b.stepping(1);
+        assert!(b.acknowledged(&ack("planner", 30, 50, 0, odom | map), 1, 30));
+        assert!(!b.needs_step(1, 40));
+        // The planner's timer falls due.
+        assert!(b.needs_step(1, 50) && !b.needs_step(0, 50));
+    }
+
+    #[test]
+    fn late_or_foreign_acknowledgements_make_a_service_stepped_every_tick() {
+        let mut b = StepBook::new(&["a".into(), "b".into()]);
+        b.stepping(0);
+        assert!(b.acknowledged(&ack("a", 10, 1_000, 0, 1), 0, 10));
+        assert!(!b.needs_step(0, 20));
+        // An acknowledgement of an older tick, or from a service not being waited for, is not the
+        // one awaited and leaves the sender's state unknown.
+        assert!(!b.acknowledged(&ack("a", 5, 1_000, 0, 1), 1, 20));
+        assert!(b.needs_step(0, 30));
+        assert!(!b.acknowledged(&ack("stranger", 30, 0, u64::MAX, 0), 0, 30));
+        // A missed step: ticked, and known again after its next acknowledgement in turn.
+        b.missed(1);
+        assert!(b.needs_step(1, 40));
+        b.stepping(1);
+        assert!(b.acknowledged(&ack("b", 40, 1_000, 0, 2), 1, 40));
+        assert!(!b.services[1].lagging && !b.needs_step(1, 50));
+    }
 }

@@ -8,7 +8,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::waitset::WaitSetRunResult;
 use ipc_types::{
     ClockTick, Control, FaultCommand, Heartbeat, LogRecord, Message, MsgHeader, Name,
-    ProfileReport, SliceMessage, SpanBatch, control_command, service_state,
+    ProfileReport, SliceMessage, SpanBatch, StepDone, control_command, service_state,
 };
 use tracing::{debug, info, warn};
 
@@ -191,8 +191,8 @@ pub struct Runtime {
     clock: Option<Subscriber<ClockTick>>,
     /// Faults to inject (`sys/fault`), read with the heartbeat.
     faults: Subscriber<FaultCommand>,
-    /// Lock-step clock: the acknowledgement publisher, and the addressed tick not yet handled.
-    sync: Option<Publisher<Control>>,
+    /// Lock-step clock: the acknowledgement publisher and the addressed tick not yet handled.
+    sync: Option<Publisher<StepDone>>,
     step_due: Option<u64>,
 }
 
@@ -227,11 +227,9 @@ impl Runtime {
             ),
         };
         let sync = match mode {
-            ClockMode::Lockstep => Some(Publisher::create(
-                &node,
-                topics::SYNC,
-                topics::many_to_many(),
-            )?),
+            ClockMode::Lockstep => {
+                Some(Publisher::create(&node, topics::SYNC, topics::many_to_many())?.unrecorded())
+            }
             _ => None,
         };
         let ctx = Ctx {
@@ -265,14 +263,16 @@ impl Runtime {
     }
 
     /// Lock-step clock: tells the clock source the tick at `t_ns` is handled (inputs read,
-    /// timers fired, outputs sent).
-    fn send_step_done(&mut self, t_ns: u64) {
-        let msg = Control {
+    /// timers fired, outputs sent), when the next timer is due (0 = not known yet), which topics
+    /// it sent on since the previous acknowledgement and which it reads.
+    fn send_step_done(&mut self, t_ns: u64, next_due_ns: u64, input_topics: u64) {
+        let msg = StepDone {
             header: self.ctx.header("none"),
-            command: control_command::STEP_DONE,
-            target: Name::new(&self.ctx.service),
-            arg: t_ns as i64,
-            ..Control::default()
+            service: Name::new(&self.ctx.service),
+            t_ns,
+            next_due_ns,
+            published_topics: crate::ports::take_sent_topics(),
+            input_topics,
         };
         if let Some(p) = &mut self.sync
             && let Err(e) = p.send(msg)
@@ -510,6 +510,8 @@ pub struct Executor<S> {
     profiler: Profiler,
     inputs: Vec<(Listener<ipc::Service>, Input<S>)>,
     timers: Vec<Timer<S>>,
+    /// The inputs' topics as a lock-step topic set ([`crate::topics::topic_bit`]).
+    input_topics: u64,
 }
 
 impl<S> Default for Executor<S> {
@@ -518,6 +520,7 @@ impl<S> Default for Executor<S> {
             profiler: Profiler::default(),
             inputs: Vec::new(),
             timers: Vec::new(),
+            input_topics: 0,
         }
     }
 }
@@ -564,6 +567,7 @@ impl<S: 'static> Executor<S> {
         mut f: impl FnMut(&mut S, &mut Ctx, &M) -> CallbackResult + 'static,
     ) -> &mut Self {
         let id = self.profiler.register(sub.topic());
+        self.input_topics |= crate::topics::topic_bit(sub.topic());
         let listener = sub
             .take_listener()
             .expect("a fresh subscriber has its listener");
@@ -615,6 +619,7 @@ impl<S: 'static> Executor<S> {
         mut f: impl FnMut(&mut S, &mut Ctx, &SliceSample<M>) -> CallbackResult + 'static,
     ) -> &mut Self {
         let id = self.profiler.register(sub.topic());
+        self.input_topics |= crate::topics::topic_bit(sub.topic());
         let listener = sub
             .take_listener()
             .expect("a fresh subscriber has its listener");
@@ -685,6 +690,7 @@ impl<S: 'static> Executor<S> {
             mut profiler,
             inputs,
             mut timers,
+            input_topics,
         } = self;
         let (listeners, mut inputs): (Vec<_>, Vec<_>) = inputs.into_iter().unzip();
         let control_listener = rt
@@ -885,7 +891,12 @@ impl<S: 'static> Executor<S> {
                 }
             }
             if let Some(t) = step {
-                rt.send_step_done(t);
+                let next_due = if !timers_armed {
+                    0
+                } else {
+                    timers.iter().map(|t| t.next_ns).min().unwrap_or(u64::MAX)
+                };
+                rt.send_step_done(t, next_due, input_topics);
             }
 
             let now = Instant::now();

@@ -9,6 +9,7 @@
 use core::any::TypeId;
 use core::mem::MaybeUninit;
 use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use iceoryx2::port::listener::Listener;
@@ -22,6 +23,22 @@ use iceoryx2::service::port_factory::{event, publish_subscribe};
 use ipc_types::{Message, MsgHeader, SliceMessage, corrupt_mode};
 
 use crate::faults::{self, Action, Rng};
+
+/// The topics this process has sent on since [`take_sent_topics`] was last called, as a set
+/// of [`crate::topics::topic_bit`]s (the lock-step clock's test of whether a step can have left
+/// anything in someone's queue).
+static SENT_TOPICS: AtomicU64 = AtomicU64::new(0);
+
+/// Takes the set of topics sent on since the previous call.
+pub fn take_sent_topics() -> u64 {
+    SENT_TOPICS.swap(0, Ordering::Relaxed)
+}
+
+fn count_sent(bit: u64) {
+    if bit != 0 {
+        SENT_TOPICS.fetch_or(bit, Ordering::Relaxed);
+    }
+}
 
 /// Event id publishers notify with when new data is available.
 const EVENT_DATA: usize = 1;
@@ -277,6 +294,8 @@ fn open_slice<M: SliceMessage>(
 #[derive(Debug)]
 pub struct Publisher<M: Message> {
     topic: String,
+    /// This topic in the sent-topics set (0: not recorded there).
+    bit: u64,
     port: IoxPublisher<ipc::Service, M, ()>,
     notifier: Notifier<ipc::Service>,
     seq: u64,
@@ -300,6 +319,7 @@ impl<M: Message> Publisher<M> {
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
         Ok(Self {
             topic: topic.to_owned(),
+            bit: crate::topics::topic_bit(topic),
             port,
             notifier,
             seq: 0,
@@ -310,6 +330,13 @@ impl<M: Message> Publisher<M> {
     /// Topic name.
     pub fn topic(&self) -> &str {
         &self.topic
+    }
+
+    /// Leaves this publisher's messages out of the sent-topics set ([`take_sent_topics`]): for
+    /// messages that are no input of any service, such as the lock-step acknowledgements.
+    pub fn unrecorded(mut self) -> Self {
+        self.bit = 0;
+        self
     }
 
     /// Sends `msg`, setting its schema version and sequence number; returns the subscribers reached.
@@ -363,6 +390,7 @@ impl<M: Message> Publisher<M> {
         })?;
         self.seq += 1;
         // A failed wake-up loses no data: the sample is queued and read on the next wake.
+        count_sent(self.bit);
         let _ = self.notifier.notify();
         Ok(n)
     }
@@ -441,6 +469,8 @@ impl<M: Message> Subscriber<M> {
 #[derive(Debug)]
 pub struct SlicePublisher<M: SliceMessage> {
     topic: String,
+    /// This topic in the sent-topics set.
+    bit: u64,
     port: IoxPublisher<ipc::Service, [M::Element], M>,
     notifier: Notifier<ipc::Service>,
     seq: u64,
@@ -473,6 +503,7 @@ impl<M: SliceMessage> SlicePublisher<M> {
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
         Ok(Self {
             topic: topic.to_owned(),
+            bit: crate::topics::topic_bit(topic),
             port,
             notifier,
             seq: 0,
@@ -553,6 +584,7 @@ impl<M: SliceMessage> SlicePublisher<M> {
             detail: format!("{e:?}"),
         })?;
         self.seq += 1;
+        count_sent(self.bit);
         let _ = self.notifier.notify();
         Ok(n)
     }
@@ -573,6 +605,21 @@ impl<M: SliceMessage> SliceLoan<'_, M> {
     pub fn fill_with(&mut self, mut f: impl FnMut(usize) -> M::Element) {
         for (i, slot) in self.sample.payload_mut().iter_mut().enumerate() {
             slot.write(f(i));
+        }
+    }
+
+    /// Copies `parts` one after another into the payload; together they must have the loaned
+    /// length (a grid's layers, each a plain copy).
+    pub fn write_parts(&mut self, parts: &[&[M::Element]]) {
+        let dst = self.sample.payload_mut();
+        let total: usize = parts.iter().map(|p| p.len()).sum();
+        assert_eq!(dst.len(), total, "loaned length and data length differ");
+        let mut at = 0;
+        for part in parts {
+            for (slot, v) in dst[at..at + part.len()].iter_mut().zip(part.iter()) {
+                slot.write(*v);
+            }
+            at += part.len();
         }
     }
 
@@ -636,6 +683,7 @@ impl<M: SliceMessage> SliceLoan<'_, M> {
             detail: format!("{e:?}"),
         })?;
         publisher.seq += 1;
+        count_sent(publisher.bit);
         let _ = publisher.notifier.notify();
         Ok(n)
     }

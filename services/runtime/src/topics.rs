@@ -20,7 +20,7 @@ pub const LOG: &str = "sys/log";
 
 /// Faults to inject (`FaultCommand`, orchestrator → services; see [`crate::faults`]).
 pub const FAULT: &str = "sys/fault";
-/// Step acknowledgements of the lock-step clock (`Control`, `STEP_DONE`): services → replay.
+/// Step acknowledgements of the lock-step clock (`StepDone`): services → replay.
 pub const SYNC: &str = "sys/sync";
 
 /// Most processes in one run (services plus orchestrator and tools).
@@ -75,4 +75,15 @@ pub fn trace() -> Qos {
         initial_max_len: 512,
         ..Qos::default()
     }
+}
+
+/// The bit of `topic` in the 64-bit topic sets of the lock-step clock (FNV-1a of the name, mod
+/// 64). Two topics may share a bit; that only costs a step that finds nothing to read.
+pub fn topic_bit(topic: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in topic.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    1 << (h % 64)
 }
