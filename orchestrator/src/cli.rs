@@ -617,6 +617,7 @@ fn faults(args: FaultsArgs) -> i32 {
 }
 
 fn service(cmd: ServiceCmd) -> i32 {
+    seeker_runtime::startup::mark_process_start();
     let name = cmd
         .name
         .clone()

@@ -54,6 +54,9 @@ pub struct FaultGroup {
     pub detected: usize,
     pub detect_ms: Stats,
     pub publishing_again_ms: Stats,
+    /// Process faults: injection → replacement spawned, the supervisor's share of
+    /// `publishing_again_ms` (the rest is the new process starting up).
+    pub respawned_ms: Stats,
     pub robot_stopped: usize,
     pub robot_moving_again_ms: Stats,
     /// Mapper restarts: the smallest share of explored cells kept.
@@ -495,6 +498,7 @@ pub fn summarise(scenario: &str, episodes: Vec<EpisodeRow>, faults: Vec<Value>) 
                 detected: fs.iter().filter(|f| f["detect_ms"].is_number()).count(),
                 detect_ms: Stats::of(nums(&fs, "detect_ms")),
                 publishing_again_ms: Stats::of(nums(&fs, "publishing_again_ms")),
+                respawned_ms: Stats::of(nums(&fs, "respawned_ms")),
                 robot_stopped: fs.iter().filter(|f| f["robot_stopped"] == true).count(),
                 robot_moving_again_ms: Stats::of(nums(&fs, "robot_moving_again_ms")),
                 min_cells_kept: kept.iter().copied().reduce(f64::min),
@@ -557,11 +561,11 @@ pub fn markdown(s: &FaultSummary) -> String {
         }
         t += "\n";
     }
-    t += "| fault | target | trials | detected | detect ms p50 / p99 / max | publishing again ms p50 / p99 / max | robot stopped | moving again ms p50 / max | cells kept | recording gap s |\n\
-          |---|---|---|---|---|---|---|---|---|---|\n";
+    t += "| fault | target | trials | detected | detect ms p50 / p99 / max | respawned ms p50 / p99 | publishing again ms p50 / p99 / max | robot stopped | moving again ms p50 / max | cells kept | recording gap s |\n\
+          |---|---|---|---|---|---|---|---|---|---|---|\n";
     for g in &s.by_fault {
         t += &format!(
-            "| {} | {} | {} | {} | {} / {} / {} | {} / {} / {} | {} | {} / {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} / {} / {} | {} / {} | {} / {} / {} | {} | {} / {} | {} | {} |\n",
             g.kind,
             g.target,
             g.trials,
@@ -569,6 +573,8 @@ pub fn markdown(s: &FaultSummary) -> String {
             ms(g.detect_ms.p50),
             ms(g.detect_ms.p99),
             ms(g.detect_ms.max),
+            ms(g.respawned_ms.p50),
+            ms(g.respawned_ms.p99),
             ms(g.publishing_again_ms.p50),
             ms(g.publishing_again_ms.p99),
             ms(g.publishing_again_ms.max),

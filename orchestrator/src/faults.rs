@@ -437,6 +437,9 @@ pub struct FaultRecord {
     /// (transport faults are the subscribers' to notice, a short freeze passes unnoticed).
     pub detected_by: Option<String>,
     pub detect_ms: Option<f64>,
+    /// Process faults: injection → the replacement process spawned (detection, dead-node cleanup
+    /// and restart backoff); the rest of `publishing_again_ms` is the new process starting up.
+    pub respawned_ms: Option<f64>,
     /// Injection → the service's first heartbeat again (its loop runs and publishes); for faults
     /// that do not stop a process, the end of the fault.
     pub publishing_again_ms: Option<f64>,
@@ -675,6 +678,15 @@ impl Injector {
             r.detect_ms = r.injected.map(|t| (now - t).as_secs_f64() * 1e3);
             r.detected_by = Some("heartbeat timeout".into());
             r.resume_at = None;
+        }
+    }
+
+    /// A service's replacement process was spawned.
+    pub fn on_spawn(&mut self, service: &str, now: Instant) {
+        if let Some(r) = self.open_record(service)
+            && r.respawned_ms.is_none()
+        {
+            r.respawned_ms = r.injected.map(|t| (now - t).as_secs_f64() * 1e3);
         }
     }
 

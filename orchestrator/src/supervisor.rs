@@ -95,6 +95,10 @@ struct Child {
     restart_times: VecDeque<Instant>,
     /// When the last failure was detected (for the time until it runs again).
     down_since: Option<Instant>,
+    /// How long the last failure's dead-node cleanup took, and when its replacement was spawned:
+    /// the parts of the time until it runs again that the supervisor itself spends.
+    cleanup_took: Duration,
+    respawned_at: Option<Instant>,
     /// Usage of earlier incarnations, added to the live one.
     usage_done: ProcUsage,
     live_usage: ProcUsage,
@@ -204,6 +208,8 @@ pub fn run(opts: RunOptions) -> Result<Report, SupervisorError> {
                 report: ServiceReport::new(&spec.role),
                 restart_times: VecDeque::new(),
                 down_since: None,
+                cleanup_took: Duration::ZERO,
+                respawned_at: None,
                 usage_done: ProcUsage::default(),
                 live_usage: ProcUsage::default(),
                 best_profile: None,
@@ -437,7 +443,17 @@ impl Supervisor {
             State::Starting { pid, .. } | State::Running { pid, .. } if pid == hb.pid as i32 => {
                 if let (State::Starting { .. }, Some(down)) = (&c.state, c.down_since.take()) {
                     let ms = (now - down).as_secs_f64() * 1e3;
-                    info!(service = %c.name, pid, recovery_ms = format!("{ms:.0}"), "service is back");
+                    let ms_of = |d: Duration| format!("{:.0}", d.as_secs_f64() * 1e3);
+                    let spawned = c.respawned_at.take().unwrap_or(down);
+                    info!(
+                        service = %c.name,
+                        pid,
+                        recovery_ms = format!("{ms:.0}"),
+                        cleanup_ms = ms_of(c.cleanup_took),
+                        spawned_after_ms = ms_of(spawned.saturating_duration_since(down)),
+                        startup_ms = ms_of(now.saturating_duration_since(spawned)),
+                        "service is back"
+                    );
                     c.report.recovery_ms.push(ms);
                     if let Some(inj) = &mut self.injector {
                         inj.on_up(&c.name, now);
@@ -480,9 +496,11 @@ impl Supervisor {
             inj.on_exit(&c.name, now);
         }
         // The dead node's ports and shared memory go before anything reconnects.
+        let cleanup_started = Instant::now();
         if let Err(e) = shm::remove_dead_nodes(&self.env) {
             warn!(error = %e, "dead node cleanup failed");
         }
+        c.cleanup_took = cleanup_started.elapsed();
         let restart = match c.spec.restart.policy {
             RestartPolicy::Never => false,
             RestartPolicy::OnFailure => failed,
@@ -557,9 +575,14 @@ impl Supervisor {
             if let Some(out) = &self.out {
                 vars.push((seeker_runtime::env::ENV_RUN_OUT, out.display().to_string()));
             }
+            let spawned_at = Instant::now();
             match process::spawn(&self.exe, &args, &vars) {
                 Ok(pid) => {
                     if restart {
+                        c.respawned_at = Some(spawned_at);
+                        if let Some(inj) = &mut self.injector {
+                            inj.on_spawn(&c.name, spawned_at);
+                        }
                         c.report.restarts += 1;
                         info!(service = %c.name, pid, restarts = c.report.restarts, "restarted");
                     } else {

@@ -202,6 +202,7 @@ impl Runtime {
         let cfg = opts.env.ipc_config()?;
         let node_name =
             NodeName::new(&opts.name).map_err(|_| RuntimeError::InvalidName(opts.name.clone()))?;
+        let node_started = Instant::now();
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&cfg)
@@ -211,6 +212,7 @@ impl Runtime {
                 name: opts.name.clone(),
                 detail: format!("{e:?}"),
             })?;
+        crate::startup::node_created(node_started);
         let heartbeat = Publisher::create(&node, topics::HEARTBEAT, topics::many_to_few())?;
         let profile = Publisher::create(&node, topics::PROFILE, topics::many_to_few())?;
         let trace = SlicePublisher::create(&node, topics::TRACE, topics::trace())?;
@@ -710,7 +712,19 @@ impl<S: 'static> Executor<S> {
             None => None,
         };
 
-        info!(inputs = inputs.len(), timers = timers.len(), "running");
+        let ports = crate::startup::port_times();
+        info!(
+            inputs = inputs.len(),
+            timers = timers.len(),
+            startup_ms = crate::startup::ms(crate::startup::since_process_start()),
+            cpu_ms = crate::startup::ms(Duration::from_nanos(self_usage().cpu_time_ns)),
+            node_ms = crate::startup::ms(crate::startup::node_time()),
+            ports = ports.count,
+            ports_ms = crate::startup::ms(ports.total),
+            slowest_port = %ports.slowest_topic,
+            slowest_port_ms = crate::startup::ms(ports.slowest),
+            "running"
+        );
         rt.send_heartbeat(service_state::RUNNING);
         let mut next_heartbeat = Instant::now() + HEARTBEAT_PERIOD;
         let mut next_profile = Instant::now() + PROFILE_PERIOD;

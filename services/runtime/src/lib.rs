@@ -16,6 +16,7 @@
 //! - [`profile`]: per-callback processing time and message age histograms (`sys/profile`).
 //! - [`topics`]: names and QoS of the system topics.
 //! - [`logging`]: `tracing` set-up with the service name on every line.
+//! - [`startup`]: where a process's start-up time goes (node, ports, first heartbeat).
 
 pub mod checksum;
 pub mod clock;
@@ -28,6 +29,7 @@ pub mod ports;
 pub mod procstat;
 pub mod profile;
 pub mod robot;
+pub mod startup;
 pub mod testing;
 pub mod topics;
 

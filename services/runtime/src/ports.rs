@@ -287,6 +287,7 @@ pub struct Publisher<M: Message> {
 impl<M: Message> Publisher<M> {
     /// Opens (or creates) `topic` and a publisher on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_fixed::<M>(node, topic, &qos)?;
         let port = svc
             .publisher_builder()
@@ -298,6 +299,7 @@ impl<M: Message> Publisher<M> {
                 detail: format!("{e:?}"),
             })?;
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
+        crate::startup::port_opened(topic, "publisher", started);
         Ok(Self {
             topic: topic.to_owned(),
             port,
@@ -379,6 +381,7 @@ pub struct Subscriber<M: Message> {
 impl<M: Message> Subscriber<M> {
     /// Opens (or creates) `topic` and a subscriber on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_fixed::<M>(node, topic, &qos)?;
         let port = svc
             .subscriber_builder()
@@ -390,6 +393,7 @@ impl<M: Message> Subscriber<M> {
                 detail: format!("{e:?}"),
             })?;
         let listener = Some(create_listener(&open_events(node, topic, &qos)?, topic)?);
+        crate::startup::port_opened(topic, "subscriber", started);
         Ok(Self {
             topic: topic.to_owned(),
             port,
@@ -458,6 +462,7 @@ impl<M: SliceMessage> SlicePublisher<M> {
     /// Opens (or creates) `topic` and a publisher whose segment starts at `qos.initial_max_len`
     /// elements and grows by powers of two.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_slice::<M>(node, topic, &qos)?;
         let port = svc
             .publisher_builder()
@@ -471,6 +476,7 @@ impl<M: SliceMessage> SlicePublisher<M> {
                 detail: format!("{e:?}"),
             })?;
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
+        crate::startup::port_opened(topic, "publisher", started);
         Ok(Self {
             topic: topic.to_owned(),
             port,
@@ -669,6 +675,7 @@ pub struct SliceSubscriber<M: SliceMessage> {
 impl<M: SliceMessage> SliceSubscriber<M> {
     /// Opens (or creates) `topic` and a subscriber on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_slice::<M>(node, topic, &qos)?;
         let port = svc
             .subscriber_builder()
@@ -680,6 +687,7 @@ impl<M: SliceMessage> SliceSubscriber<M> {
                 detail: format!("{e:?}"),
             })?;
         let listener = Some(create_listener(&open_events(node, topic, &qos)?, topic)?);
+        crate::startup::port_opened(topic, "subscriber", started);
         Ok(Self {
             topic: topic.to_owned(),
             port,
