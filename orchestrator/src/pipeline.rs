@@ -34,7 +34,7 @@ pub struct RunConfig {
     pub name: String,
     /// iceoryx2 prefix: `[a-z0-9]+` followed by `_`; namespaces every shared-memory entry of the run.
     pub ipc_prefix: String,
-    /// iceoryx2 root path; empty = `/tmp/seeker/<prefix>/`.
+    /// iceoryx2 root path; empty = `/dev/shm/seeker/<prefix>/` (tmpfs: see `env::ROOT_BASE`).
     pub ipc_root: String,
     /// Clock the services read.
     pub clock: ClockMode,

@@ -56,12 +56,20 @@ pub enum EnvError {
     InvalidClock(String),
 }
 
+/// Where a run's iceoryx2 files (node details, service configs, port tags, event sockets) live by
+/// default: `<ROOT_BASE>/<prefix>/`. iceoryx2 `fsync`s every such file it writes — several per port
+/// opened and per node cleaned up — and on a disk-backed `/tmp` each is a journal commit (~8 ms on
+/// a loaded VM), which made a restart's port set-up and dead-node clean-up take hundreds of
+/// milliseconds. They are run-time state, like the shared memory beside them: tmpfs, where `fsync`
+/// is free and nothing outlives a reboot.
+pub const ROOT_BASE: &str = "/dev/shm/seeker";
+
 impl RunEnv {
-    /// A namespace with the given prefix rooted at `/tmp/seeker/<prefix>/`.
+    /// A namespace with the given prefix rooted at `<ROOT_BASE>/<prefix>/`.
     pub fn with_prefix(prefix: &str) -> Self {
         Self {
             prefix: prefix.to_owned(),
-            root: PathBuf::from(format!("/tmp/seeker/{prefix}/")),
+            root: PathBuf::from(format!("{ROOT_BASE}/{prefix}/")),
             clock: ClockMode::Wall,
         }
     }
