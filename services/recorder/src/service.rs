@@ -303,15 +303,11 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     }
 
     // What a crash left is recovered beside the new recording, on a thread of its own: a
-    // restarted recorder records again at once instead of after re-indexing its last file.
+    // restarted recorder records again at once instead of after re-indexing its last file. The
+    // leftovers are listed before the new `.part` exists; the thread starts once every
+    // subscription is open (below), since recompressing a file is seconds of CPU that would
+    // otherwise slow the port set-up and so lengthen the recording gap.
     let parts = leftovers(&r.out_dir);
-    let recovery = (!parts.is_empty()).then(|| {
-        std::thread::spawn(move || {
-            for done in recover_all(parts) {
-                info!(output = %done.output.display(), messages = done.messages, "recovered a recording an earlier crash left");
-            }
-        })
-    });
     let (specs, topics) = plan_channels(&r);
     let opts = WriterOptions {
         flush_period: r.flush_period,
@@ -345,6 +341,13 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         Some(w) => (Some(w.queue), Some(w.handle)),
         None => (None, None),
     };
+    let recovery = (!parts.is_empty()).then(|| {
+        std::thread::spawn(move || {
+            for done in recover_all(parts) {
+                info!(output = %done.output.display(), messages = done.messages, "recovered a recording an earlier crash left");
+            }
+        })
+    });
     let mut state = Recorder {
         queue,
         stats: Arc::clone(&stats),
