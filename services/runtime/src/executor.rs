@@ -202,11 +202,10 @@ impl Runtime {
         let mut cfg = opts.env.ipc_config()?;
         // By default every service open first scans that service's nodes for dead ones, reading
         // each node's details file and parsing the full iceoryx2 config stored in it: a process
-        // with 30 ports (the recorder) parsed hundreds of configs and needed ~0.7 s to start on a
-        // loaded machine. A dead node is already cleaned up by whoever sees it first: the
-        // orchestrator when it reaps the process (before it restarts anything) and every new
-        // process once, when its node is created (`cleanup_dead_nodes_on_creation`, kept on), so
-        // the per-open scans find nothing to do.
+        // with 30 ports (the recorder) parsed hundreds of configs on every start. A dead node is
+        // already cleaned up by whoever sees it first: the orchestrator when it reaps the process
+        // (before it restarts anything) and every new process once, when its node is created
+        // (`cleanup_dead_nodes_on_creation`, kept on), so the per-open scans find nothing to do.
         cfg.global.service.cleanup_dead_nodes_on_open = false;
         let node_name =
             NodeName::new(&opts.name).map_err(|_| RuntimeError::InvalidName(opts.name.clone()))?;
