@@ -199,9 +199,17 @@ pub struct Runtime {
 impl Runtime {
     /// Creates the node in the run's namespace and the system ports.
     pub fn new(opts: RuntimeOptions) -> Result<Self, RuntimeError> {
-        let cfg = opts.env.ipc_config()?;
+        let mut cfg = opts.env.ipc_config()?;
+        // By default every service open first scans that service's nodes for dead ones, reading
+        // each node's details file and parsing the full iceoryx2 config stored in it: a process
+        // with 30 ports (the recorder) parsed hundreds of configs on every start. A dead node is
+        // already cleaned up by whoever sees it first: the orchestrator when it reaps the process
+        // (before it restarts anything) and every new process once, when its node is created
+        // (`cleanup_dead_nodes_on_creation`, kept on), so the per-open scans find nothing to do.
+        cfg.global.service.cleanup_dead_nodes_on_open = false;
         let node_name =
             NodeName::new(&opts.name).map_err(|_| RuntimeError::InvalidName(opts.name.clone()))?;
+        let node_started = Instant::now();
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&cfg)
@@ -211,6 +219,7 @@ impl Runtime {
                 name: opts.name.clone(),
                 detail: format!("{e:?}"),
             })?;
+        crate::startup::node_created(node_started);
         let heartbeat = Publisher::create(&node, topics::HEARTBEAT, topics::many_to_few())?;
         let profile = Publisher::create(&node, topics::PROFILE, topics::many_to_few())?;
         let trace = SlicePublisher::create(&node, topics::TRACE, topics::trace())?;
@@ -716,7 +725,19 @@ impl<S: 'static> Executor<S> {
             None => None,
         };
 
-        info!(inputs = inputs.len(), timers = timers.len(), "running");
+        let ports = crate::startup::port_times();
+        info!(
+            inputs = inputs.len(),
+            timers = timers.len(),
+            startup_ms = crate::startup::ms(crate::startup::since_process_start()),
+            cpu_ms = crate::startup::ms(Duration::from_nanos(self_usage().cpu_time_ns)),
+            node_ms = crate::startup::ms(crate::startup::node_time()),
+            ports = ports.count,
+            ports_ms = crate::startup::ms(ports.total),
+            slowest_port = %ports.slowest_topic,
+            slowest_port_ms = crate::startup::ms(ports.slowest),
+            "running"
+        );
         rt.send_heartbeat(service_state::RUNNING);
         let mut next_heartbeat = Instant::now() + HEARTBEAT_PERIOD;
         let mut next_profile = Instant::now() + PROFILE_PERIOD;

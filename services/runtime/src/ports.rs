@@ -306,6 +306,7 @@ pub struct Publisher<M: Message> {
 impl<M: Message> Publisher<M> {
     /// Opens (or creates) `topic` and a publisher on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_fixed::<M>(node, topic, &qos)?;
         let port = svc
             .publisher_builder()
@@ -317,6 +318,7 @@ impl<M: Message> Publisher<M> {
                 detail: format!("{e:?}"),
             })?;
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
+        crate::startup::port_opened(topic, "publisher", started);
         Ok(Self {
             topic: topic.to_owned(),
             bit: crate::topics::topic_bit(topic),
@@ -407,6 +409,7 @@ pub struct Subscriber<M: Message> {
 impl<M: Message> Subscriber<M> {
     /// Opens (or creates) `topic` and a subscriber on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_fixed::<M>(node, topic, &qos)?;
         let port = svc
             .subscriber_builder()
@@ -418,6 +421,7 @@ impl<M: Message> Subscriber<M> {
                 detail: format!("{e:?}"),
             })?;
         let listener = Some(create_listener(&open_events(node, topic, &qos)?, topic)?);
+        crate::startup::port_opened(topic, "subscriber", started);
         Ok(Self {
             topic: topic.to_owned(),
             port,
@@ -488,6 +492,7 @@ impl<M: SliceMessage> SlicePublisher<M> {
     /// Opens (or creates) `topic` and a publisher whose segment starts at `qos.initial_max_len`
     /// elements and grows by powers of two.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_slice::<M>(node, topic, &qos)?;
         let port = svc
             .publisher_builder()
@@ -501,6 +506,7 @@ impl<M: SliceMessage> SlicePublisher<M> {
                 detail: format!("{e:?}"),
             })?;
         let notifier = create_notifier(&open_events(node, topic, &qos)?, topic)?;
+        crate::startup::port_opened(topic, "publisher", started);
         Ok(Self {
             topic: topic.to_owned(),
             bit: crate::topics::topic_bit(topic),
@@ -717,6 +723,7 @@ pub struct SliceSubscriber<M: SliceMessage> {
 impl<M: SliceMessage> SliceSubscriber<M> {
     /// Opens (or creates) `topic` and a subscriber on it.
     pub fn create(node: &Node<ipc::Service>, topic: &str, qos: Qos) -> Result<Self, PortError> {
+        let started = Instant::now();
         let svc = open_slice::<M>(node, topic, &qos)?;
         let port = svc
             .subscriber_builder()
@@ -728,6 +735,7 @@ impl<M: SliceMessage> SliceSubscriber<M> {
                 detail: format!("{e:?}"),
             })?;
         let listener = Some(create_listener(&open_events(node, topic, &qos)?, topic)?);
+        crate::startup::port_opened(topic, "subscriber", started);
         Ok(Self {
             topic: topic.to_owned(),
             port,
