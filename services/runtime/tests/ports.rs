@@ -138,6 +138,7 @@ fn spawn_counter(
     name: &str,
     mode: WaitMode,
     stop_after: usize,
+    qos: Qos,
 ) -> (
     thread::JoinHandle<(StopReason, Vec<u64>)>,
     mpsc::Receiver<()>,
@@ -147,9 +148,7 @@ fn spawn_counter(
     let (ready_tx, ready_rx) = mpsc::channel();
     let h = thread::spawn(move || {
         let rt = Runtime::new(RuntimeOptions::new(&name, env)).unwrap();
-        let sub = rt
-            .slice_subscriber::<RawBytes>("t/in", Qos::default())
-            .unwrap();
+        let sub = rt.slice_subscriber::<RawBytes>("t/in", qos).unwrap();
         let mut exec = Executor::new();
         exec.on_slice(sub, mode, |c: &mut Counter, ctx, s| {
             c.good.push(s.payload().iter().map(|&b| b as u64).sum());
@@ -182,7 +181,7 @@ fn the_executor_drops_refused_inputs_counts_them_and_keeps_serving() {
     let mut control = rt
         .publisher::<Control>(topics::CONTROL, topics::many_to_many())
         .unwrap();
-    let (h, ready) = spawn_counter(&iso, "counter", WaitMode::Block, usize::MAX);
+    let (h, ready) = spawn_counter(&iso, "counter", WaitMode::Block, usize::MAX, Qos::default());
     ready.recv().unwrap();
     thread::sleep(Duration::from_millis(100));
     let mut bad = raw(4, 0);
@@ -227,10 +226,15 @@ fn the_executor_drops_refused_inputs_counts_them_and_keeps_serving() {
 fn low_latency_inputs_receive_every_message() {
     let iso = IsolatedEnv::new("rte");
     let rt = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
-    let mut p = rt
-        .slice_publisher::<RawBytes>("t/in", Qos::sized(1024))
-        .unwrap();
-    let (h, ready) = spawn_counter(&iso, "spinner", WaitMode::low_latency(), 40);
+    // A queue for every message: the test is about the spinning wait, and a 2-sample queue
+    // loses one whenever the spinner is descheduled for two send periods (a loaded machine),
+    // after which the counter would wait for its 40th message forever.
+    let qos = Qos {
+        buffer: 64,
+        ..Qos::sized(1024)
+    };
+    let mut p = rt.slice_publisher::<RawBytes>("t/in", qos).unwrap();
+    let (h, ready) = spawn_counter(&iso, "spinner", WaitMode::low_latency(), 40, qos);
     ready.recv().unwrap();
     thread::sleep(Duration::from_millis(100));
     for i in 0..40u64 {
@@ -253,7 +257,7 @@ fn a_shutdown_request_for_this_service_ends_its_loop_and_heartbeats_flow_until_t
     let beats = rt
         .subscriber::<Heartbeat>(topics::HEARTBEAT, topics::many_to_few())
         .unwrap();
-    let (h, ready) = spawn_counter(&iso, "worker", WaitMode::Block, usize::MAX);
+    let (h, ready) = spawn_counter(&iso, "worker", WaitMode::Block, usize::MAX, Qos::default());
     ready.recv().unwrap();
     thread::sleep(Duration::from_millis(350));
     let shutdown = |target: &str| Control {
