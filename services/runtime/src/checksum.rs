@@ -1,6 +1,7 @@
 //! A cheap payload checksum for integrity checks of large buffers (fixtures, benchmarks): the
 //! wrapping sum of the payload's little-endian 64-bit words plus its tail bytes. Reads every byte
 //! at memory speed (the loop vectorises), so verifying an 8 MiB frame costs well under a millisecond.
+//! Also FNV-1a 64, a stable hash of short keys (query fingerprints, topic names).
 
 /// Checksum of `bytes`.
 pub fn sum64(bytes: &[u8]) -> u64 {
@@ -18,6 +19,31 @@ pub fn uniform_sum64(len: usize, byte: u8) -> u64 {
     ((len / 8) as u64)
         .wrapping_mul(word)
         .wrapping_add((len % 8) as u64 * byte as u64)
+}
+
+/// FNV-1a, 64-bit: stable across builds and platforms (unlike `std`'s hasher), for short keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fnv1a(pub u64);
+
+impl Default for Fnv1a {
+    fn default() -> Self {
+        Fnv1a(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv1a {
+    /// Hashes `b` into the state.
+    pub fn bytes(&mut self, b: &[u8]) {
+        for &x in b {
+            self.0 ^= x as u64;
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+
+    /// Hashes `v` as its little-endian bytes.
+    pub fn u32(&mut self, v: u32) {
+        self.bytes(&v.to_le_bytes());
+    }
 }
 
 #[cfg(test)]

@@ -631,15 +631,7 @@ impl<M: SliceMessage> SliceLoan<'_, M> {
 
     /// Copies `data` (of the loaned length) into the payload.
     pub fn write_from_slice(&mut self, data: &[M::Element]) {
-        let dst = self.sample.payload_mut();
-        assert_eq!(
-            dst.len(),
-            data.len(),
-            "loaned length and data length differ"
-        );
-        for (slot, v) in dst.iter_mut().zip(data) {
-            slot.write(*v);
-        }
+        self.write_parts(&[data]);
     }
 
     /// Sends the sample; the payload must have been written completely ([`Self::fill_with`] or

@@ -80,10 +80,7 @@ pub fn trace() -> Qos {
 /// The bit of `topic` in the 64-bit topic sets of the lock-step clock (FNV-1a of the name, mod
 /// 64). Two topics may share a bit; that only costs a step that finds nothing to read.
 pub fn topic_bit(topic: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in topic.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    1 << (h % 64)
+    let mut h = crate::checksum::Fnv1a::default();
+    h.bytes(topic.as_bytes());
+    1 << (h.0 % 64)
 }

@@ -163,7 +163,7 @@ impl Request {
     /// 64; the replay backend matches recorded answers by it. Positions and the scene are left
     /// out on purpose: they differ between runs of the same decision by small amounts.
     pub fn fingerprint(&self) -> u64 {
-        let mut h = Fnv::default();
+        let mut h = seeker_runtime::checksum::Fnv1a::default();
         h.u32(self.kind_wire);
         for s in [
             &self.target,
@@ -182,27 +182,6 @@ impl Request {
             h.u32(c.ref_id);
         }
         h.0
-    }
-}
-
-#[derive(Debug)]
-struct Fnv(u64);
-
-impl Default for Fnv {
-    fn default() -> Self {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Fnv {
-    fn bytes(&mut self, b: &[u8]) {
-        for &x in b {
-            self.0 ^= x as u64;
-            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    fn u32(&mut self, v: u32) {
-        self.bytes(&v.to_le_bytes());
     }
 }
 
