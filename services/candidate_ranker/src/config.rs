@@ -102,6 +102,9 @@ pub struct Config {
     pub distance_cell_m: f32,
     pub unknown_cost: f32,
     pub unreachable_block_s: f32,
+    /// An EXPLORE waypoint the robot drives towards without getting 0.3 m closer for this long
+    /// is given up like an unreachable one (the robot is stuck or circling).
+    pub stuck_s: f32,
     /// Decide only once a task arrived on `mission/task`; false explores from the start.
     pub wait_for_task: bool,
     /// Detection buffer (§C.4: 2 of 3), persistence (N_miss), fallback commit confidence.
@@ -136,6 +139,7 @@ impl Default for Config {
             distance_cell_m: 0.1,
             unknown_cost: r.field.unknown_cost,
             unreachable_block_s: r.unreachable_block_s,
+            stuck_s: r.stuck_s,
             wait_for_task: r.wait_for_task,
             detection_window: t.window,
             detection_required: t.required,
@@ -166,6 +170,7 @@ impl Config {
             ("approach_tolerance_m", self.approach_tolerance_m),
             ("distance_window_m", self.distance_window_m),
             ("distance_cell_m", self.distance_cell_m),
+            ("stuck_s", self.stuck_s),
             ("sysnav.view_range_m", self.sysnav.view_range_m),
             ("strive.default_budget_s", self.strive.default_budget_s),
         ] {
@@ -224,6 +229,7 @@ impl Config {
             approach_tolerance_m: self.approach_tolerance_m,
             distance_period_ms: self.distance_period_ms,
             unreachable_block_s: self.unreachable_block_s,
+            stuck_s: self.stuck_s,
             wait_for_task: self.wait_for_task,
             field: FieldParams {
                 unknown_cost: self.unknown_cost,

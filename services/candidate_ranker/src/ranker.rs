@@ -44,6 +44,8 @@ pub struct RankerParams {
     pub distance_move_m: f32,
     /// A frontier the planner found no path to is not chosen again for this long.
     pub unreachable_block_s: f32,
+    /// An EXPLORE waypoint that gets no 0.3 m closer for this long is given up.
+    pub stuck_s: f32,
     /// Decide only once a task arrived (else explore from the start, without a target).
     pub wait_for_task: bool,
     pub field: FieldParams,
@@ -63,6 +65,7 @@ impl Default for RankerParams {
             distance_period_ms: 500,
             distance_move_m: 0.5,
             unreachable_block_s: 20.0,
+            stuck_s: 15.0,
             wait_for_task: true,
             field: FieldParams::default(),
             target: TargetParams::default(),
@@ -150,6 +153,9 @@ pub struct Ranker {
     idle_since: Option<u64>,
     last_publish_ns: u64,
     arrived_for: u64,
+    /// Progress towards the current waypoint: its decision, the least remaining path so far, and
+    /// when it last shrank by the progress step.
+    progress: (u64, f64, u64),
     blocked: Vec<(u32, u64)>,
     pursuing: Option<u32>,
     stopped: bool,
@@ -191,6 +197,7 @@ impl Ranker {
             idle_since: None,
             last_publish_ns: 0,
             arrived_for: 0,
+            progress: (0, f64::INFINITY, 0),
             blocked: Vec::new(),
             pursuing: None,
             stopped: false,
@@ -304,6 +311,9 @@ impl Ranker {
                 let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
                 self.blocked.push((cur.ref_id, until));
                 self.force_decision = true;
+            }
+            if s.state == planner_state::DRIVING && cur.kind == waypoint_kind::EXPLORE {
+                self.watch_progress(cur, f64::from(s.remaining_m), now_ns);
             }
             if s.state == planner_state::STOPPED_AT_TARGET && !self.stopped {
                 self.stopped = true;
@@ -419,6 +429,39 @@ impl Ranker {
             self.field_at = (robot.x_m, robot.y_m);
             self.grid_fresh = false;
             self.stats.distance_fields += 1;
+        }
+    }
+
+    /// Gives up an EXPLORE waypoint the robot has driven towards for `stuck_s` without getting
+    /// 0.3 m closer: whatever holds it there (a blocked passage, a goal that moves with the map),
+    /// waiting longer does not help; the frontier is blocked like an unreachable one.
+    fn watch_progress(&mut self, cur: Current, remaining_m: f64, now_ns: u64) {
+        const STEP_M: f64 = 0.3;
+        if self.progress.0 != cur.decision_id {
+            self.progress = (cur.decision_id, remaining_m, now_ns);
+            return;
+        }
+        if remaining_m.is_finite() && remaining_m < self.progress.1 - STEP_M {
+            self.progress.1 = remaining_m;
+            self.progress.2 = now_ns;
+            return;
+        }
+        if !self.progress.1.is_finite() && remaining_m.is_finite() {
+            self.progress.1 = remaining_m;
+        }
+        if now_ns.saturating_sub(self.progress.2) as f64 >= self.p.stuck_s as f64 * S {
+            warn!(
+                decision = cur.decision_id,
+                frontier = cur.ref_id,
+                remaining_m,
+                "no progress towards the waypoint; giving it up"
+            );
+            self.stats.stuck_waypoints += 1;
+            let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
+            self.blocked.push((cur.ref_id, until));
+            self.force_decision = true;
+            // Count afresh from here, whatever comes next.
+            self.progress = (cur.decision_id, remaining_m, now_ns);
         }
     }
 

@@ -59,6 +59,45 @@ pub fn ball_hits(cm: &impl ObstacleGrid, x: f64, y: f64, radius_m: f64) -> bool 
     false
 }
 
+/// Whether the ball of `radius_m` can move in a straight line from `a` to `b` (sampled every half
+/// cell after `a`) without touching an obstacle cell.
+pub fn segment_clear(cm: &impl ObstacleGrid, a: Point2, b: Point2, radius_m: f64) -> bool {
+    let len = a.dist(b);
+    let n = (len / (cm.resolution_m() * 0.5)).ceil() as usize;
+    (1..=n).all(|k| {
+        let t = k as f64 / n as f64;
+        !ball_hits(cm, a.x + (b.x - a.x) * t, a.y + (b.y - a.y) * t, radius_m)
+    })
+}
+
+/// The direction away from the obstacle cells within `reach_m` of `p`: the sum of unit vectors
+/// from each cell to `p`, weighted by how far inside the reach the cell is. `None` when nothing
+/// is within reach or the pushes cancel out (a symmetric squeeze).
+pub fn repulsion(cm: &impl ObstacleGrid, p: Point2, reach_m: f64) -> Option<f64> {
+    let res = cm.resolution_m();
+    let (c0, r0) = cm.cell_of(Point2::new(p.x - reach_m - res, p.y - reach_m - res));
+    let (c1, r1) = cm.cell_of(Point2::new(p.x + reach_m + res, p.y + reach_m + res));
+    let (mut sx, mut sy, mut total) = (0.0, 0.0, 0.0);
+    for row in r0..=r1 {
+        for col in c0..=c1 {
+            if !cm.occupied(col, row) {
+                continue;
+            }
+            let c = cm.center_of(col, row);
+            let (dx, dy) = (p.x - c.x, p.y - c.y);
+            let d = dx.hypot(dy);
+            if d >= reach_m || d < 1e-9 {
+                continue;
+            }
+            let w = reach_m - d;
+            sx += w * dx / d;
+            sy += w * dy / d;
+            total += w;
+        }
+    }
+    (total > 0.0 && sx.hypot(sy) > 0.1 * total).then(|| sy.atan2(sx))
+}
+
 /// Result of a swept check.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sweep {

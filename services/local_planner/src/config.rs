@@ -44,6 +44,12 @@ pub struct Config {
     pub collision_horizon_s: f64,
     pub stop_margin_m: f64,
     pub escape_speed_mps: f64,
+    /// Blocked this long (a predicted contact within the stop margin), the robot backs off.
+    pub recover_after_ms: u64,
+    /// How far one back-off moves the robot away from what blocks it.
+    pub escape_distance_m: f64,
+    /// Back-offs per waypoint before the planner reports it unreachable (NO_PATH).
+    pub max_escapes: u32,
 }
 
 impl Default for Config {
@@ -67,6 +73,9 @@ impl Default for Config {
             collision_horizon_s: 1.0,
             stop_margin_m: 0.05,
             escape_speed_mps: 0.1,
+            recover_after_ms: 1000,
+            escape_distance_m: 0.15,
+            max_escapes: 3,
         }
     }
 }
@@ -115,6 +124,7 @@ impl Config {
             ("goal_snap_m", self.goal_snap_m),
             ("stop_margin_m", self.stop_margin_m),
             ("escape_speed_mps", self.escape_speed_mps),
+            ("escape_distance_m", self.escape_distance_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(bad(key, "must be a non-negative number"));
@@ -153,6 +163,9 @@ impl Config {
             collision_horizon_s: self.collision_horizon_s,
             stop_margin_m: self.stop_margin_m,
             escape_speed_mps: self.escape_speed_mps,
+            recover_after_ns: self.recover_after_ms * ms,
+            escape_distance_m: self.escape_distance_m,
+            max_escapes: self.max_escapes,
             control_dt_s: self.control_period_ms as f64 / 1e3,
         })
     }

@@ -88,30 +88,69 @@ pub fn rotate_to(pose: Pose2, yaw_rad: f64, p: &TrackParams, lim: &Limits) -> Tw
     }
 }
 
-/// The command that follows `path` from `pose`; `progress` is the closest point index so far.
-/// Speed falls so that the robot can stop at the path's end with its deceleration limit.
+/// The carrot of pure pursuit: the first path point a lookahead along the path from `progress`
+/// (or the path's end), pulled back along the path until the straight chord from `here` to it is
+/// `clear`. The arc towards a far carrot cuts the corners the path goes round, and near a door
+/// jamb or between furniture that corner is an obstacle. Returns the carrot's index and whether
+/// its chord is clear (false: not even the nearest path point ahead is reachable in a straight
+/// line, the robot needs to back off).
+pub fn carrot(
+    path: &[Point2],
+    progress: usize,
+    here: Point2,
+    lookahead_m: f64,
+    clear: impl Fn(Point2, Point2) -> bool,
+) -> (usize, bool) {
+    let last = path.len().saturating_sub(1);
+    let progress = progress.min(last);
+    let mut k = last;
+    let mut along = 0.0;
+    for i in progress..path.len() {
+        if i > progress {
+            along += path[i - 1].dist(path[i]);
+        }
+        if along >= lookahead_m && path[i].dist(here) >= lookahead_m * 0.5 {
+            k = i;
+            break;
+        }
+    }
+    loop {
+        if clear(here, path[k]) {
+            return (k, true);
+        }
+        if k == progress {
+            return (k, false);
+        }
+        k -= 1;
+    }
+}
+
+/// The command that follows `path` from `pose`; `progress` is the closest point index so far and
+/// `clear` tells whether the robot may drive the straight chord between two points (see
+/// [`carrot`]). Speed falls so that the robot can stop at the path's end with its deceleration
+/// limit.
 pub fn track(
     pose: Pose2,
     path: &[Point2],
     progress: usize,
     p: &TrackParams,
     lim: &Limits,
+    clear: impl Fn(Point2, Point2) -> bool,
 ) -> Twist {
-    let Some(&end) = path.last() else {
+    if path.is_empty() {
         return Twist::ZERO;
-    };
-    let here = pose.point();
-    let mut carrot = end;
-    let mut along = 0.0;
-    for i in progress..path.len() {
-        if i > progress {
-            along += path[i - 1].dist(path[i]);
-        }
-        if along >= p.lookahead_m && path[i].dist(here) >= p.lookahead_m * 0.5 {
-            carrot = path[i];
-            break;
-        }
     }
+    let here = pose.point();
+    let target = path[carrot(path, progress, here, p.lookahead_m, clear).0];
+    let to_go = remaining(path, progress) + path[progress.min(path.len() - 1)].dist(here);
+    pursue(pose, target, to_go, p, lim)
+}
+
+/// Pure pursuit towards `carrot` with `to_go` metres of path left: turn on the spot above the
+/// rotate-in-place heading error, else the arc through the carrot at the speed from which the
+/// robot can still stop at the path's end.
+pub fn pursue(pose: Pose2, carrot: Point2, to_go: f64, p: &TrackParams, lim: &Limits) -> Twist {
+    let here = pose.point();
     let (dx, dy) = (carrot.x - here.x, carrot.y - here.y);
     let dist = dx.hypot(dy);
     if dist < 1e-6 {
@@ -124,7 +163,6 @@ pub fn track(
             w_radps: (p.yaw_gain * alpha).clamp(-lim.max_yaw_rate_radps, lim.max_yaw_rate_radps),
         };
     }
-    let to_go = remaining(path, progress) + path[progress.min(path.len() - 1)].dist(here);
     let stop_speed = (2.0 * lim.max_accel_mps2 * to_go).sqrt();
     let mut v = lim.max_speed_mps.min(stop_speed) * alpha.cos().max(0.0);
     // Pure pursuit curvature κ = 2 sin α / L (Coulter 1992).
@@ -181,6 +219,7 @@ mod tests {
             0,
             &TrackParams::default(),
             &lim(),
+            |_, _| true,
         );
         assert!(
             (t.v_mps - 0.5).abs() < 1e-9 && t.w_radps.abs() < 1e-9,
@@ -196,6 +235,7 @@ mod tests {
             0,
             &TrackParams::default(),
             &lim(),
+            |_, _| true,
         );
         assert_eq!(t.v_mps, 0.0);
         assert!((t.w_radps.abs() - 1.0).abs() < 1e-9, "{t:?}");
@@ -217,7 +257,14 @@ mod tests {
         let mut progress = 0;
         for _ in 0..200 {
             progress = closest_index(&path, pose.point(), progress);
-            let want = track(pose, &path, progress, &TrackParams::default(), &l);
+            let want = track(
+                pose,
+                &path,
+                progress,
+                &TrackParams::default(),
+                &l,
+                |_, _| true,
+            );
             assert!(want.v_mps.abs() <= l.max_speed_mps + 1e-9);
             assert!(want.w_radps.abs() <= l.max_yaw_rate_radps + 1e-9);
             let cmd = limit(prev, want, &l, dt);
@@ -244,11 +291,19 @@ mod tests {
             0,
             &TrackParams::default(),
             &lim(),
+            |_, _| true,
         );
         assert!(t.v_mps <= (2.0 * 0.5 * 0.2f64).sqrt() + 1e-9, "{t:?}");
         assert!(t.v_mps > 0.0);
         assert_eq!(
-            track(Pose2::default(), &[], 0, &TrackParams::default(), &lim()),
+            track(
+                Pose2::default(),
+                &[],
+                0,
+                &TrackParams::default(),
+                &lim(),
+                |_, _| true
+            ),
             Twist::ZERO
         );
     }
@@ -262,5 +317,22 @@ mod tests {
             &lim(),
         );
         assert!(t.w_radps > 0.0, "{t:?}");
+    }
+
+    #[test]
+    fn the_carrot_is_pulled_back_along_the_path_until_its_chord_is_clear() {
+        // An L: 1 m east, then north. Chords that cross the inside of the corner are refused.
+        let mut path = line(21, 0.05);
+        path.extend((1..=20).map(|i| Point2::new(1.0, i as f64 * 0.05)));
+        let corner_free = |a: Point2, b: Point2| !(b.y > 0.2 && a.x < 0.9);
+        let here = Point2::new(0.7, 0.0);
+        let (k, ok) = carrot(&path, 14, here, 0.6, corner_free);
+        assert!(ok);
+        assert!(path[k].y <= 0.2 && k > 14, "{k}: {:?}", path[k]);
+        // Unobstructed, the carrot is a lookahead along the path.
+        let (k, ok) = carrot(&path, 14, here, 0.6, |_, _| true);
+        assert!(ok && path[k].y > 0.2, "{:?}", path[k]);
+        // Nothing reachable in a straight line: the nearest point, flagged.
+        assert_eq!(carrot(&path, 14, here, 0.6, |_, _| false), (14, false));
     }
 }

@@ -38,8 +38,14 @@ pub struct PlannerParams {
     pub collision_horizon_s: f64,
     /// Distance kept before a predicted contact.
     pub stop_margin_m: f64,
-    /// Speed cap while the footprint already touches an obstacle (backing out of contact).
+    /// Speed cap while the footprint already touches an obstacle, and the speed of a back-off.
     pub escape_speed_mps: f64,
+    /// Blocked this long, the robot backs off what blocks it.
+    pub recover_after_ns: u64,
+    /// Length of one back-off.
+    pub escape_distance_m: f64,
+    /// Back-offs per waypoint before it is reported unreachable (NO_PATH).
+    pub max_escapes: u32,
     /// Control period (acceleration limits are applied per period).
     pub control_dt_s: f64,
 }
@@ -168,6 +174,8 @@ pub struct PlannerStats {
     pub plans_failed: u64,
     pub collision_stops: u64,
     pub blocked_replans: u64,
+    /// Back-offs started after the robot stayed blocked.
+    pub escapes: u64,
 }
 
 /// The planner.
@@ -188,6 +196,12 @@ pub struct Planner {
     travelled_m: f64,
     episode_id: u64,
     inflation_offsets: Vec<(i64, i64, f64)>,
+    /// Since when the robot is blocked by a predicted contact.
+    blocked_since: Option<u64>,
+    escape: Option<Escape>,
+    /// Back-offs for the current waypoint, and the remaining path when the last one began.
+    escapes: u32,
+    escaped_at_remaining_m: f64,
     pub stats: PlannerStats,
 }
 
@@ -209,6 +223,10 @@ impl Planner {
             last_cmd: Twist::ZERO,
             travelled_m: 0.0,
             episode_id: 0,
+            blocked_since: None,
+            escape: None,
+            escapes: 0,
+            escaped_at_remaining_m: f64::INFINITY,
             stats: PlannerStats::default(),
         }
     }
@@ -315,6 +333,10 @@ impl Planner {
         self.goal = Some(goal);
         if !same_decision {
             self.arrived = false;
+            self.escapes = 0;
+            self.escaped_at_remaining_m = f64::INFINITY;
+            self.escape = None;
+            self.blocked_since = None;
         }
         // The old path ends at the old goal: arrival must not be judged against it.
         self.path = None;
@@ -442,13 +464,28 @@ impl Planner {
         out.remaining_m = controller::remaining(&path.points, self.progress)
             + path.points[self.progress].dist(here);
         out.state = planner_state::DRIVING;
-        let want = controller::track(
-            pose,
+        if out.remaining_m < self.escaped_at_remaining_m - 0.5 {
+            // Real progress since the last back-off: the next block starts a fresh count.
+            self.escapes = 0;
+            self.escaped_at_remaining_m = f64::INFINITY;
+        }
+        if let Some(e) = self.escape {
+            if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
+                return cmd;
+            }
+            self.escape = None;
+            self.need_replan = true;
+        }
+        let radius = self.p.footprint_radius_m;
+        let (k, chord_clear) = controller::carrot(
             &path.points,
             self.progress,
-            &self.p.track,
-            &self.p.limits,
+            here,
+            self.p.track.lookahead_m,
+            |a, b| collision::segment_clear(map, a, b, radius),
         );
+        let carrot = path.points[k];
+        let want = controller::pursue(pose, carrot, out.remaining_m, &self.p.track, &self.p.limits);
         let mut cmd = controller::limit(self.last_cmd, want, &self.p.limits, self.p.control_dt_s);
         match collision::sweep(
             map,
@@ -457,7 +494,7 @@ impl Planner {
             self.p.footprint_radius_m,
             self.p.collision_horizon_s,
         ) {
-            Sweep::Clear => {}
+            Sweep::Clear => self.blocked_since = None,
             Sweep::InContact => {
                 let cap = self.p.escape_speed_mps;
                 cmd.v_mps = cmd.v_mps.clamp(-cap, cap);
@@ -471,18 +508,114 @@ impl Planner {
                 if safe < 0.05 {
                     self.stats.collision_stops += 1;
                     self.need_replan = true;
-                    cmd = Twist {
-                        v_mps: 0.0,
-                        w_radps: cmd.w_radps,
+                    let alpha = wrap((carrot.y - here.y).atan2(carrot.x - here.x) - pose.yaw_rad);
+                    // A disc turns on the spot without sweeping anything new: when the chord to
+                    // the carrot is clear, face it and the arc becomes that chord. Otherwise
+                    // (or when facing it does not free the way) back off after a while.
+                    let want = if chord_clear && alpha.abs() > 0.05 {
+                        controller::rotate_to(
+                            pose,
+                            pose.yaw_rad + alpha,
+                            &self.p.track,
+                            &self.p.limits,
+                        )
+                    } else {
+                        Twist::ZERO
                     };
-                } else if cmd.v_mps.abs() > safe {
-                    let s = safe / cmd.v_mps.abs();
-                    cmd.v_mps *= s;
-                    cmd.w_radps *= s;
+                    cmd = controller::limit(
+                        Twist {
+                            v_mps: 0.0,
+                            w_radps: self.last_cmd.w_radps,
+                        },
+                        want,
+                        &self.p.limits,
+                        self.p.control_dt_s,
+                    );
+                    let since = *self.blocked_since.get_or_insert(now_ns);
+                    if now_ns.saturating_sub(since) >= self.p.recover_after_ns {
+                        self.blocked_since = None;
+                        if self.escapes >= self.p.max_escapes {
+                            // Backing off did not help: tell the decision layer to go elsewhere.
+                            out.state = planner_state::NO_PATH;
+                            return Twist::ZERO;
+                        }
+                        self.escapes += 1;
+                        self.stats.escapes += 1;
+                        self.escaped_at_remaining_m = out.remaining_m;
+                        let heading = collision::repulsion(map, here, radius + ESCAPE_REACH_M)
+                            .unwrap_or(pose.yaw_rad + std::f64::consts::PI);
+                        self.escape = Some(Escape {
+                            from: here,
+                            heading_rad: heading,
+                            until_ns: now_ns + ESCAPE_TIMEOUT_NS,
+                        });
+                    }
+                } else {
+                    self.blocked_since = None;
+                    if cmd.v_mps.abs() > safe {
+                        let s = safe / cmd.v_mps.abs();
+                        cmd.v_mps *= s;
+                        cmd.w_radps *= s;
+                    }
                 }
             }
         }
         cmd
+    }
+}
+
+/// Obstacles within the footprint plus this push a back-off away.
+const ESCAPE_REACH_M: f64 = 0.15;
+/// A back-off that has not covered its distance by then ends anyway.
+const ESCAPE_TIMEOUT_NS: u64 = 3_000_000_000;
+
+/// A back-off in progress: move `escape_distance_m` from `from` along `heading_rad` (forwards or
+/// backwards, whichever needs less turning).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Escape {
+    from: Point2,
+    heading_rad: f64,
+    until_ns: u64,
+}
+
+/// The command of a back-off, or `None` when it is over: distance covered, timed out, or the way
+/// is blocked too.
+fn escape_command(
+    e: &Escape,
+    now_ns: u64,
+    pose: Pose2,
+    map: &MapCopy,
+    p: &PlannerParams,
+    last: Twist,
+) -> Option<Twist> {
+    if now_ns >= e.until_ns || pose.point().dist(e.from) >= p.escape_distance_m {
+        return None;
+    }
+    let forward = wrap(e.heading_rad - pose.yaw_rad);
+    let backward = wrap(e.heading_rad + std::f64::consts::PI - pose.yaw_rad);
+    let (err, sign) = if forward.abs() <= backward.abs() {
+        (forward, 1.0)
+    } else {
+        (backward, -1.0)
+    };
+    let turn =
+        (p.track.yaw_gain * err).clamp(-p.limits.max_yaw_rate_radps, p.limits.max_yaw_rate_radps);
+    let want = if err.abs() > 0.15 {
+        Twist {
+            v_mps: 0.0,
+            w_radps: turn,
+        }
+    } else {
+        Twist {
+            v_mps: sign * p.escape_speed_mps,
+            w_radps: turn,
+        }
+    };
+    let cmd = controller::limit(last, want, &p.limits, p.control_dt_s);
+    let horizon_s = p.escape_distance_m / p.escape_speed_mps.max(1e-3);
+    match collision::sweep(map, pose, cmd, p.footprint_radius_m, horizon_s) {
+        Sweep::Hit { distance_m } if distance_m < p.stop_margin_m => None,
+        _ => Some(cmd),
     }
 }
 
@@ -512,6 +645,9 @@ mod tests {
             collision_horizon_s: 1.0,
             stop_margin_m: 0.05,
             escape_speed_mps: 0.1,
+            recover_after_ns: 1000 * MS,
+            escape_distance_m: 0.15,
+            max_escapes: 3,
             control_dt_s: 0.05,
         }
     }
@@ -759,5 +895,158 @@ mod tests {
         assert_eq!(o.state, planner_state::DRIVING);
         assert!(pl.path().unwrap().length_m > before + 0.1);
         assert_eq!(pl.stats.plan_ns.len(), 2);
+    }
+
+    #[test]
+    fn narrow_gaps_are_passed_from_offset_starts_without_deadlock_or_contact() {
+        // A wall across the room with a gap only a few centimetres wider than the robot, entered
+        // from beside its axis and at an angle: pure pursuit towards a far carrot cuts the jamb,
+        // which the swept check refuses; the robot must neither sit there nor touch the jamb.
+        let mut escapes = 0;
+        for gap_cells in [11usize, 13, 16] {
+            for dy in [-0.06f64, 0.0, 0.06] {
+                for yaw in [-0.6f64, 0.0, 0.6] {
+                    let mut room = Room::new();
+                    let g0 = 40 - gap_cells / 2;
+                    for r in 1..Room::H - 1 {
+                        if !(g0..g0 + gap_cells).contains(&r) {
+                            for c in 58..62 {
+                                room.occ[r * Room::W + c] = 1;
+                            }
+                        }
+                    }
+                    let mut pl = Planner::new(params());
+                    let mut pose = Pose2::new(2.4, 2.0 + dy, yaw);
+                    let mut t = 1000 * MS;
+                    pl.on_pose(t, pose);
+                    pl.on_map(t, &room.view()).unwrap();
+                    pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 4.5, 1.2));
+                    let mut out = pl.step(t);
+                    for _ in 0..1200 {
+                        t += 50 * MS;
+                        pose.yaw_rad += out.twist.w_radps * 0.05;
+                        pose.x += out.twist.v_mps * pose.yaw_rad.cos() * 0.05;
+                        pose.y += out.twist.v_mps * pose.yaw_rad.sin() * 0.05;
+                        pl.on_pose(t, pose);
+                        pl.on_map(t, &room.view()).unwrap();
+                        out = pl.step(t);
+                        // No penetration of a map cell deeper than 5 mm (the sweep samples the
+                        // arc every half cell, a corner can be grazed between two samples).
+                        let copy = pl.map.as_ref().unwrap();
+                        assert!(
+                            !collision::ball_hits(copy, pose.x, pose.y, 0.245),
+                            "gap {gap_cells} dy {dy} yaw {yaw}: contact at {pose:?}, {:?}",
+                            pl.stats
+                        );
+                        if out.state == planner_state::ARRIVED {
+                            break;
+                        }
+                    }
+                    assert_eq!(
+                        out.state,
+                        planner_state::ARRIVED,
+                        "gap {gap_cells} dy {dy} yaw {yaw}: {out:?} at {pose:?}"
+                    );
+                    escapes += pl.stats.escapes;
+                }
+            }
+        }
+        eprintln!("back-offs: {escapes}");
+    }
+
+    #[test]
+    fn a_back_off_moves_away_from_the_nearest_obstacle_without_contact() {
+        let room = Room::new();
+        let mut pl = Planner::new(params());
+        pl.on_map(0, &room.view()).unwrap();
+        let map = pl.map.as_ref().unwrap();
+        let p = params();
+        // 0.27 m from the west wall's face (x = 0.05), facing it at an angle.
+        for yaw in [std::f64::consts::PI, 2.6, -2.6, 0.5] {
+            let mut pose = Pose2::new(0.32, 2.0, yaw);
+            let heading = collision::repulsion(map, pose.point(), 0.25 + ESCAPE_REACH_M).unwrap();
+            assert!(heading.abs() < 0.1, "pushed east, got {heading}");
+            let e = Escape {
+                from: pose.point(),
+                heading_rad: heading,
+                until_ns: 3000 * MS,
+            };
+            let (mut t, mut last) = (0, Twist::ZERO);
+            while let Some(cmd) = escape_command(&e, t, pose, map, &p, last) {
+                pose.yaw_rad += cmd.w_radps * 0.05;
+                pose.x += cmd.v_mps * pose.yaw_rad.cos() * 0.05;
+                pose.y += cmd.v_mps * pose.yaw_rad.sin() * 0.05;
+                assert!(!collision::ball_hits(map, pose.x, pose.y, 0.25), "{pose:?}");
+                (t, last) = (t + 50 * MS, cmd);
+            }
+            assert!(pose.x >= 0.32 + 0.14, "yaw {yaw}: only to {pose:?} by {t}");
+            assert!(cmd_speed_ok(last, &p));
+        }
+        // Squeezed evenly from both sides there is no direction to push.
+        let mut corridor = Room::new();
+        for r in 0..Room::H {
+            corridor.occ[r * Room::W + 10] = 1;
+            corridor.occ[r * Room::W + 20] = 1;
+        }
+        pl.on_map(0, &corridor.view()).unwrap();
+        assert_eq!(
+            collision::repulsion(pl.map.as_ref().unwrap(), Point2::new(0.775, 2.0), 0.4),
+            None
+        );
+    }
+
+    fn cmd_speed_ok(t: Twist, p: &PlannerParams) -> bool {
+        t.v_mps.abs() <= p.escape_speed_mps + 1e-9
+    }
+
+    #[test]
+    fn a_waypoint_that_stays_blocked_is_reported_unreachable_after_the_back_offs() {
+        // An inflation smaller than the footprint (a misconfiguration, or a map that lies about
+        // a door) lets A* through a door the robot does not fit: the swept check stops it there,
+        // and after `max_escapes` back-offs the waypoint is NO_PATH, with no contact on the way.
+        let mut room = Room::new();
+        for r in 0..Room::H {
+            if !(36..45).contains(&r) {
+                room.occ[r * Room::W + 60] = 1;
+            }
+        }
+        let mut p = params();
+        p.cost.inflation_radius_m = 0.2;
+        p.max_escapes = 2;
+        let mut pl = Planner::new(p);
+        let mut pose = Pose2::new(1.5, 2.0, 0.0);
+        let mut t = 1000 * MS;
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 2.0));
+        let mut out = pl.step(t);
+        for _ in 0..1200 {
+            t += 50 * MS;
+            pose.yaw_rad += out.twist.w_radps * 0.05;
+            pose.x += out.twist.v_mps * pose.yaw_rad.cos() * 0.05;
+            pose.y += out.twist.v_mps * pose.yaw_rad.sin() * 0.05;
+            pl.on_pose(t, pose);
+            pl.on_map(t, &room.view()).unwrap();
+            out = pl.step(t);
+            assert!(!collision::ball_hits(
+                pl.map.as_ref().unwrap(),
+                pose.x,
+                pose.y,
+                0.25
+            ));
+            if out.state == planner_state::NO_PATH {
+                break;
+            }
+        }
+        assert_eq!(
+            (out.state, out.twist),
+            (planner_state::NO_PATH, Twist::ZERO),
+            "{pose:?}"
+        );
+        assert_eq!(pl.stats.escapes, 2);
+        assert!(pose.x < 3.0, "it never got through: {pose:?}");
+        // A new decision starts a fresh count.
+        pl.on_waypoint(goal(2, waypoint_kind::EXPLORE, 1.0, 1.0));
+        assert_eq!(pl.escapes, 0);
     }
 }

@@ -220,6 +220,7 @@ pub fn run(
         plan_ms_p50 = median_plan_ms(&stats),
         plans_failed = stats.plans_failed,
         collision_stops = stats.collision_stops,
+        escapes = stats.escapes,
         blocked_replans = stats.blocked_replans,
         "local_planner stopped"
     );

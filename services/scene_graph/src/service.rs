@@ -401,13 +401,18 @@ impl Service {
     }
 
     fn on_task(&mut self, ctx: &mut Ctx, t: &Task) -> CallbackResult {
+        // The simulator repeats its task every second; log a new one only.
+        if t.episode_id != self.graph.task().episode_id
+            || t.target.as_str() != self.graph.task().target
+        {
+            info!(target = t.target.as_str(), episode = t.episode_id, "task");
+        }
         let events = self.graph.set_task(TaskInfo {
             episode_id: t.episode_id,
             target: t.target.as_str().to_owned(),
             relation: t.relation.as_str().to_owned(),
             relation_object: t.relation_object.as_str().to_owned(),
         });
-        info!(target = t.target.as_str(), episode = t.episode_id, "task");
         self.emit(ctx, &events)
     }
 

@@ -249,6 +249,8 @@ struct Service {
     wants_images: bool,
     scene: Arc<Scene>,
     max_time_s: f32,
+    /// The episode of the last task seen.
+    episode: Option<u64>,
     bev: Option<Arc<Image>>,
     frames: FrameRing,
     answers: Publisher<VlmAnswer>,
@@ -507,7 +509,11 @@ impl Service {
         } else {
             0.0
         };
-        info!(episode = t.episode_id, target = %t.target, "task");
+        // The simulator repeats its task every second; log a new one only.
+        if self.episode != Some(t.episode_id) {
+            self.episode = Some(t.episode_id);
+            info!(episode = t.episode_id, target = %t.target, "task");
+        }
         Ok(())
     }
 
@@ -562,6 +568,7 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
         wants_images,
         scene: Arc::new(Scene::default()),
         max_time_s: 0.0,
+        episode: None,
         bev: None,
         frames: FrameRing::new(cfg.frame_ring),
         answers: rt.publisher(VLM_ANSWER, answer_qos())?,

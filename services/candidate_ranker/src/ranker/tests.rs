@@ -135,6 +135,34 @@ fn a_frontier_without_a_path_is_left_for_the_next() {
 }
 
 #[test]
+fn a_frontier_the_robot_gets_no_closer_to_is_given_up_after_stuck_s() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, 5.0, 0.0), frontier(2, 2.0, 0.0)], 0);
+    let id = waypoints(&r.take_out()).last().unwrap().decision_id;
+    // Progress for a while: every 0.3 m closer restarts the clock.
+    for (k, remaining) in [2.0, 1.6, 1.2].into_iter().enumerate() {
+        r.on_status(
+            &status(id, planner_state::DRIVING, remaining),
+            k as u64 * SEC,
+        );
+    }
+    assert!(waypoints(&r.take_out()).is_empty());
+    // Then 1.1 m to go from 3 s on (blocked, or circling): the frontier is given up.
+    let mut given_up = None;
+    for k in 3..30u64 {
+        r.on_status(&status(id, planner_state::DRIVING, 1.1), k * SEC);
+        if let Some(w) = waypoints(&r.take_out()).into_iter().find(|w| w.ref_id == 1) {
+            given_up = Some((k, w));
+            break;
+        }
+    }
+    let (k, _) = given_up.expect("the stuck frontier was never given up");
+    // Last 0.3 m of progress at 2 s; stuck_s = 15 s.
+    assert_eq!(k, 17);
+    assert_eq!(r.stats.stuck_waypoints, 1);
+}
+
+#[test]
 fn non_finite_poses_are_ignored() {
     let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
     r.on_task(&task(), 0);
