@@ -78,7 +78,7 @@ pub fn build(
     targets: &[TargetOption],
 ) -> Vec<Candidate> {
     let mut out: Vec<Candidate> = Vec::new();
-    let push = |kind, ref_id, x: f32, y: f32, birth, out: &mut Vec<Candidate>| {
+    let push = |kind, ref_id, x: f32, y: f32, birth, field, out: &mut Vec<Candidate>| {
         if !(x.is_finite() && y.is_finite()) {
             return;
         }
@@ -103,6 +103,7 @@ pub fn build(
             t.x_m,
             t.y_m,
             t.birth_frame_seq,
+            field,
             &mut out,
         );
     }
@@ -114,8 +115,26 @@ pub fn build(
             f.center_x_m as f32,
             f.center_y_m as f32,
             f.birth_frame_seq,
+            field,
             &mut out,
         );
+    }
+    if out.len() == n_targets && field.is_some() {
+        // No frontier is reachable on the coarse, dilated field. It errs towards closing narrow
+        // passages that the planner's finer costmap still passes, so the frontiers are offered
+        // by straight-line distance rather than leaving the robot standing; the planner is the
+        // judge (NO_PATH blocks a frontier for a while).
+        for f in frontiers {
+            push(
+                candidate_kind::FRONTIER,
+                f.id,
+                f.center_x_m as f32,
+                f.center_y_m as f32,
+                f.birth_frame_seq,
+                None,
+                &mut out,
+            );
+        }
     }
     out[n_targets..].sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
     out.truncate(MAX_CANDIDATES);
@@ -184,5 +203,28 @@ mod tests {
         assert!(c.iter().all(|c| c.ref_id != 99));
         assert_eq!(c[31].id, 31);
         assert!(build(&robot, None, &[], &[]).is_empty());
+    }
+
+    #[test]
+    fn with_no_frontier_reachable_on_the_field_they_are_offered_by_straight_distance() {
+        let robot = Pose2 {
+            x_m: 4.0,
+            y_m: 1.0,
+            yaw_rad: 0.0,
+        };
+        // A field that reaches nothing: every frontier is unreachable on it.
+        let field = DistanceField::compute(
+            walled_room(),
+            FieldParams {
+                max_distance_m: 0.0,
+                ..FieldParams::default()
+            },
+            4.0,
+            1.0,
+        );
+        let fs = [frontier(1, 6.0, 1.0), frontier(2, 4.0, 4.0)];
+        let c = build(&robot, Some(&field), &fs, &[]);
+        assert_eq!(c.iter().map(|c| c.ref_id).collect::<Vec<_>>(), [1, 2]);
+        assert!((c[0].distance_m - 2.0).abs() < 1e-6);
     }
 }

@@ -144,6 +144,7 @@ impl Config {
         for (k, v) in [
             ("prior.verify_min_confidence", p.verify_min_confidence),
             ("prior.verify_min_context", p.verify_min_context),
+            ("prior.verify_strong_confidence", p.verify_strong_confidence),
             ("prior.inner_frontier_share", p.inner_frontier_share),
         ] {
             if !(0.0..=1.0).contains(&v) {

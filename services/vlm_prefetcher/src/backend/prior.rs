@@ -14,8 +14,10 @@
 //!   ahead (cos of the bearing, eq. 5.4's third component).
 //! - Verification: the label must name the target (open vocabulary, [`crate::text_match`]), the
 //!   detector confidence must reach a floor, and the context plausibility
-//!   Σ_r P(r | other objects) · w_t(r) / max_r w_t(r) must reach a floor; constraints are checked
-//!   where the graph carries them, and the reason says when it does not.
+//!   Σ_r P(r | other objects) · w_t(r) / max_r w_t(r) must reach a floor unless the detection
+//!   evidence is strong (several consistent observations at a high mean confidence: objects do
+//!   stand where the statistics do not expect them, and a VLM looking at the image would see it);
+//!   constraints are checked where the graph carries them, and the reason says when it does not.
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -49,8 +51,11 @@ pub struct PriorConfig {
     pub heading_weight: f32,
     /// Least detector confidence a verified target needs.
     pub verify_min_confidence: f32,
-    /// Least context plausibility (0–1) a verified target needs.
+    /// Least context plausibility (0–1) a verified target needs ...
     pub verify_min_context: f32,
+    /// ... unless it was observed at least this often at this mean confidence or more.
+    pub verify_strong_observations: u32,
+    pub verify_strong_confidence: f32,
     /// Share of a room's score still to gain when only inner frontiers are left (early stop).
     pub inner_frontier_share: f32,
 }
@@ -64,6 +69,8 @@ impl Default for PriorConfig {
             heading_weight: 0.25,
             verify_min_confidence: 0.3,
             verify_min_context: 0.1,
+            verify_strong_observations: 2,
+            verify_strong_confidence: 0.6,
             inner_frontier_share: 0.35,
         }
     }
@@ -510,8 +517,17 @@ fn verify(
     };
     steps.push(format!("{ctx}; context plausibility {plausibility:.2}"));
     if target.is_some() && plausibility < cfg.verify_min_context as f64 {
-        yes = false;
-        steps.push(format!("a {} is implausible there", r.target));
+        if o.observations >= cfg.verify_strong_observations
+            && o.confidence >= cfg.verify_strong_confidence
+        {
+            steps.push(format!(
+                "a {} is unusual there, but {} observations at confidence {:.2} outweigh the context",
+                r.target, o.observations, o.confidence
+            ));
+        } else {
+            yes = false;
+            steps.push(format!("a {} is implausible there", r.target));
+        }
     }
     confidence *= plausibility.clamp(0.0, 1.0).sqrt();
     let attribute_match = if q.options.has_attribute {
@@ -716,12 +732,25 @@ mod tests {
             ..PriorConfig::default()
         };
         r.subject_id = 21;
-        let q = query(Kind::VerifyTarget, scene, r);
+        let q = query(Kind::VerifyTarget, scene, r.clone());
+        let text = answer_text(reasoner(), &cfg, &q).unwrap();
+        assert_eq!(
+            parse(q.kind, &text, &q.options).unwrap().choice,
+            1,
+            "a toilet beside a bed, seen 3 times at 0.8: {text}"
+        );
+        assert!(text.contains("outweigh the context"), "{text}");
+        // Seen once, the same toilet beside a bed is refused on its context.
+        let mut once = two_rooms();
+        let mut toilet = object(21, 1, "toilet", [3.0, 3.0], 0.8);
+        toilet.count = 1;
+        once.push(toilet);
+        let q = query(Kind::VerifyTarget, Scene::decode(1, 1, &once), r);
         let text = answer_text(reasoner(), &cfg, &q).unwrap();
         assert_eq!(
             parse(q.kind, &text, &q.options).unwrap().choice,
             0,
-            "a toilet beside a bed: {text}"
+            "a toilet beside a bed, seen once: {text}"
         );
     }
 
