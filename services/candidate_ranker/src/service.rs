@@ -121,7 +121,12 @@ pub fn grid_window(
         return None;
     }
     let coarsen = (cell_m / res).round().max(1.0) as usize;
-    let inflate = (inflate_m / (res * coarsen as f32)).round().max(0.0) as usize;
+    // A coarse cell is an obstacle when any map cell in it is, so obstacles already grow by up
+    // to one coarse cell less a map cell; dilating by the full radius on top closed 0.9 m doors
+    // for a 0.25 m robot (no frontier beyond them reachable). Dilate by the radius less half a
+    // coarse cell: the field stays a distance estimate, the planner's finer costmap the judge.
+    let cell = res * coarsen as f32;
+    let inflate = ((inflate_m - cell / 2.0) / cell).round().max(0.0) as usize;
     Some(NavGrid::from_layers(
         occ,
         exp,
@@ -316,6 +321,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grid::DistanceField;
     use ipc_types::grid::GRID_MAX_LAYERS;
 
     #[test]
@@ -354,5 +360,58 @@ mod tests {
         };
         assert!(grid_window(&no_layers, &cells, Some(robot), 4.0, 0.1, 0.0).is_none());
         assert!(grid_window(&m, &cells[..10], Some(robot), 4.0, 0.1, 0.0).is_none());
+    }
+
+    #[test]
+    fn a_door_the_robot_fits_through_stays_open_on_the_coarse_field() {
+        // A 5 cm map, a wall across it at x = 2.0–2.1 m with a door of 0.7 m (a 0.9 m door whose
+        // jambs the depth camera mapped two cells too wide) or 0.45 m; the 0.25 m robot fits the
+        // first (the planner's lethal band is 0.27 m) but not the second.
+        let n = 100u32;
+        let mut kinds = [layer_kind::UNUSED; GRID_MAX_LAYERS];
+        kinds[0] = layer_kind::OCCUPANCY;
+        kinds[1] = layer_kind::EXPLORED;
+        let m = GridMap {
+            width: n,
+            height: n,
+            layer_count: 2,
+            resolution_m: 0.05,
+            origin_x_m: 0.0,
+            origin_y_m: 0.0,
+            layer_kinds: kinds,
+            ..GridMap::default()
+        };
+        let reach = |door_rows: std::ops::Range<u32>| {
+            let mut cells = vec![0u8; 2 * (n * n) as usize];
+            cells[(n * n) as usize..].fill(1);
+            for r in 0..n {
+                if !door_rows.contains(&r) {
+                    for c in 40..42 {
+                        cells[(r * n + c) as usize] = 1;
+                    }
+                }
+            }
+            let robot = Pose2 {
+                x_m: 1.0,
+                y_m: 2.5,
+                yaw_rad: 0.0,
+            };
+            let g = grid_window(&m, &cells, Some(robot), 5.0, 0.1, 0.25).unwrap();
+            let f = DistanceField::compute(g, crate::grid::FieldParams::default(), 1.0, 2.5);
+            f.distance_m(3.0, 2.5)
+        };
+        // Doors off the coarse grid's cell edges as well as on them.
+        for start in [41, 42, 43] {
+            let d = reach(start..start + 14);
+            assert!(
+                d.is_some_and(|d| d < 3.0),
+                "0.7 m door from row {start}: {d:?}"
+            );
+            assert_eq!(
+                reach(start..start + 9),
+                None,
+                "0.45 m door from row {start}"
+            );
+        }
     }
 }
