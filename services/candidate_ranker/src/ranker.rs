@@ -312,6 +312,24 @@ impl Ranker {
                 self.blocked.push((cur.ref_id, until));
                 self.force_decision = true;
             }
+            if s.state == planner_state::NO_PATH
+                && matches!(
+                    cur.kind,
+                    waypoint_kind::APPROACH_TARGET | waypoint_kind::STOP_AT_TARGET
+                )
+                && self.pursuing == Some(cur.ref_id)
+                && let Some(h) = self.tracker.get_mut(cur.ref_id)
+            {
+                // Exploring on may open a way (or show the target from elsewhere); its stage is
+                // kept, so a confirmed target is stopped at as soon as it is tried again.
+                h.retry_at_ns = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
+                self.stats.targets_unreachable += 1;
+                warn!(
+                    object = cur.ref_id,
+                    retry_s = self.p.unreachable_block_s,
+                    "no path to the target; exploring on and trying again later"
+                );
+            }
             if s.state == planner_state::DRIVING && cur.kind == waypoint_kind::EXPLORE {
                 self.watch_progress(cur, f64::from(s.remaining_m), now_ns);
             }

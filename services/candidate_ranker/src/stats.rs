@@ -34,6 +34,8 @@ pub struct Stats {
     /// Times a geometric rule decided because the VLM gave nothing usable in time (the goal
     /// may be the one already driven; `by_source.fallback` counts the waypoints it changed).
     pub fallbacks: u64,
+    /// Target approaches or stops the planner found no path to (the target is tried again later).
+    pub targets_unreachable: u64,
     /// EXPLORE waypoints given up because the robot made no progress towards them.
     pub stuck_waypoints: u64,
     /// Seconds from needing a decision to having one while the robot had nothing to drive.

@@ -107,7 +107,8 @@ pub struct Hypothesis {
     pub accepted_distance_m: f32,
     pub best_view_seq: u64,
     pub first_seen_ns: u64,
-    /// Not pursued before this time (after an unanswered verification).
+    /// Not pursued before this time (after an unanswered verification, or when the planner found
+    /// no path to it).
     pub retry_at_ns: u64,
     /// Committed without a VLM verdict.
     pub committed_by_fallback: bool,
@@ -404,14 +405,19 @@ impl TargetTracker {
             .collect()
     }
 
-    /// The hypothesis to pursue now: a confirmed one, else one being verified, else the nearest
-    /// accepted one (by `distance`) that is not waiting for a retry.
+    /// The hypothesis to pursue now: one being verified, else a confirmed one, else a verified one,
+    /// else the nearest accepted one (by `distance`); none that is waiting for a retry.
     pub fn pursuit(&self, now_ns: u64, distance: impl Fn(f32, f32) -> Option<f32>) -> Option<u32> {
-        let rank = |h: &Hypothesis| match h.stage {
-            Stage::Confirmed => Some(0),
-            Stage::Verifying(_) | Stage::Verified => Some(1),
-            Stage::Accepted if h.retry_at_ns <= now_ns => Some(2),
-            _ => None,
+        let rank = |h: &Hypothesis| {
+            let waiting = h.retry_at_ns > now_ns;
+            match h.stage {
+                Stage::Verifying(_) => Some(1),
+                _ if waiting => None,
+                Stage::Confirmed => Some(0),
+                Stage::Verified => Some(1),
+                Stage::Accepted => Some(2),
+                _ => None,
+            }
         };
         self.hyps
             .iter()

@@ -114,7 +114,7 @@ pub fn plan(
     let (gc, gr) = cm
         .nearest_free(gc, gr, snap.goal_snap_m)
         .ok_or(PlanError::GoalOccupied)?;
-    let snapped_goal = if goal_in_map && !cm.lethal(cm.cell_of(goal).0, cm.cell_of(goal).1) {
+    let mut snapped_goal = if goal_in_map && !cm.lethal(cm.cell_of(goal).0, cm.cell_of(goal).1) {
         goal
     } else {
         cm.center_of(gc, gr)
@@ -184,9 +184,34 @@ pub fn plan(
             }
         }
     }
-    if !closed[t] {
-        return Err(PlanError::NoPath);
-    }
+    let t = if closed[t] {
+        t
+    } else {
+        // The search flooded everything reachable without meeting the goal cell: the snapped
+        // goal lies in a pocket (between furniture and a wall, behind an obstacle the map closed).
+        // Go to the reachable cell nearest the requested goal within the snap distance instead,
+        // as for a goal inside an obstacle.
+        let k = (snap.goal_snap_m / res).ceil() as i64;
+        let (oc, or) = cm.cell_of(goal);
+        let mut best: Option<(f64, usize)> = None;
+        for dr in -k..=k {
+            for dc in -k..=k {
+                let (c, r) = (oc + dc, or + dr);
+                if !cm.contains(c, r) || !closed[idx(c, r)] {
+                    continue;
+                }
+                let d = cm.center_of(c, r).dist(goal);
+                if d <= snap.goal_snap_m && best.is_none_or(|(b, _)| d < b) {
+                    best = Some((d, idx(c, r)));
+                }
+            }
+        }
+        let Some((_, nearest)) = best else {
+            return Err(PlanError::NoPath);
+        };
+        snapped_goal = cm.center_of((nearest % cm.width) as i64, (nearest / cm.width) as i64);
+        nearest
+    };
     let mut cells = vec![t];
     let mut cur = t;
     while cur != s {
@@ -268,6 +293,39 @@ mod tests {
                 Point2::new(3.5, 1.5),
                 &SnapParams::default()
             ),
+            Err(PlanError::NoPath)
+        );
+    }
+
+    #[test]
+    fn a_goal_in_a_closed_pocket_is_reached_as_near_as_the_robot_gets_within_the_bound() {
+        // A 1 m square pen (walls one cell thick) in an empty 4 m room, the goal at its centre:
+        // free, but nothing outside reaches it. The path ends at the reachable cell nearest it.
+        let (w, h) = (80, 80);
+        let mut occ = vec![false; w * h];
+        for i in 30..50 {
+            for (c, r) in [(i, 30), (i, 49), (30, i), (49, i)] {
+                occ[r * w + c] = true;
+            }
+        }
+        let cm = Costmap::from_occupancy(w, h, RES, Point2::new(0.0, 0.0), occ, &params(0.25));
+        let goal = Point2::new(2.0, 2.0);
+        let p = plan(&cm, Point2::new(0.4, 2.0), goal, &SnapParams::default()).unwrap();
+        let d = p.goal.dist(goal);
+        // Outside the pen's wall (x < 1.5) and its lethal band: 0.25 + 0.5 m from the centre.
+        assert!(
+            (0.75..=0.85).contains(&d),
+            "ended {d} m from the goal at {:?}",
+            p.goal
+        );
+        assert_eq!(*p.points.last().unwrap(), p.goal);
+        // Beyond the snap distance it stays unreachable.
+        let tight = SnapParams {
+            goal_snap_m: 0.5,
+            ..SnapParams::default()
+        };
+        assert_eq!(
+            plan(&cm, Point2::new(0.4, 2.0), goal, &tight),
             Err(PlanError::NoPath)
         );
     }

@@ -473,6 +473,71 @@ fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
 }
 
 #[test]
+fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_later() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
+    let _ = r.take_out();
+    let out = accept_chair(&mut r, 0.9);
+    let v1 = requests(&out)
+        .into_iter()
+        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
+        .unwrap();
+    let approach = waypoints(&out)[0];
+    r.on_answer(
+        &answer(
+            v1.0.request_id,
+            vlm_kind::VERIFY_TARGET,
+            answer_status::OK,
+            1,
+        ),
+        2 * SEC,
+    );
+    let _ = r.take_out();
+    r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
+    let v2 = requests(&r.take_out())
+        .into_iter()
+        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
+        .unwrap();
+    r.on_answer(
+        &answer(
+            v2.0.request_id,
+            vlm_kind::VERIFY_TARGET,
+            answer_status::OK,
+            1,
+        ),
+        4 * SEC,
+    );
+    let stop = *waypoints(&r.take_out()).last().unwrap();
+    assert_eq!(stop.kind, waypoint_kind::STOP_AT_TARGET);
+    // The planner finds no way there: the robot explores on instead of waiting for ever.
+    r.on_status(
+        &status(stop.decision_id, planner_state::NO_PATH, f32::NAN),
+        5 * SEC,
+    );
+    let w = waypoints(&r.take_out());
+    assert_eq!(
+        (w.last().unwrap().kind, w.last().unwrap().ref_id),
+        (waypoint_kind::EXPLORE, 1),
+        "{w:?}"
+    );
+    assert_eq!(r.stats.targets_unreachable, 1);
+    // Within the block it is not tried again; after it, the robot goes straight to the stop.
+    r.tick(15 * SEC);
+    assert!(
+        waypoints(&r.take_out())
+            .iter()
+            .all(|w| w.kind != waypoint_kind::STOP_AT_TARGET)
+    );
+    r.tick(26 * SEC);
+    let again = waypoints(&r.take_out());
+    assert_eq!(
+        again.last().map(|w| (w.kind, w.ref_id)),
+        Some((waypoint_kind::STOP_AT_TARGET, 7)),
+        "{again:?}"
+    );
+}
+
+#[test]
 fn a_target_the_vlm_rejects_is_dropped_and_exploration_resumes() {
     let mut r = started(Box::new(NearestFrontier::new(1.0)));
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
