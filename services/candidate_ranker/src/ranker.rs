@@ -8,7 +8,7 @@ use std::collections::VecDeque;
 
 use ipc_types::{
     Frontier, MissionStatus, Name, Task, VlmAnswer, VlmCandidate, VlmRequest, Waypoint,
-    answer_status, planner_state, vlm_flag, vlm_kind, waypoint_kind,
+    answer_status, candidate_kind, planner_state, vlm_flag, vlm_kind, waypoint_kind,
 };
 use tracing::{debug, info, warn};
 
@@ -115,6 +115,25 @@ struct Current {
     tolerance_m: f32,
 }
 
+/// A goal given up until `until_ns`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Blocked {
+    /// The frontier the goal was, when it was one (room policies' goals name rooms).
+    frontier: Option<u32>,
+    x_m: f32,
+    y_m: f32,
+    until_ns: u64,
+}
+
+impl Blocked {
+    /// Goals this close to a blocked one are blocked with it.
+    const RADIUS_M: f32 = 0.5;
+
+    fn covers(&self, x_m: f32, y_m: f32) -> bool {
+        (self.x_m - x_m).hypot(self.y_m - y_m) < Self::RADIUS_M
+    }
+}
+
 const MS: u64 = 1_000_000;
 const S: f64 = 1e9;
 /// Request ids remembered after they were given up on, to tell late answers from unknown ones.
@@ -156,7 +175,10 @@ pub struct Ranker {
     /// Progress towards the current waypoint: its decision, the least remaining path so far, and
     /// when it last shrank by the progress step.
     progress: (u64, f64, u64),
-    blocked: Vec<(u32, u64)>,
+    /// Goals given up (no path, no progress, reached without the frontier going): the frontier
+    /// id and the goal position, until when. Policies that choose rooms name a room, not a
+    /// frontier, so a goal is also refused by where it is.
+    blocked: Vec<Blocked>,
     pursuing: Option<u32>,
     stopped: bool,
     out: Vec<Out>,
@@ -308,8 +330,7 @@ impl Ranker {
             && s.decision_id == cur.decision_id
         {
             if s.state == planner_state::NO_PATH && cur.kind == waypoint_kind::EXPLORE {
-                let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
-                self.blocked.push((cur.ref_id, until));
+                self.block(cur, now_ns);
                 self.force_decision = true;
             }
             if s.state == planner_state::NO_PATH
@@ -404,7 +425,7 @@ impl Ranker {
     // ----- the cycle -----
 
     fn step(&mut self, now_ns: u64) {
-        self.blocked.retain(|(_, until)| *until > now_ns);
+        self.blocked.retain(|b| b.until_ns > now_ns);
         self.update_field(now_ns);
         self.expire(now_ns);
         if (self.task.is_none() && self.p.wait_for_task) || self.robot.is_none() {
@@ -450,6 +471,25 @@ impl Ranker {
         }
     }
 
+    /// Blocks the goal of `cur` for `unreachable_block_s`.
+    fn block(&mut self, cur: Current, now_ns: u64) {
+        let frontier = self
+            .frontiers
+            .iter()
+            .any(|f| {
+                f.id == cur.ref_id
+                    && (f.center_x_m as f32 - cur.x_m).hypot(f.center_y_m as f32 - cur.y_m)
+                        < Blocked::RADIUS_M
+            })
+            .then_some(cur.ref_id);
+        self.blocked.push(Blocked {
+            frontier,
+            x_m: cur.x_m,
+            y_m: cur.y_m,
+            until_ns: now_ns + (self.p.unreachable_block_s as f64 * S) as u64,
+        });
+    }
+
     /// Gives up an EXPLORE waypoint the robot has driven towards for `stuck_s` without getting
     /// 0.3 m closer: whatever holds it there (a blocked passage, a goal that moves with the map),
     /// waiting longer does not help; the frontier is blocked like an unreachable one.
@@ -475,8 +515,7 @@ impl Ranker {
                 "no progress towards the waypoint; giving it up"
             );
             self.stats.stuck_waypoints += 1;
-            let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
-            self.blocked.push((cur.ref_id, until));
+            self.block(cur, now_ns);
             self.force_decision = true;
             // Count afresh from here, whatever comes next.
             self.progress = (cur.decision_id, remaining_m, now_ns);
@@ -495,8 +534,7 @@ impl Ranker {
                 && (f.center_x_m as f32 - cur.x_m).hypot(f.center_y_m as f32 - cur.y_m) < 0.5
         });
         if at_frontier {
-            let until = now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
-            self.blocked.push((cur.ref_id, until));
+            self.block(cur, now_ns);
         }
     }
 
@@ -553,7 +591,11 @@ impl Ranker {
         let frontiers: Vec<Frontier> = self
             .frontiers
             .iter()
-            .filter(|f| !self.blocked.iter().any(|(id, _)| *id == f.id))
+            .filter(|f| {
+                !self.blocked.iter().any(|b| {
+                    b.frontier == Some(f.id) || b.covers(f.center_x_m as f32, f.center_y_m as f32)
+                })
+            })
             .copied()
             .collect();
         candidates::build(
@@ -595,6 +637,27 @@ impl Ranker {
             return;
         }
         match plan {
+            Plan::Go(c)
+                if c.kind == waypoint_kind::EXPLORE
+                    && self.blocked.iter().any(|b| b.covers(c.x_m, c.y_m)) =>
+            {
+                // The policy chose a goal given up a moment ago (a room's goal it cannot know is
+                // unreachable): the nearest open frontier instead, else stand.
+                match self
+                    .candidates()
+                    .into_iter()
+                    .find(|k| k.kind == candidate_kind::FRONTIER)
+                {
+                    Some(k) => {
+                        self.stats.fallbacks += 1;
+                        self.publish(
+                            Choice::explore(&k, Source::Fallback, "the policy's goal is blocked"),
+                            now_ns,
+                        );
+                    }
+                    None => self.apply(Plan::Hold, now_ns),
+                }
+            }
             Plan::Go(c) => self.publish(c, now_ns),
             Plan::Ask { query, fallback } => {
                 let prefetch = query.flags & vlm_flag::PREFETCH != 0;

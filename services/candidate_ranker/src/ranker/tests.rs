@@ -162,6 +162,54 @@ fn a_frontier_the_robot_gets_no_closer_to_is_given_up_after_stuck_s() {
     assert_eq!(r.stats.stuck_waypoints, 1);
 }
 
+/// A room policy in miniature: always the same room goal (ref = a room id, not a frontier).
+struct SameRoom;
+
+impl Policy for SameRoom {
+    fn name(&self) -> &'static str {
+        "same_room"
+    }
+    fn plan(&mut self, _w: &World) -> Plan {
+        Plan::Go(Choice {
+            x_m: 2.7,
+            y_m: 7.8,
+            kind: waypoint_kind::EXPLORE,
+            ref_id: 6,
+            source: Source::Geometric,
+            why: "room 6",
+        })
+    }
+    fn on_answer(&mut self, w: &World, _q: &Query, _c: Option<i32>) -> Plan {
+        self.plan(w)
+    }
+}
+
+#[test]
+fn a_goal_without_a_path_is_refused_by_position_when_the_policy_names_it_again() {
+    let mut r = started(Box::new(SameRoom));
+    r.on_frontiers(&[frontier(1, 5.0, 0.0), frontier(6, -2.0, 0.0)], 0);
+    let w = waypoints(&r.take_out());
+    let first = *w.last().unwrap();
+    assert_eq!((first.ref_id, first.x_m as f32), (6, 2.7));
+    r.on_status(
+        &status(first.decision_id, planner_state::NO_PATH, f32::NAN),
+        SEC,
+    );
+    // The same room goal comes back from the policy; the nearest open frontier replaces it
+    // (frontier 6 shares the room's id but not its place, and stays open).
+    let w = waypoints(&r.take_out());
+    let next = w.last().expect("a new decision");
+    assert_eq!((next.ref_id, next.source.as_str()), (6, "fallback"));
+    assert_eq!(next.x_m as f32, -2.0);
+    for k in 2..19 {
+        r.tick(k * SEC);
+    }
+    assert!(
+        waypoints(&r.take_out()).iter().all(|w| w.x_m as f32 != 2.7),
+        "the blocked goal came back within the block"
+    );
+}
+
 #[test]
 fn non_finite_poses_are_ignored() {
     let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
