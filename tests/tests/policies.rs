@@ -54,7 +54,7 @@ fn every_policy_finds_the_target_of_a_small_home_and_stops_there() {
         "strive",
     ] {
         let mut t = TestRun::new(&format!("itpo{}", &policy[..2]));
-        t.pipeline("max_duration_s = 90.0", SERVICES);
+        t.pipeline("clock = \"sim\"\nmax_duration_s = 90.0", SERVICES);
         let mut s = t.run(&["--seed", "1", "--policy", policy]);
         assert_eq!(
             s.exit_code(Duration::from_secs(120)),
