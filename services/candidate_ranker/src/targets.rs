@@ -419,12 +419,16 @@ impl TargetTracker {
                 _ => None,
             }
         };
+        // A goal the coarse distance field cannot reach is still pursued, after the reachable
+        // ones: the field closes passages the planner passes, and the map around an object
+        // against a wall fills in as the robot approaches it. The planner judges (NO_PATH sets
+        // a retry).
         self.hyps
             .iter()
-            .filter(|h| h.goal.is_some())
             .filter_map(|h| {
                 let g = h.goal?;
-                Some((rank(h)?, distance(g.0, g.1)?, h.id))
+                let d = distance(g.0, g.1).unwrap_or(f32::INFINITY);
+                Some((rank(h)?, d, h.id))
             })
             .min_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)))
             .map(|(_, _, id)| id)
@@ -502,6 +506,23 @@ mod tests {
         t.observe(&scene(3, &[chair(20, 5)]), &ROBOT, None, None);
         assert!(t.get(5).is_none());
         assert_eq!(t.dropped, 1);
+    }
+
+    #[test]
+    fn a_target_the_coarse_field_cannot_reach_is_still_pursued_unless_waiting_for_a_retry() {
+        let mut t = TargetTracker::new(TargetParams::default());
+        t.observe(&scene(1, &[chair(10, 0)]), &ROBOT, None, None);
+        t.observe(&scene(2, &[chair(20, 0)]), &ROBOT, None, None);
+        assert_eq!(t.get(5).unwrap().stage, Stage::Accepted);
+        assert_eq!(
+            t.pursuit(0, |_, _| None),
+            Some(5),
+            "unreachable on the field"
+        );
+        // Waiting for a retry it is not pursued, reachable or not.
+        t.get_mut(5).unwrap().retry_at_ns = 100;
+        assert_eq!(t.pursuit(50, |_, _| Some(1.0)), None);
+        assert_eq!(t.pursuit(100, |_, _| None), Some(5));
     }
 
     #[test]
