@@ -108,22 +108,11 @@ pub fn build(
         );
     }
     let n_targets = out.len();
-    for f in frontiers {
-        push(
-            candidate_kind::FRONTIER,
-            f.id,
-            f.center_x_m as f32,
-            f.center_y_m as f32,
-            f.birth_frame_seq,
-            field,
-            &mut out,
-        );
-    }
-    if out.len() == n_targets && field.is_some() {
-        // No frontier is reachable on the coarse, dilated field. It errs towards closing narrow
-        // passages that the planner's finer costmap still passes, so the frontiers are offered
-        // by straight-line distance rather than leaving the robot standing; the planner is the
-        // judge (NO_PATH blocks a frontier for a while).
+    // No frontier reachable on the coarse, dilated field: it errs towards closing narrow
+    // passages that the planner's finer costmap still passes, so the frontiers are then offered
+    // by straight-line distance rather than leaving the robot standing; the planner is the judge
+    // (NO_PATH blocks a frontier for a while).
+    for pass in [field, None] {
         for f in frontiers {
             push(
                 candidate_kind::FRONTIER,
@@ -131,9 +120,12 @@ pub fn build(
                 f.center_x_m as f32,
                 f.center_y_m as f32,
                 f.birth_frame_seq,
-                None,
+                pass,
                 &mut out,
             );
+        }
+        if out.len() > n_targets || field.is_none() {
+            break;
         }
     }
     out[n_targets..].sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));

@@ -698,6 +698,23 @@ mod tests {
         }
     }
 
+    /// Moves a perfect unicycle by `twist` for 50 ms, feeds the planner pose and map, steps it.
+    fn step_once(
+        pl: &mut Planner,
+        room: &Room,
+        pose: &mut Pose2,
+        t_ns: &mut u64,
+        twist: Twist,
+    ) -> Output {
+        *t_ns += 50 * MS;
+        pose.yaw_rad += twist.w_radps * 0.05;
+        pose.x += twist.v_mps * pose.yaw_rad.cos() * 0.05;
+        pose.y += twist.v_mps * pose.yaw_rad.sin() * 0.05;
+        pl.on_pose(*t_ns, *pose);
+        pl.on_map(*t_ns, &room.view()).unwrap();
+        pl.step(*t_ns)
+    }
+
     /// Steps the planner with a perfect unicycle at 50 ms, feeding map and pose every step.
     fn drive(
         pl: &mut Planner,
@@ -708,14 +725,7 @@ mod tests {
     ) -> Output {
         let mut out = pl.step(*t_ns);
         for _ in 0..steps {
-            *t_ns += 50 * MS;
-            let dt = 0.05;
-            pose.yaw_rad += out.twist.w_radps * dt;
-            pose.x += out.twist.v_mps * pose.yaw_rad.cos() * dt;
-            pose.y += out.twist.v_mps * pose.yaw_rad.sin() * dt;
-            pl.on_pose(*t_ns, *pose);
-            pl.on_map(*t_ns, &room.view()).unwrap();
-            out = pl.step(*t_ns);
+            out = step_once(pl, room, pose, t_ns, out.twist);
         }
         out
     }
@@ -923,13 +933,7 @@ mod tests {
                     pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 4.5, 1.2));
                     let mut out = pl.step(t);
                     for _ in 0..1200 {
-                        t += 50 * MS;
-                        pose.yaw_rad += out.twist.w_radps * 0.05;
-                        pose.x += out.twist.v_mps * pose.yaw_rad.cos() * 0.05;
-                        pose.y += out.twist.v_mps * pose.yaw_rad.sin() * 0.05;
-                        pl.on_pose(t, pose);
-                        pl.on_map(t, &room.view()).unwrap();
-                        out = pl.step(t);
+                        out = step_once(&mut pl, &room, &mut pose, &mut t, out.twist);
                         // No penetration of a map cell deeper than 5 mm (the sweep samples the
                         // arc every half cell, a corner can be grazed between two samples).
                         let copy = pl.map.as_ref().unwrap();
@@ -1021,13 +1025,7 @@ mod tests {
         pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 2.0));
         let mut out = pl.step(t);
         for _ in 0..1200 {
-            t += 50 * MS;
-            pose.yaw_rad += out.twist.w_radps * 0.05;
-            pose.x += out.twist.v_mps * pose.yaw_rad.cos() * 0.05;
-            pose.y += out.twist.v_mps * pose.yaw_rad.sin() * 0.05;
-            pl.on_pose(t, pose);
-            pl.on_map(t, &room.view()).unwrap();
-            out = pl.step(t);
+            out = step_once(&mut pl, &room, &mut pose, &mut t, out.twist);
             assert!(!collision::ball_hits(
                 pl.map.as_ref().unwrap(),
                 pose.x,
