@@ -915,10 +915,7 @@ impl Ranker {
                 }
             }
             Stage::Confirmed => {
-                let tol = (self.p.target.success_radius_m
-                    - 0.15
-                    - (goal.0 - h.near.0).hypot(goal.1 - h.near.1))
-                .clamp(0.1, 0.5);
+                let (goal, tol) = stop_point(goal, h.near, self.p.target.success_radius_m);
                 let source = if h.committed_by_fallback {
                     Source::Fallback
                 } else {
@@ -1094,6 +1091,28 @@ impl Ranker {
         self.last_publish_ns = now_ns;
         self.out.push(Out::Waypoint(w));
     }
+}
+
+/// Where to stop at a confirmed target, and the tolerance: the stop must end within the success
+/// radius of the object's nearest box point `near`, so a navigable goal retreated farther than
+/// that (§C.4 allows up to 2 m for a TV or a plant) is pulled back towards `near` (the planner
+/// snaps it to the nearest free cell when it lands in the object's inflation).
+fn stop_point(goal: (f32, f32), near: (f32, f32), success_radius_m: f32) -> ((f32, f32), f32) {
+    const MARGIN_M: f32 = 0.15;
+    const MIN_TOL_M: f32 = 0.1;
+    let reach = (success_radius_m - MARGIN_M - MIN_TOL_M).max(0.0);
+    let d = (goal.0 - near.0).hypot(goal.1 - near.1);
+    let stop = if d > reach && d > 0.0 {
+        let k = reach / d;
+        (
+            near.0 + (goal.0 - near.0) * k,
+            near.1 + (goal.1 - near.1) * k,
+        )
+    } else {
+        goal
+    };
+    let left = success_radius_m - MARGIN_M - (stop.0 - near.0).hypot(stop.1 - near.1);
+    (stop, left.clamp(MIN_TOL_M, 0.5))
 }
 
 fn kind_label(kind: u32) -> &'static str {

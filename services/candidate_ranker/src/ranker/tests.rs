@@ -714,3 +714,22 @@ fn the_room_policies_still_drive_when_no_vlm_ever_answers() {
         assert!(w.x_m > 6.0, "{kind:?}: into room 2");
     }
 }
+
+#[test]
+fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_object() {
+    // A TV's goal may retreat 2 m; stopping there could never succeed.
+    let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), 1.0);
+    assert!(y == 0.0 && (tol - 0.1).abs() < 1e-6, "{x} {y} {tol}");
+    assert!(
+        (x - 1.75).abs() < 1e-6 && x - 1.0 + tol <= 0.85 + 1e-6,
+        "{x}"
+    );
+    // A goal already close is kept, with the tolerance that is left (at most 0.5 m).
+    let ((x, _), tol) = stop_point((1.3, 0.0), (1.0, 0.0), 1.0);
+    assert!((x - 1.3).abs() < 1e-6 && tol == 0.5, "{x} {tol}");
+    let ((x, _), tol) = stop_point((1.6, 0.0), (1.0, 0.0), 1.0);
+    assert!(
+        (x - 1.6).abs() < 1e-6 && (tol - 0.25).abs() < 1e-6,
+        "{x} {tol}"
+    );
+}
