@@ -1,7 +1,8 @@
 //! Frontier candidates from the global map (§C.2, §C.7).
 //!
 //! A frontier cell is an explored free cell — explored, and not within the robot radius of an
-//! obstacle (obstacles are dilated first, §C.7) — in the robot-connected free component, with an
+//! obstacle (obstacles are dilated first, §C.7) — in the robot-connected free component (seeded
+//! from every free cell within `seed_union_m` of the robot), with an
 //! unknown 4-neighbour. Isolated frontier cells are removed (morphological filtering), the rest
 //! are grouped into 8-connected pieces, pieces smaller than `min_size_cells` are dropped, and
 //! candidates within `robot_clear_m` of the robot or near the crop border are removed. At most
@@ -35,6 +36,8 @@ pub struct FrontierParams {
     /// When the robot's own cell is not free (inside the dilation), the component is seeded
     /// from the nearest free cell within this radius.
     pub seed_search_m: f64,
+    /// Free cells this close to the robot all join its component.
+    pub seed_union_m: f64,
 }
 
 impl Default for FrontierParams {
@@ -47,6 +50,7 @@ impl Default for FrontierParams {
             max_candidates: 32,
             match_radius_m: 1.0,
             seed_search_m: 1.0,
+            seed_union_m: 0.75,
         }
     }
 }
@@ -180,6 +184,29 @@ impl Frontiers {
             self.comp[s] = 1;
             self.queue.push(s as u32);
             self.flood(map);
+        }
+        // Between furniture the robot's own cell can sit in a pocket of the dilated map a few
+        // dozen cells large, cut off from the rest by dilation artefacts it can drive through
+        // (seen: 64 cells, no frontier, while the house's component was 0.56 m away; the
+        // robot then held for 250 s). Every free cell near the robot joins the component.
+        let Some((rc, rr)) = map.cell_of(robot.x_m, robot.y_m) else {
+            return;
+        };
+        let n = map.size() as isize;
+        let reach = (self.params.seed_union_m / map.resolution_m()).ceil() as isize;
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let (c, r) = (rc as isize + dc, rr as isize + dr);
+                if dr * dr + dc * dc > reach * reach || c < 0 || r < 0 || c >= n || r >= n {
+                    continue;
+                }
+                let i = (r * n + c) as usize;
+                if self.comp[i] == 0 && free(map, i) {
+                    self.comp[i] = 1;
+                    self.queue.push(i as u32);
+                    self.flood(map);
+                }
+            }
         }
     }
 

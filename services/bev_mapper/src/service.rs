@@ -177,6 +177,7 @@ impl Service {
         self.updates += 1;
         let full = self.updates.is_multiple_of(self.full_every);
         let (frontiers, map) = (&mut self.frontiers, &mut self.mapper.map);
+        let had = !self.current.is_empty();
         self.current = ctx.stage("frontiers", || {
             if full {
                 frontiers.recompute(map, &robot, seq)
@@ -184,6 +185,16 @@ impl Service {
                 frontiers.update(map, &robot, seq)
             }
         });
+        if had && self.current.is_empty() {
+            // Exploration is over as far as the map can tell; say why, for the operator.
+            info!(
+                x_m = robot.x_m,
+                y_m = robot.y_m,
+                full,
+                frontier_cells = self.frontiers.cells().len(),
+                "no frontier left"
+            );
+        }
         let header = FrontierList {
             header: ctx.header("world"),
             count: self.current.len() as u32,

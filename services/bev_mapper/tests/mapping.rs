@@ -423,6 +423,27 @@ fn an_explored_square_has_one_frontier_per_side_away_from_the_robot() {
 }
 
 #[test]
+fn a_robot_in_a_pocket_of_the_dilated_map_still_gets_the_rooms_frontiers() {
+    // Obstacle specks ring the robot 0.4 m out with gaps narrower than the dilation: its own
+    // cell is free but cut off from the rest of the explored square. Free cells within
+    // `seed_union_m` (0.75 m) join its component, so the square's frontiers stay candidates.
+    let mut m = mapper_at_origin();
+    square_room(&mut m, 2.0);
+    for k in 0..16 {
+        let a = k as f64 * std::f64::consts::TAU / 16.0;
+        occupy_rect(
+            &mut m,
+            0.4 * a.cos(),
+            0.4 * a.sin(),
+            0.4 * a.cos(),
+            0.4 * a.sin(),
+        );
+    }
+    let f = frontiers_of(&mut m, 3);
+    assert_eq!(f.len(), 4, "{f:?}");
+}
+
+#[test]
 fn frontiers_behind_dilated_walls_and_in_unconnected_regions_are_not_candidates() {
     let mut m = mapper_at_origin();
     explore_rect(&mut m, -2.0, -2.0, 2.0, 2.0);
