@@ -324,23 +324,27 @@ mod tests {
     use crate::grid::DistanceField;
     use ipc_types::grid::GRID_MAX_LAYERS;
 
-    #[test]
-    fn the_map_window_is_cut_around_the_robot_from_the_named_layers() {
-        let n = 100;
+    /// An `n × n` two-layer map header with its lower-left corner at (`origin_m`, `origin_m`).
+    fn square_map(n: u32, resolution_m: f64, origin_m: f64, layers: [u8; 2]) -> GridMap {
         let mut kinds = [layer_kind::UNUSED; GRID_MAX_LAYERS];
-        // Explored first, occupancy second: the window finds layers by kind, not position.
-        kinds[0] = layer_kind::EXPLORED;
-        kinds[1] = layer_kind::OCCUPANCY;
-        let m = GridMap {
+        kinds[..2].copy_from_slice(&layers);
+        GridMap {
             width: n,
             height: n,
             layer_count: 2,
-            resolution_m: 0.1,
-            origin_x_m: -5.0,
-            origin_y_m: -5.0,
+            resolution_m,
+            origin_x_m: origin_m,
+            origin_y_m: origin_m,
             layer_kinds: kinds,
             ..GridMap::default()
-        };
+        }
+    }
+
+    #[test]
+    fn the_map_window_is_cut_around_the_robot_from_the_named_layers() {
+        let n = 100;
+        // Explored first, occupancy second: the window finds layers by kind, not position.
+        let m = square_map(n, 0.1, -5.0, [layer_kind::EXPLORED, layer_kind::OCCUPANCY]);
         let mut cells = vec![1u8; 2 * (n * n) as usize];
         cells[(n * n) as usize..].fill(0);
         cells[(n * n + 50 * n + 60) as usize] = 1; // obstacle at (1.0, 0.0)
@@ -368,19 +372,7 @@ mod tests {
         // jambs the depth camera mapped two cells too wide) or 0.45 m; the 0.25 m robot fits the
         // first (the planner's lethal band is 0.27 m) but not the second.
         let n = 100u32;
-        let mut kinds = [layer_kind::UNUSED; GRID_MAX_LAYERS];
-        kinds[0] = layer_kind::OCCUPANCY;
-        kinds[1] = layer_kind::EXPLORED;
-        let m = GridMap {
-            width: n,
-            height: n,
-            layer_count: 2,
-            resolution_m: 0.05,
-            origin_x_m: 0.0,
-            origin_y_m: 0.0,
-            layer_kinds: kinds,
-            ..GridMap::default()
-        };
+        let m = square_map(n, 0.05, 0.0, [layer_kind::OCCUPANCY, layer_kind::EXPLORED]);
         let reach = |door_rows: std::ops::Range<u32>| {
             let mut cells = vec![0u8; 2 * (n * n) as usize];
             cells[(n * n) as usize..].fill(1);

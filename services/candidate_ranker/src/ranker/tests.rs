@@ -452,19 +452,29 @@ fn accept_chair(r: &mut Ranker, conf: f32) -> Vec<Out> {
     r.take_out()
 }
 
+/// Answers "yes" at `at_ns` to the VERIFY_TARGET request among `out`; returns the request.
+fn verify_yes(r: &mut Ranker, out: &[Out], at_ns: u64) -> VlmRequest {
+    let (q, _) = requests(out)
+        .into_iter()
+        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
+        .expect("a verification request");
+    r.on_answer(
+        &answer(q.request_id, vlm_kind::VERIFY_TARGET, answer_status::OK, 1),
+        at_ns,
+    );
+    q
+}
+
 #[test]
 fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
     let _ = r.take_out();
     let out = accept_chair(&mut r, 0.9);
-    let v1 = requests(&out)
-        .into_iter()
-        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
-        .expect("first verification");
-    assert_eq!((v1.0.subject_id, v1.0.image_seq), (7, 55));
+    let v1 = verify_yes(&mut r, &out, 2 * SEC);
+    assert_eq!((v1.subject_id, v1.image_seq), (7, 55));
     assert_eq!(
-        v1.0.attribute.as_str(),
+        v1.attribute.as_str(),
         "red",
         "the task's constraint goes along"
     );
@@ -474,33 +484,13 @@ fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
         (w[0].kind, w[0].ref_id),
         (waypoint_kind::APPROACH_TARGET, 7)
     );
-    r.on_answer(
-        &answer(
-            v1.0.request_id,
-            vlm_kind::VERIFY_TARGET,
-            answer_status::OK,
-            1,
-        ),
-        2 * SEC,
-    );
     let _ = r.take_out();
     // Drive to the viewpoint; the second verification is asked there.
     let (vx, vy) = (w[0].x_m as f32, w[0].y_m as f32);
     r.on_pose(pose(vx, vy), 4 * SEC);
-    let v2 = requests(&r.take_out())
-        .into_iter()
-        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
-        .expect("re-verification");
-    assert_ne!(v2.0.request_id, v1.0.request_id);
-    r.on_answer(
-        &answer(
-            v2.0.request_id,
-            vlm_kind::VERIFY_TARGET,
-            answer_status::OK,
-            1,
-        ),
-        5 * SEC,
-    );
+    let out = r.take_out();
+    let v2 = verify_yes(&mut r, &out, 5 * SEC);
+    assert_ne!(v2.request_id, v1.request_id);
     let w = waypoints(&r.take_out());
     let stop = w.last().unwrap();
     assert_eq!(
@@ -526,35 +516,12 @@ fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_lat
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
     let _ = r.take_out();
     let out = accept_chair(&mut r, 0.9);
-    let v1 = requests(&out)
-        .into_iter()
-        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
-        .unwrap();
     let approach = waypoints(&out)[0];
-    r.on_answer(
-        &answer(
-            v1.0.request_id,
-            vlm_kind::VERIFY_TARGET,
-            answer_status::OK,
-            1,
-        ),
-        2 * SEC,
-    );
+    verify_yes(&mut r, &out, 2 * SEC);
     let _ = r.take_out();
     r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
-    let v2 = requests(&r.take_out())
-        .into_iter()
-        .find(|(q, _)| q.kind == vlm_kind::VERIFY_TARGET)
-        .unwrap();
-    r.on_answer(
-        &answer(
-            v2.0.request_id,
-            vlm_kind::VERIFY_TARGET,
-            answer_status::OK,
-            1,
-        ),
-        4 * SEC,
-    );
+    let out = r.take_out();
+    verify_yes(&mut r, &out, 4 * SEC);
     let stop = *waypoints(&r.take_out()).last().unwrap();
     assert_eq!(stop.kind, waypoint_kind::STOP_AT_TARGET);
     // The planner finds no way there: the robot explores on instead of waiting for ever.
