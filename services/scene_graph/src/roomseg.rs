@@ -31,6 +31,14 @@ pub struct RoomSegConfig {
     pub clutter_max_area_m2: f64,
     /// ... and whose bounding box is at most this long: longer blobs are wall pieces (m).
     pub clutter_max_length_m: f64,
+    /// A wall's direction at one of its cells comes from the wall cells within this radius (m):
+    /// long enough to tell a wall from its end, short enough to see the end of a door jamb.
+    pub wall_end_window_m: f64,
+    /// An opening from the end of a wall straight on to the next wall at least this wide ...
+    pub doorway_min_m: f64,
+    /// ... and at most this wide is closed while rooms are found (m; 0 closes none). See
+    /// [`close_doorways`].
+    pub doorway_max_m: f64,
 }
 
 impl Default for RoomSegConfig {
@@ -45,6 +53,9 @@ impl Default for RoomSegConfig {
             min_room_area_m2: s.min_room_area_m2,
             clutter_max_area_m2: 1.0,
             clutter_max_length_m: 2.0,
+            wall_end_window_m: 0.6,
+            doorway_min_m: 0.5,
+            doorway_max_m: 2.0,
         }
     }
 }
@@ -116,6 +127,235 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) 
     }
 }
 
+/// A wall ends at a cell when the wall cells around it are elongated (the smaller principal
+/// variance below this fraction of the larger) ...
+const WALL_END_ELONGATION: f64 = 0.15;
+/// ... and their centroid lies off the cell along the wall by more than this fraction of the
+/// window radius: the wall goes on to one side only.
+const WALL_END_OFFSET: f64 = 1.0 / 3.0;
+
+/// Whether the wall cells of the window of radius `rad` around column `col` end there, and if so
+/// the direction out of the wall's end (unit, cells). `sums(dr, lo, hi)` gives the count, Σ col
+/// and Σ col² of the wall cells of row offset `dr` between columns `lo..=hi`.
+fn wall_end(
+    col: i64,
+    rad: i64,
+    lo: i64,
+    hi: i64,
+    rows: std::ops::RangeInclusive<i64>,
+    sums: &impl Fn(i64, i64, i64) -> [i64; 3],
+) -> Option<(f64, f64)> {
+    if rad < 1 {
+        return None;
+    }
+    // Moments of the window's wall cells about this one.
+    let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0i64, 0i64, 0, 0, 0, 0);
+    for dr in rows {
+        let [m, sc, qc] = sums(dr, lo, hi);
+        // Σ (c − col) and Σ (c − col)² over the row's wall cells.
+        let (d1, d2) = (sc - m * col, qc - 2 * col * sc + m * col * col);
+        n += m;
+        sx += d1;
+        sy += m * dr;
+        sxx += d2;
+        syy += m * dr * dr;
+        sxy += d1 * dr;
+    }
+    let nf = n as f64;
+    let (mx, my) = (sx as f64 / nf, sy as f64 / nf);
+    let cxx = sxx as f64 / nf - mx * mx;
+    let cyy = syy as f64 / nf - my * my;
+    let cxy = sxy as f64 / nf - mx * my;
+    let (half, disc) = (
+        (cxx + cyy) / 2.0,
+        ((cxx - cyy).powi(2) / 4.0 + cxy * cxy).sqrt(),
+    );
+    let (l1, l2) = (half + disc, half - disc);
+    if l1 <= 0.0 || l2 >= WALL_END_ELONGATION * l1 {
+        return None;
+    }
+    // The principal axis (eigenvector of l1), then the side the wall lies on.
+    let (vx, vy) = if cxy.abs() > 1e-12 {
+        (cxy, l1 - cxx)
+    } else if cxx >= cyy {
+        (1.0, 0.0)
+    } else {
+        (0.0, 1.0)
+    };
+    let norm = vx.hypot(vy);
+    let (vx, vy) = (vx / norm, vy / norm);
+    let along = mx * vx + my * vy;
+    if along.abs() <= WALL_END_OFFSET * rad as f64 {
+        return None;
+    }
+    let s = -along.signum();
+    Some((s * vx, s * vy))
+}
+
+/// Closes doorways the way a person draws them on a floor plan: from each end of a wall, straight
+/// on along the wall's direction, to the next wall if that lies [`RoomSegConfig::doorway_min_m`]
+/// to [`RoomSegConfig::doorway_max_m`] away over free cells only. The distance transform alone
+/// cannot see such doorways where the opening is about as wide as the room behind it (open office
+/// bays, partition walls with wide gaps): the free space never narrows there. Returns the free
+/// cells turned into wall; the caller gives them back to the rooms afterwards.
+///
+/// A wall's direction at a cell is the principal axis of the occupied cells within
+/// [`RoomSegConfig::wall_end_window_m`] (cells of the window only; unknown cells are no wall), and
+/// only cells with a free 4-neighbour are tried. Rays stop at unknown cells without closing
+/// anything: a gap towards space not yet seen is no doorway.
+fn close_doorways(plan: &mut FloorPlan, cfg: &RoomSegConfig) -> Vec<usize> {
+    let res = plan.resolution_m;
+    let r = (cfg.wall_end_window_m / res).round() as i64;
+    let (gap_min, gap_max) = (cfg.doorway_min_m / res, cfg.doorway_max_m / res);
+    if r < 1 || gap_max <= 0.0 || gap_max < gap_min {
+        return Vec::new();
+    }
+    let (w, h) = (plan.width as i64, plan.height as i64);
+    let wu = plan.width;
+    // Per-row prefix sums of wall cells (count, Σ col, Σ col²) for the 2r + 1 rows around the
+    // current one: a window's moments cost one lookup per row instead of one per cell.
+    let k = (2 * r + 1) as usize;
+    let mut ring = vec![[0i64; 3]; k * (wu + 1)];
+    let mut filled = 0i64;
+    let mut rays: Vec<(f64, f64, f64, f64)> = Vec::new();
+    for row in 0..h {
+        while filled < h && filled <= row + r {
+            let base = (filled as usize % k) * (wu + 1);
+            let mut acc = [0i64; 3];
+            ring[base] = acc;
+            for col in 0..wu {
+                if plan.cells[filled as usize * wu + col] == Cell::Occupied {
+                    let c = col as i64;
+                    acc = [acc[0] + 1, acc[1] + c, acc[2] + c * c];
+                }
+                ring[base + col + 1] = acc;
+            }
+            filled += 1;
+        }
+        for col in 0..w {
+            if plan.get(col, row) != Cell::Occupied
+                || ![(1, 0), (-1, 0), (0, 1), (0, -1)]
+                    .iter()
+                    .any(|(dc, dr)| plan.get(col + dc, row + dr) == Cell::Free)
+            {
+                continue;
+            }
+            // A door jamb next to a corner is a short stub on a perpendicular wall: the full
+            // window sees an L, half of it the stub alone.
+            let sums = |dr: i64, lo: i64, hi: i64| {
+                let base = ((row + dr) as usize % k) * (wu + 1);
+                let (a, b) = (ring[base + lo as usize], ring[base + hi as usize + 1]);
+                [b[0] - a[0], b[1] - a[1], b[2] - a[2]]
+            };
+            let end = [r, r / 2].into_iter().find_map(|rad| {
+                let rows = (-rad).max(-row)..=rad.min(h - 1 - row);
+                wall_end(
+                    col,
+                    rad,
+                    (col - rad).max(0),
+                    (col + rad).min(w - 1),
+                    rows,
+                    &sums,
+                )
+            });
+            if let Some((ux, uy)) = end {
+                rays.push((col as f64, row as f64, ux, uy));
+            }
+        }
+    }
+    // Rays see the plan as it was: a closing line is no wall for another ray to end on.
+    let mut lines: Vec<(i64, i64)> = Vec::new();
+    let mut path: Vec<(i64, i64)> = Vec::new();
+    for (x, y, ux, uy) in rays {
+        path.clear();
+        let (mut last, mut t, mut hit) = ((x as i64, y as i64), 0.25, false);
+        while t <= gap_max {
+            let cell = ((x + ux * t).round() as i64, (y + uy * t).round() as i64);
+            t += 0.25;
+            if cell == last {
+                continue;
+            }
+            match plan.get(cell.0, cell.1) {
+                Cell::Occupied => {
+                    hit = t - 0.25 >= gap_min;
+                    break;
+                }
+                Cell::Unknown => break,
+                Cell::Free => {}
+            }
+            // A diagonal step also takes the cell beside it: the line stays 4-connected, so
+            // no room leaks through it.
+            if cell.0 != last.0 && cell.1 != last.1 && plan.get(cell.0, last.1) == Cell::Free {
+                path.push((cell.0, last.1));
+            }
+            path.push(cell);
+            last = cell;
+        }
+        if hit {
+            lines.extend_from_slice(&path);
+        }
+    }
+    let mut closed = Vec::new();
+    for (c, r) in lines {
+        let i = (r * w + c) as usize;
+        if plan.cells[i] == Cell::Free {
+            plan.cells[i] = Cell::Occupied;
+            closed.push(i);
+        }
+    }
+    closed
+}
+
+/// Gives the `closed` cells back to the rooms: each joins the room nearest along 4-connected
+/// closed cells (breadth-first from the labelled cells around them).
+fn reopen(labels: &mut [u16], closed: &[usize], w: usize) {
+    let mut pending = vec![false; labels.len()];
+    for &i in closed {
+        pending[i] = true;
+    }
+    let mut queue: Vec<usize> = Vec::new();
+    for &i in closed {
+        for j in [i + 1, i.wrapping_sub(1), i + w, i.wrapping_sub(w)] {
+            if j < labels.len() && !pending[j] && labels[j] != 0 {
+                queue.push(j);
+            }
+        }
+    }
+    queue.sort_unstable();
+    queue.dedup();
+    let mut head = 0;
+    while let Some(&i) = queue.get(head) {
+        head += 1;
+        for j in [i + 1, i.wrapping_sub(1), i + w, i.wrapping_sub(w)] {
+            if j < labels.len() && pending[j] {
+                pending[j] = false;
+                labels[j] = labels[i];
+                queue.push(j);
+            }
+        }
+    }
+}
+
+/// The pairs of rooms (smaller first) whose cells touch (4-neighbours), each once.
+fn touching_rooms(labels: &[u16], w: usize) -> Vec<(u16, u16)> {
+    let mut pairs = Vec::new();
+    for (i, &a) in labels.iter().enumerate() {
+        if a == 0 {
+            continue;
+        }
+        let right = (i % w + 1 < w).then(|| labels[i + 1]);
+        let down = labels.get(i + w).copied();
+        for b in [right, down].into_iter().flatten() {
+            if b != 0 && b != a {
+                pairs.push((a.min(b), a.max(b)));
+            }
+        }
+    }
+    pairs.sort_unstable();
+    pairs.dedup();
+    pairs
+}
+
 /// A segmentation: one label per cell (0 = no room, rooms 1..=count) and the doorways between
 /// rooms as label pairs (smaller first).
 #[derive(Debug, Clone, PartialEq)]
@@ -173,16 +413,12 @@ fn segment_window(
     let max_clutter = (cfg.clutter_max_area_m2.max(0.0) / cell_m2) as usize;
     let max_len = (cfg.clutter_max_length_m.max(0.0) / resolution_m) as usize;
     remove_clutter(&mut crop, max_clutter, max_len);
+    let closed = close_doorways(&mut crop, cfg);
     let pwr = segment_rooms(&crop, &cfg.segment());
-    win.scatter(&pwr.rooms.labels, width, &mut labels);
-    let mut doors: Vec<(u16, u16)> = pwr
-        .doors
-        .iter()
-        .map(|d| (d.rooms.0.min(d.rooms.1), d.rooms.0.max(d.rooms.1)))
-        .filter(|(a, b)| a != b && *a != 0)
-        .collect();
-    doors.sort_unstable();
-    doors.dedup();
+    let mut crop_labels = pwr.rooms.labels;
+    reopen(&mut crop_labels, &closed, win.width);
+    let doors = touching_rooms(&crop_labels, win.width);
+    win.scatter(&crop_labels, width, &mut labels);
     Segmentation {
         width,
         height,
@@ -284,6 +520,111 @@ mod tests {
             };
             assert_eq!(l, expected, "({c}, {r})");
         }
+    }
+
+    /// A 1.5 m corridor along the top of three 2.9 m × 2.0 m office bays, each open to it
+    /// between two 0.5 m wall stubs (a 1.9 m opening about as wide as the bay: the free space
+    /// never narrows there). Cells `(w, h, cells)` at 0.05 m; the bays' centres.
+    fn corridor_with_bays() -> (usize, usize, Vec<Cell>, Vec<usize>) {
+        let res = 0.05;
+        let cells_of = |m: f64| (m / res).round() as usize;
+        let (bay_w, wall) = (cells_of(2.9), cells_of(0.1));
+        let w = 2 * wall + 3 * bay_w + 2 * wall;
+        let (corridor, bay_h) = (cells_of(1.5), cells_of(2.0));
+        let h = 2 * wall + corridor + bay_h;
+        let mut cells = vec![Cell::Free; w * h];
+        let mut wall_at = |c: usize, r: usize| cells[r * w + c] = Cell::Occupied;
+        for r in 0..h {
+            for c in 0..w {
+                if r < wall || r >= h - wall || c < wall || c >= w - wall {
+                    wall_at(c, r);
+                }
+            }
+        }
+        let top = wall + corridor;
+        let mut centres = Vec::new();
+        for b in 0..3 {
+            let x0 = wall + b * (bay_w + wall);
+            let x1 = x0 + bay_w;
+            // The partition on the bay's right (the last bay has the outer wall).
+            if b < 2 {
+                for r in top..h - wall {
+                    for c in x1..x1 + wall {
+                        wall_at(c, r);
+                    }
+                }
+            }
+            // The stubs either side of the opening.
+            for c in (x0..x0 + cells_of(0.5)).chain(x1 - cells_of(0.5)..x1) {
+                for r in top..top + wall {
+                    wall_at(c, r);
+                }
+            }
+            centres.push((top + wall + bay_h / 2) * w + (x0 + x1) / 2);
+        }
+        (w, h, cells, centres)
+    }
+
+    #[test]
+    fn open_bays_off_a_corridor_are_rooms_of_their_own_with_a_door_each() {
+        let (w, h, cells, bays) = corridor_with_bays();
+        let s = segment_cells(w, h, 0.05, |i| cells[i], &RoomSegConfig::default());
+        let corridor = s.labels[w * 10 + w / 2];
+        let labels: Vec<u16> = bays.iter().map(|&i| s.labels[i]).collect();
+        assert_eq!(s.count, 4, "a corridor and three bays");
+        assert_ne!(corridor, 0);
+        let mut distinct = labels.clone();
+        distinct.push(corridor);
+        distinct.sort_unstable();
+        distinct.dedup();
+        assert_eq!(distinct.len(), 4, "bays {labels:?}, corridor {corridor}");
+        let doors: Vec<(u16, u16)> = labels
+            .iter()
+            .map(|&b| (b.min(corridor), b.max(corridor)))
+            .collect();
+        let mut expected = doors.clone();
+        expected.sort_unstable();
+        assert_eq!(s.doors, expected, "one door from each bay to the corridor");
+        // The closing lines go back to the rooms: every free cell is labelled.
+        for (i, c) in cells.iter().enumerate() {
+            assert_eq!(*c == Cell::Free, s.labels[i] != 0, "cell {i}");
+        }
+        // Without closing doorways the distance transform cannot tell the bays apart from the
+        // corridor.
+        let open = RoomSegConfig {
+            doorway_max_m: 0.0,
+            ..RoomSegConfig::default()
+        };
+        let s = segment_cells(w, h, 0.05, |i| cells[i], &open);
+        assert!(s.count < 4, "{} rooms without closing", s.count);
+    }
+
+    #[test]
+    fn a_wall_end_far_from_the_next_wall_or_facing_unknown_space_closes_nothing() {
+        // A 6 m × 6 m room with a 1.5 m wall stub standing out of its bottom wall: 4.4 m of
+        // free space in front of the stub's end.
+        let res = 0.05;
+        let n = 124;
+        let mut plan = FloorPlan::new(n, n, res, Cell::Free);
+        for r in 0..n {
+            for c in 0..n {
+                if r < 2 || r >= n - 2 || c < 2 || c >= n - 2 || (c.abs_diff(n / 2) <= 1 && r < 32)
+                {
+                    plan.cells[r * n + c] = Cell::Occupied;
+                }
+            }
+        }
+        let cfg = RoomSegConfig::default();
+        assert!(close_doorways(&mut plan.clone(), &cfg).is_empty());
+        let s = segment_plan(&plan, &cfg);
+        assert_eq!(s.count, 1);
+        // The same stub 1 m from the edge of the known map: no doorway towards space not seen.
+        for r in 52..n {
+            for c in 0..n {
+                plan.cells[r * n + c] = Cell::Unknown;
+            }
+        }
+        assert!(close_doorways(&mut plan, &cfg).is_empty());
     }
 
     #[test]

@@ -40,15 +40,15 @@ fn run(furnished: bool) -> Option<(f64, f64)> {
 #[test]
 fn plain_maps_segment_above_the_floor() {
     if let Some((p, r)) = run(false) {
-        // Measured: 94.0 % / 98.1 % (ROSE², 2022: 93.3 % / 97.6 %).
-        assert!(p >= 0.935 && r >= 0.975, "precision {p:.3}, recall {r:.3}");
+        // Measured: 96.2 % / 98.8 % (ROSE², 2022: 93.3 % / 97.6 %); the goal: 96 % / 98.5 %.
+        assert!(p >= 0.96 && r >= 0.985, "precision {p:.3}, recall {r:.3}");
     }
 }
 
 #[test]
 fn furnished_maps_segment_above_the_floor() {
     if let Some((p, r)) = run(true) {
-        // Measured: 94.8 % / 93.4 % (ROSE², 2022: 93.5 % / 91.0 %).
-        assert!(p >= 0.94 && r >= 0.925, "precision {p:.3}, recall {r:.3}");
+        // Measured: 96.3 % / 93.3 % (ROSE², 2022: 93.5 % / 91.0 %); the goal: 95 % / 93 %.
+        assert!(p >= 0.95 && r >= 0.93, "precision {p:.3}, recall {r:.3}");
     }
 }
