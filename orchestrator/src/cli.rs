@@ -285,6 +285,10 @@ pub enum BenchCmd {
         /// Measured frames.
         #[arg(long, default_value_t = 200)]
         frames: usize,
+        /// A building floor plan (IPA PNG) whose middle 1344² cells are segmented too: a dense
+        /// office rather than a home (skipped with a note when absent).
+        #[arg(long, default_value = seeker_bench::graph::DEFAULT_DENSE_PLAN)]
+        dense_plan: PathBuf,
     },
     /// Navigation episodes: every policy × robot × world × seed as a full `seeker run`, summarised.
     Nav {
@@ -1007,10 +1011,12 @@ fn bench(what: BenchCmd) -> i32 {
             json,
             world,
             frames,
+            dense_plan,
         } => {
             let opts = seeker_bench::graph::Options {
                 world,
                 frames: frames.max(10),
+                dense_plan,
             };
             match seeker_bench::graph::run(&opts) {
                 Ok(r) => {

@@ -11,7 +11,7 @@
 //! is mostly walls and unknown space around the building, and nothing outside the window can
 //! change a label (see [`segment_plan`]).
 
-use seeker_sim::world::segment::{FreeWindow, SegmentConfig, segment_rooms};
+use seeker_sim::world::segment::{FreeWindow, SegmentConfig, segment_free};
 use seeker_sim::world::{Cell, FloorPlan};
 
 /// The segmentation parameters: one set for the live graph and the benchmark.
@@ -232,8 +232,9 @@ fn close_doorways(plan: &mut FloorPlan, cfg: &RoomSegConfig) -> Vec<usize> {
             }
             filled += 1;
         }
+        let cells = &plan.cells[row as usize * wu..(row as usize + 1) * wu];
         for col in 0..w {
-            if plan.get(col, row) != Cell::Occupied
+            if cells[col as usize] != Cell::Occupied
                 || ![(1, 0), (-1, 0), (0, 1), (0, -1)]
                     .iter()
                     .any(|(dc, dr)| plan.get(col + dc, row + dr) == Cell::Free)
@@ -374,7 +375,7 @@ pub struct Segmentation {
 /// only be clutter when every cell around it is free (an unknown neighbour or the plan's edge keeps
 /// it), so clutter lies inside the free cells' bounding box, and a blob reaching the window's ring
 /// is kept there too, as it touches the unknown space past the window. The segmentation proper is
-/// exact over a window ([`segment_rooms`]).
+/// exact over a window ([`segment_free`]).
 pub fn segment_plan(plan: &FloorPlan, cfg: &RoomSegConfig) -> Segmentation {
     let window = FreeWindow::of(plan.width, plan.height, |i| plan.cells[i] == Cell::Free);
     segment_window(
@@ -414,8 +415,11 @@ fn segment_window(
     let max_len = (cfg.clutter_max_length_m.max(0.0) / resolution_m) as usize;
     remove_clutter(&mut crop, max_clutter, max_len);
     let closed = close_doorways(&mut crop, cfg);
-    let pwr = segment_rooms(&crop, &cfg.segment());
-    let mut crop_labels = pwr.rooms.labels;
+    // The crop is a free window (its outer ring stays non-free: clutter there touches the unknown
+    // space past the crop), so the free-space segmentation runs on it directly.
+    let free: Vec<bool> = crop.cells.iter().map(|&c| c == Cell::Free).collect();
+    let seg = segment_free(&free, win.width, win.height, resolution_m, &cfg.segment());
+    let mut crop_labels: Vec<u16> = seg.labels.iter().map(|&l| l as u16).collect();
     reopen(&mut crop_labels, &closed, win.width);
     let doors = touching_rooms(&crop_labels, win.width);
     win.scatter(&crop_labels, width, &mut labels);
@@ -423,7 +427,7 @@ fn segment_window(
         width,
         height,
         labels,
-        count: pwr.rooms.count,
+        count: seg.count as u16,
         doors,
     }
 }

@@ -30,11 +30,32 @@ use seeker_sim::world::{Cell, World, WorldConfig, WorldSource};
 use crate::mapping::level_camera_pose;
 use crate::report::{BenchReport, BenchResult, Ratio};
 
+/// The dense plan segmented beside the generated home: an office floor that fills the map.
+pub const DEFAULT_DENSE_PLAN: &str = "../shared/data/ipa_room_seg/office_i.png";
+
 /// Options of [`run`].
 #[derive(Debug, Clone)]
 pub struct Options {
     pub world: String,
     pub frames: usize,
+    /// Its middle 1344² cells are segmented as well, when the file exists.
+    pub dense_plan: std::path::PathBuf,
+}
+
+/// The middle `n × n` cells of `plan` (walls where the plan is smaller).
+fn middle_square(plan: &seeker_sim::world::FloorPlan, n: usize) -> Vec<Cell> {
+    let mut out = vec![Cell::Occupied; n * n];
+    let (c0, r0) = (plan.width as i64 - n as i64, plan.height as i64 - n as i64);
+    let (c0, r0) = (c0 / 2, r0 / 2);
+    for r in 0..n as i64 {
+        for c in 0..n as i64 {
+            let cell = plan.get(c + c0, r + r0);
+            if cell == Cell::Free {
+                out[r as usize * n + c as usize] = Cell::Free;
+            }
+        }
+    }
+    out
 }
 
 fn ns(t: Instant) -> u64 {
@@ -314,6 +335,31 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         seg_rooms = s.count;
     }
 
+    // The same on a dense office plan, when present.
+    let mut t_dense = Vec::new();
+    let mut dense_note = format!(
+        "{}: absent, dense 1344² segmentation skipped",
+        opts.dense_plan.display()
+    );
+    if opts.dense_plan.exists() {
+        let plan =
+            seeker_sim::world::ipa::load_plan(&opts.dense_plan).map_err(|e| e.to_string())?;
+        let square = middle_square(&plan, n);
+        let mut rooms = 0;
+        for _ in 0..5 {
+            let t = Instant::now();
+            let s = segment_cells(n, n, plan.resolution_m, |i| square[i], &seg_cfg);
+            t_dense.push(ns(t));
+            rooms = s.count;
+        }
+        let free = square.iter().filter(|&&c| c == Cell::Free).count();
+        dense_note = format!(
+            "dense 1344² segmentation: middle of {}, {:.0} % free, {rooms} rooms",
+            opts.dense_plan.display(),
+            100.0 * free as f64 / (n * n) as f64
+        );
+    }
+
     let (h, el) = synthetic_graph(20);
     let view = SceneGraphView::from_elements(&h, &el).map_err(|e| e.to_string())?;
     let ctx = PromptContext {
@@ -337,12 +383,13 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         s.sort_unstable();
         s.get(s.len() / 2).copied().unwrap_or(0) as f64 / 1e6
     };
-    Ok(BenchReport {
+    let mut report = BenchReport {
         bench: "graph".into(),
         results: vec![
             BenchResult::from_ns("frame update (objects + viewpoints)", "ms", &t_frame),
             BenchResult::from_ns("room update on the growing map", "ms", &t_rooms),
             BenchResult::from_ns("room segmentation 1344x1344", "ms", &t_seg),
+            BenchResult::from_ns("room segmentation 1344x1344, dense office", "ms", &t_dense),
             BenchResult::from_ns("STRIVE JSON export, 20 rooms", "us", &t_json),
         ],
         ratios: vec![
@@ -353,6 +400,10 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             Ratio {
                 name: "1344² segmentation p50 / 50 ms target".into(),
                 value: median(&t_seg) / 50.0,
+            },
+            Ratio {
+                name: "dense office 1344² segmentation p50 / 50 ms target".into(),
+                value: median(&t_dense) / 50.0,
             },
             Ratio {
                 name: "JSON export p50 / 1 ms target".into(),
@@ -373,7 +424,13 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 graph.viewpoints.nodes().len()
             ),
             format!("1344² segmentation found {seg_rooms} rooms"),
+            dense_note,
             format!("JSON of 20 rooms: {} chars, ≈ {tokens} tokens", json.len()),
         ],
-    })
+    };
+    if t_dense.is_empty() {
+        report.results.retain(|r| !r.name.contains("dense"));
+        report.ratios.retain(|r| !r.name.contains("dense"));
+    }
+    Ok(report)
 }

@@ -243,7 +243,12 @@ pub fn segment_free(
 fn core_counts(sq_dist: &[f64], w: usize, thresholds: &[f64], min_cells: usize) -> Vec<usize> {
     let n = thresholds.len();
     // A cell's band: how many thresholds its distance exceeds, i.e. how many widths' cores hold it.
-    let band = |d: f64| thresholds.partition_point(|&t| d > t);
+    // Squared distances are whole numbers of cells², so a table over them answers in one lookup.
+    let top = sq_dist.iter().fold(0.0f64, |m, &d| m.max(d)) as usize;
+    let table: Vec<u16> = (0..=top)
+        .map(|d| thresholds.partition_point(|&t| d as f64 > t) as u16)
+        .collect();
+    let band = |d: f64| usize::from(table[d as usize]);
     // Cells of band b (≥ 1) at order[first[b]..first[b + 1]], raster order within a band.
     let mut first = vec![0usize; n + 2];
     for &d in sq_dist {
@@ -346,38 +351,42 @@ fn door_widths(cfg: &SegmentConfig) -> Vec<f64> {
 }
 
 /// Squared Euclidean distance (in cells²) of each cell to the nearest non-free cell or the border.
+///
+/// The first pass of the separable transform is a binary one (distance to the nearest wall in the
+/// same column), done with two row-order scans that walk memory in order; only the second pass
+/// needs the lower envelope of parabolas ([`edt_1d`]), one row at a time.
 fn squared_distance_to_walls(free: &[bool], w: usize, h: usize) -> Vec<f64> {
-    // One cell of wall around the plan, so the border counts as a wall.
-    let (pw, ph) = (w + 2, h + 2);
-    const INF: f64 = 1e18;
-    let mut grid = vec![0.0; pw * ph];
+    // Column distances (cells); the border counts as a wall one cell outside the plan.
+    let mut g = vec![0u32; w * h];
     for row in 0..h {
         for col in 0..w {
-            if free[row * w + col] {
-                grid[(row + 1) * pw + col + 1] = INF;
+            let i = row * w + col;
+            if free[i] {
+                g[i] = if row == 0 { 1 } else { g[i - w] + 1 };
             }
         }
     }
-    let n = pw.max(ph);
-    let (mut f, mut d) = (vec![0.0; n], vec![0.0; n]);
-    let (mut v, mut z) = (vec![0usize; n], vec![0.0; n + 1]);
-    for col in 0..pw {
-        for row in 0..ph {
-            f[row] = grid[row * pw + col];
-        }
-        edt_1d(&f[..ph], &mut d[..ph], &mut v, &mut z);
-        for row in 0..ph {
-            grid[row * pw + col] = d[row];
+    for row in (0..h).rev() {
+        for col in 0..w {
+            let i = row * w + col;
+            let below = if row + 1 == h { 1 } else { g[i + w] + 1 };
+            if g[i] > below {
+                g[i] = below;
+            }
         }
     }
-    for row in 0..ph {
-        f[..pw].copy_from_slice(&grid[row * pw..(row + 1) * pw]);
-        edt_1d(&f[..pw], &mut d[..pw], &mut v, &mut z);
-        grid[row * pw..(row + 1) * pw].copy_from_slice(&d[..pw]);
-    }
-    let mut out = Vec::with_capacity(w * h);
+    // Rows, with a wall cell at both ends.
+    let pw = w + 2;
+    let (mut f, mut d) = (vec![0.0; pw], vec![0.0; pw]);
+    let (mut v, mut z) = (vec![0usize; pw], vec![0.0; pw + 1]);
+    let mut out = vec![0.0; w * h];
     for row in 0..h {
-        out.extend_from_slice(&grid[(row + 1) * pw + 1..(row + 1) * pw + 1 + w]);
+        for col in 0..w {
+            let gc = f64::from(g[row * w + col]);
+            f[col + 1] = gc * gc;
+        }
+        edt_1d(&f, &mut d, &mut v, &mut z);
+        out[row * w..(row + 1) * w].copy_from_slice(&d[1..=w]);
     }
     out
 }
@@ -493,19 +502,25 @@ fn merge_small_rooms(labels: &mut [u32], w: usize, h: usize, min_cells: f64) {
         area[l as usize] += 1;
     }
     let mut contact: Vec<BTreeMap<u32, usize>> = vec![BTreeMap::new(); count + 1];
+    let mut touch = |a: u32, b: u32| {
+        if a != b && a != 0 && b != 0 {
+            *contact[a as usize].entry(b).or_default() += 1;
+            *contact[b as usize].entry(a).or_default() += 1;
+        }
+    };
+    // Row by row over slices: the pairs that differ are few (doorways), the scan is the cost.
     for row in 0..h {
-        for col in 0..w {
-            let i = row * w + col;
-            let a = labels[i];
-            if a == 0 {
-                continue;
+        let cur = &labels[row * w..(row + 1) * w];
+        for pair in cur.windows(2) {
+            if pair[0] != pair[1] {
+                touch(pair[0], pair[1]);
             }
-            let right = (col + 1 < w).then(|| labels[i + 1]);
-            let up = (row + 1 < h).then(|| labels[i + w]);
-            for b in [right, up].into_iter().flatten() {
-                if b != 0 && b != a {
-                    *contact[a as usize].entry(b).or_default() += 1;
-                    *contact[b as usize].entry(a).or_default() += 1;
+        }
+        if row + 1 < h {
+            let next = &labels[(row + 1) * w..(row + 2) * w];
+            for (&a, &b) in cur.iter().zip(next) {
+                if a != b {
+                    touch(a, b);
                 }
             }
         }
