@@ -195,7 +195,10 @@ pub fn segment_free(
             door_width_m: 0.0,
         };
     };
-    let core: Vec<bool> = sq_dist.iter().map(|&d| d > thresholds[best]).collect();
+    let core: Vec<bool> = sq_dist
+        .iter()
+        .map(|&d| f64::from(d) > thresholds[best])
+        .collect();
     let (mut labels, sizes) = label_regions(&core, w);
     // Cores too small are clutter; the rest keep their raster order.
     let mut renumber = vec![0u32; sizes.len()];
@@ -240,15 +243,15 @@ pub fn segment_free(
 /// component tree of the distance map), the count of large components kept up to date as they
 /// merge, instead of one labelling pass over the grid per width. `sq_dist` is a window's (no free
 /// cell on the outer ring).
-fn core_counts(sq_dist: &[f64], w: usize, thresholds: &[f64], min_cells: usize) -> Vec<usize> {
+fn core_counts(sq_dist: &[u32], w: usize, thresholds: &[f64], min_cells: usize) -> Vec<usize> {
     let n = thresholds.len();
     // A cell's band: how many thresholds its distance exceeds, i.e. how many widths' cores hold it.
     // Squared distances are whole numbers of cells², so a table over them answers in one lookup.
-    let top = sq_dist.iter().fold(0.0f64, |m, &d| m.max(d)) as usize;
+    let top = sq_dist.iter().copied().max().unwrap_or(0) as usize;
     let table: Vec<u16> = (0..=top)
         .map(|d| thresholds.partition_point(|&t| d as f64 > t) as u16)
         .collect();
-    let band = |d: f64| usize::from(table[d as usize]);
+    let band = |d: u32| usize::from(table[d as usize]);
     // Cells of band b (≥ 1) at order[first[b]..first[b + 1]], raster order within a band.
     let mut first = vec![0usize; n + 2];
     for &d in sq_dist {
@@ -355,7 +358,7 @@ fn door_widths(cfg: &SegmentConfig) -> Vec<f64> {
 /// The first pass of the separable transform is a binary one (distance to the nearest wall in the
 /// same column), done with two row-order scans that walk memory in order; only the second pass
 /// needs the lower envelope of parabolas ([`edt_1d`]), one row at a time.
-fn squared_distance_to_walls(free: &[bool], w: usize, h: usize) -> Vec<f64> {
+fn squared_distance_to_walls(free: &[bool], w: usize, h: usize) -> Vec<u32> {
     // Column distances (cells); the border counts as a wall one cell outside the plan.
     let mut g = vec![0u32; w * h];
     for row in 0..h {
@@ -379,16 +382,19 @@ fn squared_distance_to_walls(free: &[bool], w: usize, h: usize) -> Vec<f64> {
     let pw = w + 2;
     let (mut f, mut d) = (vec![0.0; pw], vec![0.0; pw]);
     let (mut v, mut z) = (vec![0usize; pw], vec![0.0; pw + 1]);
-    let mut out = vec![0.0; w * h];
+    // The column distances become the row pass's output in place: whole numbers of cells², exact
+    // in f64 and in u32 for any plan that fits in memory.
     for row in 0..h {
-        for col in 0..w {
-            let gc = f64::from(g[row * w + col]);
-            f[col + 1] = gc * gc;
+        let g_row = &mut g[row * w..(row + 1) * w];
+        for (fc, &gc) in f[1..=w].iter_mut().zip(g_row.iter()) {
+            *fc = f64::from(gc) * f64::from(gc);
         }
         edt_1d(&f, &mut d, &mut v, &mut z);
-        out[row * w..(row + 1) * w].copy_from_slice(&d[1..=w]);
+        for (o, &dc) in g_row.iter_mut().zip(&d[1..=w]) {
+            *o = dc as u32;
+        }
     }
-    out
+    g
 }
 
 /// The 1-D squared distance transform of sampled function `f` (Felzenszwalb & Huttenlocher 2012,
@@ -685,14 +691,14 @@ mod tests {
         // A 7 × 5 free block: the border counts as a wall one cell outside.
         let free = vec![true; 35];
         let d = squared_distance_to_walls(&free, 7, 5);
-        assert_eq!(d[0], 1.0);
-        assert_eq!(d[2 * 7 + 3], 9.0);
+        assert_eq!(d[0], 1);
+        assert_eq!(d[2 * 7 + 3], 9);
         let mut free = vec![true; 25];
         free[12] = false;
         let d = squared_distance_to_walls(&free, 5, 5);
-        assert_eq!(d[12], 0.0);
-        assert_eq!(d[13], 1.0);
-        assert_eq!(d[18], 2.0);
+        assert_eq!(d[12], 0);
+        assert_eq!(d[13], 1);
+        assert_eq!(d[18], 2);
     }
 
     #[test]
@@ -739,7 +745,7 @@ mod tests {
         let per_width: Vec<usize> = thresholds
             .iter()
             .map(|&t| {
-                let core: Vec<bool> = sq.iter().map(|&d| d > t).collect();
+                let core: Vec<bool> = sq.iter().map(|&d| f64::from(d) > t).collect();
                 let (labels, n) = label_components(&core, win.width, win.height, false);
                 let mut size = vec![0usize; n as usize + 1];
                 for &l in &labels {
