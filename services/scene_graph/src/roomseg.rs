@@ -2,14 +2,18 @@
 //! step by step until the free space falls apart into components; components large enough are
 //! rooms, and the remaining free cells join the nearest room (watershed-like growth).
 //!
-//! The algorithm itself is the simulator's floor-plan segmentation
-//! ([`seeker_sim::world::segment::segment_rooms`]): dilating walls by r is thresholding the
-//! distance transform at r, so one Euclidean distance transform serves every dilation step. This
-//! module adapts grids to it and keeps one config for the live graph and the benchmark.
+//! Three steps: small compact obstacle blobs become free space (furniture is no wall); doorways are
+//! closed from the ends of walls straight on to the next wall ([`close_doorways`]), as a person
+//! draws them on a plan; then the simulator's free-space segmentation
+//! ([`seeker_sim::world::segment::segment_free`]) runs, where dilating walls by r is thresholding
+//! the distance transform at r, so one Euclidean distance transform serves every dilation step.
+//! The closing lines go back to the rooms on either side at the end. One config serves the live
+//! graph and the benchmark.
 //!
 //! Only the window around the free cells ([`FreeWindow`]) is copied out and segmented: a full map
 //! is mostly walls and unknown space around the building, and nothing outside the window can
-//! change a label (see [`segment_plan`]).
+//! change a label (see [`segment_plan`]); wall directions at the window's edge are judged from the
+//! window's cells, which only cuts off walls behind the outermost ones.
 
 use seeker_sim::world::segment::{FreeWindow, SegmentConfig, segment_free};
 use seeker_sim::world::{Cell, FloorPlan};
