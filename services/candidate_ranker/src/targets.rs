@@ -497,12 +497,18 @@ mod tests {
         assert!(t.options().is_empty());
     }
 
-    #[test]
-    fn a_target_missed_too_often_in_view_is_dropped() {
+    /// A tracker holding chair 5, accepted after two positive frames.
+    fn accepted_chair() -> TargetTracker {
         let mut t = TargetTracker::new(TargetParams::default());
         t.observe(&scene(1, &[chair(10, 0)]), &ROBOT, None, None);
         t.observe(&scene(2, &[chair(20, 0)]), &ROBOT, None, None);
         assert_eq!(t.get(5).unwrap().stage, Stage::Accepted);
+        t
+    }
+
+    #[test]
+    fn a_target_missed_too_often_in_view_is_dropped() {
+        let mut t = accepted_chair();
         t.observe(&scene(3, &[chair(20, 5)]), &ROBOT, None, None);
         assert!(t.get(5).is_none());
         assert_eq!(t.dropped, 1);
@@ -510,10 +516,7 @@ mod tests {
 
     #[test]
     fn a_target_the_coarse_field_cannot_reach_is_still_pursued_unless_waiting_for_a_retry() {
-        let mut t = TargetTracker::new(TargetParams::default());
-        t.observe(&scene(1, &[chair(10, 0)]), &ROBOT, None, None);
-        t.observe(&scene(2, &[chair(20, 0)]), &ROBOT, None, None);
-        assert_eq!(t.get(5).unwrap().stage, Stage::Accepted);
+        let mut t = accepted_chair();
         assert_eq!(
             t.pursuit(0, |_, _| None),
             Some(5),

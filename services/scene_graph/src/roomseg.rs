@@ -138,23 +138,23 @@ const WALL_END_ELONGATION: f64 = 0.15;
 /// window radius: the wall goes on to one side only.
 const WALL_END_OFFSET: f64 = 1.0 / 3.0;
 
-/// Whether the wall cells of the window of radius `rad` around column `col` end there, and if so
-/// the direction out of the wall's end (unit, cells). `sums(dr, lo, hi)` gives the count, Σ col
-/// and Σ col² of the wall cells of row offset `dr` between columns `lo..=hi`.
+/// Whether the wall cells of the window of radius `rad` around cell (`col`, `row`) of a `w × h`
+/// grid end there, and if so the direction out of the wall's end (unit, cells). `sums(dr, lo,
+/// hi)` gives the count, Σ col and Σ col² of the wall cells of row `row + dr` between columns
+/// `lo..=hi`.
 fn wall_end(
-    col: i64,
+    (col, row): (i64, i64),
     rad: i64,
-    lo: i64,
-    hi: i64,
-    rows: std::ops::RangeInclusive<i64>,
+    (w, h): (i64, i64),
     sums: &impl Fn(i64, i64, i64) -> [i64; 3],
 ) -> Option<(f64, f64)> {
     if rad < 1 {
         return None;
     }
+    let (lo, hi) = ((col - rad).max(0), (col + rad).min(w - 1));
     // Moments of the window's wall cells about this one.
     let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0i64, 0i64, 0, 0, 0, 0);
-    for dr in rows {
+    for dr in (-rad).max(-row)..=rad.min(h - 1 - row) {
         let [m, sc, qc] = sums(dr, lo, hi);
         // Σ (c − col) and Σ (c − col)² over the row's wall cells.
         let (d1, d2) = (sc - m * col, qc - 2 * col * sc + m * col * col);
@@ -252,17 +252,9 @@ fn close_doorways(plan: &mut FloorPlan, cfg: &RoomSegConfig) -> Vec<usize> {
                 let (a, b) = (ring[base + lo as usize], ring[base + hi as usize + 1]);
                 [b[0] - a[0], b[1] - a[1], b[2] - a[2]]
             };
-            let end = [r, r / 2].into_iter().find_map(|rad| {
-                let rows = (-rad).max(-row)..=rad.min(h - 1 - row);
-                wall_end(
-                    col,
-                    rad,
-                    (col - rad).max(0),
-                    (col + rad).min(w - 1),
-                    rows,
-                    &sums,
-                )
-            });
+            let end = [r, r / 2]
+                .into_iter()
+                .find_map(|rad| wall_end((col, row), rad, (w, h), &sums));
             if let Some((ux, uy)) = end {
                 rays.push((col as f64, row as f64, ux, uy));
             }

@@ -42,7 +42,7 @@ pub struct Options {
     pub dense_plan: std::path::PathBuf,
 }
 
-/// The middle `n × n` cells of `plan` (walls where the plan is smaller).
+/// The middle `n × n` cells of `plan`, free or wall (walls where the plan is smaller).
 fn middle_square(plan: &seeker_sim::world::FloorPlan, n: usize) -> Vec<Cell> {
     let mut out = vec![Cell::Occupied; n * n];
     let (c0, r0) = (plan.width as i64 - n as i64, plan.height as i64 - n as i64);
@@ -312,19 +312,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
 
     // A full 1344² map: the world's plan in the middle, walls around it, every cell known.
     let n = 1344usize;
-    let (pw, ph) = (world.plan.width.min(n), world.plan.height.min(n));
-    let (c0, r0) = ((n - pw) / 2, (n - ph) / 2);
-    let mut full = vec![Cell::Occupied; n * n];
-    for r in 0..ph {
-        for c in 0..pw {
-            let cell = world.plan.cells[r * world.plan.width + c];
-            full[(r + r0) * n + c + c0] = if cell == Cell::Free {
-                Cell::Free
-            } else {
-                Cell::Occupied
-            };
-        }
-    }
+    let full = middle_square(&world.plan, n);
     let seg_cfg = RoomSegConfig::default();
     let mut t_seg = Vec::new();
     let mut seg_rooms = 0;
