@@ -270,6 +270,16 @@ pub enum EvalCmd {
         /// Segment the furnished variants.
         #[arg(long)]
         furnished: bool,
+        /// Instead of the IPA maps: furnished simulated worlds (`generated:<seed>`, `ipa:<png>`,
+        /// repeatable), segmented from 2D only and with the walls found in rendered depth frames.
+        #[arg(long = "world")]
+        worlds: Vec<String>,
+        /// Robot whose camera renders the depth frames (builtin name or TOML path).
+        #[arg(long, default_value = "wheeled")]
+        robot: String,
+        /// Distance between the rendered views over the free space (m).
+        #[arg(long, default_value_t = 1.0)]
+        spacing_m: f64,
     },
 }
 
@@ -956,7 +966,15 @@ fn print_report(r: &seeker_bench::report::BenchReport, json: bool) {
 
 fn eval(what: EvalCmd) -> i32 {
     match what {
-        EvalCmd::Roomseg { data, furnished } => {
+        EvalCmd::Roomseg {
+            worlds,
+            robot,
+            spacing_m,
+            ..
+        } if !worlds.is_empty() => eval_roomseg_worlds(&worlds, &robot, spacing_m),
+        EvalCmd::Roomseg {
+            data, furnished, ..
+        } => {
             use seeker_scene_graph::eval::{evaluate_dir, mean};
             let cfg = seeker_scene_graph::roomseg::RoomSegConfig::default();
             let scores = match evaluate_dir(&data, furnished, &cfg) {
@@ -1003,6 +1021,110 @@ fn eval(what: EvalCmd) -> i32 {
             0
         }
     }
+}
+
+/// `seeker eval roomseg --world …`: 2D against 3D wall finding on furnished simulated worlds.
+fn eval_roomseg_worlds(worlds: &[String], robot: &str, spacing_m: f64) -> i32 {
+    use seeker_scene_graph::eval::evaluate_world;
+    use seeker_sim::render::camera::CameraModel;
+    use seeker_sim::world::{World, WorldConfig, WorldSource};
+    let body = match seeker_runtime::robot::resolve(robot) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("seeker eval roomseg: {e}");
+            return 1;
+        }
+    };
+    // A quarter of the camera's resolution, same field of view: the walls need heights, not
+    // detail, and rendering dominates the cost.
+    let full = CameraModel::from_mount(&body.camera);
+    let cam = CameraModel {
+        width: full.width / 4,
+        height: full.height / 4,
+        fx: full.fx / 4.0,
+        fy: full.fy / 4.0,
+        cx: full.cx / 4.0,
+        cy: full.cy / 4.0,
+        ..full
+    };
+    let walls = seeker_scene_graph::walls::WallParams {
+        decimate_px: 1,
+        ..Default::default()
+    };
+    let cfg = seeker_scene_graph::roomseg::RoomSegConfig::default();
+    let pct = |v: f64| format!("{:.1}", 100.0 * v);
+    println!(
+        "{:<22} {:>13} {:>13} {:>13} {:>13} {:>6} {:>7} {:>7} {:>6} {:>6}",
+        "world",
+        "prec% 2D/3D",
+        "rec% 2D/3D",
+        "prec_px%",
+        "rec_px%",
+        "views",
+        "wall",
+        "low",
+        "f→w",
+        "w→l"
+    );
+    let mut sums = [0.0f64; 8];
+    for spec in worlds {
+        let world = match spec
+            .parse::<WorldSource>()
+            .and_then(|src| World::build(&src, &WorldConfig::default()))
+        {
+            Ok(w) => w,
+            Err(e) => {
+                eprintln!("seeker eval roomseg: {spec}: {e}");
+                return 1;
+            }
+        };
+        let s = evaluate_world(&world, &cam, spacing_m, &cfg, &walls);
+        let (a, b) = (&s.plain, &s.walls3d);
+        // `ipa:…/office_a.png` prints as `ipa:office_a`.
+        let name = match spec.split_once(':') {
+            Some((kind, path)) if path.contains('/') || path.ends_with(".png") => {
+                let stem = std::path::Path::new(path).file_stem();
+                format!("{kind}:{}", stem.and_then(|s| s.to_str()).unwrap_or(path))
+            }
+            _ => s.world.clone(),
+        };
+        let pair = |x: f64, y: f64| format!("{}/{}", pct(x), pct(y));
+        println!(
+            "{:<22} {:>13} {:>13} {:>13} {:>13} {:>6} {:>7} {:>7} {:>6} {:>6}",
+            name,
+            pair(a.precision, b.precision),
+            pair(a.recall, b.recall),
+            pair(a.precision_px, b.precision_px),
+            pair(a.recall_px, b.recall_px),
+            s.views,
+            s.wall_cells,
+            s.low_cells,
+            s.furniture_as_wall,
+            s.wall_as_low
+        );
+        for (acc, v) in sums.iter_mut().zip([
+            a.precision,
+            b.precision,
+            a.recall,
+            b.recall,
+            a.precision_px,
+            b.precision_px,
+            a.recall_px,
+            b.recall_px,
+        ]) {
+            *acc += v / worlds.len() as f64;
+        }
+    }
+    let pair = |i: usize| format!("{}/{}", pct(sums[i]), pct(sums[i + 1]));
+    println!(
+        "{:<22} {:>13} {:>13} {:>13} {:>13}",
+        "mean",
+        pair(0),
+        pair(2),
+        pair(4),
+        pair(6)
+    );
+    0
 }
 
 fn bench(what: BenchCmd) -> i32 {

@@ -8,7 +8,11 @@ use std::path::{Path, PathBuf};
 use seeker_sim::world::MapError;
 use seeker_sim::world::ipa;
 
-use crate::roomseg::{RoomSegConfig, segment_plan};
+use seeker_sim::render::camera::{CameraFrame, CameraModel, render_camera};
+use seeker_sim::world::{Cell, World};
+
+use crate::roomseg::{RoomSegConfig, segment_cells_with_walls, segment_plan};
+use crate::walls::{Evidence, Pinhole, WallLayer, WallParams, level_camera_pose};
 
 /// Scores of one segmentation against its ground truth (fractions in [0, 1]).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -258,5 +262,162 @@ mod tests {
             .collect();
         assert_eq!(px, vec![300, 0, 1, 2]);
         let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// Room segmentation of a furnished simulated world from 2D only and with the walls found in 3D.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldScore {
+    /// The world's source.
+    pub world: String,
+    /// Occupancy only (walls and the furniture footprints in the mapper's obstacle band).
+    pub plain: Scores,
+    /// With the evidence of the depth frames.
+    pub walls3d: Scores,
+    /// Camera views rendered.
+    pub views: usize,
+    /// Occupied cells judged wall and low.
+    pub wall_cells: usize,
+    pub low_cells: usize,
+    /// Occupied cells that are furniture (ground truth) and judged wall: should be few.
+    pub furniture_as_wall: usize,
+    /// Occupied cells that are walls of the plan (ground truth) and judged low: should be none.
+    pub wall_as_low: usize,
+}
+
+/// Objects lower than this are no obstacle for the map (m), the mapper's floor band (§C.2) ...
+const OBSTACLE_BAND_MIN_M: f64 = 0.2;
+/// ... and objects higher up than this neither (its obstacle band's top).
+const OBSTACLE_BAND_MAX_M: f64 = 1.5;
+
+/// Scores the room segmentation of `world`'s fully explored map, furniture included as the
+/// mapper would see it, against the world's rooms: once from the occupancy alone, once with the
+/// walls found in the depth frames of `cam` rendered every `spacing_m` over the free space (8
+/// headings each). Only cells free of walls and furniture count, so that both see the same room
+/// areas.
+pub fn evaluate_world(
+    world: &World,
+    cam: &CameraModel,
+    spacing_m: f64,
+    cfg: &RoomSegConfig,
+    walls: &WallParams,
+) -> WorldScore {
+    let plan = &world.plan;
+    let (w, h, res) = (plan.width, plan.height, plan.resolution_m);
+    let centre = |i: usize| {
+        (
+            plan.origin_x_m + ((i % w) as f64 + 0.5) * res,
+            plan.origin_y_m + ((i / w) as f64 + 0.5) * res,
+        )
+    };
+    // Furniture footprints in the obstacle band, cell by cell.
+    let mut furniture = vec![false; w * h];
+    for o in &world.objects {
+        if o.z_m >= OBSTACLE_BAND_MAX_M || o.top_m() <= OBSTACLE_BAND_MIN_M {
+            continue;
+        }
+        let c = o.corners();
+        let (x0, x1) = c
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p[0]), a.1.max(p[0])));
+        let (y0, y1) = c
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p[1]), a.1.max(p[1])));
+        let (c0, r0) = plan.cell_of(x0, y0);
+        let (c1, r1) = plan.cell_of(x1, y1);
+        for r in r0.max(0)..=r1.min(h as i64 - 1) {
+            for cc in c0.max(0)..=c1.min(w as i64 - 1) {
+                let i = r as usize * w + cc as usize;
+                let (x, y) = centre(i);
+                if plan.cells[i] == Cell::Free && o.contains(x, y) {
+                    furniture[i] = true;
+                }
+            }
+        }
+    }
+    let cell = |i: usize| match plan.cells[i] {
+        Cell::Free if furniture[i] => Cell::Occupied,
+        c => c,
+    };
+    // Views: free cells on a grid, clear of walls and furniture by the camera's distance.
+    let step = ((spacing_m / res).round() as usize).max(1);
+    let clear = (0.3 / res).ceil() as i64;
+    let mut layer = WallLayer::new(walls.clone());
+    let mut frame = CameraFrame::new(cam);
+    let k = Pinhole {
+        width: cam.width,
+        height: cam.height,
+        fx: cam.fx,
+        fy: cam.fy,
+        cx: cam.cx,
+        cy: cam.cy,
+    };
+    let mut views = 0;
+    for r in (step / 2..h).step_by(step) {
+        for c in (step / 2..w).step_by(step) {
+            let free = (-clear..=clear).all(|dr| {
+                (-clear..=clear).all(|dc| {
+                    let (cc, rr) = (c as i64 + dc, r as i64 + dr);
+                    cc >= 0
+                        && rr >= 0
+                        && (cc as usize) < w
+                        && (rr as usize) < h
+                        && cell(rr as usize * w + cc as usize) == Cell::Free
+                })
+            });
+            if !free {
+                continue;
+            }
+            let (x, y) = centre(r * w + c);
+            for j in 0..8 {
+                let yaw = j as f64 * std::f64::consts::FRAC_PI_4;
+                render_camera(world, x, y, yaw, cam, &mut frame);
+                let (sy, cy) = yaw.sin_cos();
+                let pose = level_camera_pose(
+                    x + cy * cam.mount_m[0] - sy * cam.mount_m[1],
+                    y + sy * cam.mount_m[0] + cy * cam.mount_m[1],
+                    cam.mount_m[2],
+                    yaw,
+                );
+                let range = (cam.min_depth_m as f32, cam.max_depth_m as f32);
+                layer.observe(&frame.depth_m, &k, &pose, range);
+                views += 1;
+            }
+        }
+    }
+    let evidence = layer.evidence();
+    let judged: Vec<Evidence> = (0..w * h)
+        .map(|i| {
+            if cell(i) == Cell::Occupied {
+                let (x, y) = centre(i);
+                evidence.at(x, y)
+            } else {
+                Evidence::Unknown
+            }
+        })
+        .collect();
+    let plain = segment_cells_with_walls(w, h, res, cell, None::<fn(usize) -> Evidence>, cfg);
+    let with = segment_cells_with_walls(w, h, res, cell, Some(|i: usize| judged[i]), cfg);
+    // Scored on the cells free of walls and furniture.
+    let masked = |labels: &[u16]| -> Vec<u16> {
+        labels
+            .iter()
+            .enumerate()
+            .map(|(i, &l)| if cell(i) == Cell::Free { l } else { 0 })
+            .collect()
+    };
+    let gt = masked(&world.rooms.labels);
+    let count = |e: Evidence, f: &dyn Fn(usize) -> bool| {
+        (0..w * h).filter(|&i| judged[i] == e && f(i)).count()
+    };
+    WorldScore {
+        world: world.source.to_string(),
+        plain: score(&masked(&plain.labels), &gt).unwrap_or_default(),
+        walls3d: score(&masked(&with.labels), &gt).unwrap_or_default(),
+        views,
+        wall_cells: count(Evidence::Wall, &|_| true),
+        low_cells: count(Evidence::Low, &|_| true),
+        furniture_as_wall: count(Evidence::Wall, &|i| furniture[i]),
+        wall_as_low: count(Evidence::Low, &|i| plan.cells[i] == Cell::Occupied),
     }
 }

@@ -12,6 +12,7 @@ use crate::category::RoomClassifier;
 use crate::objects::{ObjectMap, ObjectParams, Observation, ObservationError, ObserveOutcome};
 use crate::rooms::{GridError, GridView, RoomParams, RoomTracker};
 use crate::viewpoints::{ViewpointParams, Viewpoints};
+use crate::walls::{ObserveCounts, Pinhole, WallLayer, WallParams};
 
 /// Tuning of the whole graph.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,6 +20,8 @@ pub struct GraphParams {
     pub objects: ObjectParams,
     pub rooms: RoomParams,
     pub viewpoints: ViewpointParams,
+    /// Walls found in 3D from depth frames.
+    pub walls: WallParams,
     /// Objects whose centres are closer than this are "near" (m).
     pub near_m: f32,
     /// Vertical gap allowed between a supported object's bottom and its support's top (m).
@@ -31,6 +34,7 @@ impl Default for GraphParams {
             objects: ObjectParams::default(),
             rooms: RoomParams::default(),
             viewpoints: ViewpointParams::default(),
+            walls: WallParams::default(),
             near_m: 1.0,
             on_gap_m: 0.15,
         }
@@ -62,6 +66,8 @@ pub struct SceneGraph {
     pub objects: ObjectMap,
     pub rooms: RoomTracker,
     pub viewpoints: Viewpoints,
+    /// The vertical distribution of the point cloud per map column (walls in 3D).
+    pub walls: WallLayer,
     classifier: RoomClassifier,
     task: TaskInfo,
     revision: u64,
@@ -76,6 +82,7 @@ impl SceneGraph {
             objects: ObjectMap::new(params.objects),
             rooms: RoomTracker::new(params.rooms.clone()),
             viewpoints: Viewpoints::new(params.viewpoints),
+            walls: WallLayer::new(params.walls.clone()),
             params,
             classifier,
             task: TaskInfo::default(),
@@ -119,6 +126,7 @@ impl SceneGraph {
             self.objects.clear();
             self.rooms.clear();
             self.viewpoints.clear();
+            self.walls.clear();
             self.current_room = 0;
         }
         self.announced_targets.clear();
@@ -152,13 +160,30 @@ impl SceneGraph {
         Ok((out, self.target_events()))
     }
 
-    /// Re-segments rooms from the map.
+    /// Adds a depth frame to the walls found in 3D (nothing when they are switched off).
+    pub fn observe_depth(
+        &mut self,
+        depth: &[f32],
+        k: &Pinhole,
+        pose: &nalgebra::Isometry3<f64>,
+        range_m: (f32, f32),
+    ) -> ObserveCounts {
+        if !self.params.walls.enabled {
+            return ObserveCounts::default();
+        }
+        self.walls.observe(depth, k, pose, range_m)
+    }
+
+    /// Re-segments rooms from the map, with the walls found in 3D where depth frames came.
     pub fn update_rooms(
         &mut self,
         grid: &GridView<'_>,
         stamp_ns: u64,
     ) -> Result<Vec<GraphEvent>, GridError> {
-        let u = self.rooms.update(grid, stamp_ns)?;
+        let evidence = (!self.walls.is_empty()).then(|| self.walls.evidence());
+        let u = self
+            .rooms
+            .update_with_walls(grid, evidence.as_ref(), stamp_ns)?;
         if let Some(r) = self.robot_m {
             self.current_room = self.rooms.locate_robot(r[0], r[1]);
         }

@@ -31,6 +31,7 @@ pub mod rooms;
 pub mod roomseg;
 pub mod service;
 pub mod viewpoints;
+pub mod walls;
 
 pub use graph::{DecodeError, GraphEvent, GraphParams, SceneGraph, SceneGraphView, TaskInfo};
 pub use json::{

@@ -11,7 +11,8 @@ use std::collections::HashMap;
 use ipc_types::Frontier;
 use seeker_sim::world::Cell;
 
-use crate::roomseg::{RoomSegConfig, segment_cells};
+use crate::roomseg::{RoomSegConfig, segment_cells_with_walls};
+use crate::walls::{Evidence, WallEvidence};
 
 /// A borrowed view of the `map/bev` occupancy and explored layers.
 #[derive(Debug, Clone, Copy)]
@@ -261,6 +262,17 @@ impl RoomTracker {
 
     /// Re-segments `grid` and matches the result to the previous rooms.
     pub fn update(&mut self, grid: &GridView<'_>, stamp_ns: u64) -> Result<RoomUpdate, GridError> {
+        self.update_with_walls(grid, None, stamp_ns)
+    }
+
+    /// [`Self::update`] with the walls found in 3D: obstacles seen to be low are free space, and
+    /// an obstacle blob with a cell seen to be wall never passes for furniture (STRIVE app. A.2).
+    pub fn update_with_walls(
+        &mut self,
+        grid: &GridView<'_>,
+        walls: Option<&WallEvidence>,
+        stamp_ns: u64,
+    ) -> Result<RoomUpdate, GridError> {
         grid.check()?;
         let (w, h) = (grid.width, grid.height);
         // Bounding box of explored cells.
@@ -289,6 +301,15 @@ impl RoomTracker {
         let (c0, r0) = (c0.saturating_sub(m), r0.saturating_sub(m));
         let (c1, r1) = ((c1 + m).min(w - 1), (r1 + m).min(h - 1));
         let (cw, ch) = (c1 - c0 + 1, r1 - r0 + 1);
+        let walls = walls.filter(|w| !w.cells.is_empty());
+        let evidence = |c: usize, r: usize| {
+            walls.map_or(Evidence::Unknown, |w| {
+                w.at(
+                    grid.origin_x_m + (c as f64 + 0.5) * grid.resolution_m,
+                    grid.origin_y_m + (r as f64 + 0.5) * grid.resolution_m,
+                )
+            })
+        };
         let cell_of = |i: usize| {
             let (c, r) = (c0 + i % cw, r0 + i / cw);
             let j = r * w + c;
@@ -300,7 +321,24 @@ impl RoomTracker {
                 Cell::Unknown
             }
         };
-        let seg = segment_cells(cw, ch, grid.resolution_m, cell_of, &self.params.segment);
+        let seen_of = walls.map(|_| {
+            |i: usize| {
+                let (c, r) = (c0 + i % cw, r0 + i / cw);
+                if grid.occupancy[r * w + c] != 0 {
+                    evidence(c, r)
+                } else {
+                    Evidence::Unknown
+                }
+            }
+        });
+        let seg = segment_cells_with_walls(
+            cw,
+            ch,
+            grid.resolution_m,
+            cell_of,
+            seen_of,
+            &self.params.segment,
+        );
         let origin = (
             grid.origin_x_m + c0 as f64 * grid.resolution_m,
             grid.origin_y_m + r0 as f64 * grid.resolution_m,
@@ -578,6 +616,51 @@ pub(crate) mod tests {
         assert!((area - 4.4 * 4.4).abs() < 3.0, "{area}");
         // Same map again: nothing new.
         assert!(t.update(&full.view(), 3).unwrap().new_rooms.is_empty());
+    }
+
+    #[test]
+    fn furniture_seen_low_in_3d_no_longer_cuts_a_room_in_two() {
+        // The right room of the full map with a 1.5 m × 3.6 m block (a bed and a wardrobe side
+        // by side, too large for clutter) across it, 0.2 m gaps at either end: in 2D it parts the
+        // room.
+        let mut m = TestMap::two_rooms(200);
+        let block = |c: usize, r: usize| (140..170).contains(&c) && (10..90).contains(&r);
+        for r in 0..m.h {
+            for c in 0..m.w {
+                if block(c, r) {
+                    m.occ[r * m.w + c] = 1;
+                }
+            }
+        }
+        let mut plain = RoomTracker::new(RoomParams::default());
+        plain.update(&m.view(), 1).unwrap();
+        let (west, east) = ((5.0, 0.5), (8.5, 0.5));
+        let id = |t: &RoomTracker, (x, y): (f64, f64)| t.labels().id_at(x, y);
+        assert_ne!(id(&plain, west), id(&plain, east), "{:?}", plain.rooms());
+        // The depth frames saw over the block: low; the same with its cells judged wall splits.
+        let mut low = WallEvidence {
+            cell_m: RES,
+            cells: HashMap::new(),
+        };
+        let mut wall = low.clone();
+        for r in 0..m.h {
+            for c in 0..m.w {
+                if block(c, r) {
+                    let (x, y) = (-1.0 + (c as f64 + 0.5) * RES, -2.0 + (r as f64 + 0.5) * RES);
+                    let key = ((x / RES).floor() as i32, (y / RES).floor() as i32);
+                    low.cells.insert(key, Evidence::Low);
+                    wall.cells.insert(key, Evidence::Wall);
+                }
+            }
+        }
+        let mut t = RoomTracker::new(RoomParams::default());
+        t.update_with_walls(&m.view(), Some(&low), 1).unwrap();
+        assert_eq!(t.rooms().len(), 2, "{:?}", t.rooms());
+        assert_eq!(id(&t, west), id(&t, east));
+        assert_ne!(id(&t, west), 0);
+        let mut t = RoomTracker::new(RoomParams::default());
+        t.update_with_walls(&m.view(), Some(&wall), 1).unwrap();
+        assert_ne!(id(&t, west), id(&t, east));
     }
 
     #[test]

@@ -18,6 +18,8 @@
 use seeker_sim::world::segment::{FreeWindow, SegmentConfig, segment_free};
 use seeker_sim::world::{Cell, FloorPlan};
 
+use crate::walls::Evidence;
+
 /// The segmentation parameters: one set for the live graph and the benchmark.
 #[derive(Debug, Clone, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -76,20 +78,28 @@ impl RoomSegConfig {
     }
 }
 
-/// Turns obstacle blobs of at most `max_cells` (8-connected) into free space.
-fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) {
-    if max_cells == 0 {
+/// A free-standing obstacle blob is furniture when at least this fraction of its boundary cells
+/// (those beside free space) were seen low in 3D: a low camera sees only the sides of furniture
+/// taller than itself, never the cells inside.
+const LOW_BOUNDARY_FRACTION: f64 = 0.5;
+
+/// Turns obstacle blobs (8-connected) into free space when they are clutter: at most `max_cells`
+/// and `max_len_cells` long, or, with 3D evidence (`seen`, one per cell, empty for none), mostly
+/// seen low around their boundary and holding no cell seen to be wall. A blob touching unknown
+/// space stays; of the blobs that stay, the cells seen low become free one by one.
+fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize, seen: &[Evidence]) {
+    if max_cells == 0 && seen.is_empty() {
         return;
     }
     let (w, h) = (plan.width, plan.height);
-    let mut seen = vec![false; w * h];
+    let mut visited = vec![false; w * h];
     let mut stack = Vec::new();
     let mut blob = Vec::new();
     for start in 0..w * h {
-        if seen[start] || plan.cells[start] != Cell::Occupied {
+        if visited[start] || plan.cells[start] != Cell::Occupied {
             continue;
         }
-        seen[start] = true;
+        visited[start] = true;
         stack.push(start);
         blob.clear();
         while let Some(i) = stack.pop() {
@@ -98,24 +108,26 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) 
             for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
                 for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
                     let j = rr * w + cc;
-                    if !seen[j] && plan.cells[j] == Cell::Occupied {
-                        seen[j] = true;
+                    if !visited[j] && plan.cells[j] == Cell::Occupied {
+                        visited[j] = true;
                         stack.push(j);
                     }
                 }
             }
         }
-        // Walls: too large to be clutter, whatever their shape.
-        if blob.len() > max_cells {
+        // Walls: too large to be clutter, whatever their shape (unless seen low in 3D).
+        if blob.len() > max_cells && seen.is_empty() {
             continue;
         }
         // Blobs touching unknown space may be walls seen only in part; keep them.
-        let touches_unknown = blob.iter().any(|&i| {
+        let beside_unknown = |i: usize| {
             let (c, r) = ((i % w) as i64, (i / w) as i64);
             [(-1, 0), (1, 0), (0, -1), (0, 1)]
                 .iter()
                 .any(|(dc, dr)| plan.get(c + dc, r + dr) == Cell::Unknown)
-        });
+        };
+        let near_unknown: Vec<bool> = blob.iter().map(|&i| beside_unknown(i)).collect();
+        let touches_unknown = near_unknown.contains(&true);
         let span = |f: &dyn Fn(usize) -> usize| {
             let (lo, hi) = blob
                 .iter()
@@ -123,8 +135,29 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize) 
             hi - lo + 1
         };
         let long = span(&|i| i % w).max(span(&|i| i / w));
-        if long <= max_len_cells && !touches_unknown {
+        let small = blob.len() <= max_cells && long <= max_len_cells;
+        let (mut has_wall, mut boundary, mut low) = (false, 0usize, 0usize);
+        if !seen.is_empty() {
             for &i in &blob {
+                has_wall |= seen[i] == Evidence::Wall;
+                let (c, r) = ((i % w) as i64, (i / w) as i64);
+                let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+                    .iter()
+                    .any(|(dc, dr)| plan.get(c + dc, r + dr) == Cell::Free);
+                if edge {
+                    boundary += 1;
+                    low += (seen[i] == Evidence::Low) as usize;
+                }
+            }
+        }
+        let furniture = low > 0 && low as f64 >= LOW_BOUNDARY_FRACTION * boundary as f64;
+        // A pillar or a stub of wall is tall, but no room boundary: size decides clutter, as in
+        // 2D; the wall evidence only keeps a blob from passing for furniture.
+        let clear = !touches_unknown && (small || (furniture && !has_wall));
+        for (&i, &near) in blob.iter().zip(&near_unknown) {
+            // A low cell beside unknown space stays, as its blob would: the crop's outer ring
+            // must stay non-free for the segmentation.
+            if clear || (!seen.is_empty() && seen[i] == Evidence::Low && !near) {
                 plan.cells[i] = Cell::Free;
             }
         }
@@ -380,6 +413,7 @@ pub fn segment_plan(plan: &FloorPlan, cfg: &RoomSegConfig) -> Segmentation {
         plan.resolution_m,
         window,
         |c, r| plan.get(c, r),
+        None::<fn(i64, i64) -> Evidence>,
         cfg,
     )
 }
@@ -392,6 +426,7 @@ fn segment_window(
     resolution_m: f64,
     window: Option<FreeWindow>,
     cell: impl Fn(i64, i64) -> Cell,
+    seen: Option<impl Fn(i64, i64) -> Evidence>,
     cfg: &RoomSegConfig,
 ) -> Segmentation {
     let mut labels = vec![0u16; width * height];
@@ -409,7 +444,8 @@ fn segment_window(
     let cell_m2 = resolution_m * resolution_m;
     let max_clutter = (cfg.clutter_max_area_m2.max(0.0) / cell_m2) as usize;
     let max_len = (cfg.clutter_max_length_m.max(0.0) / resolution_m) as usize;
-    remove_clutter(&mut crop, max_clutter, max_len);
+    let seen = seen.map(|f| win.cells(f)).unwrap_or_default();
+    remove_clutter(&mut crop, max_clutter, max_len, &seen);
     let closed = close_doorways(&mut crop, cfg);
     // The crop is a free window (its outer ring stays non-free: clutter there touches the unknown
     // space past the crop), so the free-space segmentation runs on it directly.
@@ -436,15 +472,46 @@ pub fn segment_cells(
     cell: impl Fn(usize) -> Cell,
     cfg: &RoomSegConfig,
 ) -> Segmentation {
+    segment_cells_with_walls(
+        width,
+        height,
+        resolution_m,
+        cell,
+        None::<fn(usize) -> Evidence>,
+        cfg,
+    )
+}
+
+/// [`segment_cells`] with what the point cloud says about each occupied cell (found in 3D,
+/// [`crate::walls`]): obstacles seen low are furniture, free space for the rooms (a free-standing
+/// blob whose boundary was mostly seen low goes whole, unless a cell of it was seen to be wall).
+pub fn segment_cells_with_walls(
+    width: usize,
+    height: usize,
+    resolution_m: f64,
+    cell: impl Fn(usize) -> Cell,
+    seen: Option<impl Fn(usize) -> Evidence>,
+    cfg: &RoomSegConfig,
+) -> Segmentation {
     let window = FreeWindow::of(width, height, |i| cell(i) == Cell::Free);
+    let inside = |c: i64, r: i64| c >= 0 && r >= 0 && (c as usize) < width && (r as usize) < height;
     let at = |c: i64, r: i64| {
-        if c < 0 || r < 0 || c as usize >= width || r as usize >= height {
-            Cell::Unknown
-        } else {
+        if inside(c, r) {
             cell(r as usize * width + c as usize)
+        } else {
+            Cell::Unknown
         }
     };
-    segment_window(width, height, resolution_m, window, at, cfg)
+    let seen_at = seen.map(|f| {
+        move |c: i64, r: i64| {
+            if inside(c, r) {
+                f(r as usize * width + c as usize)
+            } else {
+                Evidence::Unknown
+            }
+        }
+    });
+    segment_window(width, height, resolution_m, window, at, seen_at, cfg)
 }
 
 #[cfg(test)]
@@ -469,6 +536,77 @@ mod tests {
             }
         }
         (w, h, cells)
+    }
+
+    #[test]
+    fn obstacles_seen_low_at_the_edge_of_the_known_space_stay() {
+        // Every obstacle judged low, the outer walls too (they border the unknown space beyond
+        // the grid): the outer walls stay, so the free window keeps its non-free ring.
+        let (w, h, cells) = two_rooms(0.05);
+        let seen = |i: usize| {
+            if cells[i] == Cell::Occupied {
+                Evidence::Low
+            } else {
+                Evidence::Unknown
+            }
+        };
+        let s = segment_cells_with_walls(
+            w,
+            h,
+            0.05,
+            |i| cells[i],
+            Some(seen),
+            &RoomSegConfig::default(),
+        );
+        assert_eq!(s.count, 1, "the inner wall seen low joins the two rooms");
+        assert_eq!(s.labels[0], 0);
+    }
+
+    #[test]
+    fn a_large_blob_seen_low_around_its_sides_is_furniture() {
+        // A 1.5 m × 2 m bed in a free room: no clutter by size; a low camera saw its sides only.
+        let (w, h) = (80, 80);
+        let mut plan = FloorPlan::new(w, h, 0.05, Cell::Free);
+        let bed = |c: usize, r: usize| (20..50).contains(&c) && (20..60).contains(&r);
+        let mut seen = vec![Evidence::Unknown; w * h];
+        for r in 0..h {
+            for c in 0..w {
+                if bed(c, r) {
+                    plan.cells[r * w + c] = Cell::Occupied;
+                    // Three sides seen, the fourth (c = 49) not.
+                    if c == 20 || r == 20 || r == 59 {
+                        seen[r * w + c] = Evidence::Low;
+                    }
+                }
+            }
+        }
+        let mut kept = plan.clone();
+        remove_clutter(&mut kept, 100, 40, &[]);
+        assert_eq!(kept, plan, "too large for clutter in 2D");
+        let mut cleared = plan.clone();
+        remove_clutter(&mut cleared, 100, 40, &seen);
+        assert!(cleared.cells.iter().all(|&c| c == Cell::Free));
+        // One cell of it seen to be a tall vertical plane: no furniture; only the low cells go.
+        let mut walled = seen.clone();
+        walled[40 * w + 49] = Evidence::Wall;
+        let mut kept = plan.clone();
+        remove_clutter(&mut kept, 100, 40, &walled);
+        assert_eq!(kept.cells[20 * w + 30], Cell::Free);
+        assert_eq!(kept.cells[40 * w + 30], Cell::Occupied);
+        // Seen on one side only: the seen cells go, the rest stays.
+        let one_side: Vec<Evidence> = (0..w * h)
+            .map(|i| {
+                if i % w == 20 {
+                    seen[i]
+                } else {
+                    Evidence::Unknown
+                }
+            })
+            .collect();
+        let mut part = plan.clone();
+        remove_clutter(&mut part, 100, 40, &one_side);
+        assert_eq!(part.cells[30 * w + 20], Cell::Free);
+        assert_eq!(part.cells[30 * w + 30], Cell::Occupied);
     }
 
     #[test]

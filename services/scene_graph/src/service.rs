@@ -31,6 +31,7 @@ use crate::objects::{ObjectParams, Observation};
 use crate::rooms::{GridView, RoomParams};
 use crate::roomseg::RoomSegConfig;
 use crate::viewpoints::ViewpointParams;
+use crate::walls::{Pinhole, WallParams};
 
 pub const SENSOR_DEPTH: &str = "sensor/depth";
 pub const SENSOR_INSTANCES: &str = "sensor/instances";
@@ -72,6 +73,8 @@ pub struct Config {
     pub max_inner_pocket_m2: f64,
     /// Room segmentation (the benchmarked parameter set).
     pub segment: RoomSegConfig,
+    /// Walls found in 3D from the depth frames (`[walls]`).
+    pub walls: WallParams,
     /// Graph checkpoint file; empty disables checkpoints. Restored at start when it exists.
     pub checkpoint_path: String,
     /// Period of checkpoint writes (run clock).
@@ -93,6 +96,7 @@ impl Default for Config {
             novelty_m2: v.novelty_m2,
             max_inner_pocket_m2: RoomParams::default().max_inner_pocket_m2,
             segment: RoomSegConfig::default(),
+            walls: WallParams::default(),
             checkpoint_path: String::new(),
             checkpoint_period_s: 2.0,
         }
@@ -148,6 +152,21 @@ impl Config {
                 "door widths must be positive with min ≤ max and a positive step; clutter area ≥ 0",
             ));
         }
+        let w = &self.walls;
+        if w.decimate_px == 0
+            || !(pos(w.cell_m) && pos(w.bin_m) && pos(w.plane_radius_m))
+            || !(w.floor_m.is_finite() && w.floor_m < w.low_m && w.low_m < w.tall_m)
+            || !(w.low_top_m > w.floor_m && w.low_top_m <= w.tall_m)
+            || !(w.tall_m < w.max_z_m && w.max_z_m / w.bin_m <= 32.0)
+            || !(w.max_normal_z.is_finite() && w.max_flatness.is_finite() && w.min_spread_m >= 0.0)
+        {
+            return Err(bad(
+                "walls",
+                "needs decimate_px ≥ 1, positive cell_m, bin_m and plane_radius_m, \
+                 floor_m < low_m < tall_m < max_z_m, floor_m < low_top_m ≤ tall_m and at most \
+                 32 bins below max_z_m",
+            ));
+        }
         Ok(())
     }
 
@@ -170,6 +189,7 @@ impl Config {
                 novelty_m2: self.novelty_m2,
                 ..ViewpointParams::default()
             },
+            walls: self.walls.clone(),
             ..GraphParams::default()
         }
     }
@@ -202,6 +222,10 @@ pub struct Counters {
     /// `map/bev` messages refused (no occupancy / explored layer, bad geometry).
     pub maps_bad: u64,
     pub room_updates: u64,
+    /// Depth points added to the walls found in 3D.
+    pub wall_points: u64,
+    /// ... and dropped at the layer's column bound.
+    pub wall_points_dropped: u64,
 }
 
 impl Counters {
@@ -277,6 +301,19 @@ impl Service {
             self.counters.frames_bad += 1;
             return Ok(());
         };
+        let k = Pinhole {
+            width: h.camera.width as usize,
+            height: h.camera.height as usize,
+            fx: h.camera.fx_px,
+            fy: h.camera.fy_px,
+            cx: h.camera.cx_px,
+            cy: h.camera.cy_px,
+        };
+        let w = self
+            .graph
+            .observe_depth(s.payload(), &k, &pose, (h.min_range_m, h.max_range_m));
+        self.counters.wall_points += w.points as u64;
+        self.counters.wall_points_dropped += w.dropped as u64;
         push_bounded(
             &mut self.depth,
             DepthFrame {
@@ -656,6 +693,8 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, SceneGraph, Counter
         rooms = state.graph.rooms.rooms().len(),
         viewpoints = state.graph.viewpoints.nodes().len(),
         room_updates = c.room_updates,
+        wall_points = c.wall_points,
+        wall_columns = state.graph.walls.len(),
         "scene_graph stopped"
     );
     Ok((reason, state.graph, c))

@@ -19,6 +19,7 @@ use seeker_scene_graph::objects::Observation;
 use seeker_scene_graph::rooms::GridView;
 use seeker_scene_graph::roomseg::{RoomSegConfig, segment_cells};
 use seeker_scene_graph::service::{Config, isometry};
+use seeker_scene_graph::walls::Pinhole;
 use seeker_scene_graph::{
     PromptContext, SceneGraph, SceneGraphView, TaskInfo, approx_tokens, to_strive_json,
 };
@@ -199,7 +200,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         ..TaskInfo::default()
     });
     let det_cfg = DetectorConfig::default();
-    let (mut t_frame, mut t_rooms) = (Vec::new(), Vec::new());
+    let (mut t_frame, mut t_walls, mut t_rooms) = (Vec::new(), Vec::new(), Vec::new());
     let mut at = free[rng.range_usize(0, free.len() - 1)];
     let mut yaw = 0.0f64;
     let cell_xy = |i: usize| {
@@ -289,6 +290,23 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         let t = Instant::now();
         graph.observe(&obs).map_err(|e| e.to_string())?;
         t_frame.push(ns(t));
+        // The service also adds every depth frame to the walls found in 3D.
+        let pinhole = Pinhole {
+            width: cam.width,
+            height: cam.height,
+            fx: cam.fx,
+            fy: cam.fy,
+            cx: cam.cx,
+            cy: cam.cy,
+        };
+        let t = Instant::now();
+        graph.observe_depth(
+            &frame.depth_m,
+            &pinhole,
+            &pose,
+            (img.min_range_m, img.max_range_m),
+        );
+        t_walls.push(ns(t));
         if k % 10 == 9 {
             let m = &mapper.map;
             let n = m.size();
@@ -375,7 +393,12 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         bench: "graph".into(),
         results: vec![
             BenchResult::from_ns("frame update (objects + viewpoints)", "ms", &t_frame),
-            BenchResult::from_ns("room update on the growing map", "ms", &t_rooms),
+            BenchResult::from_ns("depth frame into the 3D wall layer", "ms", &t_walls),
+            BenchResult::from_ns(
+                "room update on the growing map (3D walls included)",
+                "ms",
+                &t_rooms,
+            ),
             BenchResult::from_ns("room segmentation 1344x1344", "ms", &t_seg),
             BenchResult::from_ns("room segmentation 1344x1344, dense office", "ms", &t_dense),
             BenchResult::from_ns("STRIVE JSON export, 20 rooms", "us", &t_json),
@@ -384,6 +407,10 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             Ratio {
                 name: "frame update p50 / 10 ms target".into(),
                 value: median(&t_frame) / 10.0,
+            },
+            Ratio {
+                name: "frame update + wall layer p50 / 10 ms target".into(),
+                value: (median(&t_frame) + median(&t_walls)) / 10.0,
             },
             Ratio {
                 name: "1344² segmentation p50 / 50 ms target".into(),
@@ -404,12 +431,13 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         ],
         notes: vec![
             format!(
-                "world {}, {} frames; graph: {} objects, {} rooms, {} viewpoints",
+                "world {}, {} frames; graph: {} objects, {} rooms, {} viewpoints, {} wall-layer columns",
                 opts.world,
                 opts.frames,
                 graph.objects.nodes().len(),
                 graph.rooms.rooms().len(),
-                graph.viewpoints.nodes().len()
+                graph.viewpoints.nodes().len(),
+                graph.walls.len()
             ),
             format!("1344² segmentation found {seg_rooms} rooms"),
             dense_note,
