@@ -640,7 +640,7 @@ pub(crate) mod tests {
         // The depth frames saw over the block: low; the same with its cells judged wall splits.
         let mut low = WallEvidence {
             cell_m: RES,
-            cells: HashMap::new(),
+            cells: Default::default(),
         };
         let mut wall = low.clone();
         for r in 0..m.h {

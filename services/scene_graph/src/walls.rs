@@ -19,6 +19,7 @@
 //! into a tall one, so a ceiling lower than `max_z_m` is not supported.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use faer::{Mat, Side};
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -87,6 +88,31 @@ impl Default for WallParams {
     }
 }
 
+/// A hasher for column keys: the two cell coordinates mixed by one multiplication (Fibonacci
+/// hashing). SipHash, the standard library's default, resists hostile keys this map never sees
+/// and costs most of the wall judgement's time (≈ 120 lookups per plane fit).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ColumnHasher(u64);
+
+impl Hasher for ColumnHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ b as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+
+    fn write_i32(&mut self, v: i32) {
+        self.0 = (self.0.rotate_left(32) ^ v as u32 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+/// A map keyed by grid column.
+pub type ColumnMap<V> = HashMap<(i32, i32), V, BuildHasherDefault<ColumnHasher>>;
+
 /// What the point cloud says about one grid column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Evidence {
@@ -102,7 +128,7 @@ pub enum Evidence {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct WallEvidence {
     pub cell_m: f64,
-    pub cells: HashMap<(i32, i32), Evidence>,
+    pub cells: ColumnMap<Evidence>,
 }
 
 impl WallEvidence {
@@ -151,6 +177,10 @@ struct Column {
     /// Σzz.
     n: u32,
     m: [f64; 9],
+    /// Points when the plane test last ran (0: never), and its verdict: the test (a faer
+    /// eigendecomposition, ≈ 3 µs) runs again only once the column holds a quarter more points.
+    fit_n: u32,
+    fit_wall: bool,
 }
 
 /// Counts of one [`WallLayer::observe`].
@@ -168,14 +198,14 @@ pub struct ObserveCounts {
 #[derive(Debug, Clone, Default)]
 pub struct WallLayer {
     params: WallParams,
-    columns: HashMap<(i32, i32), Column>,
+    columns: ColumnMap<Column>,
 }
 
 impl WallLayer {
     pub fn new(params: WallParams) -> Self {
         Self {
             params,
-            columns: HashMap::new(),
+            columns: ColumnMap::default(),
         }
     }
 
@@ -287,8 +317,8 @@ impl WallLayer {
     /// The bins of a column and its 8 neighbours together. A wall face that lies on a cell
     /// boundary scatters its points over two columns (rounding), and a column beside a wall may
     /// hold only its lower part: judged alone, half a wall would look low.
-    fn merged_bins(&self) -> HashMap<(i32, i32), u32> {
-        let mut out: HashMap<(i32, i32), u32> = HashMap::with_capacity(self.columns.len());
+    fn merged_bins(&self) -> ColumnMap<u32> {
+        let mut out = ColumnMap::with_capacity_and_hasher(self.columns.len(), Default::default());
         for (&(x, y), c) in &self.columns {
             let mut b = 0;
             for dy in -1..=1 {
@@ -301,20 +331,41 @@ impl WallLayer {
         out
     }
 
-    /// The evidence for every column with points.
-    pub fn evidence(&self) -> WallEvidence {
-        let p = &self.params;
+    /// The evidence for every column with points. Plane verdicts are kept per column and
+    /// renewed when its points grew by a quarter, so a judgement costs ≈ one plane fit per new
+    /// tall column, not one per tall column.
+    pub fn evidence(&mut self) -> WallEvidence {
+        let p = self.params.clone();
         let r = (p.plane_radius_m / p.cell_m).round().max(1.0) as i32;
         let merged = self.merged_bins();
-        let tall: HashMap<(i32, i32), bool> =
-            merged.iter().map(|(&k, &b)| (k, self.is_tall(b))).collect();
-        let mut out = HashMap::with_capacity(self.columns.len());
+        let tall: ColumnMap<bool> = merged.iter().map(|(&k, &b)| (k, self.is_tall(b))).collect();
+        let stale: Vec<(i32, i32)> = self
+            .columns
+            .iter()
+            .filter(|&(k, c)| {
+                tall[k]
+                    && c.n >= p.min_points
+                    && (c.fit_n == 0 || 4 * c.n as u64 >= 5 * c.fit_n as u64)
+            })
+            .map(|(&k, _)| k)
+            .collect();
+        let verdicts: Vec<bool> = stale
+            .iter()
+            .map(|&k| self.vertical_plane(k, r, &tall))
+            .collect();
+        for (k, v) in stale.into_iter().zip(verdicts) {
+            if let Some(c) = self.columns.get_mut(&k) {
+                c.fit_n = c.n;
+                c.fit_wall = v;
+            }
+        }
+        let mut out = ColumnMap::with_capacity_and_hasher(self.columns.len(), Default::default());
         for (&key, c) in &self.columns {
             let bins = merged[&key];
             let e = if c.n < p.min_points {
                 Evidence::Unknown
             } else if tall[&key] {
-                if self.vertical_plane(key, r, &tall) {
+                if c.fit_wall {
                     Evidence::Wall
                 } else {
                     Evidence::Unknown
@@ -339,7 +390,7 @@ impl WallLayer {
 
     /// Whether the points of the tall columns within `r` cells of `key` lie on a vertical plane
     /// that spreads horizontally.
-    fn vertical_plane(&self, key: (i32, i32), r: i32, tall: &HashMap<(i32, i32), bool>) -> bool {
+    fn vertical_plane(&self, key: (i32, i32), r: i32, tall: &ColumnMap<bool>) -> bool {
         let p = &self.params;
         // Moments about the centre column's centre.
         let (mut n, mut m) = (0.0f64, [0.0f64; 9]);
@@ -549,7 +600,7 @@ mod tests {
             level_pose(0.0, -1.0, 0.4, 0.2),
             level_pose(-0.5, 1.0, 0.4, -0.2),
         ];
-        let l = layer_of(&views);
+        let mut l = layer_of(&views);
         let e = l.evidence();
         let wall = evidence_in(&l, &e, [4.0, 4.09], [-0.5, 0.5]);
         let walls = wall.iter().filter(|&&v| v == Evidence::Wall).count();
@@ -576,7 +627,7 @@ mod tests {
     fn a_wall_seen_only_from_close_up_is_undecided_not_low() {
         // 0.9 m from the wall at 0.4 m height the view reaches only ≈ 0.95 m up it.
         let views = [level_pose(3.1, 0.0, 0.4, 0.0)];
-        let l = layer_of(&views);
+        let mut l = layer_of(&views);
         let e = l.evidence();
         let wall = evidence_in(&l, &e, [4.0, 4.09], [-0.3, 0.3]);
         assert!(wall.is_empty(), "{wall:?}");

@@ -200,7 +200,8 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         ..TaskInfo::default()
     });
     let det_cfg = DetectorConfig::default();
-    let (mut t_frame, mut t_walls, mut t_rooms) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut t_frame, mut t_walls) = (Vec::new(), Vec::new());
+    let (mut t_rooms, mut t_rooms_2d) = (Vec::new(), Vec::new());
     let mut at = free[rng.range_usize(0, free.len() - 1)];
     let mut yaw = 0.0f64;
     let cell_xy = |i: usize| {
@@ -320,6 +321,11 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 occupancy: m.occupancy(),
                 explored: m.explored(),
             };
+            // The same update from the occupancy alone, on a copy, beside it.
+            let mut plain = graph.rooms.clone();
+            let t = Instant::now();
+            plain.update(&view, stamp).map_err(|e| e.to_string())?;
+            t_rooms_2d.push(ns(t));
             let t = Instant::now();
             graph
                 .update_rooms(&view, stamp)
@@ -399,6 +405,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
                 "ms",
                 &t_rooms,
             ),
+            BenchResult::from_ns("room update, occupancy only", "ms", &t_rooms_2d),
             BenchResult::from_ns("room segmentation 1344x1344", "ms", &t_seg),
             BenchResult::from_ns("room segmentation 1344x1344, dense office", "ms", &t_dense),
             BenchResult::from_ns("STRIVE JSON export, 20 rooms", "us", &t_json),
@@ -411,6 +418,10 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
             Ratio {
                 name: "frame update + wall layer p50 / 10 ms target".into(),
                 value: (median(&t_frame) + median(&t_walls)) / 10.0,
+            },
+            Ratio {
+                name: "room update with 3D walls / occupancy only (p50)".into(),
+                value: median(&t_rooms) / median(&t_rooms_2d).max(1e-9),
             },
             Ratio {
                 name: "1344² segmentation p50 / 50 ms target".into(),
