@@ -570,19 +570,33 @@ fn run(args: RunArgs) -> i32 {
 }
 
 /// Stateful services (bev_mapper: the map, every second; scene_graph: objects and viewpoints,
-/// every 2 s) checkpoint into `DIR/state/` when the run has an output directory and the pipeline
-/// names no checkpoint of its own; a checkpoint of an earlier run there is removed, so a restart
-/// restores this run's state and a fresh run starts empty.
+/// every 2 s; vlm_prefetcher: its answer cache, every 2 s) checkpoint into `DIR/state/` when the
+/// run has an output directory and the pipeline names no checkpoint of its own; a checkpoint of
+/// an earlier run there is removed, so a restart restores this run's state and a fresh run starts
+/// empty.
 fn checkpoint_into(pipeline: &mut Pipeline, dir: &std::path::Path) {
     let state = dir.join("state");
     let _ = std::fs::remove_dir_all(&state);
     for (name, spec) in pipeline.services.iter_mut() {
-        let period = match spec.role.as_str() {
-            "bev_mapper" => 1.0,
-            "scene_graph" => 2.0,
+        let (period, table) = match spec.role.as_str() {
+            "bev_mapper" => (1.0, None),
+            "scene_graph" => (2.0, None),
+            "vlm_prefetcher" => (2.0, Some("cache")),
             _ => continue,
         };
-        if spec.settings.contains_key("checkpoint_path") {
+        // The settings table that holds the checkpoint keys.
+        let settings = match table {
+            None => &mut spec.settings,
+            Some(t) => match spec
+                .settings
+                .entry(t)
+                .or_insert_with(|| toml::Value::Table(Default::default()))
+            {
+                toml::Value::Table(tab) => tab,
+                _ => continue,
+            },
+        };
+        if settings.contains_key("checkpoint_path") {
             continue;
         }
         if let Err(e) = std::fs::create_dir_all(&state) {
@@ -590,11 +604,11 @@ fn checkpoint_into(pipeline: &mut Pipeline, dir: &std::path::Path) {
             return;
         }
         let path = state.join(format!("{name}.ckpt"));
-        spec.settings.insert(
+        settings.insert(
             "checkpoint_path".into(),
             toml::Value::String(path.display().to_string()),
         );
-        spec.settings
+        settings
             .entry("checkpoint_period_s")
             .or_insert(toml::Value::Float(period));
     }

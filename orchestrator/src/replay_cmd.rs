@@ -114,6 +114,10 @@ pub fn replay_pipeline(
     for (_, spec) in &mut pipeline.services {
         spec.after.retain(|a| kept.contains(a));
         spec.settings.remove("checkpoint_path");
+        // Nor the answer cache the recorded run left: a replay starts as the run did.
+        if let Some(Value::Table(cache)) = spec.settings.get_mut("cache") {
+            cache.remove("checkpoint_path");
+        }
         skip.extend(produced_by(&spec.role).iter().map(|t| (*t).to_owned()));
     }
     // A topic remapped onto one a kept service produces is published (that is the point of the

@@ -30,6 +30,7 @@
 pub mod accounting;
 pub mod answer_log;
 pub mod backend;
+pub mod cache;
 pub mod fake_server;
 pub mod images;
 pub mod latency;

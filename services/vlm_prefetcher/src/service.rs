@@ -7,8 +7,8 @@
 //! run's `--out` directory); the replay backend reads that log.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use ipc_types::{Name, RgbImage, SceneGraph, Task, Text, VlmAnswer, VlmRequest, answer_status};
@@ -27,6 +27,7 @@ use crate::backend::openai::{OpenAiBackend, OpenAiConfig};
 use crate::backend::prior::{PriorBackend, PriorConfig, Reasoner};
 use crate::backend::replay::{ReplayBackend, ReplayConfig};
 use crate::backend::{Backend, BackendError};
+use crate::cache::{AnswerCache, CacheConfig};
 use crate::images::{EGO_SIDE_PX, FrameRing, Image};
 use crate::latency::RunClock;
 use crate::prompt::{self, ImageSources};
@@ -99,6 +100,8 @@ pub struct Config {
     pub out_dir: String,
     /// Append every backend answer to `vlm_answers.jsonl`.
     pub answer_log: bool,
+    /// The answer cache and its checkpoint (`[settings.cache]`).
+    pub cache: CacheConfig,
 }
 
 impl Default for Config {
@@ -113,6 +116,7 @@ impl Default for Config {
             frame_ring: 64,
             out_dir: String::new(),
             answer_log: true,
+            cache: CacheConfig::default(),
         }
     }
 }
@@ -135,6 +139,15 @@ impl Config {
             return Err(bad(
                 "scheduling.default_deadline_ms",
                 "deadlines must be positive",
+            ));
+        }
+        let c = &self.cache;
+        let ttl_ok = c.ttl_s.is_finite() && c.ttl_s >= 0.0;
+        let period_ok = c.checkpoint_period_s.is_finite() && c.checkpoint_period_s > 0.0;
+        if !(ttl_ok && period_ok) {
+            return Err(bad(
+                "cache",
+                "ttl_s must be ≥ 0 and checkpoint_period_s positive",
             ));
         }
         let p = &self.prior;
@@ -208,6 +221,7 @@ struct InputCounters {
     images_refused: u64,
     answer_log_errors: u64,
     worker_gone: u64,
+    cache_file_errors: u64,
 }
 
 /// The backends of every kind, from the config.
@@ -256,6 +270,7 @@ struct Service {
     frames: FrameRing,
     answers: Publisher<VlmAnswer>,
     log: Option<AnswerLog>,
+    cache: Arc<Mutex<AnswerCache>>,
     inputs: InputCounters,
     warned: [u32; 8],
 }
@@ -433,7 +448,10 @@ impl Service {
                 .as_ref()
                 .map(|a| (a.prompt_tokens, a.completion_tokens))
                 .unwrap_or((0, 0));
-            self.acc.record_call(d.kind, d.run_ms, p, c);
+            // A cache hit is no VLM call: no latency or tokens spent.
+            if !d.cached {
+                self.acc.record_call(d.kind, d.run_ms, p, c);
+            }
             if let Some(log) = &mut self.log
                 && let Err(e) = log.append(&Record::of(
                     d.kind,
@@ -518,6 +536,22 @@ impl Service {
         Ok(())
     }
 
+    /// Writes the cache checkpoint when the cache changed.
+    fn save_cache(&mut self, path: &Path) {
+        let Ok(mut c) = self.cache.lock() else {
+            return;
+        };
+        if !c.dirty() {
+            return;
+        }
+        if let Err(e) = c.save(path) {
+            self.inputs.cache_file_errors += 1;
+            if self.inputs.cache_file_errors == 1 {
+                warn!(error = %e, "answer cache checkpoint not written");
+            }
+        }
+    }
+
     fn summary(&self) -> serde_json::Value {
         let i = &self.inputs;
         self.acc.summary(
@@ -531,6 +565,8 @@ impl Service {
                 "images_refused": i.images_refused,
                 "answer_log_errors": i.answer_log_errors,
                 "worker_gone": i.worker_gone,
+                "cache_file_errors": i.cache_file_errors,
+                "cache": self.cache.lock().map(|c| json!(c.counters)).unwrap_or(json!(null)),
             }),
         )
     }
@@ -548,7 +584,22 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
     let probe = make(Kind::NextRoom);
     let (backend, wants_images) = (probe.name(), probe.wants_images());
     drop(probe);
-    let workers = Workers::start(make, clock.clone(), stop).map_err(ServiceError::Workers)?;
+    let mut answers = AnswerCache::new(cfg.cache.clone());
+    let cache_path = (!cfg.cache.checkpoint_path.is_empty() && answers.enabled())
+        .then(|| PathBuf::from(&cfg.cache.checkpoint_path));
+    let mut cache_file_errors = 0;
+    if let Some(path) = cache_path.as_ref().filter(|p| p.exists()) {
+        match answers.load(path, rt.ctx().now_ns()) {
+            Ok(n) => info!(answers = n, path = %path.display(), "answer cache restored"),
+            Err(e) => {
+                cache_file_errors += 1;
+                warn!(error = %e, "answer cache not restored; starting empty");
+            }
+        }
+    }
+    let cache = Arc::new(Mutex::new(answers));
+    let workers =
+        Workers::start(make, clock.clone(), stop, cache.clone()).map_err(ServiceError::Workers)?;
     let out = cfg.output_dir();
     let log = match (&out, cfg.answer_log) {
         (Some(dir), true) => match AnswerLog::open(&dir.join(ANSWER_LOG_FILE)) {
@@ -574,7 +625,11 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
         frames: FrameRing::new(cfg.frame_ring),
         answers: rt.publisher(VLM_ANSWER, answer_qos())?,
         log,
-        inputs: InputCounters::default(),
+        cache,
+        inputs: InputCounters {
+            cache_file_errors,
+            ..InputCounters::default()
+        },
         warned: [0; 8],
     };
     let one = Qos::sized(1);
@@ -595,6 +650,16 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
         Duration::from_millis(cfg.poll_period_ms),
         Service::on_poll,
     );
+    if let Some(path) = cache_path.clone() {
+        exec.every(
+            "cache checkpoint",
+            Duration::from_secs_f64(cfg.cache.checkpoint_period_s),
+            move |s: &mut Service, _ctx| {
+                s.save_cache(&path);
+                Ok(())
+            },
+        );
+    }
     if wants_images {
         exec.on_slice(
             rt.slice_subscriber(MAP_CROP, one)?,
@@ -609,6 +674,9 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
     }
     info!(backend, images = wants_images, "vlm_prefetcher starting");
     let reason = exec.run(rt, &mut state)?;
+    if let Some(path) = &cache_path {
+        state.save_cache(path);
+    }
     let summary = state.summary();
     if let Some(dir) = &out {
         let path = dir.join(SUMMARY_FILE);
@@ -669,6 +737,8 @@ mod tests {
         for (text, key) in [
             ("poll_period_ms = 0", "poll_period_ms"),
             ("frame_ring = 0", "frame_ring"),
+            ("[cache]\nttl_s = -1.0", "cache"),
+            ("[cache]\ncheckpoint_period_s = 0.0", "cache"),
             (
                 "[prior]\nverify_min_context = 2.0",
                 "prior.verify_min_context",
@@ -703,6 +773,7 @@ mod tests {
             decision,
             run_ms: 1.0,
             backend: "x".into(),
+            cached: false,
         };
         let ok = crate::backend::RawAnswer {
             text: "<id_1>".into(),

@@ -2,13 +2,14 @@
 //! never delays another and the service loop never blocks. A worker takes a [`Query`], calls the
 //! backend, parses and validates the text, and sends a [`Done`] back.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use crate::backend::{Backend, BackendError, RawAnswer};
+use crate::cache::{self, AnswerCache};
 use crate::latency::RunClock;
 use crate::parse::{Decision, ParseError, parse};
 use crate::query::{Kind, Query};
@@ -26,6 +27,8 @@ pub struct Done {
     /// Run-clock time of the call, ms.
     pub run_ms: f64,
     pub backend: String,
+    /// Served from the answer cache, no backend call.
+    pub cached: bool,
 }
 
 /// Why a query could not be handed to a worker.
@@ -46,11 +49,12 @@ pub struct Workers {
 }
 
 impl Workers {
-    /// Starts one worker per kind; `make` builds each kind's backend.
+    /// Starts one worker per kind; `make` builds each kind's backend. The workers share `cache`.
     pub fn start(
         mut make: impl FnMut(Kind) -> Box<dyn Backend>,
         clock: RunClock,
         stop: Arc<AtomicBool>,
+        cache: Arc<Mutex<AnswerCache>>,
     ) -> std::io::Result<Self> {
         let (done_tx, results) = mpsc::channel();
         let mut jobs = Vec::new();
@@ -61,6 +65,7 @@ impl Workers {
             let done_tx = done_tx.clone();
             let clock = clock.clone();
             let stop = stop.clone();
+            let cache = cache.clone();
             let h = std::thread::Builder::new()
                 .name(format!("vlm-{}", kind.name()))
                 .spawn(move || {
@@ -68,7 +73,7 @@ impl Workers {
                         if stop.load(Ordering::Acquire) {
                             break;
                         }
-                        let done = run_one(backend.as_mut(), &q, &clock);
+                        let done = run_cached(backend.as_mut(), &q, &clock, &cache);
                         if done_tx.send(done).is_err() {
                             break;
                         }
@@ -124,6 +129,52 @@ impl Workers {
     }
 }
 
+/// Answers `q` from `cache` when it holds the answer, else runs it on `backend` and keeps a
+/// checked answer. While a VLM fault is injected the cache is bypassed, so that the fault reaches
+/// every query.
+pub fn run_cached(
+    backend: &mut dyn Backend,
+    q: &Query,
+    clock: &RunClock,
+    cache: &Mutex<AnswerCache>,
+) -> Done {
+    let faulted = seeker_runtime::faults::vlm().is_some();
+    let name = backend.name();
+    let key = cache::key(q, &name, backend.reads_prompt());
+    // A poisoned lock (a worker panicked holding it) leaves the cache out, not the query.
+    let lookup = |f: &mut dyn FnMut(&mut AnswerCache)| {
+        if let Ok(mut c) = cache.lock() {
+            f(&mut c);
+        }
+    };
+    if !faulted {
+        let mut hit = None;
+        lookup(&mut |c| hit = c.get(key, clock.now_ns()));
+        if let Some(raw) = hit {
+            let decision = parse(q.kind, &raw.text, &q.options);
+            // Checked again against this query's options; a kept answer that no longer fits
+            // (it cannot, with the same key, but the file may be old) goes to the backend.
+            if decision.is_ok() {
+                return Done {
+                    kind: q.kind,
+                    request_id: q.request.request_id,
+                    fingerprint: q.request.fingerprint(),
+                    raw: Ok(raw),
+                    decision: Some(decision),
+                    run_ms: 0.0,
+                    backend: name,
+                    cached: true,
+                };
+            }
+        }
+    }
+    let done = run_one(backend, q, clock);
+    if !faulted && let (Ok(raw), Some(Ok(_))) = (&done.raw, &done.decision) {
+        lookup(&mut |c| c.put(key, raw, clock.now_ns()));
+    }
+    done
+}
+
 /// Runs one query on `backend` (what a worker does), timing it on `clock`.
 pub fn run_one(backend: &mut dyn Backend, q: &Query, clock: &RunClock) -> Done {
     let t0 = clock.now_ns();
@@ -144,6 +195,7 @@ pub fn run_one(backend: &mut dyn Backend, q: &Query, clock: &RunClock) -> Done {
         decision,
         run_ms,
         backend: backend.name(),
+        cached: false,
     }
 }
 
@@ -241,6 +293,7 @@ mod tests {
             },
             RunClock::Wall,
             stop,
+            Arc::new(Mutex::new(AnswerCache::default())),
         )
         .unwrap();
         w.submit(query(Kind::NextRoom, 1)).unwrap();
@@ -258,5 +311,71 @@ mod tests {
         let started = Instant::now();
         w.shutdown(Duration::from_millis(200));
         assert!(started.elapsed() < Duration::from_secs(1));
+    }
+
+    /// Counts its calls; answers `text`.
+    struct Counting {
+        text: &'static str,
+        calls: usize,
+    }
+
+    impl Backend for Counting {
+        fn name(&self) -> String {
+            "counting".into()
+        }
+        fn answer(&mut self, _q: &Query) -> Result<RawAnswer, BackendError> {
+            self.calls += 1;
+            Ok(RawAnswer {
+                text: self.text.into(),
+                ..RawAnswer::default()
+            })
+        }
+    }
+
+    #[test]
+    fn a_repeated_query_is_answered_from_the_cache_and_garbage_is_never_kept() {
+        let cache = Mutex::new(AnswerCache::default());
+        let mut b = Counting {
+            text: "<id_1>",
+            calls: 0,
+        };
+        let q = query(Kind::SelectCandidate, 1);
+        let first = run_cached(&mut b, &q, &RunClock::Wall, &cache);
+        assert!(!first.cached);
+        let again = run_cached(
+            &mut b,
+            &query(Kind::SelectCandidate, 2),
+            &RunClock::Wall,
+            &cache,
+        );
+        assert!(again.cached);
+        assert_eq!(again.request_id, 2);
+        assert_eq!(again.decision.unwrap().unwrap().choice, 1);
+        assert_eq!(b.calls, 1);
+        // The scene moved on: a backend reasoning on the scene is asked again.
+        let mut newer = query(Kind::SelectCandidate, 3);
+        newer.scene = Arc::new(Scene {
+            revision: 7,
+            ..Scene::default()
+        });
+        assert!(!run_cached(&mut b, &newer, &RunClock::Wall, &cache).cached);
+        assert_eq!(b.calls, 2);
+
+        let mut bad = Counting {
+            text: "no id here",
+            calls: 0,
+        };
+        let mut q = query(Kind::SelectCandidate, 4);
+        q.scene = Arc::new(Scene {
+            revision: 9,
+            ..Scene::default()
+        });
+        for _ in 0..2 {
+            let d = run_cached(&mut bad, &q, &RunClock::Wall, &cache);
+            assert!(!d.cached);
+            assert!(matches!(d.decision, Some(Err(_))));
+        }
+        assert_eq!(bad.calls, 2);
+        assert_eq!(cache.lock().unwrap().counters.hits, 1);
     }
 }

@@ -61,6 +61,11 @@ pub trait Backend: Send {
     fn wants_images(&self) -> bool {
         false
     }
+    /// True when the answer depends on the prompt alone (a model behind an API); false for
+    /// backends that reason on the decoded scene, so the answer cache keys on its revision too.
+    fn reads_prompt(&self) -> bool {
+        false
+    }
     /// Answers one query.
     fn answer(&mut self, query: &Query) -> Result<RawAnswer, BackendError>;
 }

@@ -239,6 +239,10 @@ impl Backend for OpenAiBackend {
         self.cfg.images
     }
 
+    fn reads_prompt(&self) -> bool {
+        true
+    }
+
     fn answer(&mut self, q: &Query) -> Result<RawAnswer, BackendError> {
         if q.kind == Kind::PixelGoal && q.prompt.images.is_empty() {
             return Err(BackendError::BadResponse(
