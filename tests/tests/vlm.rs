@@ -350,3 +350,94 @@ fn with_sysnav_latency_a_deadline_gives_timeout_then_busy_and_a_committed_prefet
     assert_eq!(summary["scheduling"]["timeouts"], 1);
     assert_eq!(summary["scheduling"]["busy"], 1);
 }
+
+#[test]
+fn a_repeated_query_is_served_from_the_cache_and_the_cache_survives_a_kill() {
+    let server = FakeVlm::start(|_| Reply::Content("<id_1>".into())).unwrap();
+    let t = TestRun::new("itvlmc");
+    let ckpt = t.dir.join("vlm_cache.json");
+    let settings = format!(
+        "{{ backend = \"openai\", openai = {{ base_url = \"{}\", model = \"m\", api_key_env = \"\", timeout_ms = 2000, retries = 0 }}, cache = {{ checkpoint_path = \"{}\", checkpoint_period_s = 0.2 }} }}",
+        server.base_url(),
+        ckpt.display()
+    );
+    t.pipeline(
+        "max_duration_s = 60.0",
+        &format!(
+            "[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {{ policy = \"on-failure\", backoff_ms = 100, max_restarts = 3, window_s = 60.0 }}\n"
+        ),
+    );
+    let mut run = t.run(&[]);
+    assert!(
+        wait_until(Duration::from_secs(20), || t
+            .log()
+            .contains("service is up")),
+        "{}",
+        t.log()
+    );
+    let mut q = Requester::new(&t);
+    // Publish the graph until the service holds it, then ask once: one server call.
+    for _ in 0..10 {
+        q.publish_graph();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    q.ask(1, vlm_kind::SELECT_CANDIDATE, &frontiers());
+    let a = q.answer(1, Duration::from_secs(5)).expect("an answer");
+    assert_eq!((a.status, a.choice), (answer_status::OK, 1), "{a:?}");
+    let calls = server.received().len();
+    assert_eq!(calls, 1);
+    // The same query again: from the cache, no call.
+    q.ask(2, vlm_kind::SELECT_CANDIDATE, &frontiers());
+    let a = q.answer(2, Duration::from_secs(5)).expect("an answer");
+    assert_eq!((a.status, a.choice), (answer_status::OK, 1), "{a:?}");
+    assert_eq!(
+        server.received().len(),
+        calls,
+        "the repeat reached the server"
+    );
+
+    // Kill it once the checkpoint holds the answer; the restarted service restores it.
+    assert!(
+        wait_until(Duration::from_secs(5), || ckpt.exists()),
+        "no cache checkpoint: {}",
+        t.log()
+    );
+    let old = t.pid_of("vlm_prefetcher").expect("vlm_prefetcher runs");
+    // SAFETY: signalling a pid has no memory preconditions.
+    unsafe { libc::kill(old, libc::SIGKILL) };
+    assert!(
+        wait_until(Duration::from_secs(20), || t
+            .log()
+            .contains("answer cache restored")),
+        "{}",
+        t.log()
+    );
+    assert!(t.pid_of("vlm_prefetcher").is_some_and(|p| p != old));
+    std::thread::sleep(Duration::from_millis(300));
+    for _ in 0..10 {
+        q.publish_graph();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    q.ask(3, vlm_kind::SELECT_CANDIDATE, &frontiers());
+    let a = q
+        .answer(3, Duration::from_secs(5))
+        .expect("an answer after the restart");
+    assert_eq!((a.status, a.choice), (answer_status::OK, 1), "{a:?}");
+    assert_eq!(
+        server.received().len(),
+        calls,
+        "the restarted service asked the server again: {}",
+        t.log()
+    );
+    run.signal(libc::SIGINT);
+    assert!(
+        run.wait_timeout(Duration::from_secs(20)).is_some(),
+        "{}",
+        t.log()
+    );
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(t.dir.join("out/vlm.json")).unwrap()).unwrap();
+    let cache = &summary["inputs"]["cache"];
+    assert!(cache["restored"].as_u64() >= Some(1), "{summary:#}");
+    assert!(cache["hits"].as_u64() >= Some(1), "{summary:#}");
+}
