@@ -1051,16 +1051,7 @@ fn eval_roomseg_worlds(worlds: &[String], robot: &str, spacing_m: f64) -> i32 {
     };
     // A quarter of the camera's resolution, same field of view: the walls need heights, not
     // detail, and rendering dominates the cost.
-    let full = CameraModel::from_mount(&body.camera);
-    let cam = CameraModel {
-        width: full.width / 4,
-        height: full.height / 4,
-        fx: full.fx / 4.0,
-        fy: full.fy / 4.0,
-        cx: full.cx / 4.0,
-        cy: full.cy / 4.0,
-        ..full
-    };
+    let cam = CameraModel::from_mount(&body.camera).reduced(4);
     let walls = seeker_scene_graph::walls::WallParams {
         decimate_px: 1,
         ..Default::default()

@@ -344,14 +344,7 @@ pub fn evaluate_world(
     let clear = (0.3 / res).ceil() as i64;
     let mut layer = WallLayer::new(walls.clone());
     let mut frame = CameraFrame::new(cam);
-    let k = Pinhole {
-        width: cam.width,
-        height: cam.height,
-        fx: cam.fx,
-        fy: cam.fy,
-        cx: cam.cx,
-        cy: cam.cy,
-    };
+    let k = Pinhole::from(cam);
     let mut views = 0;
     for r in (step / 2..h).step_by(step) {
         for c in (step / 2..w).step_by(step) {

@@ -166,6 +166,19 @@ pub struct Pinhole {
     pub cy: f64,
 }
 
+impl From<&seeker_sim::render::camera::CameraModel> for Pinhole {
+    fn from(c: &seeker_sim::render::camera::CameraModel) -> Self {
+        Self {
+            width: c.width,
+            height: c.height,
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+        }
+    }
+}
+
 /// One grid column.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Column {

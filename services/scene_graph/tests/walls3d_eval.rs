@@ -13,16 +13,7 @@ use seeker_sim::world::{World, WorldConfig, WorldSource};
 /// The wheeled robot's camera at a quarter of its resolution (same field of view).
 fn camera() -> CameraModel {
     let body = seeker_runtime::robot::resolve("wheeled").unwrap();
-    let full = CameraModel::from_mount(&body.camera);
-    CameraModel {
-        width: full.width / 4,
-        height: full.height / 4,
-        fx: full.fx / 4.0,
-        fy: full.fy / 4.0,
-        cx: full.cx / 4.0,
-        cy: full.cy / 4.0,
-        ..full
-    }
+    CameraModel::from_mount(&body.camera).reduced(4)
 }
 
 fn evaluate(spec: &str) -> WorldScore {

@@ -292,14 +292,7 @@ pub fn run(opts: &Options) -> Result<BenchReport, String> {
         graph.observe(&obs).map_err(|e| e.to_string())?;
         t_frame.push(ns(t));
         // The service also adds every depth frame to the walls found in 3D.
-        let pinhole = Pinhole {
-            width: cam.width,
-            height: cam.height,
-            fx: cam.fx,
-            fy: cam.fy,
-            cx: cam.cx,
-            cy: cam.cy,
-        };
+        let pinhole = Pinhole::from(&cam);
         let t = Instant::now();
         graph.observe_depth(
             &frame.depth_m,

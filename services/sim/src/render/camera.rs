@@ -38,6 +38,24 @@ impl CameraModel {
     }
 }
 
+impl CameraModel {
+    /// The same field of view at 1/`n` of the resolution (for work that needs heights and
+    /// distances, not detail).
+    pub fn reduced(&self, n: usize) -> Self {
+        let n = n.max(1);
+        let k = n as f64;
+        Self {
+            width: (self.width / n).max(1),
+            height: (self.height / n).max(1),
+            fx: self.fx / k,
+            fy: self.fy / k,
+            cx: self.cx / k,
+            cy: self.cy / k,
+            ..*self
+        }
+    }
+}
+
 /// One rendered frame: depth (m, NaN outside the camera's range), RGB and instance ids.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraFrame {
