@@ -1,6 +1,6 @@
 //! Saving the graph's memory to a file and restoring it after a restart: the object nodes (with
-//! their point sets and best views), the viewpoints with their coverage, and the task they belong
-//! to. Rooms are not saved: they are re-segmented from the restored BEV map on the next room
+//! their point sets and best views), the viewpoints with their coverage, the columns of the walls
+//! found in 3D, and the task they belong to. Rooms are not saved: they are re-segmented from the restored BEV map on the next room
 //! update. JSON, written to a temporary file and renamed, so a crash mid-write keeps the previous
 //! checkpoint.
 
@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::graph::{SceneGraph, TaskInfo};
 use crate::objects::ObjectNode;
 use crate::viewpoints::Viewpoint;
+use crate::walls::SavedColumn;
 
 const VERSION: u32 = 1;
 
@@ -41,6 +42,9 @@ pub struct GraphState {
     pub next_object_id: u32,
     pub viewpoints: Vec<Viewpoint>,
     pub covered: Vec<(i32, i32)>,
+    /// The wall layer's columns (absent in checkpoints written before it existed).
+    #[serde(default)]
+    pub walls: Vec<SavedColumn>,
 }
 
 impl SceneGraph {
@@ -60,6 +64,7 @@ impl SceneGraph {
             next_object_id,
             viewpoints,
             covered,
+            walls: self.walls.export(),
         }
     }
 
@@ -76,6 +81,7 @@ impl SceneGraph {
         );
         self.objects.import(s.objects, s.next_object_id);
         self.viewpoints.import(s.viewpoints, s.covered);
+        self.walls.import(s.walls);
     }
 }
 
@@ -173,6 +179,13 @@ mod tests {
                 neighbours: Vec::new(),
             }],
             covered: vec![(0, 0), (0, 1), (1, 1)],
+            walls: vec![SavedColumn {
+                key: (20, -4),
+                bins: 0b111,
+                seen_to_m: 1.8,
+                n: 12,
+                m: [0.1, 0.2, 1.5, 0.01, 0.0, 0.1, 0.02, 0.1, 2.0],
+            }],
         }
     }
 
@@ -192,6 +205,7 @@ mod tests {
         assert_eq!(s.objects, state().objects);
         assert_eq!(s.viewpoints, state().viewpoints);
         assert_eq!(s.covered, state().covered);
+        assert_eq!(s.walls, state().walls);
         assert_eq!((s.episode_id, s.target.as_str()), (3, "laptop"));
         assert!(s.revision > 17, "a restored graph is a newer revision");
         // The same task arriving again keeps the memory; the next object gets a fresh id.
@@ -228,6 +242,11 @@ mod tests {
             assert!(matches!(e, CheckpointError::Format { .. }), "{e}");
             assert!(e.to_string().contains("bad.json"), "{e}");
         }
+        // A checkpoint from before the wall layer: loads, with no columns.
+        let mut old = serde_json::to_value(state()).unwrap();
+        old.as_object_mut().unwrap().remove("walls");
+        std::fs::write(&path, serde_json::to_vec(&old).unwrap()).unwrap();
+        assert!(load(&path).unwrap().walls.is_empty());
         let _ = std::fs::remove_file(&path);
         assert!(matches!(load(&path), Err(CheckpointError::Io { .. })));
     }

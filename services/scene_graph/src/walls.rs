@@ -196,6 +196,16 @@ struct Column {
     fit_wall: bool,
 }
 
+/// One column as a checkpoint keeps it (plane verdicts are recomputed).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SavedColumn {
+    pub key: (i32, i32),
+    pub bins: u32,
+    pub seen_to_m: f32,
+    pub n: u32,
+    pub m: [f64; 9],
+}
+
 /// Counts of one [`WallLayer::observe`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct ObserveCounts {
@@ -237,6 +247,40 @@ impl WallLayer {
 
     pub fn clear(&mut self) {
         self.columns.clear();
+    }
+
+    /// The columns, for a checkpoint (sorted, so that equal layers write equal files).
+    pub fn export(&self) -> Vec<SavedColumn> {
+        let mut out: Vec<SavedColumn> = self
+            .columns
+            .iter()
+            .map(|(&key, c)| SavedColumn {
+                key,
+                bins: c.bins,
+                seen_to_m: c.seen_to_m,
+                n: c.n,
+                m: c.m,
+            })
+            .collect();
+        out.sort_by_key(|c| c.key);
+        out
+    }
+
+    /// Replaces the columns with a checkpoint's, up to the column bound.
+    pub fn import(&mut self, saved: Vec<SavedColumn>) {
+        self.columns.clear();
+        for s in saved.into_iter().take(self.params.max_columns) {
+            self.columns.insert(
+                s.key,
+                Column {
+                    bins: s.bins,
+                    seen_to_m: s.seen_to_m,
+                    n: s.n,
+                    m: s.m,
+                    ..Column::default()
+                },
+            );
+        }
     }
 
     /// The column of world point (x, y).
