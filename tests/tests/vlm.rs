@@ -137,9 +137,14 @@ fn frontiers() -> Vec<VlmCandidate> {
 }
 
 fn start(t: &TestRun, settings: &str) -> harness::Seeker {
+    start_with_restart(t, settings, "{ policy = \"never\" }")
+}
+
+/// [`start`] with the service's `restart` table.
+fn start_with_restart(t: &TestRun, settings: &str, restart: &str) -> harness::Seeker {
     t.pipeline(
         "max_duration_s = 60.0",
-        &format!("[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {{ policy = \"never\" }}\n"),
+        &format!("[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {restart}\n"),
     );
     let s = t.run(&[]);
     assert!(
@@ -361,19 +366,10 @@ fn a_repeated_query_is_served_from_the_cache_and_the_cache_survives_a_kill() {
         server.base_url(),
         ckpt.display()
     );
-    t.pipeline(
-        "max_duration_s = 60.0",
-        &format!(
-            "[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {{ policy = \"on-failure\", backoff_ms = 100, max_restarts = 3, window_s = 60.0 }}\n"
-        ),
-    );
-    let mut run = t.run(&[]);
-    assert!(
-        wait_until(Duration::from_secs(20), || t
-            .log()
-            .contains("service is up")),
-        "{}",
-        t.log()
+    let mut run = start_with_restart(
+        &t,
+        &settings,
+        "{ policy = \"on-failure\", backoff_ms = 100, max_restarts = 3, window_s = 60.0 }",
     );
     let mut q = Requester::new(&t);
     // Publish the graph until the service holds it, then ask once: one server call.

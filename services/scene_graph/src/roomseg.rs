@@ -120,14 +120,7 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize, 
             continue;
         }
         // Blobs touching unknown space may be walls seen only in part; keep them.
-        let beside_unknown = |i: usize| {
-            let (c, r) = ((i % w) as i64, (i / w) as i64);
-            [(-1, 0), (1, 0), (0, -1), (0, 1)]
-                .iter()
-                .any(|(dc, dr)| plan.get(c + dc, r + dr) == Cell::Unknown)
-        };
-        let near_unknown: Vec<bool> = blob.iter().map(|&i| beside_unknown(i)).collect();
-        let touches_unknown = near_unknown.contains(&true);
+        let touches_unknown = blob.iter().any(|&i| beside(plan, i, Cell::Unknown));
         let span = |f: &dyn Fn(usize) -> usize| {
             let (lo, hi) = blob
                 .iter()
@@ -140,11 +133,7 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize, 
         if !seen.is_empty() {
             for &i in &blob {
                 has_wall |= seen[i] == Evidence::Wall;
-                let (c, r) = ((i % w) as i64, (i / w) as i64);
-                let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)]
-                    .iter()
-                    .any(|(dc, dr)| plan.get(c + dc, r + dr) == Cell::Free);
-                if edge {
+                if beside(plan, i, Cell::Free) {
                     boundary += 1;
                     low += (seen[i] == Evidence::Low) as usize;
                 }
@@ -154,14 +143,24 @@ fn remove_clutter(plan: &mut FloorPlan, max_cells: usize, max_len_cells: usize, 
         // A pillar or a stub of wall is tall, but no room boundary: size decides clutter, as in
         // 2D; the wall evidence only keeps a blob from passing for furniture.
         let clear = !touches_unknown && (small || (furniture && !has_wall));
-        for (&i, &near) in blob.iter().zip(&near_unknown) {
+        for &i in &blob {
             // A low cell beside unknown space stays, as its blob would: the crop's outer ring
-            // must stay non-free for the segmentation.
-            if clear || (!seen.is_empty() && seen[i] == Evidence::Low && !near) {
+            // must stay non-free for the segmentation. (Freeing a cell makes it free, never
+            // unknown, so the test is the same before and after its neighbours go.)
+            let low_cell = !seen.is_empty() && seen[i] == Evidence::Low;
+            if clear || (low_cell && !beside(plan, i, Cell::Unknown)) {
                 plan.cells[i] = Cell::Free;
             }
         }
     }
+}
+
+/// Whether a 4-neighbour of cell `i` of `plan` is `what` (past the plan's edge: unknown).
+fn beside(plan: &FloorPlan, i: usize, what: Cell) -> bool {
+    let (c, r) = ((i % plan.width) as i64, (i / plan.width) as i64);
+    [(-1, 0), (1, 0), (0, -1), (0, 1)]
+        .iter()
+        .any(|(dc, dr)| plan.get(c + dc, r + dr) == what)
 }
 
 /// A wall ends at a cell when the wall cells around it are elongated (the smaller principal

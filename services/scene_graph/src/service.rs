@@ -301,14 +301,7 @@ impl Service {
             self.counters.frames_bad += 1;
             return Ok(());
         };
-        let k = Pinhole {
-            width: h.camera.width as usize,
-            height: h.camera.height as usize,
-            fx: h.camera.fx_px,
-            fy: h.camera.fy_px,
-            cx: h.camera.cx_px,
-            cy: h.camera.cy_px,
-        };
+        let k = Pinhole::from(&h.camera);
         let w = self
             .graph
             .observe_depth(s.payload(), &k, &pose, (h.min_range_m, h.max_range_m));

@@ -143,16 +143,6 @@ impl WallEvidence {
         );
         self.cells.get(&key).copied().unwrap_or(Evidence::Unknown)
     }
-
-    /// Columns judged wall and low.
-    pub fn counts(&self) -> (usize, usize) {
-        let walls = self
-            .cells
-            .values()
-            .filter(|&&e| e == Evidence::Wall)
-            .count();
-        (walls, self.cells.len() - walls)
-    }
 }
 
 /// The pinhole intrinsics of a depth image.
@@ -164,6 +154,19 @@ pub struct Pinhole {
     pub fy: f64,
     pub cx: f64,
     pub cy: f64,
+}
+
+impl From<&ipc_types::CameraIntrinsics> for Pinhole {
+    fn from(c: &ipc_types::CameraIntrinsics) -> Self {
+        Self {
+            width: c.width as usize,
+            height: c.height as usize,
+            fx: c.fx_px,
+            fy: c.fy_px,
+            cx: c.cx_px,
+            cy: c.cy_px,
+        }
+    }
 }
 
 impl From<&seeker_sim::render::camera::CameraModel> for Pinhole {
@@ -230,10 +233,6 @@ impl WallLayer {
             params,
             columns: ColumnMap::default(),
         }
-    }
-
-    pub fn params(&self) -> &WallParams {
-        &self.params
     }
 
     /// Columns holding points.
@@ -376,14 +375,14 @@ impl WallLayer {
     /// hold only its lower part: judged alone, half a wall would look low.
     fn merged_bins(&self) -> ColumnMap<u32> {
         let mut out = ColumnMap::with_capacity_and_hasher(self.columns.len(), Default::default());
-        for (&(x, y), c) in &self.columns {
+        for &(x, y) in self.columns.keys() {
             let mut b = 0;
             for dy in -1..=1 {
                 for dx in -1..=1 {
                     b |= self.columns.get(&(x + dx, y + dy)).map_or(0, |n| n.bins);
                 }
             }
-            out.insert((x, y), b | c.bins);
+            out.insert((x, y), b);
         }
         out
     }

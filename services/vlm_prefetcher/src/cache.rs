@@ -189,18 +189,23 @@ impl AnswerCache {
         if !self.enabled() {
             return;
         }
-        let e = Entry {
+        self.insert(Entry {
             key,
             text: raw.text.clone(),
             prompt_tokens: raw.prompt_tokens,
             completion_tokens: raw.completion_tokens,
             stored_ns: now_ns,
-        };
+        });
+        self.counters.stored += 1;
+    }
+
+    /// Adds `e`, replacing an entry of its key, and evicts the oldest beyond the capacity.
+    fn insert(&mut self, e: Entry) {
+        let key = e.key;
         if self.entries.insert(key, e).is_some() {
             self.order.retain(|&k| k != key);
         }
         self.order.push_back(key);
-        self.counters.stored += 1;
         while self.entries.len() > self.cfg.capacity {
             let Some(old) = self.order.pop_front() else {
                 break;
@@ -262,18 +267,14 @@ impl AnswerCache {
         }
         let ttl = self.ttl_ns();
         let mut n = 0;
-        for e in file.entries {
-            if e.stored_ns <= now_ns && now_ns - e.stored_ns <= ttl {
-                let raw = RawAnswer {
-                    text: e.text,
-                    prompt_tokens: e.prompt_tokens,
-                    completion_tokens: e.completion_tokens,
-                };
-                self.put(e.key, &raw, e.stored_ns);
-                n += 1;
+        if self.enabled() {
+            for e in file.entries {
+                if e.stored_ns <= now_ns && now_ns - e.stored_ns <= ttl {
+                    self.insert(e);
+                    n += 1;
+                }
             }
         }
-        self.counters.stored -= n as u64;
         self.counters.restored += n as u64;
         self.dirty = false;
         Ok(n)

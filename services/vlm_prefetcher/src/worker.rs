@@ -142,14 +142,11 @@ pub fn run_cached(
     let name = backend.name();
     let key = cache::key(q, &name, backend.reads_prompt());
     // A poisoned lock (a worker panicked holding it) leaves the cache out, not the query.
-    let lookup = |f: &mut dyn FnMut(&mut AnswerCache)| {
-        if let Ok(mut c) = cache.lock() {
-            f(&mut c);
-        }
-    };
     if !faulted {
-        let mut hit = None;
-        lookup(&mut |c| hit = c.get(key, clock.now_ns()));
+        let hit = cache
+            .lock()
+            .ok()
+            .and_then(|mut c| c.get(key, clock.now_ns()));
         if let Some(raw) = hit {
             let decision = parse(q.kind, &raw.text, &q.options);
             // Checked again against this query's options; a kept answer that no longer fits
@@ -169,8 +166,11 @@ pub fn run_cached(
         }
     }
     let done = run_one(backend, q, clock);
-    if !faulted && let (Ok(raw), Some(Ok(_))) = (&done.raw, &done.decision) {
-        lookup(&mut |c| c.put(key, raw, clock.now_ns()));
+    if !faulted
+        && let (Ok(raw), Some(Ok(_))) = (&done.raw, &done.decision)
+        && let Ok(mut c) = cache.lock()
+    {
+        c.put(key, raw, clock.now_ns());
     }
     done
 }
