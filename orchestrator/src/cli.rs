@@ -142,7 +142,8 @@ pub struct VlmArgs {
     /// Model name sent to the server.
     #[arg(long = "vlm-model", value_name = "NAME")]
     pub model: Option<String>,
-    /// Answer log (`vlm_answers.jsonl`) the replay backend answers from.
+    /// What the replay backend answers from: an answer log (`vlm_answers.jsonl`) or a
+    /// recording (`.mcap`) with a `vlm/log` channel.
     #[arg(long = "vlm-replay", value_name = "FILE")]
     pub replay: Option<PathBuf>,
 }

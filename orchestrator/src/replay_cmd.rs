@@ -23,8 +23,9 @@ pub struct ReplayArgs {
     /// Replay speed, a multiple of real time (0: as fast as the file reads).
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
-    /// Answer log the VLM replays (default: `vlm_answers.jsonl` beside the recording or in the
-    /// directory above it; without one the pipeline's own backend answers).
+    /// Answer log the VLM replays: a `vlm_answers.jsonl` or a recording with a `vlm/log`
+    /// channel (default: `vlm_answers.jsonl` beside the recording or in the directory above it,
+    /// else the recording's own `vlm/log`; without either the pipeline's own backend answers).
     #[arg(long = "vlm-replay", value_name = "FILE")]
     pub vlm_replay: Option<PathBuf>,
     /// Publish a recorded topic under another name: `--map sensor/depth=raw/depth`.
@@ -71,6 +72,9 @@ fn produced_by(role: &str) -> &'static [&'static str] {
         _ => &[],
     }
 }
+
+/// The recording channel of the VLM's answer records.
+const ANSWER_CHANNEL: &str = seeker_vlm_prefetcher::answer_log::MCAP_CHANNEL;
 
 /// The recorded answer log next to `file`, if there is one.
 fn answer_log_near(file: &Path) -> Option<PathBuf> {
@@ -233,10 +237,17 @@ pub fn run(args: ReplayArgs) -> i32 {
         p.exists().then_some(p)
     });
     let mut overrides = args.overrides.clone();
-    let log = args
-        .vlm_replay
-        .clone()
-        .or_else(|| answer_log_near(&args.file));
+    let log = args.vlm_replay.clone().or_else(|| {
+        answer_log_near(&args.file).or_else(|| {
+            // A recording made with `vlm/log` carries its own answers.
+            let own = info.as_ref().is_some_and(|i| {
+                i.channels
+                    .iter()
+                    .any(|c| c.topic == ANSWER_CHANNEL && c.messages > 0)
+            });
+            own.then(|| args.file.clone())
+        })
+    });
     match &log {
         Some(l) => {
             let vlm = crate::cli::VlmArgs {

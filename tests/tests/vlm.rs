@@ -437,3 +437,111 @@ fn a_repeated_query_is_served_from_the_cache_and_the_cache_survives_a_kill() {
     assert!(cache["restored"].as_u64() >= Some(1), "{summary:#}");
     assert!(cache["hits"].as_u64() >= Some(1), "{summary:#}");
 }
+
+/// A pipeline of vlm_prefetcher with `settings` and a recorder of its answers.
+fn start_recorded(t: &TestRun, settings: &str) -> harness::Seeker {
+    t.pipeline(
+        "max_duration_s = 60.0",
+        &format!(
+            "[services.vlm_prefetcher]\nrole = \"vlm_prefetcher\"\nsettings = {settings}\nrestart = {{ policy = \"never\" }}\n\
+             [services.recorder]\nrole = \"recorder\"\nafter = [\"vlm_prefetcher\"]\n\
+             settings = {{ name = \"vlm\", topics = [\"vlm/answer\", \"vlm/log\"], replay_topics = [] }}\n"
+        ),
+    );
+    let s = t.run(&[]);
+    assert!(
+        wait_until(Duration::from_secs(20), || t
+            .log()
+            .matches("service is up")
+            .count()
+            >= 2),
+        "{}",
+        t.log()
+    );
+    s
+}
+
+/// Two candidate queries that differ (two and three frontiers); their answers.
+fn ask_two(q: &mut Requester, first_id: u64) -> Vec<VlmAnswer> {
+    for _ in 0..10 {
+        q.publish_graph();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut three = frontiers();
+    three.push(VlmCandidate {
+        id: 2,
+        ref_id: 102,
+        x_m: 4.0,
+        ..three[0]
+    });
+    [frontiers(), three]
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let id = first_id + i as u64;
+            q.ask(id, vlm_kind::SELECT_CANDIDATE, c);
+            q.answer(id, Duration::from_secs(5)).expect("an answer")
+        })
+        .collect()
+}
+
+#[test]
+fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
+    use seeker_vlm_prefetcher::answer_log;
+    // The server names the last offered candidate: <id_1> of two, <id_2> of three.
+    let server = FakeVlm::start(|r| {
+        Reply::Content(if r.body.contains("<id_2>") { "<id_2>" } else { "<id_1>" }.into())
+    })
+    .unwrap();
+    let t = TestRun::new("itvlmr");
+    let mut run = start_recorded(
+        &t,
+        &format!(
+            "{{ backend = \"openai\", openai = {{ base_url = \"{}\", model = \"m\", api_key_env = \"\", timeout_ms = 2000, retries = 0 }} }}",
+            server.base_url()
+        ),
+    );
+    let mut q = Requester::new(&t);
+    let live = ask_two(&mut q, 1);
+    assert_eq!(
+        live.iter().map(|a| (a.status, a.choice)).collect::<Vec<_>>(),
+        [(answer_status::OK, 1), (answer_status::OK, 2)],
+        "{live:?}"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    run.signal(libc::SIGINT);
+    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
+    drop(q);
+    let mcap = t.dir.join("out/recordings/vlm.mcap");
+    let from_mcap = answer_log::read(&mcap).unwrap_or_else(|e| panic!("{e}\n{}", t.log()));
+    let from_file = answer_log::read(&t.dir.join("out/vlm_answers.jsonl")).unwrap();
+    assert_eq!(from_mcap.len(), 2, "{from_mcap:?}");
+    assert_eq!(from_mcap, from_file, "the recording holds the log, record for record");
+    t.assert_nothing_left();
+
+    // A fresh service replays from the recording alone: same answers, no server call.
+    let calls = server.received().len();
+    let replay = t.dir.join("replay.mcap");
+    std::fs::rename(&mcap, &replay).unwrap();
+    std::fs::remove_dir_all(t.dir.join("out")).unwrap();
+    let mut run = start(
+        &t,
+        &format!("{{ backend = \"replay\", replay = {{ log = \"{}\" }} }}", replay.display()),
+    );
+    let mut q = Requester::new(&t);
+    let replayed = ask_two(&mut q, 11);
+    assert_eq!(
+        replayed
+            .iter()
+            .map(|a| (a.status, a.choice, a.backend.as_str().to_owned()))
+            .collect::<Vec<_>>(),
+        [
+            (answer_status::OK, 1, "replay".to_owned()),
+            (answer_status::OK, 2, "replay".to_owned())
+        ],
+        "{replayed:?}"
+    );
+    assert_eq!(server.received().len(), calls);
+    run.signal(libc::SIGINT);
+    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
+}

@@ -42,6 +42,8 @@ pub enum TopicKind {
     VlmRequest,
     /// `VlmAnswer` → JSON.
     VlmAnswer,
+    /// `RawBytes` + `[u8]` (an answer-log record, JSON) → JSON: what the replay backend needs.
+    VlmLog,
     /// `Waypoint` → JSON.
     Waypoint,
     /// `MissionStatus` → JSON.
@@ -69,6 +71,7 @@ pub fn kind_of(topic: &str) -> Option<TopicKind> {
         "map/frontiers" => Frontiers,
         "vlm/request" => VlmRequest,
         "vlm/answer" => VlmAnswer,
+        "vlm/log" => VlmLog,
         "decision/waypoint" => Waypoint,
         "mission/status" => MissionStatus,
         "mission/task" => Task,
@@ -91,6 +94,11 @@ pub fn qos_of(topic: &str) -> Qos {
         topics::CLOCK => topics::clock(),
         topics::TRACE => topics::trace(),
         "raw/odom" | "sim/truth_pose" => Qos {
+            buffer: 16,
+            ..Qos::default()
+        },
+        // vlm_prefetcher's `log_qos`: answers can come in bursts (one worker per kind).
+        "vlm/log" => Qos {
             buffer: 16,
             ..Qos::default()
         },
@@ -162,6 +170,7 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
         }
         TopicKind::VlmRequest => ("json", json_schema("seeker.VlmRequest", VLM_REQUEST_SCHEMA)),
         TopicKind::VlmAnswer => ("json", json_schema("seeker.VlmAnswer", VLM_ANSWER_SCHEMA)),
+        TopicKind::VlmLog => ("json", json_schema("seeker.VlmAnswerRecord", VLM_LOG_SCHEMA)),
         TopicKind::Waypoint => ("json", json_schema("seeker.Waypoint", WAYPOINT_SCHEMA)),
         TopicKind::MissionStatus => (
             "json",
@@ -182,6 +191,8 @@ const HEARTBEAT_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/202
 const TRACE_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.SpanBatch","type":"object","properties":{"stamp_ns":{"type":"integer"},"seq":{"type":"integer"},"service":{"type":"string"},"pid":{"type":"integer"},"dropped":{"type":"integer"},"spans":{"type":"array","description":"[start_ns (wall, Unix epoch), dur_ns, entry index into the service's profile entries, flags (1 = failed)]","items":{"type":"array","items":{"type":"integer"},"minItems":4,"maxItems":4}}},"required":["stamp_ns","service","pid","spans"]}"##;
 
 const VLM_REQUEST_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.VlmRequest","type":"object","properties":{"stamp_ns":{"type":"integer"},"request_id":{"type":"integer"},"kind":{"type":"integer","description":"1 next-room, 2 early-stop, 3 verify-target, 4 select-candidate, 5 pixel-goal"},"flags":{"type":"integer"},"graph_revision":{"type":"integer"},"image_seq":{"type":"integer"},"target":{"type":"string"},"attribute":{"type":"string"},"relation":{"type":"string"},"relation_object":{"type":"string"},"instruction":{"type":"string"},"subject_id":{"type":"integer"},"current_room":{"type":"integer"},"robot":{"type":"array","items":{"type":"number"}},"elapsed_s":{"type":"number"},"deadline_ms":{"type":"integer"},"candidates":{"type":"array","items":{"type":"object","properties":{"id":{"type":"integer"},"kind":{"type":"integer"},"ref_id":{"type":"integer"},"x_m":{"type":"number"},"y_m":{"type":"number"},"geometry":{"type":"array","items":{"type":"number"}},"distance_m":{"type":"number"},"birth_frame_seq":{"type":"integer"}}}}},"required":["stamp_ns","request_id","kind","candidates"]}"##;
+
+const VLM_LOG_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.VlmAnswerRecord","description":"One backend answer as the replay backend reads it (a line of vlm_answers.jsonl)","type":"object","properties":{"kind":{"type":"string","enum":["next_room","early_stop","verify_target","select_candidate","pixel_goal"]},"fingerprint":{"type":"string","description":"request fingerprint, 16 hex digits"},"request_id":{"type":"integer"},"text":{"type":"string","description":"the model's raw answer"},"error":{"type":"string","description":"the failure, when there was no answer"},"prompt_tokens":{"type":"integer"},"completion_tokens":{"type":"integer"},"latency_ms":{"type":"number"}},"required":["kind","fingerprint","request_id"]}"##;
 
 const VLM_ANSWER_SCHEMA: &str = r##"{"$schema":"https://json-schema.org/draft/2020-12/schema","title":"seeker.VlmAnswer","type":"object","properties":{"stamp_ns":{"type":"integer"},"request_id":{"type":"integer"},"kind":{"type":"integer"},"status":{"type":"integer","description":"1 ok, 2 invalid, 3 timeout, 4 backend error, 5 stale, 6 unsupported, 7 busy"},"choice":{"type":"integer"},"pixel":{"type":"array","items":{"type":"integer"}},"prefetched":{"type":"boolean"},"latency_ms":{"type":"number"},"confidence":{"type":"number"},"prompt_tokens":{"type":"integer"},"completion_tokens":{"type":"integer"},"backend":{"type":"string"},"reason":{"type":"string"}},"required":["stamp_ns","request_id","kind","status","choice"]}"##;
 
@@ -221,6 +232,7 @@ mod tests {
             TRACE_SCHEMA,
             VLM_REQUEST_SCHEMA,
             VLM_ANSWER_SCHEMA,
+            VLM_LOG_SCHEMA,
             WAYPOINT_SCHEMA,
             MISSION_STATUS_SCHEMA,
             TASK_SCHEMA,

@@ -77,6 +77,7 @@ pub const DEFAULT_TOPICS: &[&str] = &[
     "graph/events",
     "vlm/request",
     "vlm/answer",
+    "vlm/log",
     "decision/waypoint",
     "decision/goal",
     "mission/status",

@@ -4,8 +4,8 @@
 
 use foxglove::messages as fg;
 use ipc_types::{
-    Frontier, FrontierList, LogRecord, MissionStatus, SceneElement, SceneEvent, SceneGraph, Task,
-    VlmAnswer, VlmCandidate, VlmRequest, Waypoint, edge_kind, log_level, scene_flag, scene_kind,
+    Frontier, FrontierList, LogRecord, MissionStatus, RawBytes, SceneElement, SceneEvent, SceneGraph,
+    Task, VlmAnswer, VlmCandidate, VlmRequest, Waypoint, edge_kind, log_level, scene_flag, scene_kind,
 };
 use serde::Serialize;
 use serde_json::json;
@@ -324,6 +324,23 @@ pub fn vlm_answer(a: &VlmAnswer) -> Result<Vec<u8>, EncodeError> {
     }))?)
 }
 
+/// An answer-log record (already JSON) as it came, once it is checked to be a JSON object: the
+/// channel never carries bytes a JSON viewer or the replay reader would choke on.
+pub fn vlm_log(h: &RawBytes, payload: &[u8]) -> Result<Vec<u8>, EncodeError> {
+    if payload.len() as u64 != h.len {
+        return Err(EncodeError::Length {
+            got: payload.len(),
+            expected: h.len as usize,
+        });
+    }
+    match serde_json::from_slice::<serde_json::Value>(payload)? {
+        serde_json::Value::Object(_) => Ok(payload.to_vec()),
+        _ => Err(EncodeError::Json(serde::de::Error::custom(
+            "an answer record must be a JSON object",
+        ))),
+    }
+}
+
 /// A waypoint decision as JSON.
 pub fn waypoint(w: &Waypoint) -> Result<Vec<u8>, EncodeError> {
     Ok(serde_json::to_vec(&json!({
@@ -504,5 +521,22 @@ mod tests {
         ] {
             serde_json::from_slice::<serde_json::Value>(&bytes).unwrap();
         }
+    }
+
+    #[test]
+    fn answer_records_pass_as_they_are_and_anything_but_a_json_object_is_refused() {
+        let rec = br#"{"kind":"next_room","fingerprint":"00000000000000ab","request_id":4,"text":"{}"}"#;
+        let h = |len: usize| RawBytes {
+            len: len as u64,
+            ..RawBytes::default()
+        };
+        assert_eq!(vlm_log(&h(rec.len()), rec).unwrap(), rec.to_vec());
+        for bad in [&b"[1, 2]"[..], b"\"text\"", b"{\"kind\": ", b"\xff\xfe", b""] {
+            assert!(vlm_log(&h(bad.len()), bad).is_err(), "{bad:?}");
+        }
+        assert!(matches!(
+            vlm_log(&h(rec.len() + 1), rec),
+            Err(EncodeError::Length { .. })
+        ));
     }
 }

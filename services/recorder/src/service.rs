@@ -7,7 +7,8 @@ use std::sync::atomic::Ordering;
 
 use ipc_types::{
     ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, InstanceMask, LaserScan,
-    LogRecord, Message, MissionStatus, Odometry, PoseStamped, ProfileReport, RgbImage, SceneEvent,
+    LogRecord, Message, MissionStatus, Odometry, PoseStamped, ProfileReport, RawBytes, RgbImage,
+    SceneEvent,
     SceneGraph, SliceMessage, SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
 };
 use seeker_runtime::{
@@ -229,6 +230,7 @@ fn subscribe(
         K::Frontiers => record_slices(e, rt, t, slices::<FrontierList>(c, encode_nav::frontiers)),
         K::VlmRequest => record_slices(e, rt, t, slices::<VlmRequest>(c, encode_nav::vlm_request)),
         K::VlmAnswer => record_messages(e, rt, t, fixed::<VlmAnswer>(c, encode_nav::vlm_answer)),
+        K::VlmLog => record_slices(e, rt, t, slices::<RawBytes>(c, encode_nav::vlm_log)),
         K::Waypoint => record_messages(e, rt, t, fixed::<Waypoint>(c, encode_nav::waypoint)),
         K::MissionStatus => {
             let mut v = fixed::<MissionStatus>(c, encode_nav::mission_status);

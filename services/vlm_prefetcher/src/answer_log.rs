@@ -106,21 +106,35 @@ impl AnswerLog {
 
     /// Writes one record as a line and flushes it (a crash loses no answer).
     pub fn append(&mut self, r: &Record) -> std::io::Result<()> {
-        let line = serde_json::to_string(r).map_err(std::io::Error::other)?;
-        self.file.write_all(line.as_bytes())?;
+        let line = serde_json::to_vec(r).map_err(std::io::Error::other)?;
+        self.append_line(&line)
+    }
+
+    /// Writes one serialised record (JSON without a newline) as a line and flushes it.
+    pub fn append_line(&mut self, line: &[u8]) -> std::io::Result<()> {
+        self.file.write_all(line)?;
         self.file.write_all(b"\n")?;
         self.file.flush()
     }
 }
 
-/// Reads every record of a log; a malformed line is an error naming it (a truncated last line,
-/// from a crash, is skipped).
+/// The recording channel the service publishes every record on (`vlm/log`), one JSON record
+/// per message.
+pub const MCAP_CHANNEL: &str = "vlm/log";
+
+/// Reads every record of a log: a `vlm_answers.jsonl`, or a recording (`.mcap`) with a
+/// [`MCAP_CHANNEL`] channel. A malformed line or message is an error naming it; a truncated last
+/// line (a crash) is skipped, and a damaged recording gives the records before the damage.
 pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
     let p = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| LogError::Io {
         path: p.clone(),
         source,
     })?;
+    if bytes.starts_with(MCAP_MAGIC) {
+        drop(bytes);
+        return read_mcap(path);
+    }
     // Split bytes, not text: a crash can cut the last line inside a multi-byte character, and
     // that line is skipped like any other truncated one instead of failing the whole read.
     let mut lines: Vec<&[u8]> = bytes.split(|&b| b == b'\n').collect();
@@ -167,9 +181,100 @@ pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
     Ok(out)
 }
 
+const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
+fn read_mcap(path: &Path) -> Result<Vec<Record>, LogError> {
+    let p = path.display().to_string();
+    let mut out = Vec::new();
+    let mut bad: Option<LogError> = None;
+    let mut n = 0usize;
+    let result = seeker_recorder::read::for_each_message(path, &[MCAP_CHANNEL], |_, _, data| {
+        n += 1;
+        if bad.is_some() {
+            return;
+        }
+        match serde_json::from_slice::<Record>(data) {
+            Ok(r) if Kind::from_name(&r.kind).is_some() => out.push(r),
+            Ok(r) => {
+                bad = Some(LogError::Line {
+                    path: p.clone(),
+                    line: n,
+                    message: format!("{MCAP_CHANNEL} message {n}: unknown kind {:?}", r.kind),
+                })
+            }
+            Err(e) => {
+                bad = Some(LogError::Line {
+                    path: p.clone(),
+                    line: n,
+                    message: format!("{MCAP_CHANNEL} message {n}: {e}"),
+                })
+            }
+        }
+    });
+    if let Some(e) = bad {
+        return Err(e);
+    }
+    match result {
+        Ok(_) => {}
+        // A recording cut by a crash replays up to the damage, as its sensor streams do.
+        Err(e @ seeker_recorder::read::ReadError::Malformed { .. }) => {
+            tracing::warn!(error = %e, records = out.len(), "recording damaged; replaying the answers before the damage");
+        }
+        Err(e) => {
+            return Err(LogError::Io {
+                path: p,
+                source: std::io::Error::other(e.to_string()),
+            });
+        }
+    }
+    if out.is_empty() && n == 0 {
+        tracing::warn!(path = %p, "recording holds no {MCAP_CHANNEL} messages; nothing to replay");
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_recording_s_answer_channel_reads_like_the_log_file_and_damage_is_handled() {
+        use seeker_recorder::channels::{TopicKind, channel_spec};
+        use seeker_recorder::read::write_to_vec;
+        use seeker_recorder::writer::{Record as McapRecord, WriterOptions};
+        let recs = [
+            Record::of(Kind::NextRoom, 0xab, 1, &Ok(RawAnswer { text: "{\"final_answer\": 1}".into(), prompt_tokens: 9, completion_tokens: 3 }), 40.0),
+            Record::of(Kind::SelectCandidate, 0xcd, 2, &Err(BackendError::Timeout(500)), 500.0),
+        ];
+        let channels = [
+            channel_spec("vlm/answer", TopicKind::VlmAnswer),
+            channel_spec(MCAP_CHANNEL, TopicKind::VlmLog),
+        ];
+        let msg = |channel, t, data: Vec<u8>| McapRecord {
+            channel,
+            log_time_ns: t,
+            publish_time_ns: t,
+            data,
+        };
+        let mut msgs = vec![msg(0, 1, b"{}".to_vec())];
+        msgs.extend(recs.iter().enumerate().map(|(i, r)| msg(1, 2 + i as u64, serde_json::to_vec(r).unwrap())));
+        let bytes = write_to_vec(&channels, &msgs, &WriterOptions::default()).unwrap();
+        let dir = std::env::temp_dir().join(format!("vlm-log-mcap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("run.mcap");
+        std::fs::write(&path, &bytes).unwrap();
+        assert_eq!(read(&path).unwrap(), recs.to_vec());
+        // A record the service could not have written is refused, naming the message.
+        msgs.push(msg(1, 9, b"{\"kind\": \"dance\", \"fingerprint\": \"0\", \"request_id\": 1}".to_vec()));
+        std::fs::write(&path, write_to_vec(&channels, &msgs, &WriterOptions::default()).unwrap()).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains("vlm/log message 3") && e.contains("dance"), "{e}");
+        // A recording cut short gives what it holds before the cut, never a panic.
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let cut = read(&path).unwrap();
+        assert!(cut.len() <= recs.len());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn records_round_trip_and_a_truncated_last_line_is_skipped() {

@@ -17,6 +17,7 @@
 //!   §A.9–A.10, §C.6, §D.2.2).
 //! - [`parse`]: strict parsers and validators of model answers, per kind.
 //! - [`text_match`]: open-vocabulary matching of target names to the statistics' categories.
+//! - `minilm` (feature `minilm`): all-MiniLM-L6-v2 sentence embeddings for that matching.
 //! - [`backend`]: the [`backend::Backend`] trait and the `prior`, `openai` and `replay` backends.
 //! - [`latency`]: latency models of the embedded backend (none, IntentNav, SysNav).
 //! - [`scheduler`]: one query per kind in flight, prefetch hold / commit / discard, deadlines,
@@ -34,6 +35,8 @@ pub mod cache;
 pub mod fake_server;
 pub mod images;
 pub mod latency;
+#[cfg(feature = "minilm")]
+pub mod minilm;
 pub mod parse;
 pub mod prompt;
 pub mod query;

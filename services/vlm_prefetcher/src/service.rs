@@ -11,11 +11,14 @@ use std::sync::atomic::{AtomicBool, AtomicU64};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use ipc_types::{Name, RgbImage, SceneGraph, Task, Text, VlmAnswer, VlmRequest, answer_status};
+use ipc_types::{
+    Name, RawBytes, RgbImage, SceneGraph, Task, Text, VlmAnswer, VlmRequest, answer_status,
+};
 use seeker_runtime::ports::PortError;
 use seeker_runtime::{
     CallbackResult, ConfigError, Ctx, Executor, Publisher, Qos, Runtime, RuntimeError,
-    RuntimeOptions, ServiceArgs, ServiceResult, SliceSample, StopReason, WaitMode, load_config,
+    RuntimeOptions, ServiceArgs, ServiceResult, SlicePublisher, SliceSample, StopReason, WaitMode,
+    load_config,
 };
 use serde::Deserialize;
 use serde_json::json;
@@ -40,6 +43,9 @@ use crate::worker::{Done, Workers};
 pub const VLM_REQUEST: &str = "vlm/request";
 /// Answers out.
 pub const VLM_ANSWER: &str = "vlm/answer";
+/// Every backend answer as an answer-log record (JSON bytes), so a recording carries what the
+/// replay backend needs and `seeker replay` reproduces a run from the `.mcap` alone.
+pub const VLM_LOG: &str = "vlm/log";
 /// The scene graph in.
 pub const GRAPH_SCENE: &str = "graph/scene";
 /// The BEV crop image in.
@@ -159,6 +165,7 @@ impl Config {
             ("prior.verify_min_context", p.verify_min_context),
             ("prior.verify_strong_confidence", p.verify_strong_confidence),
             ("prior.inner_frontier_share", p.inner_frontier_share),
+            ("prior.minilm_min_similarity", p.minilm_min_similarity),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(bad(k, "must lie in [0, 1]"));
@@ -166,11 +173,16 @@ impl Config {
         }
         if self.backend == BackendKind::Openai {
             let o = &self.openai;
-            if !o.base_url.starts_with("http://") {
-                return Err(bad(
-                    "openai.base_url",
-                    "must be an http:// URL (this build has no TLS)",
-                ));
+            if !(o.base_url.starts_with("http://") || o.base_url.starts_with("https://")) {
+                return Err(bad("openai.base_url", "must be an http:// or https:// URL"));
+            }
+            if let Err(e) = crate::backend::openai::check_tls(o) {
+                let key = if e.starts_with("openai.ca_file") {
+                    "openai.ca_file"
+                } else {
+                    "openai.base_url"
+                };
+                return Err(bad(key, &e));
             }
             if o.model.is_empty() {
                 return Err(bad("openai.model", "must name a model"));
@@ -206,6 +218,9 @@ pub enum ServiceError {
     /// The replay log could not be read.
     #[error(transparent)]
     Replay(#[from] crate::answer_log::LogError),
+    /// The text matcher the prior backend is configured with could not be built.
+    #[error("prior backend: {0}")]
+    TextMatch(String),
     /// The worker threads could not start.
     #[error("cannot start worker threads: {0}")]
     Workers(std::io::Error),
@@ -230,7 +245,12 @@ pub fn make_backends(
     clock: RunClock,
     stop: Arc<AtomicBool>,
 ) -> Result<impl FnMut(Kind) -> Box<dyn Backend>, ServiceError> {
-    let reasoner = (cfg.backend == BackendKind::Prior).then(|| Arc::new(Reasoner::builtin()));
+    let reasoner = match cfg.backend {
+        BackendKind::Prior => Some(Arc::new(
+            Reasoner::from_config(&cfg.prior).map_err(ServiceError::TextMatch)?,
+        )),
+        _ => None,
+    };
     let log = match cfg.backend {
         BackendKind::Replay => Some(crate::backend::replay::load(&cfg.replay)?),
         _ => None,
@@ -270,9 +290,18 @@ struct Service {
     frames: FrameRing,
     answers: Publisher<VlmAnswer>,
     log: Option<AnswerLog>,
+    log_out: SlicePublisher<RawBytes>,
     cache: Arc<Mutex<AnswerCache>>,
     inputs: InputCounters,
     warned: [u32; 8],
+}
+
+/// QoS of `vlm/log`: answers are rare, a record is a few KB (the slice grows for longer ones).
+pub fn log_qos() -> Qos {
+    Qos {
+        buffer: 16,
+        ..Qos::sized(16 << 10)
+    }
 }
 
 /// Status of a backend failure.
@@ -338,6 +367,37 @@ impl Service {
         let r = Request::from_wire(h, candidates);
         let actions = self.sched.on_request(&r, now, self.scene.revision);
         self.apply(ctx, actions, now)
+    }
+
+    /// Appends `r` to the answer log file (when there is one) and publishes it on `vlm/log`.
+    /// Neither failure stops the answer: it is counted and warned about once.
+    fn log_answer(&mut self, ctx: &mut Ctx, r: &Record) {
+        let line = match serde_json::to_vec(r) {
+            Ok(l) => l,
+            Err(e) => {
+                warn!(error = %e, "answer record not serialisable; not logged");
+                return;
+            }
+        };
+        if let Some(log) = &mut self.log
+            && let Err(e) = log.append_line(&line)
+        {
+            self.inputs.answer_log_errors += 1;
+            if self.inputs.answer_log_errors == 1 {
+                warn!(error = %e, "answer log not written; answers are still published");
+            }
+        }
+        let msg = RawBytes {
+            header: ctx.header("vlm"),
+            len: line.len() as u64,
+            ..RawBytes::default()
+        };
+        if let Err(e) = self.log_out.send_slice(msg, &line) {
+            self.inputs.answer_log_errors += 1;
+            if self.inputs.answer_log_errors == 1 {
+                warn!(error = %e, "answer record not published; answers are still published");
+            }
+        }
     }
 
     fn apply(&mut self, ctx: &mut Ctx, actions: Vec<Action>, now: u64) -> CallbackResult {
@@ -452,20 +512,7 @@ impl Service {
             if !d.cached {
                 self.acc.record_call(d.kind, d.run_ms, p, c);
             }
-            if let Some(log) = &mut self.log
-                && let Err(e) = log.append(&Record::of(
-                    d.kind,
-                    d.fingerprint,
-                    d.request_id,
-                    &d.raw,
-                    d.run_ms,
-                ))
-            {
-                self.inputs.answer_log_errors += 1;
-                if self.inputs.answer_log_errors == 1 {
-                    warn!(error = %e, "answer log not written; answers are still published");
-                }
-            }
+            self.log_answer(ctx, &Record::of(d.kind, d.fingerprint, d.request_id, &d.raw, d.run_ms));
             let actions = self
                 .sched
                 .on_result(d.kind, answer_of(&d), now, self.scene.revision);
@@ -625,6 +672,7 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
         frames: FrameRing::new(cfg.frame_ring),
         answers: rt.publisher(VLM_ANSWER, answer_qos())?,
         log,
+        log_out: rt.slice_publisher(VLM_LOG, log_qos())?,
         cache,
         inputs: InputCounters {
             cache_file_errors,
@@ -744,8 +792,17 @@ mod tests {
                 "prior.verify_min_context",
             ),
             (
+                "backend = \"openai\"\n[openai]\nbase_url = \"ftp://x\"",
+                "openai.base_url",
+            ),
+            #[cfg(not(feature = "tls"))]
+            (
                 "backend = \"openai\"\n[openai]\nbase_url = \"https://x\"",
                 "openai.base_url",
+            ),
+            (
+                "backend = \"openai\"\n[openai]\nca_file = \"/nonexistent/ca.pem\"",
+                "openai.ca_file",
             ),
         ] {
             match parse(text) {

@@ -391,12 +391,94 @@ pub fn run(opts: &Options) -> BenchReport {
         "{} simulated decisions; model in `seeker_bench::vlm` docs",
         opts.decisions
     ));
+    let mut ratios = ratios;
+    ratios.extend(text_matching(n, &reasoner, &mut results, &mut notes));
     BenchReport {
         bench: "vlm".into(),
         results,
         ratios,
         notes,
     }
+}
+
+/// Open-vocabulary names no table category spells: trigram matching against, with the `minilm`
+/// feature and a model in `SEEKER_MINILM_DIR`, MiniLM embeddings (one text, and a whole match
+/// with the name not yet memoised) side by side.
+fn text_matching(
+    n: usize,
+    reasoner: &Reasoner,
+    results: &mut Vec<BenchResult>,
+    notes: &mut Vec<String>,
+) -> Vec<Ratio> {
+    #[cfg_attr(not(feature = "minilm"), allow(unused_mut))]
+    let mut ratios = Vec::new();
+    let trigram = reasoner.matcher();
+    let names = |i: usize| format!("espresso machine number {i}");
+    let mut samples = Vec::with_capacity(n);
+    for i in 0..n {
+        let name = names(i);
+        let t = Instant::now();
+        std::hint::black_box(trigram.find(&name));
+        samples.push(t.elapsed().as_nanos() as u64);
+    }
+    let trigram_p50 = BenchResult::from_ns("open-vocabulary match, trigram", "ms", &samples);
+    #[cfg(feature = "minilm")]
+    {
+        use seeker_vlm_prefetcher::minilm::{MiniLm, model_dir};
+        let loaded = model_dir("")
+            .map_err(|e| e.to_string())
+            .and_then(|d| MiniLm::load(&d).map_err(|e| e.to_string()));
+        match loaded {
+            Ok(model) => {
+                let model = Arc::new(model);
+                let mut one = Vec::with_capacity(n);
+                for i in 0..n {
+                    let name = names(i);
+                    let t = Instant::now();
+                    std::hint::black_box(model.embed_batch(&[&name]).ok());
+                    one.push(t.elapsed().as_nanos() as u64);
+                }
+                let t = Instant::now();
+                let cats: Vec<String> = seeker_sim::world::stats::Stats::builtin()
+                    .categories
+                    .iter()
+                    .map(|c| c.category.clone())
+                    .collect();
+                let m = seeker_vlm_prefetcher::text_match::Matcher::new(&cats)
+                    .with_embedder(model, 0.55)
+                    .expect("the model embeds the table");
+                notes.push(format!(
+                    "MiniLM: {} table categories embedded at start in {:.0} ms",
+                    cats.len(),
+                    t.elapsed().as_secs_f64() * 1e3
+                ));
+                let mut whole = Vec::with_capacity(n);
+                for i in 0..n {
+                    let name = names(n + i);
+                    let t = Instant::now();
+                    std::hint::black_box(m.find(&name));
+                    whole.push(t.elapsed().as_nanos() as u64);
+                }
+                let one = BenchResult::from_ns("MiniLM embedding, one text", "ms", &one);
+                let whole = BenchResult::from_ns("open-vocabulary match, MiniLM", "ms", &whole);
+                ratios.push(Ratio {
+                    name: "MiniLM one text p50 ms (thesis-era figure ≈ 8)".into(),
+                    value: one.p50,
+                });
+                ratios.push(Ratio {
+                    name: "open-vocabulary match MiniLM / trigram, p50".into(),
+                    value: whole.p50 / trigram_p50.p50.max(1e-9),
+                });
+                results.push(one);
+                results.push(whole);
+            }
+            Err(e) => notes.push(format!("MiniLM not measured: {e}")),
+        }
+    }
+    #[cfg(not(feature = "minilm"))]
+    notes.push("MiniLM not measured: built without the `minilm` feature".into());
+    results.push(trigram_p50);
+    ratios
 }
 
 /// The decision loop of the module docs, discarding `p_discard` of the prefetches; returns the robot's wait per decision (ns), with and

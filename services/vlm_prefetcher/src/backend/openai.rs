@@ -1,5 +1,6 @@
 //! The OpenAI-compatible backend: `POST <base_url>/chat/completions` to any server speaking that
-//! API (vLLM, llama.cpp, SGLang, Ollama, a hosted service behind a plain-HTTP gateway).
+//! API (vLLM, llama.cpp, SGLang, Ollama, hosted services). `https://` URLs need the `tls`
+//! feature (rustls with the ring provider; Mozilla's roots, or only those of `ca_file`).
 //!
 //! The API key is read once from the environment variable the config names; it only ever goes
 //! into the `Authorization` header, never into logs, answers, the answer log or the summary.
@@ -40,6 +41,9 @@ pub struct OpenAiConfig {
     pub images: bool,
     /// Largest response body read, bytes.
     pub max_body_bytes: u64,
+    /// PEM file of the root certificates to trust instead of Mozilla's (a private CA of an
+    /// on-premises server); empty: Mozilla's roots. `tls` feature only.
+    pub ca_file: String,
 }
 
 impl Default for OpenAiConfig {
@@ -56,6 +60,7 @@ impl Default for OpenAiConfig {
             structured_output: true,
             images: true,
             max_body_bytes: 4 << 20,
+            ca_file: String::new(),
         }
     }
 }
@@ -77,6 +82,69 @@ pub struct OpenAiBackend {
     url: String,
     key: Secret,
     agent: ureq::Agent,
+    /// Why the TLS settings could not be built (every call then fails with it).
+    tls_error: Option<String>,
+}
+
+/// Checks that `cfg`'s URL scheme and CA file can be served by this build (at start, so a bad
+/// setting stops the service instead of failing every call).
+pub fn check_tls(cfg: &OpenAiConfig) -> Result<(), String> {
+    tls::config(cfg).map(|_| ())
+}
+
+#[cfg(feature = "tls")]
+mod tls {
+    use std::sync::Arc;
+
+    use ureq::tls::{Certificate, RootCerts, TlsConfig, TlsProvider, parse_pem};
+
+    use super::OpenAiConfig;
+
+    /// The agent's TLS settings: rustls over ring, the roots of `ca_file` or Mozilla's.
+    pub fn config(cfg: &OpenAiConfig) -> Result<TlsConfig, String> {
+        let roots = if cfg.ca_file.is_empty() {
+            RootCerts::WebPki
+        } else {
+            let pem = std::fs::read(&cfg.ca_file)
+                .map_err(|e| format!("openai.ca_file {}: {e}", cfg.ca_file))?;
+            let certs: Vec<Certificate<'static>> = parse_pem(&pem)
+                .filter_map(|item| match item {
+                    Ok(ureq::tls::PemItem::Certificate(c)) => Some(Ok(c)),
+                    Ok(_) => None,
+                    Err(e) => Some(Err(e)),
+                })
+                .collect::<Result<_, _>>()
+                .map_err(|e| format!("openai.ca_file {}: {e}", cfg.ca_file))?;
+            if certs.is_empty() {
+                return Err(format!("openai.ca_file {}: no certificate in it", cfg.ca_file));
+            }
+            RootCerts::new_with_certs(&certs)
+        };
+        Ok(TlsConfig::builder()
+            .provider(TlsProvider::Rustls)
+            .unversioned_rustls_crypto_provider(Arc::new(rustls::crypto::ring::default_provider()))
+            .root_certs(roots)
+            .build())
+    }
+}
+
+#[cfg(not(feature = "tls"))]
+mod tls {
+    use super::OpenAiConfig;
+
+    /// Plain HTTP only: an `https://` URL or a CA file is refused, naming the feature.
+    pub fn config(cfg: &OpenAiConfig) -> Result<(), String> {
+        if !cfg.base_url.starts_with("http://") {
+            return Err(format!(
+                "openai.base_url {:?}: this build speaks plain http:// only (build with --features tls for https://)",
+                cfg.base_url
+            ));
+        }
+        if !cfg.ca_file.is_empty() {
+            return Err("openai.ca_file needs a build with --features tls".into());
+        }
+        Ok(())
+    }
 }
 
 impl OpenAiBackend {
@@ -86,16 +154,22 @@ impl OpenAiBackend {
             .then(|| std::env::var(&cfg.api_key_env).ok())
             .flatten()
             .filter(|k| !k.is_empty());
-        let agent: ureq::Agent = ureq::Agent::config_builder()
+        let builder = ureq::Agent::config_builder()
             .timeout_global(Some(Duration::from_millis(cfg.timeout_ms.max(1))))
             .http_status_as_error(false)
-            .max_redirects(0)
-            .build()
-            .into();
+            .max_redirects(0);
+        let (builder, tls_error) = match tls::config(&cfg) {
+            #[cfg(feature = "tls")]
+            Ok(t) => (builder.tls_config(t), None),
+            #[cfg(not(feature = "tls"))]
+            Ok(()) => (builder, None),
+            Err(e) => (builder, Some(e)),
+        };
         Self {
             url: format!("{}/chat/completions", cfg.base_url.trim_end_matches('/')),
             key: Secret(key),
-            agent,
+            agent: builder.build().into(),
+            tls_error,
             cfg,
         }
     }
@@ -130,6 +204,9 @@ impl OpenAiBackend {
     }
 
     fn call_once(&self, body: &str) -> Result<RawAnswer, BackendError> {
+        if let Some(e) = &self.tls_error {
+            return Err(BackendError::Connect(e.clone()));
+        }
         let mut req = self
             .agent
             .post(&self.url)

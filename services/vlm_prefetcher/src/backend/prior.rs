@@ -58,6 +58,21 @@ pub struct PriorConfig {
     pub verify_strong_confidence: f32,
     /// Share of a room's score still to gain when only inner frontiers are left (early stop).
     pub inner_frontier_share: f32,
+    /// Open-vocabulary matching after exact names and synonyms: character trigrams, or
+    /// all-MiniLM-L6-v2 embeddings first (builds with the `minilm` feature).
+    pub text_match: TextMatch,
+    /// The MiniLM model directory; empty: `SEEKER_MINILM_DIR`.
+    pub minilm_dir: String,
+    /// Least embedding cosine of a match.
+    pub minilm_min_similarity: f32,
+}
+
+/// How names outside the table are matched to its categories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TextMatch {
+    Trigram,
+    Minilm,
 }
 
 impl Default for PriorConfig {
@@ -72,6 +87,9 @@ impl Default for PriorConfig {
             verify_strong_observations: 2,
             verify_strong_confidence: 0.6,
             inner_frontier_share: 0.35,
+            text_match: TextMatch::Trigram,
+            minilm_dir: String::new(),
+            minilm_min_similarity: 0.55,
         }
     }
 }
@@ -117,6 +135,41 @@ impl Reasoner {
     /// The reasoner over the committed table.
     pub fn builtin() -> Self {
         Self::new(Stats::builtin())
+    }
+
+    /// The reasoner over the committed table with the text matching `cfg` asks for (the MiniLM
+    /// model is loaded and the table's categories embedded now, once per process).
+    pub fn from_config(cfg: &PriorConfig) -> Result<Self, String> {
+        let reasoner = Self::builtin();
+        match cfg.text_match {
+            TextMatch::Trigram => Ok(reasoner),
+            TextMatch::Minilm => reasoner.with_minilm(cfg),
+        }
+    }
+
+    #[cfg(feature = "minilm")]
+    fn with_minilm(mut self, cfg: &PriorConfig) -> Result<Self, String> {
+        use crate::minilm::{MiniLm, model_dir};
+        let dir = model_dir(&cfg.minilm_dir).map_err(|e| e.to_string())?;
+        let t0 = std::time::Instant::now();
+        let model = MiniLm::load(&dir).map_err(|e| e.to_string())?;
+        self.matcher = self
+            .matcher
+            .with_embedder(Arc::new(model), cfg.minilm_min_similarity)?;
+        tracing::info!(
+            dir = %dir.display(),
+            categories = self.stats.categories.len(),
+            ms = t0.elapsed().as_secs_f64() * 1e3,
+            "MiniLM loaded, table categories embedded"
+        );
+        Ok(self)
+    }
+
+    #[cfg(not(feature = "minilm"))]
+    fn with_minilm(self, _: &PriorConfig) -> Result<Self, String> {
+        Err("prior.text_match = \"minilm\" needs a build with the `minilm` feature \
+             (cargo build --release --features minilm)"
+            .into())
     }
 
     /// The open-vocabulary matcher over the table's categories.
