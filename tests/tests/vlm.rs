@@ -490,7 +490,14 @@ fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
     use seeker_vlm_prefetcher::answer_log;
     // The server names the last offered candidate: <id_1> of two, <id_2> of three.
     let server = FakeVlm::start(|r| {
-        Reply::Content(if r.body.contains("<id_2>") { "<id_2>" } else { "<id_1>" }.into())
+        Reply::Content(
+            if r.body.contains("<id_2>") {
+                "<id_2>"
+            } else {
+                "<id_1>"
+            }
+            .into(),
+        )
     })
     .unwrap();
     let t = TestRun::new("itvlmr");
@@ -504,19 +511,28 @@ fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
     let mut q = Requester::new(&t);
     let live = ask_two(&mut q, 1);
     assert_eq!(
-        live.iter().map(|a| (a.status, a.choice)).collect::<Vec<_>>(),
+        live.iter()
+            .map(|a| (a.status, a.choice))
+            .collect::<Vec<_>>(),
         [(answer_status::OK, 1), (answer_status::OK, 2)],
         "{live:?}"
     );
     std::thread::sleep(Duration::from_millis(300));
     run.signal(libc::SIGINT);
-    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
+    assert!(
+        run.wait_timeout(Duration::from_secs(20)).is_some(),
+        "{}",
+        t.log()
+    );
     drop(q);
     let mcap = t.dir.join("out/recordings/vlm.mcap");
     let from_mcap = answer_log::read(&mcap).unwrap_or_else(|e| panic!("{e}\n{}", t.log()));
     let from_file = answer_log::read(&t.dir.join("out/vlm_answers.jsonl")).unwrap();
     assert_eq!(from_mcap.len(), 2, "{from_mcap:?}");
-    assert_eq!(from_mcap, from_file, "the recording holds the log, record for record");
+    assert_eq!(
+        from_mcap, from_file,
+        "the recording holds the log, record for record"
+    );
     t.assert_nothing_left();
 
     // A fresh service replays from the recording alone: same answers, no server call.
@@ -526,7 +542,10 @@ fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
     std::fs::remove_dir_all(t.dir.join("out")).unwrap();
     let mut run = start(
         &t,
-        &format!("{{ backend = \"replay\", replay = {{ log = \"{}\" }} }}", replay.display()),
+        &format!(
+            "{{ backend = \"replay\", replay = {{ log = \"{}\" }} }}",
+            replay.display()
+        ),
     );
     let mut q = Requester::new(&t);
     let replayed = ask_two(&mut q, 11);
@@ -543,5 +562,9 @@ fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
     );
     assert_eq!(server.received().len(), calls);
     run.signal(libc::SIGINT);
-    assert!(run.wait_timeout(Duration::from_secs(20)).is_some(), "{}", t.log());
+    assert!(
+        run.wait_timeout(Duration::from_secs(20)).is_some(),
+        "{}",
+        t.log()
+    );
 }

@@ -170,7 +170,10 @@ pub fn channel_spec(topic: &str, kind: TopicKind) -> ChannelSpec {
         }
         TopicKind::VlmRequest => ("json", json_schema("seeker.VlmRequest", VLM_REQUEST_SCHEMA)),
         TopicKind::VlmAnswer => ("json", json_schema("seeker.VlmAnswer", VLM_ANSWER_SCHEMA)),
-        TopicKind::VlmLog => ("json", json_schema("seeker.VlmAnswerRecord", VLM_LOG_SCHEMA)),
+        TopicKind::VlmLog => (
+            "json",
+            json_schema("seeker.VlmAnswerRecord", VLM_LOG_SCHEMA),
+        ),
         TopicKind::Waypoint => ("json", json_schema("seeker.Waypoint", WAYPOINT_SCHEMA)),
         TopicKind::MissionStatus => (
             "json",

@@ -4,8 +4,9 @@
 
 use foxglove::messages as fg;
 use ipc_types::{
-    Frontier, FrontierList, LogRecord, MissionStatus, RawBytes, SceneElement, SceneEvent, SceneGraph,
-    Task, VlmAnswer, VlmCandidate, VlmRequest, Waypoint, edge_kind, log_level, scene_flag, scene_kind,
+    Frontier, FrontierList, LogRecord, MissionStatus, RawBytes, SceneElement, SceneEvent,
+    SceneGraph, Task, VlmAnswer, VlmCandidate, VlmRequest, Waypoint, edge_kind, log_level,
+    scene_flag, scene_kind,
 };
 use serde::Serialize;
 use serde_json::json;
@@ -525,13 +526,20 @@ mod tests {
 
     #[test]
     fn answer_records_pass_as_they_are_and_anything_but_a_json_object_is_refused() {
-        let rec = br#"{"kind":"next_room","fingerprint":"00000000000000ab","request_id":4,"text":"{}"}"#;
+        let rec =
+            br#"{"kind":"next_room","fingerprint":"00000000000000ab","request_id":4,"text":"{}"}"#;
         let h = |len: usize| RawBytes {
             len: len as u64,
             ..RawBytes::default()
         };
         assert_eq!(vlm_log(&h(rec.len()), rec).unwrap(), rec.to_vec());
-        for bad in [&b"[1, 2]"[..], b"\"text\"", b"{\"kind\": ", b"\xff\xfe", b""] {
+        for bad in [
+            &b"[1, 2]"[..],
+            b"\"text\"",
+            b"{\"kind\": ",
+            b"\xff\xfe",
+            b"",
+        ] {
             assert!(vlm_log(&h(bad.len()), bad).is_err(), "{bad:?}");
         }
         assert!(matches!(

@@ -8,8 +8,7 @@ use std::sync::atomic::Ordering;
 use ipc_types::{
     ClockTick, DepthImage, Detections, FrontierList, GridMap, Heartbeat, InstanceMask, LaserScan,
     LogRecord, Message, MissionStatus, Odometry, PoseStamped, ProfileReport, RawBytes, RgbImage,
-    SceneEvent,
-    SceneGraph, SliceMessage, SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
+    SceneEvent, SceneGraph, SliceMessage, SpanBatch, Task, VlmAnswer, VlmRequest, Waypoint,
 };
 use seeker_runtime::{
     CallbackResult, Ctx, Executor, Runtime, RuntimeOptions, ServiceArgs, ServiceResult, StopReason,

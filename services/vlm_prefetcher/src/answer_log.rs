@@ -243,8 +243,24 @@ mod tests {
         use seeker_recorder::read::write_to_vec;
         use seeker_recorder::writer::{Record as McapRecord, WriterOptions};
         let recs = [
-            Record::of(Kind::NextRoom, 0xab, 1, &Ok(RawAnswer { text: "{\"final_answer\": 1}".into(), prompt_tokens: 9, completion_tokens: 3 }), 40.0),
-            Record::of(Kind::SelectCandidate, 0xcd, 2, &Err(BackendError::Timeout(500)), 500.0),
+            Record::of(
+                Kind::NextRoom,
+                0xab,
+                1,
+                &Ok(RawAnswer {
+                    text: "{\"final_answer\": 1}".into(),
+                    prompt_tokens: 9,
+                    completion_tokens: 3,
+                }),
+                40.0,
+            ),
+            Record::of(
+                Kind::SelectCandidate,
+                0xcd,
+                2,
+                &Err(BackendError::Timeout(500)),
+                500.0,
+            ),
         ];
         let channels = [
             channel_spec("vlm/answer", TopicKind::VlmAnswer),
@@ -257,7 +273,11 @@ mod tests {
             data,
         };
         let mut msgs = vec![msg(0, 1, b"{}".to_vec())];
-        msgs.extend(recs.iter().enumerate().map(|(i, r)| msg(1, 2 + i as u64, serde_json::to_vec(r).unwrap())));
+        msgs.extend(
+            recs.iter()
+                .enumerate()
+                .map(|(i, r)| msg(1, 2 + i as u64, serde_json::to_vec(r).unwrap())),
+        );
         let bytes = write_to_vec(&channels, &msgs, &WriterOptions::default()).unwrap();
         let dir = std::env::temp_dir().join(format!("vlm-log-mcap-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -265,10 +285,21 @@ mod tests {
         std::fs::write(&path, &bytes).unwrap();
         assert_eq!(read(&path).unwrap(), recs.to_vec());
         // A record the service could not have written is refused, naming the message.
-        msgs.push(msg(1, 9, b"{\"kind\": \"dance\", \"fingerprint\": \"0\", \"request_id\": 1}".to_vec()));
-        std::fs::write(&path, write_to_vec(&channels, &msgs, &WriterOptions::default()).unwrap()).unwrap();
+        msgs.push(msg(
+            1,
+            9,
+            b"{\"kind\": \"dance\", \"fingerprint\": \"0\", \"request_id\": 1}".to_vec(),
+        ));
+        std::fs::write(
+            &path,
+            write_to_vec(&channels, &msgs, &WriterOptions::default()).unwrap(),
+        )
+        .unwrap();
         let e = read(&path).unwrap_err().to_string();
-        assert!(e.contains("vlm/log message 3") && e.contains("dance"), "{e}");
+        assert!(
+            e.contains("vlm/log message 3") && e.contains("dance"),
+            "{e}"
+        );
         // A recording cut short gives what it holds before the cut, never a panic.
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
         let cut = read(&path).unwrap();

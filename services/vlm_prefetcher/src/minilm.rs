@@ -26,7 +26,9 @@ const MAX_TOKENS: usize = 128;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum MiniLmError {
-    #[error("no MiniLM model directory: set prior.minilm_dir or {ENV_MODEL_DIR} (tools/minilm/fetch.sh unpacks one)")]
+    #[error(
+        "no MiniLM model directory: set prior.minilm_dir or {ENV_MODEL_DIR} (tools/minilm/fetch.sh unpacks one)"
+    )]
     NoDirectory,
     #[error("{path}: {source}")]
     Io {
@@ -108,8 +110,9 @@ impl MiniLm {
             path: weights_path.clone(),
             source,
         };
-        let vb = VarBuilder::from_buffered_safetensors(read("model.safetensors")?, DType::F32, &device)
-            .map_err(model_err)?;
+        let vb =
+            VarBuilder::from_buffered_safetensors(read("model.safetensors")?, DType::F32, &device)
+                .map_err(model_err)?;
         let model = BertModel::load(vb, &config).map_err(model_err)?;
         Ok(Self {
             model,
@@ -166,13 +169,11 @@ mod tests {
 
     /// The fetched model, or `None` with a message (the test then checks nothing more).
     fn model() -> Option<MiniLm> {
-        let dir = model_dir("")
-            .ok()
-            .or_else(|| {
-                let d = Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("../../target/minilm/all-MiniLM-L6-v2");
-                d.exists().then_some(d)
-            });
+        let dir = model_dir("").ok().or_else(|| {
+            let d =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/minilm/all-MiniLM-L6-v2");
+            d.exists().then_some(d)
+        });
         let Some(dir) = dir else {
             eprintln!("skipped: no MiniLM model (run tools/minilm/fetch.sh)");
             return None;

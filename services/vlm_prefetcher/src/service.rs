@@ -512,7 +512,10 @@ impl Service {
             if !d.cached {
                 self.acc.record_call(d.kind, d.run_ms, p, c);
             }
-            self.log_answer(ctx, &Record::of(d.kind, d.fingerprint, d.request_id, &d.raw, d.run_ms));
+            self.log_answer(
+                ctx,
+                &Record::of(d.kind, d.fingerprint, d.request_id, &d.raw, d.run_ms),
+            );
             let actions = self
                 .sched
                 .on_result(d.kind, answer_of(&d), now, self.scene.revision);

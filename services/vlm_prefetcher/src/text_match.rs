@@ -479,7 +479,10 @@ mod tests {
             .unwrap();
         assert_eq!(m.embedding_model(), Some("concepts"));
         let e = m.find("Espresso machines").unwrap();
-        assert_eq!((e.category.as_str(), e.method), ("coffee maker", Method::Embedding));
+        assert_eq!(
+            (e.category.as_str(), e.method),
+            ("coffee maker", Method::Embedding)
+        );
         assert!((e.score - 1.0).abs() < 1e-6);
         let why = e.describe("espresso machine");
         assert!(why.contains("concepts embedding similarity 1.00"), "{why}");
@@ -487,12 +490,18 @@ mod tests {
         let before = model.calls.load(std::sync::atomic::Ordering::Relaxed);
         assert_eq!(m.find("kettle").unwrap().method, Method::Exact);
         m.find("espresso machine").unwrap();
-        assert_eq!(model.calls.load(std::sync::atomic::Ordering::Relaxed), before);
+        assert_eq!(
+            model.calls.load(std::sync::atomic::Ordering::Relaxed),
+            before
+        );
         // Misspellings the model does not place still fall through to the trigrams.
         assert_eq!(m.find("kettel").unwrap().method, Method::Trigram);
         // A close but weaker embedding match finds the category, yet is not the object itself.
         let near = m.find("espresso maker").unwrap();
-        assert_eq!((near.category.as_str(), near.method), ("coffee maker", Method::Embedding));
+        assert_eq!(
+            (near.category.as_str(), near.method),
+            ("coffee maker", Method::Embedding)
+        );
         assert!(m.same("coffee maker", "espresso machine"));
         assert!(!m.same("coffee maker", "espresso maker"));
     }
@@ -505,7 +514,11 @@ mod tests {
             .unwrap();
         let t = m.find("tabel").unwrap();
         assert_eq!((t.category.as_str(), t.method), ("table", Method::Trigram));
-        assert!(Matcher::new(&cats).with_embedder(concepts("sofa"), 0.5).is_err());
+        assert!(
+            Matcher::new(&cats)
+                .with_embedder(concepts("sofa"), 0.5)
+                .is_err()
+        );
         struct Short;
         impl Embedder for Short {
             fn name(&self) -> &str {

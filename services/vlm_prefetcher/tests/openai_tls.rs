@@ -129,16 +129,31 @@ fn certificates(dir: &Path) -> Option<()> {
     )
     .ok()?;
     let ok = run(Command::new("openssl")
-        .args(["req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2"])
+        .args([
+            "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2",
+        ])
         .args(["-subj", "/CN=seeker test CA", "-keyout"])
         .args([d("ca.key"), "-out".into(), d("ca.pem")]))
         && run(Command::new("openssl")
-            .args(["req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=localhost"])
+            .args([
+                "req",
+                "-newkey",
+                "rsa:2048",
+                "-nodes",
+                "-subj",
+                "/CN=localhost",
+            ])
             .arg("-keyout")
             .args([d("leaf.key"), "-out".into(), d("leaf.csr")]))
         && run(Command::new("openssl")
             .args(["x509", "-req", "-days", "2", "-in"])
-            .args([d("leaf.csr"), "-CA".into(), d("ca.pem"), "-CAkey".into(), d("ca.key")])
+            .args([
+                d("leaf.csr"),
+                "-CA".into(),
+                d("ca.pem"),
+                "-CAkey".into(),
+                d("ca.key"),
+            ])
             .args(["-CAcreateserial", "-out"])
             .args([d("leaf.pem"), "-extfile".into(), ext]));
     ok.then_some(())
@@ -153,7 +168,9 @@ fn start_server(dir: &Path) -> Option<TlsServer> {
         .spawn()
         .ok()?;
     let mut line = String::new();
-    BufReader::new(child.stdout.take()?).read_line(&mut line).ok()?;
+    BufReader::new(child.stdout.take()?)
+        .read_line(&mut line)
+        .ok()?;
     // Killed on drop also when no port came.
     let mut server = TlsServer { child, port: 0 };
     server.port = line.trim().parse().ok()?;

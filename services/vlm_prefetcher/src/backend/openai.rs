@@ -116,13 +116,20 @@ mod tls {
                 .collect::<Result<_, _>>()
                 .map_err(|e| format!("openai.ca_file {}: {e}", cfg.ca_file))?;
             if certs.is_empty() {
-                return Err(format!("openai.ca_file {}: no certificate in it", cfg.ca_file));
+                return Err(format!(
+                    "openai.ca_file {}: no certificate in it",
+                    cfg.ca_file
+                ));
             }
             RootCerts::new_with_certs(&certs)
         };
+        // ring over aws-lc-rs although ring has no post-quantum key exchange (hence its
+        // deprecation): aws-lc-rs needs cmake and minutes more to build on a robot's computer.
+        #[allow(deprecated)]
+        let provider = rustls::crypto::ring::default_provider();
         Ok(TlsConfig::builder()
             .provider(TlsProvider::Rustls)
-            .unversioned_rustls_crypto_provider(Arc::new(rustls::crypto::ring::default_provider()))
+            .unversioned_rustls_crypto_provider(Arc::new(provider))
             .root_certs(roots)
             .build())
     }

@@ -167,9 +167,11 @@ impl Reasoner {
 
     #[cfg(not(feature = "minilm"))]
     fn with_minilm(self, _: &PriorConfig) -> Result<Self, String> {
-        Err("prior.text_match = \"minilm\" needs a build with the `minilm` feature \
+        Err(
+            "prior.text_match = \"minilm\" needs a build with the `minilm` feature \
              (cargo build --release --features minilm)"
-            .into())
+                .into(),
+        )
     }
 
     /// The open-vocabulary matcher over the table's categories.
