@@ -255,3 +255,94 @@ settings = {{ out_dir = "{}", name = "plain", topics = ["sys/heartbeat"], replay
     assert!(text.contains("no replay channels"), "{text}");
     t.assert_nothing_left();
 }
+
+/// [`EPISODE`] with the VLM choosing the candidates (IntentNav) through the embedded prior and
+/// its IntentNav latency model, so that answers come due ticks after they are asked.
+const VLM_EPISODE: &str = r#"
+[services.sim]
+role = "sim"
+settings = { world = "generated:1", robot = "wheeled", speed = 2.0, max_episode_s = 8.0 }
+
+[services.sensor_ingest]
+role = "sensor_ingest"
+after = ["sim"]
+settings = { robot = "wheeled" }
+
+[services.bev_mapper]
+role = "bev_mapper"
+after = ["sensor_ingest"]
+
+[services.vlm_prefetcher]
+role = "vlm_prefetcher"
+settings = { prior = { latency = "intentnav" } }
+
+[services.candidate_ranker]
+role = "candidate_ranker"
+after = ["bev_mapper", "vlm_prefetcher"]
+settings = { policy = "intentnav" }
+
+[services.local_planner]
+role = "local_planner"
+after = ["candidate_ranker"]
+
+[services.recorder]
+role = "recorder"
+after = ["local_planner"]
+settings = { name = "episode" }
+"#;
+
+#[test]
+fn with_the_vlm_answering_from_the_recording_two_lockstep_replays_decide_alike_stamps_included() {
+    let t = TestRun::new("itreplayvlm");
+    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", VLM_EPISODE);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
+    // The recording alone, away from the run's answer log: its `vlm/log` channel answers.
+    let alone = t.dir.join("alone.mcap");
+    std::fs::copy(t.dir.join("out/recordings/episode.mcap"), &alone).expect("copy recording");
+    let recorded =
+        seeker_vlm_prefetcher::answer_log::read(&alone).unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        recorded.iter().any(|r| r.kind == "select_candidate"),
+        "no candidate answers recorded: {recorded:?}\n{}",
+        t.log()
+    );
+    t.assert_nothing_left();
+
+    let (code, text) = replay(
+        &t,
+        &alone,
+        &[
+            "--services",
+            "bev_mapper,vlm_prefetcher,candidate_ranker,local_planner",
+            "--speed",
+            "0",
+            "--lockstep",
+            "--repeat",
+            "2",
+            "--out",
+            "vlm",
+        ],
+    );
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("2 replays took the same"), "{text}");
+    let read = |n: u32| {
+        seeker_recorder::replay::read_decisions(&t.dir.join(format!("vlm/{n}/decisions.jsonl")))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (a, b) = (read(1), read(2));
+    assert!(!a.is_empty(), "{text}");
+    assert_eq!(a, b, "the VLM's answers landed at different ticks");
+    // The candidates were put to the VLM, which answered from the recording's log (whether
+    // an answer fits the replayed query depends on the recorded run, which ran in real time).
+    let vlm: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(t.dir.join("vlm/1/vlm.json")).expect("vlm.json of the replay"),
+    )
+    .expect("vlm.json is JSON");
+    assert_eq!(vlm["backend"], "replay", "{vlm:#}");
+    assert!(
+        vlm["kinds"]["select_candidate"]["calls"].as_u64() >= Some(1),
+        "{vlm:#}"
+    );
+    t.assert_nothing_left();
+}

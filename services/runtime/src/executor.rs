@@ -295,6 +295,12 @@ impl Runtime {
         &self.node
     }
 
+    /// True under the lock-step clock: every step waits for this service's acknowledgement, so
+    /// a service may wait inside a step for work that must land in it (repeatable replays).
+    pub fn is_lockstep(&self) -> bool {
+        self.sync.is_some()
+    }
+
     /// The context callbacks will get (clock, identity).
     pub fn ctx(&self) -> &Ctx {
         &self.ctx

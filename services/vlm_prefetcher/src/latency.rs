@@ -116,6 +116,30 @@ mod tests {
     }
 }
 
+/// A run-clock instant nobody has published yet (see [`set_due_slot`]).
+pub const DUE_UNKNOWN: u64 = u64::MAX;
+
+thread_local! {
+    /// Where this (worker) thread publishes the run-clock instant its current answer is due.
+    static DUE_SLOT: std::cell::RefCell<Option<std::sync::Arc<std::sync::atomic::AtomicU64>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Makes every [`RunClock::sleep_ms`] on this thread publish the instant it sleeps until into
+/// `slot`, so that a lock-stepped service can tell an answer that is due (wait for it) from one
+/// that is still sleeping in run time (go on) — the same on every replay.
+pub fn set_due_slot(slot: std::sync::Arc<std::sync::atomic::AtomicU64>) {
+    DUE_SLOT.with(|s| *s.borrow_mut() = Some(slot));
+}
+
+fn publish_due(until_ns: u64) {
+    DUE_SLOT.with(|s| {
+        if let Some(slot) = s.borrow().as_ref() {
+            slot.store(until_ns, std::sync::atomic::Ordering::Release);
+        }
+    });
+}
+
 /// The run clock as the worker threads see it: wall time, or the simulated time the service loop
 /// last saw (it stores every value it reads), so a modelled latency passes in the run's time and a
 /// faster-than-real-time simulation waits proportionally less wall time.
@@ -155,6 +179,7 @@ impl RunClock {
             return true;
         }
         let until = self.now_ns().saturating_add((ms * 1e6) as u64);
+        publish_due(until);
         let started = std::time::Instant::now();
         loop {
             if stop.load(std::sync::atomic::Ordering::Acquire) {

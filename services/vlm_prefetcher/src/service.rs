@@ -108,6 +108,9 @@ pub struct Config {
     pub answer_log: bool,
     /// The answer cache and its checkpoint (`[settings.cache]`).
     pub cache: CacheConfig,
+    /// Under the lock-step clock, how long (wall time) a step waits for answers that are due:
+    /// below the replay's step timeout (1 s), so a slow HTTP answer does not stall the replay.
+    pub lockstep_wait_ms: u64,
 }
 
 impl Default for Config {
@@ -123,6 +126,7 @@ impl Default for Config {
             out_dir: String::new(),
             answer_log: true,
             cache: CacheConfig::default(),
+            lockstep_wait_ms: 800,
         }
     }
 }
@@ -137,6 +141,9 @@ impl Config {
         };
         if self.poll_period_ms == 0 || self.poll_period_ms > 1000 {
             return Err(bad("poll_period_ms", "must lie in 1..=1000"));
+        }
+        if self.lockstep_wait_ms == 0 {
+            return Err(bad("lockstep_wait_ms", "must be positive"));
         }
         if self.frame_ring == 0 {
             return Err(bad("frame_ring", "must be at least 1"));
@@ -237,6 +244,8 @@ struct InputCounters {
     answer_log_errors: u64,
     worker_gone: u64,
     cache_file_errors: u64,
+    /// Lock-step steps that gave up waiting for a due answer (`lockstep_wait_ms`).
+    lockstep_waits_cut: u64,
 }
 
 /// The backends of every kind, from the config.
@@ -294,6 +303,8 @@ struct Service {
     cache: Arc<Mutex<AnswerCache>>,
     inputs: InputCounters,
     warned: [u32; 8],
+    /// Lock-step settling: wait this long for due answers at each step (`None`: not lock-step).
+    lockstep_wait: Option<Duration>,
 }
 
 /// QoS of `vlm/log`: answers are rare, a record is a few KB (the slice grows for longer ones).
@@ -407,7 +418,11 @@ impl Service {
                 Action::Dispatch(r) => {
                     let q = self.query(*r);
                     let (kind, id) = (q.kind, q.request.request_id);
-                    if let Err(e) = self.workers.submit(q) {
+                    let submitted = self.workers.submit(q);
+                    // The worker reads the run clock now, while this step holds it: its answer
+                    // is due at the same instant on every replay.
+                    self.settle(now);
+                    if let Err(e) = submitted {
                         self.inputs.worker_gone += 1;
                         let failed = Answer::failed(
                             id,
@@ -499,9 +514,25 @@ impl Service {
         Ok(())
     }
 
+    /// Under the lock-step clock: lets every answer due by `now` arrive (see [`Workers::settle`]).
+    fn settle(&mut self, now: u64) {
+        if let Some(cap) = self.lockstep_wait
+            && !self.workers.settle(now, cap)
+        {
+            self.inputs.lockstep_waits_cut += 1;
+            if self.inputs.lockstep_waits_cut == 1 {
+                warn!(
+                    wait_ms = cap.as_millis() as u64,
+                    "an answer took longer than a lock-step step may wait; this replay's answer timing is not repeatable"
+                );
+            }
+        }
+    }
+
     fn on_poll(&mut self, ctx: &mut Ctx) -> CallbackResult {
         let now = self.now(ctx);
         self.acc.observe_time(now);
+        self.settle(now);
         for d in self.workers.finished() {
             let (p, c) = d
                 .raw
@@ -616,6 +647,7 @@ impl Service {
                 "answer_log_errors": i.answer_log_errors,
                 "worker_gone": i.worker_gone,
                 "cache_file_errors": i.cache_file_errors,
+                "lockstep_waits_cut": i.lockstep_waits_cut,
                 "cache": self.cache.lock().map(|c| json!(c.counters)).unwrap_or(json!(null)),
             }),
         )
@@ -682,6 +714,9 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, serde_json::Value),
             ..InputCounters::default()
         },
         warned: [0; 8],
+        lockstep_wait: rt
+            .is_lockstep()
+            .then(|| Duration::from_millis(cfg.lockstep_wait_ms)),
     };
     let one = Qos::sized(1);
     let mut exec = Executor::new();

@@ -2,7 +2,7 @@
 //! never delays another and the service loop never blocks. A worker takes a [`Query`], calls the
 //! backend, parses and validates the text, and sends a [`Done`] back.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 
 use crate::backend::{Backend, BackendError, RawAnswer};
 use crate::cache::{self, AnswerCache};
-use crate::latency::RunClock;
+use crate::latency::{DUE_UNKNOWN, RunClock};
 use crate::parse::{Decision, ParseError, parse};
 use crate::query::{Kind, Query};
 
@@ -40,12 +40,23 @@ pub enum WorkerError {
     Gone(&'static str),
 }
 
+/// What a worker shows the service of its progress (for lock-step settling).
+#[derive(Debug)]
+struct Progress {
+    /// Queries handed over and not yet answered.
+    in_flight: AtomicU32,
+    /// Run-clock instant the running query's answer is due, once its backend sleeps in run time
+    /// ([`crate::latency::set_due_slot`]); [`DUE_UNKNOWN`] otherwise.
+    due_ns: Arc<AtomicU64>,
+}
+
 /// The worker threads of one service.
 pub struct Workers {
     jobs: Vec<Sender<Query>>,
     results: Receiver<Done>,
     handles: Vec<JoinHandle<()>>,
     stop: Arc<AtomicBool>,
+    progress: Vec<Arc<Progress>>,
 }
 
 impl Workers {
@@ -59,6 +70,7 @@ impl Workers {
         let (done_tx, results) = mpsc::channel();
         let mut jobs = Vec::new();
         let mut handles = Vec::new();
+        let mut progress = Vec::new();
         for kind in Kind::ALL {
             let (tx, rx) = mpsc::channel::<Query>();
             let mut backend = make(kind);
@@ -66,36 +78,77 @@ impl Workers {
             let clock = clock.clone();
             let stop = stop.clone();
             let cache = cache.clone();
+            let p = Arc::new(Progress {
+                in_flight: AtomicU32::new(0),
+                due_ns: Arc::new(AtomicU64::new(DUE_UNKNOWN)),
+            });
+            let mine = p.clone();
             let h = std::thread::Builder::new()
                 .name(format!("vlm-{}", kind.name()))
                 .spawn(move || {
+                    crate::latency::set_due_slot(mine.due_ns.clone());
                     while let Ok(q) = rx.recv() {
                         if stop.load(Ordering::Acquire) {
                             break;
                         }
                         let done = run_cached(backend.as_mut(), &q, &clock, &cache);
-                        if done_tx.send(done).is_err() {
+                        let sent = done_tx.send(done);
+                        // The result is in the channel before the count drops, so whoever sees
+                        // the count fall finds the result.
+                        mine.due_ns.store(DUE_UNKNOWN, Ordering::Release);
+                        mine.in_flight.fetch_sub(1, Ordering::AcqRel);
+                        if sent.is_err() {
                             break;
                         }
                     }
                 })?;
             jobs.push(tx);
             handles.push(h);
+            progress.push(p);
         }
         Ok(Self {
             jobs,
             results,
             handles,
             stop,
+            progress,
         })
     }
 
     /// Hands `q` to its kind's worker.
     pub fn submit(&self, q: Query) -> Result<(), WorkerError> {
         let kind = q.kind;
-        self.jobs[kind.index()]
-            .send(q)
-            .map_err(|_| WorkerError::Gone(kind.name()))
+        let p = &self.progress[kind.index()];
+        p.in_flight.fetch_add(1, Ordering::AcqRel);
+        self.jobs[kind.index()].send(q).map_err(|_| {
+            p.in_flight.fetch_sub(1, Ordering::AcqRel);
+            WorkerError::Gone(kind.name())
+        })
+    }
+
+    /// Lock-step settling: waits until every worker is idle or sleeping towards an instant after
+    /// `now_ns` (run clock), at most `cap` of wall time. Then [`Workers::finished`] holds exactly
+    /// the answers due by `now_ns`, whatever the threads' scheduling — so a replay publishes each
+    /// answer at the same tick every time. Returns false when `cap` ran out (an answer that takes
+    /// wall time, such as an HTTP call, longer than that).
+    pub fn settle(&self, now_ns: u64, cap: Duration) -> bool {
+        let until = Instant::now() + cap;
+        for p in &self.progress {
+            loop {
+                if p.in_flight.load(Ordering::Acquire) == 0 {
+                    break;
+                }
+                let due = p.due_ns.load(Ordering::Acquire);
+                if due != DUE_UNKNOWN && due > now_ns {
+                    break;
+                }
+                if Instant::now() >= until {
+                    return false;
+                }
+                std::thread::sleep(Duration::from_micros(100));
+            }
+        }
+        true
     }
 
     /// Results finished since the last call.
@@ -311,6 +364,81 @@ mod tests {
         let started = Instant::now();
         w.shutdown(Duration::from_millis(200));
         assert!(started.elapsed() < Duration::from_secs(1));
+    }
+
+    /// Sleeps `run_ms` of run time (publishing when it is due), then answers `<id_1>`.
+    struct RunTimed {
+        clock: RunClock,
+        run_ms: f64,
+    }
+
+    impl Backend for RunTimed {
+        fn name(&self) -> String {
+            "run-timed".into()
+        }
+        fn answer(&mut self, _q: &Query) -> Result<RawAnswer, BackendError> {
+            self.clock.sleep_ms(
+                self.run_ms,
+                &AtomicBool::new(false),
+                Duration::from_secs(10),
+            );
+            Ok(RawAnswer {
+                text: "<id_1>".into(),
+                ..RawAnswer::default()
+            })
+        }
+    }
+
+    #[test]
+    fn settling_waits_for_answers_due_by_now_and_not_for_those_due_later() {
+        let t = Arc::new(AtomicU64::new(1_000));
+        let clock = RunClock::Shared(t.clone());
+        let c = clock.clone();
+        let w = Workers::start(
+            move |k| -> Box<dyn Backend> {
+                match k {
+                    // Due 500 ms of run time after it is asked.
+                    Kind::NextRoom => Box::new(RunTimed {
+                        clock: c.clone(),
+                        run_ms: 500.0,
+                    }),
+                    // No run-time latency, wall time only: due at once.
+                    _ => Box::new(Fixed {
+                        text: "<id_1>",
+                        delay: Duration::from_millis(if k == Kind::VerifyTarget {
+                            400
+                        } else {
+                            30
+                        }),
+                    }),
+                }
+            },
+            clock.clone(),
+            Arc::new(AtomicBool::new(false)),
+            Arc::new(Mutex::new(AnswerCache::default())),
+        )
+        .unwrap();
+        let cap = Duration::from_secs(5);
+        w.submit(query(Kind::NextRoom, 1)).unwrap();
+        w.submit(query(Kind::SelectCandidate, 2)).unwrap();
+        assert!(w.settle(1_000, cap));
+        // However the threads ran: the wall-time answer is in, the run-time one is not.
+        let ids: Vec<u64> = w.finished().iter().map(|d| d.request_id).collect();
+        assert_eq!(ids, [2]);
+        // 499 ms later it is still not due; at 500 ms it is, and settling waits for it.
+        clock.observe(1_000 + 499_000_000);
+        assert!(w.settle(1_000 + 499_000_000, cap));
+        assert!(w.finished().is_empty());
+        clock.observe(1_000 + 500_000_000);
+        assert!(w.settle(1_000 + 500_000_000, cap));
+        let ids: Vec<u64> = w.finished().iter().map(|d| d.request_id).collect();
+        assert_eq!(ids, [1]);
+        // An answer taking longer than the cap is given up on, not waited for.
+        w.submit(query(Kind::VerifyTarget, 3)).unwrap();
+        assert!(!w.settle(t.load(Ordering::Acquire), Duration::from_millis(5)));
+        assert!(w.settle(t.load(Ordering::Acquire), cap));
+        assert_eq!(w.finished().len(), 1);
+        w.shutdown(Duration::from_millis(200));
     }
 
     /// Counts its calls; answers `text`.
