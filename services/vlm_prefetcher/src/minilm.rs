@@ -203,6 +203,44 @@ mod tests {
     }
 
     #[test]
+    fn the_prior_configured_for_minilm_matches_an_unseen_name_and_names_the_model() {
+        use crate::backend::prior::{PriorConfig, Reasoner, TextMatch};
+        if model().is_none() {
+            return;
+        }
+        let dir = model_dir("").unwrap_or_else(|_| {
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target/minilm/all-MiniLM-L6-v2")
+        });
+        let cfg = PriorConfig {
+            text_match: TextMatch::Minilm,
+            minilm_dir: dir.display().to_string(),
+            ..PriorConfig::default()
+        };
+        let r = Reasoner::from_config(&cfg).unwrap();
+        assert_eq!(r.matcher().embedding_model(), Some("all-MiniLM-L6-v2"));
+        let m = r.category("espresso machine").unwrap();
+        assert_eq!(m.category, "coffee machine", "{m:?}");
+        let why = m.describe("espresso machine");
+        assert!(
+            why.contains("all-MiniLM-L6-v2 embedding similarity"),
+            "{why}"
+        );
+        // The trigram matcher alone takes the word it shares, not the meaning.
+        let plain = Reasoner::from_config(&PriorConfig::default()).unwrap();
+        assert_eq!(
+            plain.category("espresso machine").unwrap().category,
+            "machine"
+        );
+        // A directory without the model stops the start with the path in the message.
+        let bad = PriorConfig {
+            minilm_dir: "/nonexistent/minilm".into(),
+            ..cfg
+        };
+        let e = Reasoner::from_config(&bad).unwrap_err();
+        assert!(e.contains("/nonexistent/minilm"), "{e}");
+    }
+
+    #[test]
     fn a_missing_or_broken_model_directory_is_a_clear_error() {
         let dir = std::env::temp_dir().join(format!("seeker-minilm-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

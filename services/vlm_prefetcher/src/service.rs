@@ -178,6 +178,13 @@ impl Config {
                 return Err(bad(k, "must lie in [0, 1]"));
             }
         }
+        #[cfg(not(feature = "minilm"))]
+        if p.text_match == crate::backend::prior::TextMatch::Minilm {
+            return Err(bad(
+                "prior.text_match",
+                "\"minilm\" needs a build with --features minilm",
+            ));
+        }
         if self.backend == BackendKind::Openai {
             let o = &self.openai;
             if !(o.base_url.starts_with("http://") || o.base_url.starts_with("https://")) {
@@ -842,6 +849,13 @@ mod tests {
                 "backend = \"openai\"\n[openai]\nca_file = \"/nonexistent/ca.pem\"",
                 "openai.ca_file",
             ),
+            #[cfg(not(feature = "minilm"))]
+            ("[prior]\ntext_match = \"minilm\"", "prior.text_match"),
+            (
+                "[prior]\nminilm_min_similarity = 1.5",
+                "prior.minilm_min_similarity",
+            ),
+            ("lockstep_wait_ms = 0", "lockstep_wait_ms"),
         ] {
             match parse(text) {
                 Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),

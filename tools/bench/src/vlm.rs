@@ -462,7 +462,7 @@ fn text_matching(
                 let one = BenchResult::from_ns("MiniLM embedding, one text", "ms", &one);
                 let whole = BenchResult::from_ns("open-vocabulary match, MiniLM", "ms", &whole);
                 ratios.push(Ratio {
-                    name: "MiniLM one text p50 ms (thesis-era figure ≈ 8)".into(),
+                    name: "MiniLM one text p50 ms (≈ 8 expected on a CPU)".into(),
                     value: one.p50,
                 });
                 ratios.push(Ratio {

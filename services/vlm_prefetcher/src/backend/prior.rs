@@ -646,6 +646,17 @@ fn verify(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(not(feature = "minilm"))]
+    #[test]
+    fn minilm_matching_without_the_feature_is_refused_naming_it() {
+        let cfg = PriorConfig {
+            text_match: TextMatch::Minilm,
+            ..PriorConfig::default()
+        };
+        let e = Reasoner::from_config(&cfg).unwrap_err();
+        assert!(e.contains("--features minilm"), "{e}");
+    }
     use crate::parse::parse;
     use crate::prompt::Prompt;
     use crate::query::{Options, Request};
