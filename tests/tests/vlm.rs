@@ -486,7 +486,7 @@ fn ask_two(q: &mut Requester, first_id: u64) -> Vec<VlmAnswer> {
 }
 
 #[test]
-fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
+fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back_and_never_the_key() {
     use seeker_vlm_prefetcher::answer_log;
     // The server names the last offered candidate: <id_1> of two, <id_2> of three.
     let server = FakeVlm::start(|r| {
@@ -501,10 +501,15 @@ fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
     })
     .unwrap();
     let t = TestRun::new("itvlmr");
+    // The services inherit the key from this process's environment, as from a robot's.
+    const KEY_VAR: &str = "SEEKER_TEST_ITVLMR_KEY";
+    const KEY: &str = "sk-itvlmr-5d0c93aa71";
+    // SAFETY: no other test reads or writes this variable.
+    unsafe { std::env::set_var(KEY_VAR, KEY) };
     let mut run = start_recorded(
         &t,
         &format!(
-            "{{ backend = \"openai\", openai = {{ base_url = \"{}\", model = \"m\", api_key_env = \"\", timeout_ms = 2000, retries = 0 }} }}",
+            "{{ backend = \"openai\", openai = {{ base_url = \"{}\", model = \"m\", api_key_env = \"{KEY_VAR}\", timeout_ms = 2000, retries = 0 }} }}",
             server.base_url()
         ),
     );
@@ -533,6 +538,28 @@ fn a_recording_alone_carries_the_answers_the_replay_backend_gives_back() {
         from_mcap, from_file,
         "the recording holds the log, record for record"
     );
+    // The key went to the server, and nowhere else: not into the logs, the answer log, the
+    // summaries or any recorded message (read decompressed).
+    assert!(server.received().iter().all(|r| {
+        r.headers
+            .iter()
+            .any(|h| h.eq_ignore_ascii_case(&format!("authorization: Bearer {KEY}")))
+    }));
+    assert!(!t.log().contains(KEY), "key in the logs");
+    for f in ["out/vlm_answers.jsonl", "out/vlm.json", "out/report.json"] {
+        let text = std::fs::read_to_string(t.dir.join(f)).unwrap_or_default();
+        assert!(!text.contains(KEY), "key in {f}");
+    }
+    let mut recorded = 0;
+    seeker_recorder::read::for_each_message(&mcap, &[], |topic, _, data| {
+        recorded += 1;
+        assert!(
+            !String::from_utf8_lossy(data).contains(KEY),
+            "key recorded on {topic}"
+        );
+    })
+    .unwrap();
+    assert!(recorded >= 4, "{recorded} messages recorded");
     t.assert_nothing_left();
 
     // A fresh service replays from the recording alone: same answers, no server call.
