@@ -9,8 +9,8 @@ mod harness;
 
 use harness::{SEEKER, TestRun};
 
-/// A short episode: simulator, ingest, mapper, a geometric ranker (no VLM), planner, recorder.
-const EPISODE: &str = r#"
+/// The sensing half of the short episodes: simulator, ingest and mapper.
+const SENSING: &str = r#"
 [services.sim]
 role = "sim"
 settings = { world = "generated:1", robot = "wheeled", speed = 2.0, max_episode_s = 8.0 }
@@ -23,12 +23,10 @@ settings = { robot = "wheeled" }
 [services.bev_mapper]
 role = "bev_mapper"
 after = ["sensor_ingest"]
+"#;
 
-[services.candidate_ranker]
-role = "candidate_ranker"
-after = ["bev_mapper"]
-settings = { policy = "nearest_frontier" }
-
+/// The driving half: planner and recorder.
+const DRIVING: &str = r#"
 [services.local_planner]
 role = "local_planner"
 after = ["candidate_ranker"]
@@ -38,6 +36,18 @@ role = "recorder"
 after = ["local_planner"]
 settings = { name = "episode" }
 "#;
+
+/// A short episode: simulator, ingest, mapper, a geometric ranker (no VLM), planner, recorder.
+fn episode() -> String {
+    format!(
+        "{SENSING}
+[services.candidate_ranker]
+role = \"candidate_ranker\"
+after = [\"bev_mapper\"]
+settings = {{ policy = \"nearest_frontier\" }}
+{DRIVING}"
+    )
+}
 
 /// `seeker replay <file> --config pipeline.toml <args…>` in the run directory: exit code and output.
 fn replay(t: &TestRun, file: &std::path::Path, args: &[&str]) -> (i32, String) {
@@ -58,6 +68,39 @@ fn replay(t: &TestRun, file: &std::path::Path, args: &[&str]) -> (i32, String) {
     (out.status.code().unwrap_or(-1), text)
 }
 
+/// Replays `file` twice through `services` under the lock-step clock into `out/1` and `out/2`,
+/// and checks that both took the same, non-empty sequence of decisions, stamps included (each
+/// decision at the same run-clock instant). Returns the replay's output.
+fn replay_twice_in_lockstep(
+    t: &TestRun,
+    file: &std::path::Path,
+    services: &str,
+    out: &str,
+) -> String {
+    let args = [
+        "--services",
+        services,
+        "--speed",
+        "0",
+        "--lockstep",
+        "--repeat",
+        "2",
+        "--out",
+        out,
+    ];
+    let (code, text) = replay(t, file, &args);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("2 replays took the same"), "{text}");
+    let read = |n: u32| {
+        seeker_recorder::replay::read_decisions(&t.dir.join(format!("{out}/{n}/decisions.jsonl")))
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    let (a, b) = (read(1), read(2));
+    assert!(!a.is_empty(), "{text}");
+    assert_eq!(a, b, "{text}");
+    text
+}
+
 /// The number after `key=` in the replay's summary line.
 fn logged(text: &str, key: &str) -> Option<u64> {
     let line = text
@@ -75,7 +118,7 @@ fn logged(text: &str, key: &str) -> Option<u64> {
 #[test]
 fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     let t = TestRun::new("itreplay");
-    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", EPISODE);
+    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", &episode());
     let mut run = t.run(&[]);
     assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
     let file = t.dir.join("out/recordings/episode.mcap");
@@ -134,31 +177,13 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     t.assert_nothing_left();
 
     // Under the lock-step clock two replays take the very same decisions.
-    let (code, text) = replay(
+    let text = replay_twice_in_lockstep(
         &t,
         &file,
-        &[
-            "--services",
-            "bev_mapper,candidate_ranker,local_planner",
-            "--speed",
-            "0",
-            "--lockstep",
-            "--repeat",
-            "2",
-            "--out",
-            "lockstep",
-        ],
+        "bev_mapper,candidate_ranker,local_planner",
+        "lockstep",
     );
-    assert_eq!(code, 0, "{text}");
-    assert!(text.contains("2 replays took the same"), "{text}");
     assert_eq!(logged(&text, "step_timeouts"), Some(0), "{text}");
-    let a = seeker_recorder::replay::read_decisions(&t.dir.join("lockstep/1/decisions.jsonl"))
-        .unwrap_or_else(|e| panic!("{e}"));
-    let b = seeker_recorder::replay::read_decisions(&t.dir.join("lockstep/2/decisions.jsonl"))
-        .unwrap_or_else(|e| panic!("{e}"));
-    assert!(!a.is_empty(), "{text}");
-    // Stamps too: each decision was taken at the same run-clock instant.
-    assert_eq!(a, b);
     t.assert_nothing_left();
 
     // A service that stops acknowledging (here: one that hangs in a callback) is no longer
@@ -166,7 +191,8 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     t.pipeline(
         "max_duration_s = 60.0\nclock = \"sim\"",
         &format!(
-            "{EPISODE}\n[services.stuck]\nrole = \"fixture.hang_after_init\"\nsettings = {{ hang_after_ms = 1000 }}\nrestart = {{ policy = \"never\" }}\n"
+            "{}\n[services.stuck]\nrole = \"fixture.hang_after_init\"\nsettings = {{ hang_after_ms = 1000 }}\nrestart = {{ policy = \"never\" }}\n",
+            episode()
         ),
     );
     let (code, text) = replay(
@@ -256,45 +282,27 @@ settings = {{ out_dir = "{}", name = "plain", topics = ["sys/heartbeat"], replay
     t.assert_nothing_left();
 }
 
-/// [`EPISODE`] with the VLM choosing the candidates (IntentNav) through the embedded prior and
+/// [`episode`] with the VLM choosing the candidates (IntentNav) through the embedded prior and
 /// its IntentNav latency model, so that answers come due ticks after they are asked.
-const VLM_EPISODE: &str = r#"
-[services.sim]
-role = "sim"
-settings = { world = "generated:1", robot = "wheeled", speed = 2.0, max_episode_s = 8.0 }
-
-[services.sensor_ingest]
-role = "sensor_ingest"
-after = ["sim"]
-settings = { robot = "wheeled" }
-
-[services.bev_mapper]
-role = "bev_mapper"
-after = ["sensor_ingest"]
-
+fn vlm_episode() -> String {
+    format!(
+        "{SENSING}
 [services.vlm_prefetcher]
-role = "vlm_prefetcher"
-settings = { prior = { latency = "intentnav" } }
+role = \"vlm_prefetcher\"
+settings = {{ prior = {{ latency = \"intentnav\" }} }}
 
 [services.candidate_ranker]
-role = "candidate_ranker"
-after = ["bev_mapper", "vlm_prefetcher"]
-settings = { policy = "intentnav" }
-
-[services.local_planner]
-role = "local_planner"
-after = ["candidate_ranker"]
-
-[services.recorder]
-role = "recorder"
-after = ["local_planner"]
-settings = { name = "episode" }
-"#;
+role = \"candidate_ranker\"
+after = [\"bev_mapper\", \"vlm_prefetcher\"]
+settings = {{ policy = \"intentnav\" }}
+{DRIVING}"
+    )
+}
 
 #[test]
 fn with_the_vlm_answering_from_the_recording_two_lockstep_replays_decide_alike_stamps_included() {
     let t = TestRun::new("itreplayvlm");
-    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", VLM_EPISODE);
+    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", &vlm_episode());
     let mut run = t.run(&[]);
     assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
     // The recording alone, away from the run's answer log: its `vlm/log` channel answers.
@@ -309,30 +317,13 @@ fn with_the_vlm_answering_from_the_recording_two_lockstep_replays_decide_alike_s
     );
     t.assert_nothing_left();
 
-    let (code, text) = replay(
+    // The VLM's answers land at the same ticks in both replays.
+    replay_twice_in_lockstep(
         &t,
         &alone,
-        &[
-            "--services",
-            "bev_mapper,vlm_prefetcher,candidate_ranker,local_planner",
-            "--speed",
-            "0",
-            "--lockstep",
-            "--repeat",
-            "2",
-            "--out",
-            "vlm",
-        ],
+        "bev_mapper,vlm_prefetcher,candidate_ranker,local_planner",
+        "vlm",
     );
-    assert_eq!(code, 0, "{text}");
-    assert!(text.contains("2 replays took the same"), "{text}");
-    let read = |n: u32| {
-        seeker_recorder::replay::read_decisions(&t.dir.join(format!("vlm/{n}/decisions.jsonl")))
-            .unwrap_or_else(|e| panic!("{e}"))
-    };
-    let (a, b) = (read(1), read(2));
-    assert!(!a.is_empty(), "{text}");
-    assert_eq!(a, b, "the VLM's answers landed at different ticks");
     // The candidates were put to the VLM, which answered from the recording's log (whether
     // an answer fits the replayed query depends on the recorded run, which ran in real time).
     let vlm: serde_json::Value = serde_json::from_str(
