@@ -28,7 +28,7 @@ use crate::accounting::{Accounting, status_name};
 use crate::answer_log::{AnswerLog, Record};
 use crate::backend::openai::{OpenAiBackend, OpenAiConfig};
 use crate::backend::prior::{PriorBackend, PriorConfig, Reasoner};
-use crate::backend::replay::{ReplayBackend, ReplayConfig};
+use crate::backend::replay::{ReplayBackend, ReplayConfig, ReplayLatency};
 use crate::backend::{Backend, BackendError};
 use crate::cache::{AnswerCache, CacheConfig};
 use crate::images::{EGO_SIDE_PX, FrameRing, Image};
@@ -282,11 +282,17 @@ pub fn make_backends(
                 stop.clone(),
             )),
             BackendKind::Openai => Box::new(OpenAiBackend::new(cfg.openai.clone())),
-            BackendKind::Replay => Box::new(ReplayBackend::new(
-                log.as_deref().expect("loaded for the replay backend"),
-                kind,
-                cfg.replay.match_fingerprint,
-            )),
+            BackendKind::Replay => {
+                let b = ReplayBackend::new(
+                    log.as_deref().expect("loaded for the replay backend"),
+                    kind,
+                    cfg.replay.match_fingerprint,
+                );
+                Box::new(match cfg.replay.latency {
+                    ReplayLatency::Recorded => b.with_recorded_latency(clock.clone(), stop.clone()),
+                    ReplayLatency::None => b,
+                })
+            }
         }
     })
 }

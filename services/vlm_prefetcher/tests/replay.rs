@@ -197,3 +197,45 @@ fn a_replay_with_no_answer_left_is_a_backend_error() {
     assert_eq!(a.status, answer_status::BACKEND_ERROR);
     assert!(a.reason.contains("no answer left"), "{}", a.reason);
 }
+
+#[test]
+fn with_recorded_latency_an_answer_comes_after_the_recorded_run_time() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    let q = &queries()[1];
+    let rec = Record::of(
+        Kind::SelectCandidate,
+        q.request.fingerprint(),
+        1,
+        &Ok(seeker_vlm_prefetcher::backend::RawAnswer {
+            text: "<id_1>".into(),
+            prompt_tokens: 0,
+            completion_tokens: 0,
+        }),
+        300.0,
+    );
+    let t = Arc::new(AtomicU64::new(1_000));
+    let clock = RunClock::Shared(t.clone());
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut b = ReplayBackend::new(std::slice::from_ref(&rec), Kind::SelectCandidate, true)
+        .with_recorded_latency(clock.clone(), stop);
+    // Run time advances in 50 ms steps beside the call, as the service's clock would.
+    let ticker = std::thread::spawn(move || {
+        for _ in 0..100 {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+            t.fetch_add(50_000_000, Ordering::AcqRel);
+        }
+    });
+    let d = run_one(&mut b, q, &clock);
+    ticker.join().unwrap();
+    assert_eq!(answer_of(&d).choice, 1);
+    // Not before the recorded 300 ms of run time (the clock moves in 50 ms steps).
+    assert!(
+        d.run_ms >= 300.0,
+        "answered after {} ms of run time",
+        d.run_ms
+    );
+    // Without it, at once.
+    let mut fast = ReplayBackend::new(&[rec], Kind::SelectCandidate, true);
+    let d = run_one(&mut fast, q, &RunClock::Shared(Arc::new(AtomicU64::new(5))));
+    assert_eq!((answer_of(&d).choice, d.run_ms), (1, 0.0));
+}

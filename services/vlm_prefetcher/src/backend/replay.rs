@@ -1,15 +1,21 @@
 //! The replay backend: answers from an answer log ([`crate::answer_log`]) instead of a model.
 //! Each kind's worker replays that kind's records in order; with `match_fingerprint` it takes
 //! the next record whose request fingerprint matches (skipping others), else the next in order.
-//! A recorded failure replays as a failure, so a replay repeats the run's statuses too.
+//! A recorded failure replays as a failure, so a replay repeats the run's statuses too. With
+//! `latency = "recorded"` (the default) each answer takes the recorded call's run-clock latency,
+//! so a replay sees the VLM's timing as the run did; under the lock-step clock that timing is
+//! repeatable too (the service waits for answers due at each tick).
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
 use serde::Deserialize;
 
 use super::{Backend, BackendError, RawAnswer};
 use crate::answer_log::{LogError, Record, read};
+use crate::latency::RunClock;
 use crate::query::{Kind, Query};
 
 /// Settings of the replay backend (`[settings.replay]`).
@@ -20,6 +26,19 @@ pub struct ReplayConfig {
     pub log: PathBuf,
     /// Match records by request fingerprint (else strictly by order).
     pub match_fingerprint: bool,
+    /// How long an answer takes: the recorded call's latency, or none.
+    pub latency: ReplayLatency,
+}
+
+/// The latency of replayed answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReplayLatency {
+    /// Each answer after the recorded call's latency, in run time.
+    #[default]
+    Recorded,
+    /// Every answer at once.
+    None,
 }
 
 impl Default for ReplayConfig {
@@ -27,6 +46,7 @@ impl Default for ReplayConfig {
         Self {
             log: PathBuf::from("vlm_answers.jsonl"),
             match_fingerprint: true,
+            latency: ReplayLatency::Recorded,
         }
     }
 }
@@ -43,6 +63,8 @@ pub struct ReplayBackend {
     records: Vec<Record>,
     next: usize,
     match_fingerprint: bool,
+    /// The run clock to sleep the recorded latency on, and the stop flag that ends a sleep.
+    timing: Option<(RunClock, Arc<AtomicBool>)>,
 }
 
 impl ReplayBackend {
@@ -57,7 +79,16 @@ impl ReplayBackend {
                 .collect(),
             next: 0,
             match_fingerprint,
+            timing: None,
         }
+    }
+}
+
+impl ReplayBackend {
+    /// The same backend taking each record's latency on `clock` before it answers.
+    pub fn with_recorded_latency(mut self, clock: RunClock, stop: Arc<AtomicBool>) -> Self {
+        self.timing = Some((clock, stop));
+        self
     }
 }
 
@@ -81,8 +112,14 @@ impl Backend for ReplayBackend {
         let Some(i) = at else {
             return Err(BackendError::ReplayExhausted(self.kind.name()));
         };
-        let r = &rest[i];
+        let r = rest[i].clone();
         self.next += i + 1;
+        if let Some((clock, stop)) = &self.timing
+            && r.latency_ms.is_finite()
+            && !clock.sleep_ms(r.latency_ms, stop, Duration::from_secs(60))
+        {
+            return Err(BackendError::Stopped);
+        }
         match (&r.text, &r.error) {
             (Some(t), _) => Ok(RawAnswer {
                 text: t.clone(),
