@@ -225,8 +225,11 @@ fn bounded_messages<'a>(
     }))
 }
 
+/// The bytes every MCAP file starts with.
+pub const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+
 fn check_magic(path: &Path, buf: &[u8]) -> Result<(), ReadError> {
-    if !buf.starts_with(b"\x89MCAP0\r\n") {
+    if !buf.starts_with(MAGIC) {
         return Err(ReadError::NotMcap {
             path: path.to_owned(),
         });

@@ -127,14 +127,18 @@ pub const MCAP_CHANNEL: &str = "vlm/log";
 /// line (a crash) is skipped, and a damaged recording gives the records before the damage.
 pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
     let p = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+    let io = |source| LogError::Io {
         path: p.clone(),
         source,
-    })?;
-    if bytes.starts_with(MCAP_MAGIC) {
-        drop(bytes);
+    };
+    // Only the magic decides: a recording is read once, by the MCAP reader.
+    let mut head = [0u8; 8];
+    let n =
+        std::io::Read::read(&mut std::fs::File::open(path).map_err(io)?, &mut head).map_err(io)?;
+    if head[..n].starts_with(seeker_recorder::read::MAGIC) {
         return read_mcap(path);
     }
+    let bytes = std::fs::read(path).map_err(io)?;
     // Split bytes, not text: a crash can cut the last line inside a multi-byte character, and
     // that line is skipped like any other truncated one instead of failing the whole read.
     let mut lines: Vec<&[u8]> = bytes.split(|&b| b == b'\n').collect();
@@ -180,8 +184,6 @@ pub fn read(path: &Path) -> Result<Vec<Record>, LogError> {
     }
     Ok(out)
 }
-
-const MCAP_MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
 fn read_mcap(path: &Path) -> Result<Vec<Record>, LogError> {
     let p = path.display().to_string();
