@@ -28,9 +28,16 @@ pub struct ReplayArgs {
     /// else the recording's own `vlm/log`; without either the pipeline's own backend answers).
     #[arg(long = "vlm-replay", value_name = "FILE")]
     pub vlm_replay: Option<PathBuf>,
-    /// Publish a recorded topic under another name: `--map sensor/depth=raw/depth`.
+    /// Publish a recorded topic under another name: `--map sensor/depth=raw/depth`. A channel
+    /// recorded by another tool (Foxglove schemas: RawImage, CameraCalibration, LaserScan,
+    /// FrameTransform(s), PoseInFrame; ROS 1 `/tf`) mapped onto `raw/depth`, `raw/rgb`,
+    /// `raw/scan` or `raw/odom` is decoded into seeker's messages and fed to sensor_ingest:
+    /// `--map /camera/depth/image_raw=raw/depth --map /tf=raw/odom`.
     #[arg(long = "map", value_name = "FROM=TO")]
     pub remap: Vec<String>,
+    /// Imported odometry: the transform PARENT → CHILD of the mapped transform channel.
+    #[arg(long, value_name = "PARENT:CHILD", default_value = "odom:base_link")]
+    pub odom_frames: String,
     /// Output directory: report.json and decisions.jsonl (per replay under 1/, 2/, … with
     /// `--repeat`). Default: `replay-<recording name>`.
     #[arg(long, value_name = "DIR")]
@@ -51,8 +58,14 @@ pub struct ReplayArgs {
     pub overrides: Vec<String>,
 }
 
-/// The roles a replay leaves out by default: the recording stands in for them.
+/// The roles a replay leaves out by default: the recording stands in for them (sensor_ingest
+/// stays when the replay feeds its raw inputs).
 const REPLACED_ROLES: &[&str] = &["sim", "sensor_ingest", "recorder"];
+
+/// Whether a mapping feeds sensor_ingest's inputs (`raw/*`).
+fn feeds_ingest(remap: &[(String, String)]) -> bool {
+    remap.iter().any(|(_, to)| to.starts_with("raw/"))
+}
 
 /// Topics a service of the replayed pipeline produces itself, so the recording's copy is not
 /// published beside it.
@@ -96,6 +109,7 @@ pub fn replay_pipeline(
     speed: f64,
     services: &[String],
     remap: &[(String, String)],
+    odom_frames: Option<(&str, &str)>,
     lockstep: bool,
 ) -> Result<(), String> {
     let names: Vec<String> = pipeline.services.iter().map(|(n, _)| n.clone()).collect();
@@ -106,9 +120,20 @@ pub fn replay_pipeline(
             ));
         }
     }
+    let keep_ingest = feeds_ingest(remap);
+    // The robot whose camera stands in for a missing calibration of imported images: the one
+    // sensor_ingest checks them against.
+    let ingest_robot = pipeline
+        .services
+        .iter()
+        .find(|(_, spec)| spec.role == "sensor_ingest")
+        .and_then(|(_, spec)| spec.settings.get("robot"))
+        .and_then(|v| v.as_str())
+        .map(str::to_owned);
     pipeline.services.retain(|(n, spec)| {
         if services.is_empty() {
-            !REPLACED_ROLES.contains(&spec.role.as_str())
+            let role = spec.role.as_str();
+            !REPLACED_ROLES.contains(&role) || (keep_ingest && role == "sensor_ingest")
         } else {
             services.contains(n)
         }
@@ -147,6 +172,15 @@ pub fn replay_pipeline(
         map.insert(from.clone(), Value::String(to.clone()));
     }
     settings.insert("remap".into(), Value::Table(map));
+    let mut import = Table::new();
+    if let Some((parent, child)) = odom_frames {
+        import.insert("odom_parent".into(), Value::String(parent.into()));
+        import.insert("odom_child".into(), Value::String(child.into()));
+    }
+    if let Some(robot) = ingest_robot {
+        import.insert("robot".into(), Value::String(robot));
+    }
+    settings.insert("import".into(), Value::Table(import));
     if lockstep {
         pipeline.run.clock = seeker_runtime::ClockMode::Lockstep;
         settings.insert(
@@ -211,15 +245,6 @@ pub fn run(args: ReplayArgs) -> i32 {
             return 2;
         }
     };
-    // Refuse a recording without replay channels before starting any process.
-    let probe = seeker_recorder::replay::Config {
-        file: args.file.clone(),
-        ..seeker_recorder::replay::Config::default()
-    };
-    if let Err(e) = seeker_recorder::replay::plan(&probe) {
-        eprintln!("seeker replay: {e}");
-        return 2;
-    }
     let mut remap = Vec::new();
     for m in &args.remap {
         match m.split_once('=') {
@@ -231,6 +256,27 @@ pub fn run(args: ReplayArgs) -> i32 {
                 return 2;
             }
         }
+    }
+    let odom_frames = match args.odom_frames.split_once(':') {
+        Some((p, c)) if !p.is_empty() && !c.is_empty() => (p, c),
+        _ => {
+            eprintln!(
+                "seeker replay: --odom-frames {:?}: expected PARENT:CHILD",
+                args.odom_frames
+            );
+            return 2;
+        }
+    };
+    // Refuse a recording with nothing to replay, or a mapping its channels cannot feed, before
+    // starting any process.
+    let probe = seeker_recorder::replay::Config {
+        file: args.file.clone(),
+        remap: remap.iter().cloned().collect(),
+        ..seeker_recorder::replay::Config::default()
+    };
+    if let Err(e) = seeker_recorder::replay::plan(&probe) {
+        eprintln!("seeker replay: {e}");
+        return 2;
     }
     let file = args.config.clone().or_else(|| {
         let p = PathBuf::from("configs/pipeline.toml");
@@ -315,6 +361,7 @@ pub fn run(args: ReplayArgs) -> i32 {
             args.speed,
             &args.services,
             &remap,
+            Some(odom_frames),
             args.lockstep,
         ) {
             eprintln!("seeker replay: {e}");
@@ -428,7 +475,7 @@ mod tests {
     #[test]
     fn the_replay_pipeline_drops_what_the_recording_replaces() {
         let mut p = Pipeline::load(None, &[]).unwrap();
-        replay_pipeline(&mut p, Path::new("r.mcap"), 2.0, &[], &[], true).unwrap();
+        replay_pipeline(&mut p, Path::new("r.mcap"), 2.0, &[], &[], None, true).unwrap();
         assert_eq!(p.run.clock, seeker_runtime::ClockMode::Lockstep);
         let roles: Vec<&str> = p.services.iter().map(|(_, s)| s.role.as_str()).collect();
         for gone in REPLACED_ROLES {
@@ -456,9 +503,37 @@ mod tests {
             1.0,
             &["nope".into()],
             &[],
+            None,
             false,
         )
         .unwrap_err();
         assert!(e.contains("nope"), "{e}");
+    }
+
+    #[test]
+    fn a_mapping_onto_raw_topics_keeps_sensor_ingest_and_passes_its_robot_to_the_importer() {
+        let mut p = Pipeline::load(None, &[]).unwrap();
+        let remap = [("/camera/depth".to_owned(), "raw/depth".to_owned())];
+        replay_pipeline(
+            &mut p,
+            Path::new("r.mcap"),
+            1.0,
+            &[],
+            &remap,
+            Some(("map", "base")),
+            false,
+        )
+        .unwrap();
+        let roles: Vec<&str> = p.services.iter().map(|(_, s)| s.role.as_str()).collect();
+        assert!(roles.contains(&"sensor_ingest"), "{roles:?}");
+        assert!(!roles.contains(&"sim"), "{roles:?}");
+        let (_, replay) = p.services.last().unwrap();
+        let import = replay.settings["import"].as_table().unwrap();
+        assert_eq!(import["odom_parent"].as_str(), Some("map"));
+        assert_eq!(import["odom_child"].as_str(), Some("base"));
+        assert_eq!(import["robot"].as_str(), Some("wheeled"));
+        // sensor_ingest's own outputs are not replayed beside it.
+        let skip = replay.settings["skip"].as_array().unwrap();
+        assert!(skip.iter().any(|t| t.as_str() == Some("sensor/depth")));
     }
 }

@@ -12,11 +12,14 @@
 //! - [`ipc_record`]: the byte-exact `replay/<topic>` channels.
 //! - [`service`]: the process adapter (`seeker service recorder`).
 //! - [`replay`]: `seeker service replay`, which publishes a recording into a fresh pipeline.
+//! - [`import`]: Foxglove-schema (and ROS 1 `/tf`) channels of recordings made elsewhere →
+//!   seeker's raw sensor messages, for the replay.
 
 pub mod channels;
 pub mod config;
 pub mod encode;
 pub mod encode_nav;
+pub mod import;
 pub mod ipc_record;
 pub mod read;
 pub mod replay;

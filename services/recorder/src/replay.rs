@@ -28,6 +28,7 @@ use serde::Deserialize;
 use tracing::{info, warn};
 
 use crate::channels::qos_of;
+use crate::import::{self, Importer, Source};
 use crate::ipc_record::{self, DecodeError, IpcType};
 use crate::read::{self, ReadError};
 
@@ -55,6 +56,9 @@ pub struct Config {
     /// Lock-step: how long to wait for a service's acknowledgement before going on without it
     /// (below the run's heartbeat timeout, which the replay's own loop must meet).
     pub step_timeout_ms: u64,
+    /// Decoding of channels recorded by other tools (Foxglove schemas, ROS 1 `/tf`) that
+    /// `remap` maps onto seeker's raw sensor topics (see [`crate::import`]).
+    pub import: import::Config,
 }
 
 impl Default for Config {
@@ -69,8 +73,18 @@ impl Default for Config {
             decisions: true,
             lockstep: Vec::new(),
             step_timeout_ms: 1_000,
+            import: import::Config::default(),
         }
     }
+}
+
+/// Where a channel's messages go.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Channel<'a> {
+    /// A `replay/<topic>` channel: published byte for byte on (the remapping of) `<topic>`.
+    Replay(&'a str),
+    /// A channel of another tool, remapped onto a raw sensor topic: decoded by the importer.
+    Import(Source),
 }
 
 impl Config {
@@ -78,6 +92,48 @@ impl Config {
     fn source<'a>(&self, channel_topic: &'a str, encoding: &str) -> Option<&'a str> {
         let src = channel_topic.strip_prefix(ipc_record::TOPIC_PREFIX)?;
         (encoding == ipc_record::ENCODING && !self.skip.iter().any(|s| s == src)).then_some(src)
+    }
+
+    /// What becomes of a channel: replayed, imported (a remapped channel of another tool whose
+    /// schema feeds its target), or nothing; a remapped channel that cannot feed its target is
+    /// an error naming the schemas that can.
+    fn channel<'a>(
+        &self,
+        topic: &'a str,
+        encoding: &str,
+        schema: &str,
+    ) -> Result<Option<Channel<'a>>, ReplayError> {
+        if let Some(src) = self.source(topic, encoding) {
+            return Ok(Some(Channel::Replay(src)));
+        }
+        if topic.starts_with(ipc_record::TOPIC_PREFIX) || !self.remap.contains_key(topic) {
+            return Ok(None);
+        }
+        let target = self.target(topic);
+        let import_error = |why: String| ReplayError::Import {
+            topic: topic.to_owned(),
+            target: target.clone(),
+            why,
+        };
+        let Some(ty) = IpcType::of_topic(&target).filter(|t| {
+            matches!(
+                t,
+                IpcType::Depth | IpcType::Rgb | IpcType::Scan | IpcType::Odometry
+            )
+        }) else {
+            return Err(import_error(
+                "only raw/depth, raw/rgb, raw/scan and raw/odom (or their sensor/ topics) take \
+                 imported channels"
+                    .into(),
+            ));
+        };
+        match Source::of(schema, encoding) {
+            Some(s) if s.feeds(ty) => Ok(Some(Channel::Import(s))),
+            _ => Err(import_error(format!(
+                "schema {schema:?} ({encoding}) cannot be imported onto it; it takes {}",
+                import::sources_for(ty)
+            ))),
+        }
     }
 
     /// The topic a recorded topic is published on.
@@ -113,10 +169,18 @@ pub enum ReplayError {
     #[error("{0}")]
     Read(#[from] ReadError),
     #[error(
-        "{file}: no replay channels (recorded with `replay_topics = []`, or by another tool); \
-         nothing to replay"
+        "{file}: no replay channels (recorded with `replay_topics = []`, or by another tool: \
+         map its sensor channels onto raw/* topics to import them); nothing to replay"
     )]
     NoReplayChannels { file: PathBuf },
+    #[error("--map {topic}={target}: {why}")]
+    Import {
+        topic: String,
+        target: String,
+        why: String,
+    },
+    #[error("import.robot: {0}")]
+    Robot(#[from] seeker_runtime::ConfigError),
 }
 
 /// One recorded message for the publishing loop.
@@ -133,6 +197,11 @@ pub struct Item {
 #[derive(Debug)]
 pub enum Feed {
     Item(Item),
+    /// A message of an imported channel that could not be decoded: counted as damaged.
+    Skipped {
+        topic: String,
+        why: String,
+    },
     End(Option<String>),
 }
 
@@ -160,8 +229,17 @@ pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
     }
     let mut found: Vec<(String, IpcType)> = Vec::new();
     for (topic, encoding, schema) in &channels {
-        let Some(src) = cfg.source(topic, encoding) else {
-            continue;
+        let src = match cfg.channel(topic, encoding, schema)? {
+            None => continue,
+            Some(Channel::Replay(src)) => src,
+            Some(Channel::Import(_)) => {
+                let dst = cfg.target(topic);
+                let ty = IpcType::of_topic(&dst).expect("checked by `channel`");
+                if !found.iter().any(|(t, _)| *t == dst) {
+                    found.push((dst, ty));
+                }
+                continue;
+            }
         };
         let Some(ty) = IpcType::of_schema(schema) else {
             warn!(
@@ -183,22 +261,56 @@ pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
     Ok(found)
 }
 
+/// The importer of `cfg`, with its robot resolved.
+pub fn importer(cfg: &Config) -> Result<Importer, ReplayError> {
+    let robot = if cfg.import.robot.is_empty() {
+        None
+    } else {
+        Some(seeker_runtime::robot::resolve(&cfg.import.robot)?)
+    };
+    Ok(Importer::new(cfg.import.clone(), robot.as_ref()))
+}
+
 /// Reads `cfg.file` into `tx` (blocking when the loop is behind); ends with [`Feed::End`].
-pub fn spawn_reader(cfg: &Config, tx: SyncSender<Feed>) -> std::thread::JoinHandle<()> {
+/// Imported channels are decoded here, off the publishing loop.
+pub fn spawn_reader(
+    cfg: &Config,
+    mut importer: Importer,
+    tx: SyncSender<Feed>,
+) -> std::thread::JoinHandle<()> {
     let cfg = cfg.clone();
     std::thread::spawn(move || {
         let result = read::for_each_record(&cfg.file, |m, data| {
-            let (Some(src), Some(ty)) = (
-                cfg.source(m.topic, m.message_encoding),
-                IpcType::of_schema(m.schema),
-            ) else {
-                return true;
+            let (topic, ty, data) = match cfg.channel(m.topic, m.message_encoding, m.schema) {
+                Ok(Some(Channel::Replay(src))) => {
+                    let Some(ty) = IpcType::of_schema(m.schema) else {
+                        return true;
+                    };
+                    (cfg.target(src), ty, data.to_vec())
+                }
+                Ok(Some(Channel::Import(source))) => {
+                    let topic = cfg.target(m.topic);
+                    let ty = IpcType::of_topic(&topic).expect("checked by `channel`");
+                    match importer.import(source, ty, data, m.log_time_ns) {
+                        Ok(Some(rec)) => (topic, ty, rec),
+                        Ok(None) => return true,
+                        Err(e) => {
+                            let skipped = Feed::Skipped {
+                                topic: m.topic.to_owned(),
+                                why: e.to_string(),
+                            };
+                            return tx.send(skipped).is_ok();
+                        }
+                    }
+                }
+                // Refused by `plan` before the reader starts.
+                Ok(None) | Err(_) => return true,
             };
             tx.send(Feed::Item(Item {
-                topic: cfg.target(src),
+                topic,
                 ty,
                 log_time_ns: m.log_time_ns,
-                data: data.to_vec(),
+                data,
             }))
             .is_ok()
         });
@@ -560,6 +672,20 @@ impl Replay {
                 Some(i) => i,
                 None => match self.rx.try_recv() {
                     Ok(Feed::Item(i)) => i,
+                    Ok(Feed::Skipped { topic, why }) => {
+                        self.damaged += 1;
+                        // The first few in full, then a reminder now and then: a channel in an
+                        // unsupported encoding would otherwise log every frame.
+                        if self.damaged <= 5 || self.damaged.is_multiple_of(100) {
+                            warn!(
+                                topic,
+                                why,
+                                skipped = self.damaged,
+                                "imported message skipped"
+                            );
+                        }
+                        continue;
+                    }
                     Ok(Feed::End(why)) => {
                         if let Some(why) = why {
                             warn!(why, "recording damaged; replayed up to the damage");
@@ -681,6 +807,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         return Err(ReplayError::Speed(cfg.speed).into());
     }
     let channels = plan(&cfg)?;
+    let importer = importer(&cfg)?;
     info!(file = %cfg.file.display(), speed = cfg.speed, channels = channels.len(), "replaying");
     // The replay is the run's clock: it never waits for `sys/clock` itself.
     let mut opts = RuntimeOptions::new(&args.name, args.env.clone());
@@ -721,7 +848,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
         None
     };
     let (tx, rx) = sync_channel(READ_AHEAD);
-    let reader = spawn_reader(&cfg, tx);
+    let reader = spawn_reader(&cfg, importer, tx);
     let mut state = Replay {
         waypoints: rt.subscriber::<Waypoint>("decision/waypoint", Qos::default())?,
         rx,

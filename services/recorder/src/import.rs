@@ -1,0 +1,666 @@
+//! Recordings made elsewhere: channels in Foxglove's protobuf schemas (and ROS 1 `/tf`) decoded
+//! into seeker's raw sensor messages, so `seeker replay` can feed sensor_ingest from them given a
+//! topic mapping (`--map /camera/depth=raw/depth`).
+//!
+//! What each target topic takes:
+//! - `raw/depth`: `foxglove.RawImage` as `32FC1` (metres) or `16UC1`/`mono16` (`depth_unit_m`
+//!   per count, 0 = no return), and `foxglove.CameraCalibration` for its intrinsics;
+//! - `raw/rgb`: `foxglove.RawImage` as `rgb8`, `bgr8`, `rgba8`, `bgra8` or `mono8` (repacked to
+//!   `rgb8`), and `foxglove.CameraCalibration`;
+//! - `raw/scan`: `foxglove.LaserScan` (beams evenly spaced from `start_angle` to `end_angle`);
+//! - `raw/odom`: `foxglove.FrameTransform(s)` or ROS 1 `tf2_msgs/TFMessage` (the transform
+//!   `odom_parent` → `odom_child`), or `foxglove.PoseInFrame`/`PosesInFrame` (the pose itself).
+//!
+//! Images without a calibration take the robot's camera (square pixels, centred principal
+//! point); sensor_ingest poses every frame from the odometry and the robot's mounts, as it does
+//! for live data. Pure functions of the bytes and the state below: no shared memory, no I/O.
+
+use foxglove::messages as fg;
+use ipc_types::{
+    CameraIntrinsics, DepthImage, LaserScan, Message, MsgHeader, Name, Odometry, Pose3, RgbImage,
+};
+use seeker_runtime::robot::Embodiment;
+use serde::Deserialize;
+
+use crate::ipc_record::{self, IpcType};
+
+/// Import settings (`[services.replay.settings.import]`).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The transform that is the robot's odometry: parent frame …
+    pub odom_parent: String,
+    /// … and child frame (the base).
+    pub odom_child: String,
+    /// Metres per count of a 16-bit depth image (ROS convention: millimetres).
+    pub depth_unit_m: f64,
+    /// Robot (name or file) whose camera stands in for a missing calibration and whose sensor
+    /// limits the imported headers carry; empty: images need a calibration channel.
+    pub robot: String,
+    /// Range limits of imported scans when no robot is given.
+    pub scan_range_min_m: f32,
+    pub scan_range_max_m: f32,
+    /// Depth limits of imported images when no robot is given.
+    pub depth_min_m: f32,
+    pub depth_max_m: f32,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            odom_parent: "odom".into(),
+            odom_child: "base_link".into(),
+            depth_unit_m: 0.001,
+            robot: String::new(),
+            scan_range_min_m: 0.05,
+            scan_range_max_m: 30.0,
+            depth_min_m: 0.1,
+            depth_max_m: 10.0,
+        }
+    }
+}
+
+/// A schema the importer decodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    RawImage,
+    CameraCalibration,
+    LaserScan,
+    FrameTransform,
+    FrameTransforms,
+    PoseInFrame,
+    PosesInFrame,
+    /// ROS 1 `tf2_msgs/TFMessage` (`ros1` message encoding).
+    Ros1Tf,
+}
+
+impl Source {
+    /// The source a channel's schema name and message encoding stand for.
+    pub fn of(schema: &str, message_encoding: &str) -> Option<Self> {
+        Some(match (message_encoding, schema) {
+            ("protobuf", "foxglove.RawImage") => Source::RawImage,
+            ("protobuf", "foxglove.CameraCalibration") => Source::CameraCalibration,
+            ("protobuf", "foxglove.LaserScan") => Source::LaserScan,
+            ("protobuf", "foxglove.FrameTransform") => Source::FrameTransform,
+            ("protobuf", "foxglove.FrameTransforms") => Source::FrameTransforms,
+            ("protobuf", "foxglove.PoseInFrame") => Source::PoseInFrame,
+            ("protobuf", "foxglove.PosesInFrame") => Source::PosesInFrame,
+            ("ros1", "tf2_msgs/TFMessage") => Source::Ros1Tf,
+            _ => return None,
+        })
+    }
+
+    /// Whether this source can feed a topic of type `target`.
+    pub fn feeds(self, target: IpcType) -> bool {
+        match self {
+            Source::RawImage | Source::CameraCalibration => {
+                matches!(target, IpcType::Depth | IpcType::Rgb)
+            }
+            Source::LaserScan => target == IpcType::Scan,
+            Source::FrameTransform
+            | Source::FrameTransforms
+            | Source::PoseInFrame
+            | Source::PosesInFrame
+            | Source::Ros1Tf => target == IpcType::Odometry,
+        }
+    }
+}
+
+/// The schemas a topic of type `target` can be imported from, for error messages.
+pub fn sources_for(target: IpcType) -> &'static str {
+    match target {
+        IpcType::Depth => "foxglove.RawImage (32FC1, 16UC1, mono16), foxglove.CameraCalibration",
+        IpcType::Rgb => {
+            "foxglove.RawImage (rgb8, bgr8, rgba8, bgra8, mono8), foxglove.CameraCalibration"
+        }
+        IpcType::Scan => "foxglove.LaserScan",
+        IpcType::Odometry => {
+            "foxglove.FrameTransform(s), foxglove.PoseInFrame, foxglove.PosesInFrame, \
+             tf2_msgs/TFMessage (ros1)"
+        }
+        _ => "none (only raw/depth, raw/rgb, raw/scan and raw/odom are imported)",
+    }
+}
+
+/// Why one message was not imported.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
+pub enum ImportError {
+    #[error("protobuf: {0}")]
+    Protobuf(String),
+    #[error("ros1 message: {0}")]
+    Ros1(String),
+    #[error("{schema:?} cannot feed a {target:?} topic")]
+    Mismatch {
+        schema: &'static str,
+        target: IpcType,
+    },
+    #[error("image encoding {0:?} not supported for this topic")]
+    Encoding(String),
+    #[error("image {width}×{height}, step {step}: {why}")]
+    Size {
+        width: u32,
+        height: u32,
+        step: u32,
+        why: &'static str,
+    },
+    #[error("scan without beams or with non-finite angles")]
+    BadScan,
+    #[error("pose is not finite")]
+    BadPose,
+    #[error("calibration: {0}")]
+    BadCalibration(&'static str),
+    #[error("no intrinsics: no calibration channel seen yet and no robot given (import.robot)")]
+    NoIntrinsics,
+}
+
+/// Decoding state: calibrations seen, sequence counters, the robot's limits.
+#[derive(Debug)]
+pub struct Importer {
+    cfg: Config,
+    robot_camera: Option<CameraIntrinsics>,
+    depth_limits: (f32, f32),
+    scan_limits: (f32, f32),
+    calibration: [Option<CameraIntrinsics>; 2],
+    /// Per output stream: the next sequence number.
+    next_seq: [u64; 4],
+    /// Images share frame numbers by stamp: an RGB frame stamped like a depth frame gets its
+    /// number, so the two join downstream as a live camera's would.
+    image_seq: Option<(u64, u64)>,
+}
+
+fn stream_index(t: IpcType) -> usize {
+    match t {
+        IpcType::Depth => 0,
+        IpcType::Rgb => 1,
+        IpcType::Scan => 2,
+        _ => 3,
+    }
+}
+
+/// The intrinsics a robot's camera model gives (square pixels, principal point at the centre).
+pub fn robot_intrinsics(robot: &Embodiment) -> CameraIntrinsics {
+    let f = robot.camera.focal_px();
+    CameraIntrinsics {
+        width: robot.camera.width,
+        height: robot.camera.height,
+        fx_px: f,
+        fy_px: f,
+        cx_px: robot.camera.width as f64 / 2.0,
+        cy_px: robot.camera.height as f64 / 2.0,
+    }
+}
+
+fn stamp_of(ts: Option<&fg::Timestamp>, log_time_ns: u64) -> u64 {
+    match ts {
+        Some(t) if t.sec() != 0 || t.nsec() != 0 => {
+            u64::from(t.sec()) * 1_000_000_000 + u64::from(t.nsec())
+        }
+        _ => log_time_ns,
+    }
+}
+
+fn header<M: Message>(seq: u64, stamp_ns: u64, frame: &str) -> MsgHeader {
+    MsgHeader {
+        schema_version: M::SCHEMA_VERSION,
+        seq,
+        stamp_ns,
+        frame_id: Name::new(frame),
+        ..MsgHeader::default()
+    }
+}
+
+fn pose3(t: [f64; 3], q: [f64; 4]) -> Result<Pose3, ImportError> {
+    if !t.iter().chain(&q).all(|v| v.is_finite()) || q.iter().all(|v| *v == 0.0) {
+        return Err(ImportError::BadPose);
+    }
+    Ok(Pose3 {
+        x_m: t[0],
+        y_m: t[1],
+        z_m: t[2],
+        qx: q[0],
+        qy: q[1],
+        qz: q[2],
+        qw: q[3],
+    })
+}
+
+fn fg_pose(p: Option<&fg::Pose>) -> Result<Pose3, ImportError> {
+    let p = p.ok_or(ImportError::BadPose)?;
+    let t = p.position.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
+    let q = p
+        .orientation
+        .as_ref()
+        .map_or([0.0, 0.0, 0.0, 1.0], |q| [q.x, q.y, q.z, q.w]);
+    pose3(t, q)
+}
+
+fn protobuf<T: prost::Message + Default>(data: &[u8]) -> Result<T, ImportError> {
+    T::decode(data).map_err(|e| ImportError::Protobuf(e.to_string()))
+}
+
+/// One transform of a `tf2_msgs/TFMessage` (ROS 1 serialisation: little-endian, strings as a
+/// `u32` length and bytes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ros1Transform {
+    pub stamp_ns: u64,
+    pub parent: String,
+    pub child: String,
+    pub translation: [f64; 3],
+    pub rotation: [f64; 4],
+}
+
+struct Ros1Reader<'a> {
+    data: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Ros1Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], ImportError> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.data.len())
+            .ok_or_else(|| {
+                ImportError::Ros1(format!(
+                    "ends at byte {} where {n} more were expected",
+                    self.data.len()
+                ))
+            })?;
+        let s = &self.data[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+
+    fn u32(&mut self) -> Result<u32, ImportError> {
+        let b = self.take(4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    fn f64(&mut self) -> Result<f64, ImportError> {
+        let b = self.take(8)?;
+        let mut a = [0u8; 8];
+        a.copy_from_slice(b);
+        Ok(f64::from_le_bytes(a))
+    }
+
+    fn string(&mut self) -> Result<String, ImportError> {
+        let n = self.u32()? as usize;
+        let b = self.take(n)?;
+        String::from_utf8(b.to_vec()).map_err(|_| ImportError::Ros1("frame id not UTF-8".into()))
+    }
+}
+
+/// Decodes a ROS 1 `tf2_msgs/TFMessage`.
+pub fn ros1_tf(data: &[u8]) -> Result<Vec<Ros1Transform>, ImportError> {
+    let mut r = Ros1Reader { data, at: 0 };
+    let n = r.u32()? as usize;
+    // Each transform takes at least 76 bytes: a count beyond the data is damage, not a reason
+    // to reserve gigabytes.
+    if n > data.len() / 76 {
+        return Err(ImportError::Ros1(format!(
+            "{n} transforms promised in {} bytes",
+            data.len()
+        )));
+    }
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n {
+        let _seq = r.u32()?;
+        let sec = r.u32()?;
+        let nsec = r.u32()?;
+        let parent = r.string()?;
+        let child = r.string()?;
+        let translation = [r.f64()?, r.f64()?, r.f64()?];
+        let rotation = [r.f64()?, r.f64()?, r.f64()?, r.f64()?];
+        out.push(Ros1Transform {
+            stamp_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec),
+            parent,
+            child,
+            translation,
+            rotation,
+        });
+    }
+    if r.at != data.len() {
+        return Err(ImportError::Ros1(format!(
+            "{} bytes after the last transform",
+            data.len() - r.at
+        )));
+    }
+    Ok(out)
+}
+
+/// Frame ids compare without a leading `/` (ROS 1 wrote `/odom`, tf2 writes `odom`).
+fn same_frame(a: &str, b: &str) -> bool {
+    a.trim_start_matches('/') == b.trim_start_matches('/')
+}
+
+impl Importer {
+    /// An importer; `robot` (from `cfg.robot`, resolved by the caller) supplies the fallback
+    /// intrinsics and the sensor limits.
+    pub fn new(cfg: Config, robot: Option<&Embodiment>) -> Self {
+        let depth_limits = robot.map_or((cfg.depth_min_m, cfg.depth_max_m), |r| {
+            (r.camera.min_depth_m as f32, r.camera.max_depth_m as f32)
+        });
+        let scan_limits = robot.map_or((cfg.scan_range_min_m, cfg.scan_range_max_m), |r| {
+            (r.lidar.min_range_m as f32, r.lidar.max_range_m as f32)
+        });
+        Self {
+            robot_camera: robot.map(robot_intrinsics),
+            depth_limits,
+            scan_limits,
+            cfg,
+            calibration: [None; 2],
+            next_seq: [0; 4],
+            image_seq: None,
+        }
+    }
+
+    fn seq(&mut self, t: IpcType, stamp_ns: u64) -> u64 {
+        if matches!(t, IpcType::Depth | IpcType::Rgb) {
+            let seq = match self.image_seq {
+                Some((s, n)) if s == stamp_ns => n,
+                Some((_, n)) => n + 1,
+                None => 0,
+            };
+            self.image_seq = Some((stamp_ns, seq));
+            return seq;
+        }
+        let k = stream_index(t);
+        let s = self.next_seq[k];
+        self.next_seq[k] += 1;
+        s
+    }
+
+    fn intrinsics(
+        &self,
+        t: IpcType,
+        width: u32,
+        height: u32,
+    ) -> Result<CameraIntrinsics, ImportError> {
+        let base = self.calibration[stream_index(t)]
+            .or(self.robot_camera)
+            .ok_or(ImportError::NoIntrinsics)?;
+        // A calibration of another resolution still holds for this one when scaled (a
+        // decimated stream); its aspect must match.
+        if base.width == width && base.height == height {
+            return Ok(base);
+        }
+        let (sx, sy) = (
+            width as f64 / base.width as f64,
+            height as f64 / base.height as f64,
+        );
+        Ok(CameraIntrinsics {
+            width,
+            height,
+            fx_px: base.fx_px * sx,
+            fy_px: base.fy_px * sy,
+            cx_px: base.cx_px * sx,
+            cy_px: base.cy_px * sy,
+        })
+    }
+
+    /// Decodes one message of `source` for a topic of type `target`: the replay record to
+    /// publish, or `None` for a message that only updates state (a calibration, a transform
+    /// between other frames).
+    pub fn import(
+        &mut self,
+        source: Source,
+        target: IpcType,
+        data: &[u8],
+        log_time_ns: u64,
+    ) -> Result<Option<Vec<u8>>, ImportError> {
+        if !source.feeds(target) {
+            return Err(ImportError::Mismatch {
+                schema: source_name(source),
+                target,
+            });
+        }
+        match source {
+            Source::CameraCalibration => {
+                let c: fg::CameraCalibration = protobuf(data)?;
+                self.calibration[stream_index(target)] = Some(calibration(&c)?);
+                Ok(None)
+            }
+            Source::RawImage => {
+                let img: fg::RawImage = protobuf(data)?;
+                let stamp = stamp_of(img.timestamp.as_ref(), log_time_ns);
+                match target {
+                    IpcType::Depth => self.depth(&img, stamp).map(Some),
+                    _ => self.rgb(&img, stamp).map(Some),
+                }
+            }
+            Source::LaserScan => {
+                let s: fg::LaserScan = protobuf(data)?;
+                self.scan(&s, log_time_ns).map(Some)
+            }
+            Source::FrameTransform => {
+                let t: fg::FrameTransform = protobuf(data)?;
+                self.transforms(std::slice::from_ref(&t), log_time_ns)
+            }
+            Source::FrameTransforms => {
+                let t: fg::FrameTransforms = protobuf(data)?;
+                self.transforms(&t.transforms, log_time_ns)
+            }
+            Source::PoseInFrame => {
+                let p: fg::PoseInFrame = protobuf(data)?;
+                let stamp = stamp_of(p.timestamp.as_ref(), log_time_ns);
+                self.odom(stamp, fg_pose(p.pose.as_ref())?).map(Some)
+            }
+            Source::PosesInFrame => {
+                let p: fg::PosesInFrame = protobuf(data)?;
+                let stamp = stamp_of(p.timestamp.as_ref(), log_time_ns);
+                let Some(last) = p.poses.last() else {
+                    return Ok(None);
+                };
+                self.odom(stamp, fg_pose(Some(last))?).map(Some)
+            }
+            Source::Ros1Tf => {
+                let (parent, child) = (&self.cfg.odom_parent, &self.cfg.odom_child);
+                let Some(t) = ros1_tf(data)?
+                    .into_iter()
+                    .rfind(|t| same_frame(&t.parent, parent) && same_frame(&t.child, child))
+                else {
+                    return Ok(None);
+                };
+                let stamp = if t.stamp_ns == 0 {
+                    log_time_ns
+                } else {
+                    t.stamp_ns
+                };
+                self.odom(stamp, pose3(t.translation, t.rotation)?)
+                    .map(Some)
+            }
+        }
+    }
+
+    fn transforms(
+        &mut self,
+        list: &[fg::FrameTransform],
+        log_time_ns: u64,
+    ) -> Result<Option<Vec<u8>>, ImportError> {
+        let (parent, child) = (&self.cfg.odom_parent, &self.cfg.odom_child);
+        let Some(t) = list.iter().rfind(|t| {
+            same_frame(&t.parent_frame_id, parent) && same_frame(&t.child_frame_id, child)
+        }) else {
+            return Ok(None);
+        };
+        let tr = t.translation.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
+        let q = t
+            .rotation
+            .as_ref()
+            .map_or([0.0, 0.0, 0.0, 1.0], |q| [q.x, q.y, q.z, q.w]);
+        let stamp = stamp_of(t.timestamp.as_ref(), log_time_ns);
+        self.odom(stamp, pose3(tr, q)?).map(Some)
+    }
+
+    fn odom(&mut self, stamp_ns: u64, pose: Pose3) -> Result<Vec<u8>, ImportError> {
+        let seq = self.seq(IpcType::Odometry, stamp_ns);
+        let m = Odometry {
+            header: header::<Odometry>(seq, stamp_ns, "world"),
+            pose_world_base: pose,
+            ..Odometry::default()
+        };
+        Ok(ipc_record::encode_fixed(&m))
+    }
+
+    fn scan(&mut self, s: &fg::LaserScan, log_time_ns: u64) -> Result<Vec<u8>, ImportError> {
+        let n = s.ranges.len();
+        if n == 0 || !s.start_angle.is_finite() || !s.end_angle.is_finite() {
+            return Err(ImportError::BadScan);
+        }
+        // Foxglove gives the first and last beam's angles: n beams, n − 1 gaps.
+        let inc = if n > 1 {
+            (s.end_angle - s.start_angle) / (n - 1) as f64
+        } else {
+            0.0
+        };
+        let stamp = stamp_of(s.timestamp.as_ref(), log_time_ns);
+        let seq = self.seq(IpcType::Scan, stamp);
+        let h = LaserScan {
+            header: header::<LaserScan>(seq, stamp, &s.frame_id),
+            angle_min_rad: s.start_angle as f32,
+            angle_increment_rad: inc as f32,
+            range_min_m: self.scan_limits.0,
+            range_max_m: self.scan_limits.1,
+            count: n as u32,
+            ..LaserScan::default()
+        };
+        let ranges: Vec<f32> = s.ranges.iter().map(|&r| r as f32).collect();
+        Ok(ipc_record::encode_slice(&h, &ranges).expect("payload sized by the header"))
+    }
+
+    fn depth(&mut self, img: &fg::RawImage, stamp: u64) -> Result<Vec<u8>, ImportError> {
+        let (w, h) = (img.width as usize, img.height as usize);
+        let bpp = match img.encoding.as_str() {
+            "32FC1" => 4,
+            "16UC1" | "mono16" => 2,
+            other => return Err(ImportError::Encoding(other.into())),
+        };
+        let rows = image_rows(img, bpp)?;
+        let unit = self.cfg.depth_unit_m as f32;
+        let mut px = Vec::with_capacity(w * h);
+        for row in rows {
+            let line = &row[..w * bpp];
+            if bpp == 4 {
+                px.extend(
+                    line.chunks_exact(4)
+                        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
+                );
+            } else {
+                // 0 is "no return" in 16-bit depth; NaN is seeker's invalid pixel.
+                px.extend(
+                    line.chunks_exact(2)
+                        .map(|b| match u16::from_le_bytes([b[0], b[1]]) {
+                            0 => f32::NAN,
+                            v => v as f32 * unit,
+                        }),
+                );
+            }
+        }
+        let camera = self.intrinsics(IpcType::Depth, img.width, img.height)?;
+        let seq = self.seq(IpcType::Depth, stamp);
+        let hd = DepthImage {
+            header: header::<DepthImage>(seq, stamp, &img.frame_id),
+            camera,
+            min_range_m: self.depth_limits.0,
+            max_range_m: self.depth_limits.1,
+            ..DepthImage::default()
+        };
+        Ok(ipc_record::encode_slice(&hd, &px).expect("payload sized by the header"))
+    }
+
+    fn rgb(&mut self, img: &fg::RawImage, stamp: u64) -> Result<Vec<u8>, ImportError> {
+        let w = img.width as usize;
+        let (bpp, order): (usize, [usize; 3]) = match img.encoding.as_str() {
+            "rgb8" => (3, [0, 1, 2]),
+            "bgr8" => (3, [2, 1, 0]),
+            "rgba8" => (4, [0, 1, 2]),
+            "bgra8" => (4, [2, 1, 0]),
+            "mono8" => (1, [0, 0, 0]),
+            other => return Err(ImportError::Encoding(other.into())),
+        };
+        let rows = image_rows(img, bpp)?;
+        let mut out = Vec::with_capacity(w * 3 * img.height as usize);
+        for row in rows {
+            for p in row[..w * bpp].chunks_exact(bpp) {
+                out.extend(order.iter().map(|&k| p[k]));
+            }
+        }
+        let camera = self.intrinsics(IpcType::Rgb, img.width, img.height)?;
+        let seq = self.seq(IpcType::Rgb, stamp);
+        let h = RgbImage {
+            header: header::<RgbImage>(seq, stamp, &img.frame_id),
+            camera,
+            stride_bytes: (w * 3) as u32,
+            ..RgbImage::default()
+        };
+        Ok(ipc_record::encode_slice(&h, &out).expect("payload sized by the header"))
+    }
+}
+
+fn source_name(s: Source) -> &'static str {
+    match s {
+        Source::RawImage => "foxglove.RawImage",
+        Source::CameraCalibration => "foxglove.CameraCalibration",
+        Source::LaserScan => "foxglove.LaserScan",
+        Source::FrameTransform => "foxglove.FrameTransform",
+        Source::FrameTransforms => "foxglove.FrameTransforms",
+        Source::PoseInFrame => "foxglove.PoseInFrame",
+        Source::PosesInFrame => "foxglove.PosesInFrame",
+        Source::Ros1Tf => "tf2_msgs/TFMessage",
+    }
+}
+
+/// The image's rows (each at least `width · bpp` bytes), after checking its size fields.
+fn image_rows(
+    img: &fg::RawImage,
+    bpp: usize,
+) -> Result<std::slice::ChunksExact<'_, u8>, ImportError> {
+    let bad = |why| ImportError::Size {
+        width: img.width,
+        height: img.height,
+        step: img.step,
+        why,
+    };
+    let (w, h, step) = (img.width as usize, img.height as usize, img.step as usize);
+    if w == 0 || h == 0 {
+        return Err(bad("empty image"));
+    }
+    if step < w * bpp {
+        return Err(bad("step shorter than a row"));
+    }
+    if img.data.len() < step * h {
+        return Err(bad("data shorter than height × step"));
+    }
+    Ok(img.data[..step * h].chunks_exact(step))
+}
+
+/// Intrinsics from a `CameraCalibration`'s `K` (row-major 3 × 3).
+fn calibration(c: &fg::CameraCalibration) -> Result<CameraIntrinsics, ImportError> {
+    if c.k.len() != 9 {
+        return Err(ImportError::BadCalibration("K must have 9 elements"));
+    }
+    let (fx, fy, cx, cy) = (c.k[0], c.k[4], c.k[2], c.k[5]);
+    if c.width == 0 || c.height == 0 {
+        return Err(ImportError::BadCalibration("zero width or height"));
+    }
+    if !(fx.is_finite()
+        && fy.is_finite()
+        && cx.is_finite()
+        && cy.is_finite()
+        && fx > 0.0
+        && fy > 0.0)
+    {
+        return Err(ImportError::BadCalibration(
+            "focal lengths must be finite and positive",
+        ));
+    }
+    Ok(CameraIntrinsics {
+        width: c.width,
+        height: c.height,
+        fx_px: fx,
+        fy_px: fy,
+        cx_px: cx,
+        cy_px: cy,
+    })
+}
