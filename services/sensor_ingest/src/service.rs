@@ -272,32 +272,35 @@ pub fn run(rt: Runtime, cfg: Config, robot: &Embodiment) -> Result<Outcome, Serv
     match carmen {
         None => {
             let q = topics::qos(1);
-            exec.on_message(rt.subscriber(topics::RAW_ODOM, q)?, Service::on_odom)
-                .on_slice(
-                    rt.slice_subscriber(topics::RAW_DEPTH, q)?,
-                    WaitMode::Block,
-                    Service::on_depth,
-                )
-                .on_slice(
-                    rt.slice_subscriber(topics::RAW_RGB, q)?,
-                    WaitMode::Block,
-                    Service::on_rgb,
-                )
-                .on_slice(
-                    rt.slice_subscriber(topics::RAW_INSTANCES, q)?,
-                    WaitMode::Block,
-                    Service::on_instances,
-                )
-                .on_slice(
-                    rt.slice_subscriber(topics::RAW_DETECTIONS, q)?,
-                    WaitMode::Block,
-                    Service::on_detections,
-                )
-                .on_slice(
-                    rt.slice_subscriber(topics::RAW_SCAN, q)?,
-                    WaitMode::Block,
-                    Service::on_scan,
-                );
+            exec.on_message(
+                rt.subscriber(topics::RAW_ODOM, topics::raw_odom_qos())?,
+                Service::on_odom,
+            )
+            .on_slice(
+                rt.slice_subscriber(topics::RAW_DEPTH, q)?,
+                WaitMode::Block,
+                Service::on_depth,
+            )
+            .on_slice(
+                rt.slice_subscriber(topics::RAW_RGB, q)?,
+                WaitMode::Block,
+                Service::on_rgb,
+            )
+            .on_slice(
+                rt.slice_subscriber(topics::RAW_INSTANCES, q)?,
+                WaitMode::Block,
+                Service::on_instances,
+            )
+            .on_slice(
+                rt.slice_subscriber(topics::RAW_DETECTIONS, q)?,
+                WaitMode::Block,
+                Service::on_detections,
+            )
+            .on_slice(
+                rt.slice_subscriber(topics::RAW_SCAN, q)?,
+                WaitMode::Block,
+                Service::on_scan,
+            );
         }
         Some(src) => {
             state.carmen = Some(src);

@@ -1,0 +1,443 @@
+//! `seeker replay` fed by a recording made elsewhere: a short episode's sensor streams rewritten
+//! the way a ROS-style robot records them (Foxglove schemas, a 16-bit depth camera with its
+//! calibration, a BGR colour camera with padded rows, a LiDAR in its own frame, odometry in `/tf`
+//! among static transforms), mapped onto `raw/*`, go through sensor_ingest and the mapper as live
+//! data would: every frame accepted, posed as in the original run, depths within the 16-bit
+//! quantisation, a map built. A mapping the channels cannot feed is refused before anything runs.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use foxglove::Encode;
+use foxglove::messages as fg;
+use ipc_types::{DepthImage, LaserScan, Odometry, RgbImage};
+use mcap::records::MessageHeader;
+use seeker_recorder::ipc_record::{decode_fixed, decode_slice};
+use seeker_recorder::read;
+
+mod harness;
+
+use harness::{SEEKER, TestRun};
+
+/// A short nearest-frontier episode recorded at full depth resolution.
+const EPISODE: &str = r#"
+[services.sim]
+role = "sim"
+settings = { world = "generated:2", robot = "wheeled", speed = 2.0, max_episode_s = 6.0 }
+
+[services.sensor_ingest]
+role = "sensor_ingest"
+after = ["sim"]
+settings = { robot = "wheeled" }
+
+[services.bev_mapper]
+role = "bev_mapper"
+after = ["sensor_ingest"]
+
+[services.candidate_ranker]
+role = "candidate_ranker"
+after = ["bev_mapper"]
+settings = { policy = "nearest_frontier" }
+
+[services.local_planner]
+role = "local_planner"
+after = ["candidate_ranker"]
+
+[services.recorder]
+role = "recorder"
+after = ["local_planner"]
+settings = { name = "episode", depth_decimation = 1 }
+"#;
+
+/// The pipeline the external recording is replayed into: ingest, mapper, a recorder of what they
+/// publish.
+const IMPORT: &str = r#"
+[services.sensor_ingest]
+role = "sensor_ingest"
+settings = { robot = "wheeled" }
+
+[services.bev_mapper]
+role = "bev_mapper"
+after = ["sensor_ingest"]
+
+[services.recorder]
+role = "recorder"
+after = ["bev_mapper"]
+settings = { name = "imported", depth_decimation = 1, topics = ["map/bev"] }
+"#;
+
+const DEPTH: &str = "/camera/depth/image_rect_raw";
+const INFO: &str = "/camera/depth/camera_info";
+const COLOR: &str = "/camera/color/image_raw";
+const SCAN: &str = "/scan";
+const TF: &str = "/tf";
+
+fn ts(ns: u64) -> Option<fg::Timestamp> {
+    Some(fg::Timestamp::new(
+        (ns / 1_000_000_000) as u32,
+        (ns % 1_000_000_000) as u32,
+    ))
+}
+
+fn quat(x: f64, y: f64, z: f64, w: f64) -> Option<fg::Quaternion> {
+    Some(fg::Quaternion { x, y, z, w })
+}
+
+/// An MCAP writer with one channel per topic in Foxglove's protobuf schemas.
+struct External {
+    w: mcap::Writer<std::io::BufWriter<std::fs::File>>,
+    ids: BTreeMap<&'static str, u16>,
+    seq: u32,
+}
+
+impl External {
+    fn new(path: &Path) -> Self {
+        let f = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
+        let mut w = mcap::WriteOptions::new()
+            .library("an external robot's recorder")
+            .create(f)
+            .expect("mcap writer");
+        let mut ids = BTreeMap::new();
+        let mut channel = |topic: &'static str, s: foxglove::Schema| {
+            let schema = w.add_schema(&s.name, &s.encoding, &s.data).expect("schema");
+            let id = w
+                .add_channel(schema, topic, "protobuf", &BTreeMap::new())
+                .expect("channel");
+            ids.insert(topic, id);
+        };
+        channel(DEPTH, fg::RawImage::get_schema().unwrap());
+        channel(INFO, fg::CameraCalibration::get_schema().unwrap());
+        channel(COLOR, fg::RawImage::get_schema().unwrap());
+        channel(SCAN, fg::LaserScan::get_schema().unwrap());
+        channel(TF, fg::FrameTransforms::get_schema().unwrap());
+        Self { w, ids, seq: 0 }
+    }
+
+    fn write(&mut self, topic: &str, log_time_ns: u64, msg: &impl prost::Message) {
+        self.seq += 1;
+        let header = MessageHeader {
+            channel_id: self.ids[topic],
+            sequence: self.seq,
+            log_time: log_time_ns,
+            publish_time: log_time_ns,
+        };
+        self.w
+            .write_to_known_channel(&header, &msg.encode_to_vec())
+            .expect("write");
+    }
+}
+
+/// What the external recording holds, to compare the replay against.
+#[derive(Default)]
+struct Written {
+    depth: BTreeMap<u64, (DepthImage, Vec<f32>)>,
+    rgb: u64,
+    /// Fingerprint of each colour frame's packed `r, g, b` pixels, by stamp.
+    rgb_prints: BTreeMap<u64, u64>,
+    scans: u64,
+    odom: u64,
+}
+
+/// FNV-1a over the packed `r, g, b` triples of an image (row padding left out).
+fn fingerprint(h: &RgbImage, px: &[u8]) -> u64 {
+    let w = 3 * h.camera.width as usize;
+    px.chunks(h.stride_bytes as usize)
+        .take(h.camera.height as usize)
+        .flat_map(|row| &row[..w])
+        .fold(0xcbf2_9ce4_8422_2325, |acc, &b| {
+            (acc ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+}
+
+/// Rewrites the episode's `replay/sensor/*` channels as an external robot would record them.
+fn externalise(src: &Path, dst: &Path) -> Written {
+    let mut out = External::new(dst);
+    let mut written = Written::default();
+    let mut calibrated = false;
+    read::for_each_record(src, |m, data| {
+        let t = m.log_time_ns;
+        match m.topic {
+            "replay/sensor/depth" => {
+                let (h, px): (DepthImage, Vec<f32>) = decode_slice(data).expect("depth");
+                let c = h.camera;
+                if !calibrated {
+                    let k = vec![c.fx_px, 0.0, c.cx_px, 0.0, c.fy_px, c.cy_px, 0.0, 0.0, 1.0];
+                    let cal = fg::CameraCalibration {
+                        timestamp: ts(h.header.stamp_ns),
+                        frame_id: "camera_depth_optical_frame".into(),
+                        width: c.width,
+                        height: c.height,
+                        distortion_model: "plumb_bob".into(),
+                        d: vec![0.0; 5],
+                        k,
+                        ..fg::CameraCalibration::default()
+                    };
+                    out.write(INFO, t, &cal);
+                    calibrated = true;
+                }
+                // Millimetres, 0 for no return, as a ROS depth camera publishes.
+                let data: Vec<u8> = px
+                    .iter()
+                    .map(|&d| {
+                        if d.is_finite() && d > 0.0 {
+                            (d * 1000.0).round().min(65_535.0) as u16
+                        } else {
+                            0
+                        }
+                    })
+                    .flat_map(u16::to_le_bytes)
+                    .collect();
+                let img = fg::RawImage {
+                    timestamp: ts(h.header.stamp_ns),
+                    frame_id: "camera_depth_optical_frame".into(),
+                    width: c.width,
+                    height: c.height,
+                    encoding: "16UC1".into(),
+                    step: c.width * 2,
+                    data: data.into(),
+                };
+                out.write(DEPTH, t, &img);
+                written.depth.insert(h.header.stamp_ns, (h, px));
+            }
+            "replay/sensor/rgb" => {
+                let (h, px): (RgbImage, Vec<u8>) = decode_slice(data).expect("rgb");
+                let (w, ht) = (h.camera.width as usize, h.camera.height as usize);
+                // BGR, rows padded to a multiple of 64 bytes.
+                let step = (3 * w).div_ceil(64) * 64;
+                let mut data = vec![0u8; step * ht];
+                for y in 0..ht {
+                    for x in 0..w {
+                        let s = y * h.stride_bytes as usize + 3 * x;
+                        let d = y * step + 3 * x;
+                        data[d..d + 3].copy_from_slice(&[px[s + 2], px[s + 1], px[s]]);
+                    }
+                }
+                let img = fg::RawImage {
+                    timestamp: ts(h.header.stamp_ns),
+                    frame_id: "camera_color_optical_frame".into(),
+                    width: w as u32,
+                    height: ht as u32,
+                    encoding: "bgr8".into(),
+                    step: step as u32,
+                    data: data.into(),
+                };
+                out.write(COLOR, t, &img);
+                written.rgb += 1;
+                written
+                    .rgb_prints
+                    .insert(h.header.stamp_ns, fingerprint(&h, &px));
+            }
+            "replay/sensor/scan" => {
+                let (h, r): (LaserScan, Vec<f32>) = decode_slice(data).expect("scan");
+                let n = h.count as f64;
+                let scan = fg::LaserScan {
+                    timestamp: ts(h.header.stamp_ns),
+                    frame_id: "laser".into(),
+                    pose: None,
+                    start_angle: h.angle_min_rad as f64,
+                    end_angle: h.angle_min_rad as f64 + h.angle_increment_rad as f64 * (n - 1.0),
+                    ranges: r.iter().map(|&v| v as f64).collect(),
+                    intensities: Vec::new(),
+                };
+                out.write(SCAN, t, &scan);
+                written.scans += 1;
+            }
+            "replay/sensor/odom" => {
+                let o: Odometry = decode_fixed(data).expect("odom");
+                let p = o.pose_world_base;
+                let tf = |parent: &str, child: &str, x, y, q| fg::FrameTransform {
+                    timestamp: ts(o.header.stamp_ns),
+                    parent_frame_id: parent.into(),
+                    child_frame_id: child.into(),
+                    translation: Some(fg::Vector3 { x, y, z: p.z_m }),
+                    rotation: q,
+                };
+                // tf2 style: no leading slash; the static transforms beside the odometry.
+                let msg = fg::FrameTransforms {
+                    transforms: vec![
+                        tf("map", "odom", 0.0, 0.0, quat(0.0, 0.0, 0.0, 1.0)),
+                        tf(
+                            "odom",
+                            "base_link",
+                            p.x_m,
+                            p.y_m,
+                            quat(p.qx, p.qy, p.qz, p.qw),
+                        ),
+                        tf("base_link", "laser", 0.1, 0.0, quat(0.0, 0.0, 0.0, 1.0)),
+                    ],
+                };
+                out.write(TF, t, &msg);
+                written.odom += 1;
+            }
+            _ => {}
+        }
+        true
+    })
+    .expect("read the episode");
+    out.w.finish().expect("finish");
+    written
+}
+
+fn replay(t: &TestRun, file: &Path, args: &[&str]) -> (i32, String) {
+    let out = Command::new(SEEKER)
+        .arg("replay")
+        .arg(file)
+        .args(["--config", "pipeline.toml"])
+        .args(args)
+        .current_dir(&t.dir)
+        .env("SEEKER_LOG", "info")
+        .output()
+        .expect("run seeker replay");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.code().unwrap_or(-1), text)
+}
+
+const MAPS: [&str; 5] = [
+    "--map",
+    "/camera/depth/image_rect_raw=raw/depth",
+    "--map",
+    "/camera/depth/camera_info=raw/depth",
+    "--map",
+];
+
+#[test]
+fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic_mapping() {
+    let t = TestRun::new("itimport");
+    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", EPISODE);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
+    let episode = t.dir.join("out/recordings/episode.mcap");
+    let external = t.dir.join("external.mcap");
+    let written = externalise(&episode, &external);
+    assert!(
+        written.depth.len() >= 5,
+        "{} depth frames",
+        written.depth.len()
+    );
+    assert!(written.rgb > 0 && written.scans > 0 && written.odom > 0);
+    // The external file has no seeker channels at all.
+    let info = read::validate(&external).unwrap_or_else(|e| panic!("{e}"));
+    assert!(
+        info.channels
+            .iter()
+            .all(|c| c.message_encoding == "protobuf")
+    );
+    t.assert_nothing_left();
+
+    t.pipeline("max_duration_s = 40.0", IMPORT);
+    let mut args: Vec<&str> = MAPS.to_vec();
+    args.extend([
+        "/camera/color/image_raw=raw/rgb",
+        "--map",
+        "/scan=raw/scan",
+        "--map",
+        "/tf=raw/odom",
+        "--services",
+        "sensor_ingest,bev_mapper,recorder",
+        "--speed",
+        "0",
+        "--lockstep",
+        "--out",
+        "imported",
+    ]);
+    let (code, text) = replay(&t, &external, &args);
+    assert_eq!(code, 0, "{text}");
+    assert!(text.contains("damaged=0"), "{text}");
+    t.assert_nothing_left();
+
+    // What sensor_ingest published from the imported streams, as the replay's recorder saw it.
+    let rec = t.dir.join("imported/recordings/imported.mcap");
+    let (mut depth, mut rgb, mut scans, mut odom, mut maps) = (0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut worst_pose = 0.0f64;
+    let mut worst_depth = 0.0f32;
+    read::for_each_record(&rec, |m, data| {
+        match m.topic {
+            "replay/sensor/depth" => {
+                let (h, px): (DepthImage, Vec<f32>) = decode_slice(data).expect("depth");
+                let (orig, opx) = &written.depth[&h.header.stamp_ns];
+                let (a, b) = (h.pose_world_camera, orig.pose_world_camera);
+                for d in [
+                    a.x_m - b.x_m,
+                    a.y_m - b.y_m,
+                    a.z_m - b.z_m,
+                    a.qx.abs() - b.qx.abs(),
+                    a.qw.abs() - b.qw.abs(),
+                ] {
+                    worst_pose = worst_pose.max(d.abs());
+                }
+                assert_eq!(h.camera, orig.camera);
+                for (x, y) in px.iter().zip(opx) {
+                    if y.is_finite() && *y > 0.0 && *y < 65.0 {
+                        worst_depth = worst_depth.max((x - y).abs());
+                    }
+                }
+                depth += 1;
+            }
+            "replay/sensor/rgb" => {
+                let (h, px): (RgbImage, Vec<u8>) = decode_slice(data).expect("rgb");
+                // The BGR, padded frame comes back as the original RGB pixels.
+                assert_eq!(
+                    Some(&fingerprint(&h, &px)),
+                    written.rgb_prints.get(&h.header.stamp_ns),
+                    "colour frame at {} ns",
+                    h.header.stamp_ns
+                );
+                rgb += 1;
+            }
+            "replay/sensor/scan" => scans += 1,
+            "replay/sensor/odom" => odom += 1,
+            "map/bev" => maps += 1,
+            _ => {}
+        }
+        true
+    })
+    .unwrap_or_else(|e| panic!("{}: {e}", rec.display()));
+    // Nearly every imported message comes through ingest into the replay's recording: images
+    // before the first pose have none to be posed with, and a subscriber may miss the first
+    // message its publisher sends while they connect.
+    let most = |n: u64| n * 95 / 100;
+    assert!(
+        odom >= most(written.odom),
+        "{odom} of {}: {text}",
+        written.odom
+    );
+    let frames = written.depth.len() as u64;
+    assert!(depth >= most(frames), "{depth} of {frames}: {text}");
+    assert!(rgb >= most(written.rgb), "{rgb} of {}: {text}", written.rgb);
+    assert!(
+        scans >= most(written.scans),
+        "{scans} of {}: {text}",
+        written.scans
+    );
+    assert!(
+        worst_pose < 1e-6,
+        "camera posed {worst_pose} away from the original run"
+    );
+    assert!(
+        worst_depth <= 0.0006,
+        "depth off by {worst_depth} m after 16-bit mm"
+    );
+    assert!(maps > 0, "the mapper published no map: {text}");
+
+    // A mapping the channel cannot feed is refused before any process starts, naming what fits.
+    let (code, text) = replay(
+        &t,
+        &external,
+        &["--map", "/tf=raw/depth", "--out", "refused"],
+    );
+    assert_eq!(code, 2, "{text}");
+    assert!(text.contains("foxglove.RawImage"), "{text}");
+    let (code, text) = replay(&t, &external, &["--out", "nothing"]);
+    assert_eq!(code, 2, "{text}");
+    assert!(
+        text.contains("map its sensor channels onto raw/*"),
+        "{text}"
+    );
+    t.assert_nothing_left();
+}
