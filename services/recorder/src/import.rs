@@ -6,7 +6,7 @@
 //! - `raw/depth`: `foxglove.RawImage` as `32FC1` (metres) or `16UC1`/`mono16` (`depth_unit_m`
 //!   per count, 0 = no return), and `foxglove.CameraCalibration` for its intrinsics;
 //! - `raw/rgb`: `foxglove.RawImage` as `rgb8`, `bgr8`, `rgba8`, `bgra8` or `mono8` (repacked to
-//!   `rgb8`), and `foxglove.CameraCalibration`;
+//!   `rgb8`), `foxglove.CompressedImage` as `jpeg` or `png`, and `foxglove.CameraCalibration`;
 //! - `raw/scan`: `foxglove.LaserScan` (beams evenly spaced from `start_angle` to `end_angle`);
 //! - `raw/odom`: `foxglove.FrameTransform(s)` or ROS 1 `tf2_msgs/TFMessage` (the transform
 //!   `odom_parent` → `odom_child`), or `foxglove.PoseInFrame`/`PosesInFrame` (the pose itself).
@@ -64,6 +64,7 @@ impl Default for Config {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Source {
     RawImage,
+    CompressedImage,
     CameraCalibration,
     LaserScan,
     FrameTransform,
@@ -79,6 +80,7 @@ impl Source {
     pub fn of(schema: &str, message_encoding: &str) -> Option<Self> {
         Some(match (message_encoding, schema) {
             ("protobuf", "foxglove.RawImage") => Source::RawImage,
+            ("protobuf", "foxglove.CompressedImage") => Source::CompressedImage,
             ("protobuf", "foxglove.CameraCalibration") => Source::CameraCalibration,
             ("protobuf", "foxglove.LaserScan") => Source::LaserScan,
             ("protobuf", "foxglove.FrameTransform") => Source::FrameTransform,
@@ -96,6 +98,7 @@ impl Source {
             Source::RawImage | Source::CameraCalibration => {
                 matches!(target, IpcType::Depth | IpcType::Rgb)
             }
+            Source::CompressedImage => target == IpcType::Rgb,
             Source::LaserScan => target == IpcType::Scan,
             Source::FrameTransform
             | Source::FrameTransforms
@@ -111,7 +114,8 @@ pub fn sources_for(target: IpcType) -> &'static str {
     match target {
         IpcType::Depth => "foxglove.RawImage (32FC1, 16UC1, mono16), foxglove.CameraCalibration",
         IpcType::Rgb => {
-            "foxglove.RawImage (rgb8, bgr8, rgba8, bgra8, mono8), foxglove.CameraCalibration"
+            "foxglove.RawImage (rgb8, bgr8, rgba8, bgra8, mono8), foxglove.CompressedImage \
+             (jpeg, png), foxglove.CameraCalibration"
         }
         IpcType::Scan => "foxglove.LaserScan",
         IpcType::Odometry => {
@@ -144,6 +148,8 @@ pub enum ImportError {
         step: u32,
         why: &'static str,
     },
+    #[error("{format} image does not decode: {why}")]
+    Compressed { format: String, why: String },
     #[error("scan without beams or with non-finite angles")]
     BadScan,
     #[error("pose is not finite")]
@@ -429,6 +435,12 @@ impl Importer {
                     _ => self.rgb(&img, stamp).map(Some),
                 }
             }
+            Source::CompressedImage => {
+                let img: fg::CompressedImage = protobuf(data)?;
+                let stamp = stamp_of(img.timestamp.as_ref(), log_time_ns);
+                let (w, h, px) = decompress(&img.format, &img.data)?;
+                self.rgb_packed(w, h, px, stamp, &img.frame_id).map(Some)
+            }
             Source::LaserScan => {
                 let s: fg::LaserScan = protobuf(data)?;
                 self.scan(&s, log_time_ns).map(Some)
@@ -586,21 +598,97 @@ impl Importer {
                 out.extend(order.iter().map(|&k| p[k]));
             }
         }
-        let camera = self.intrinsics(IpcType::Rgb, img.width, img.height)?;
+        self.rgb_packed(img.width, img.height, out, stamp, &img.frame_id)
+    }
+
+    /// The record of a packed `rgb8` image.
+    fn rgb_packed(
+        &mut self,
+        width: u32,
+        height: u32,
+        px: Vec<u8>,
+        stamp: u64,
+        frame: &str,
+    ) -> Result<Vec<u8>, ImportError> {
+        let camera = self.intrinsics(IpcType::Rgb, width, height)?;
         let seq = self.seq(IpcType::Rgb, stamp);
         let h = RgbImage {
-            header: header::<RgbImage>(seq, stamp, &img.frame_id),
+            header: header::<RgbImage>(seq, stamp, frame),
             camera,
-            stride_bytes: (w * 3) as u32,
+            stride_bytes: width * 3,
             ..RgbImage::default()
         };
-        Ok(ipc_record::encode_slice(&h, &out).expect("payload sized by the header"))
+        Ok(ipc_record::encode_slice(&h, &px).expect("payload sized by the header"))
+    }
+}
+
+/// Largest side of a compressed image the importer decodes: bounds the memory a hostile header
+/// can ask for (a 8192 × 8192 RGB frame is 192 MiB).
+const MAX_SIDE: usize = 8192;
+
+/// Decodes a `CompressedImage` into packed `rgb8`: width, height, pixels.
+fn decompress(format: &str, data: &[u8]) -> Result<(u32, u32, Vec<u8>), ImportError> {
+    let fail = |why: String| ImportError::Compressed {
+        format: format.to_owned(),
+        why,
+    };
+    match format.to_ascii_lowercase().as_str() {
+        "jpeg" | "jpg" => {
+            use zune_core::{bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions};
+            let opts = DecoderOptions::default()
+                .jpeg_set_out_colorspace(ColorSpace::RGB)
+                .set_max_width(MAX_SIDE)
+                .set_max_height(MAX_SIDE);
+            let mut dec = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(data), opts);
+            let px = dec.decode().map_err(|e| fail(format!("{e:?}")))?;
+            let info = dec.info().ok_or_else(|| fail("no header".into()))?;
+            let (w, h) = (u32::from(info.width), u32::from(info.height));
+            if px.len() != w as usize * h as usize * 3 {
+                return Err(fail(format!("{} bytes for {w}×{h} RGB", px.len())));
+            }
+            Ok((w, h, px))
+        }
+        "png" => {
+            let limits = png::Limits {
+                bytes: MAX_SIDE * MAX_SIDE * 3,
+            };
+            let mut dec = png::Decoder::new_with_limits(std::io::Cursor::new(data), limits);
+            dec.set_transformations(png::Transformations::normalize_to_color8());
+            let mut reader = dec.read_info().map_err(|e| fail(e.to_string()))?;
+            let size = reader
+                .output_buffer_size()
+                .ok_or_else(|| fail("image too large".into()))?;
+            let mut buf = vec![0u8; size];
+            let info = reader
+                .next_frame(&mut buf)
+                .map_err(|e| fail(e.to_string()))?;
+            let (w, h) = (info.width as usize, info.height as usize);
+            let channels = match info.color_type {
+                png::ColorType::Grayscale => 1,
+                png::ColorType::GrayscaleAlpha => 2,
+                png::ColorType::Rgb => 3,
+                png::ColorType::Rgba => 4,
+                png::ColorType::Indexed => return Err(fail("palette not expanded".into())),
+            };
+            let mut px = Vec::with_capacity(w * h * 3);
+            for row in buf.chunks(info.line_size).take(h) {
+                for p in row[..w * channels].chunks_exact(channels) {
+                    match channels {
+                        1 | 2 => px.extend([p[0]; 3]),
+                        _ => px.extend_from_slice(&p[..3]),
+                    }
+                }
+            }
+            Ok((info.width, info.height, px))
+        }
+        _ => Err(ImportError::Encoding(format.to_owned())),
     }
 }
 
 fn source_name(s: Source) -> &'static str {
     match s {
         Source::RawImage => "foxglove.RawImage",
+        Source::CompressedImage => "foxglove.CompressedImage",
         Source::CameraCalibration => "foxglove.CameraCalibration",
         Source::LaserScan => "foxglove.LaserScan",
         Source::FrameTransform => "foxglove.FrameTransform",

@@ -173,6 +173,102 @@ fn colour_images_are_repacked_to_rgb8_and_join_their_depth_frame_by_stamp() {
     assert_eq!(seq_of(&d1), seq_of(&d0) + 1);
 }
 
+fn compressed(format: &str, data: Vec<u8>) -> Vec<u8> {
+    fg::CompressedImage {
+        timestamp: ts(300),
+        frame_id: "camera_color_optical_frame".into(),
+        data: data.into(),
+        format: format.into(),
+    }
+    .encode_to_vec()
+}
+
+/// A 16 × 8 image: red rising left to right, blue top to bottom, green constant.
+fn gradient() -> Vec<u8> {
+    (0..8u8)
+        .flat_map(|y| (0..16u8).flat_map(move |x| [x * 16, 128, y * 32]))
+        .collect()
+}
+
+#[test]
+fn jpeg_and_png_colour_frames_decode_to_rgb8() {
+    let mut imp = importer();
+    imp.import(
+        Source::CameraCalibration,
+        IpcType::Rgb,
+        &calibration(16, 8, 20.0, 8.0),
+        0,
+    )
+    .unwrap();
+    let want = gradient();
+    let mut jpeg = Vec::new();
+    jpeg_encoder::Encoder::new(&mut jpeg, 95)
+        .encode(&want, 16, 8, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    let mut png_rgba = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut png_rgba, 16, 8);
+        enc.set_color(png::ColorType::Rgba);
+        let rgba: Vec<u8> = want
+            .chunks(3)
+            .flat_map(|p| [p[0], p[1], p[2], 255])
+            .collect();
+        enc.write_header().unwrap().write_image_data(&rgba).unwrap();
+    }
+    for (format, data, tolerance) in [("jpeg", jpeg.clone(), 12), ("png", png_rgba, 0)] {
+        let rec = imp
+            .import(
+                Source::CompressedImage,
+                IpcType::Rgb,
+                &compressed(format, data),
+                0,
+            )
+            .unwrap()
+            .unwrap();
+        let (h, px): (RgbImage, Vec<u8>) = decode_slice(&rec).unwrap();
+        assert_eq!(
+            (h.camera.width, h.camera.height, h.stride_bytes),
+            (16, 8, 48)
+        );
+        assert_eq!(h.camera.fx_px, 20.0, "{format}");
+        let worst = px
+            .iter()
+            .zip(&want)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        assert!(worst <= tolerance, "{format}: off by {worst}");
+    }
+    // Cut, garbage, an unknown format, a compressed frame for a depth topic: refused.
+    let cut = compressed("jpeg", jpeg[..jpeg.len() / 3].to_vec());
+    let e = imp
+        .import(Source::CompressedImage, IpcType::Rgb, &cut, 0)
+        .unwrap_err();
+    assert!(matches!(e, ImportError::Compressed { .. }), "{e}");
+    let e = imp
+        .import(
+            Source::CompressedImage,
+            IpcType::Rgb,
+            &compressed("png", vec![0x89, b'P', b'N', b'G', 0, 1]),
+            0,
+        )
+        .unwrap_err();
+    assert!(e.to_string().contains("png image does not decode"), "{e}");
+    let e = imp
+        .import(
+            Source::CompressedImage,
+            IpcType::Rgb,
+            &compressed("webp", vec![1, 2]),
+            0,
+        )
+        .unwrap_err();
+    assert_eq!(e, ImportError::Encoding("webp".into()));
+    assert!(
+        !Source::CompressedImage.feeds(IpcType::Depth),
+        "no compressed depth"
+    );
+}
+
 #[test]
 fn bad_images_are_refused_with_the_reason() {
     let mut imp = importer();
@@ -395,8 +491,9 @@ fn ros1_tf_of_a_real_recording_decodes_and_feeds_odometry_with_its_frames() {
     assert!(import::ros1_tf(&huge).is_err());
 }
 
-const SOURCES: [Source; 8] = [
+const SOURCES: [Source; 9] = [
     Source::RawImage,
+    Source::CompressedImage,
     Source::CameraCalibration,
     Source::LaserScan,
     Source::FrameTransform,
@@ -426,6 +523,40 @@ proptest! {
         let mut imp = Importer::new(import::Config::default(), Some(&robot));
         let _ = imp.import(SOURCES[s], TARGETS[t], &bytes, 1);
         let _ = import::ros1_tf(&bytes);
+    }
+
+    /// A real JPEG and PNG with bytes flipped, overwritten, inserted or cut: decoded or
+    /// refused, never a panic.
+    #[test]
+    fn damaged_compressed_frames_never_panic(
+        edits in seeker_testkit::byte_edits(&[], 6),
+        png_frame in any::<bool>(),
+    ) {
+        let want = gradient();
+        let (format, mut data) = if png_frame {
+            let mut out = Vec::new();
+            {
+                let mut enc = png::Encoder::new(&mut out, 16, 8);
+                enc.set_color(png::ColorType::Rgb);
+                enc.write_header().unwrap().write_image_data(&want).unwrap();
+            }
+            ("png", out)
+        } else {
+            let mut out = Vec::new();
+            jpeg_encoder::Encoder::new(&mut out, 80)
+                .encode(&want, 16, 8, jpeg_encoder::ColorType::Rgb)
+                .unwrap();
+            ("jpeg", out)
+        };
+        data = seeker_testkit::apply(data, &edits);
+        let robot = seeker_runtime::robot::resolve("wheeled").unwrap();
+        let mut imp = Importer::new(import::Config::default(), Some(&robot));
+        if let Ok(Some(rec)) =
+            imp.import(Source::CompressedImage, IpcType::Rgb, &compressed(format, data), 1)
+        {
+            let (h, px): (RgbImage, Vec<u8>) = decode_slice(&rec).unwrap();
+            prop_assert_eq!(px.len(), (h.stride_bytes * h.camera.height) as usize);
+        }
     }
 
     /// A well-formed image whose size fields lie about its data is refused, never read past.
