@@ -45,7 +45,7 @@ fn the_ranker_alone_sends_the_robot_to_the_nearest_frontier_when_no_vlm_answers(
 
     let rt = Runtime::new(RuntimeOptions::new("episode", t.iso.env.clone())).unwrap();
     let mut odom = rt
-        .publisher::<Odometry>("sensor/odom", Qos::default())
+        .publisher::<Odometry>("sensor/odom", seeker_runtime::topics::odometry())
         .unwrap();
     let mut task = rt
         .publisher::<Task>("mission/task", Qos::default())

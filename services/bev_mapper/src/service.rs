@@ -359,23 +359,26 @@ pub fn run(
     };
     let q = Qos::sized(1);
     let mut exec = Executor::new();
-    exec.on_message(rt.subscriber(SENSOR_ODOM, q)?, Service::on_odom)
-        .on_message(rt.subscriber(DECISION_GOAL, q)?, Service::on_goal)
-        .on_slice(
-            rt.slice_subscriber(SENSOR_DEPTH, q)?,
-            WaitMode::Block,
-            Service::on_depth,
-        )
-        .on_slice(
-            rt.slice_subscriber(SENSOR_SCAN, q)?,
-            WaitMode::Block,
-            Service::on_scan,
-        )
-        .every(
-            "map",
-            Duration::from_millis(cfg.map_period_ms),
-            Service::on_map,
-        );
+    exec.on_message(
+        rt.subscriber(SENSOR_ODOM, seeker_runtime::topics::odometry())?,
+        Service::on_odom,
+    )
+    .on_message(rt.subscriber(DECISION_GOAL, q)?, Service::on_goal)
+    .on_slice(
+        rt.slice_subscriber(SENSOR_DEPTH, q)?,
+        WaitMode::Block,
+        Service::on_depth,
+    )
+    .on_slice(
+        rt.slice_subscriber(SENSOR_SCAN, q)?,
+        WaitMode::Block,
+        Service::on_scan,
+    )
+    .every(
+        "map",
+        Duration::from_millis(cfg.map_period_ms),
+        Service::on_map,
+    );
     if state.checkpoint.is_some() {
         exec.every(
             "checkpoint",

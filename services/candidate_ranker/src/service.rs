@@ -255,30 +255,33 @@ pub fn run(
         episode: 0,
     };
     let mut exec = Executor::new();
-    exec.on_message(rt.subscriber(SENSOR_ODOM, q)?, Service::on_odom)
-        .on_message(rt.subscriber(MISSION_TASK, q)?, Service::on_task)
-        .on_message(rt.subscriber(MISSION_STATUS, q)?, Service::on_status)
-        .on_message(rt.subscriber(VLM_ANSWER, q)?, Service::on_answer)
-        .on_slice(
-            rt.slice_subscriber(MAP_FRONTIERS, Qos::sized(MAX_CANDIDATES))?,
-            WaitMode::Block,
-            Service::on_frontiers,
-        )
-        .on_slice(
-            rt.slice_subscriber(MAP_BEV, Qos::sized(1))?,
-            WaitMode::Block,
-            Service::on_map,
-        )
-        .on_slice(
-            rt.slice_subscriber(GRAPH_SCENE, Qos::sized(GRAPH_ELEMENTS))?,
-            WaitMode::Block,
-            Service::on_graph,
-        )
-        .every(
-            "decide",
-            Duration::from_millis(cfg.tick_ms),
-            Service::on_tick,
-        );
+    exec.on_message(
+        rt.subscriber(SENSOR_ODOM, seeker_runtime::topics::odometry())?,
+        Service::on_odom,
+    )
+    .on_message(rt.subscriber(MISSION_TASK, q)?, Service::on_task)
+    .on_message(rt.subscriber(MISSION_STATUS, q)?, Service::on_status)
+    .on_message(rt.subscriber(VLM_ANSWER, q)?, Service::on_answer)
+    .on_slice(
+        rt.slice_subscriber(MAP_FRONTIERS, Qos::sized(MAX_CANDIDATES))?,
+        WaitMode::Block,
+        Service::on_frontiers,
+    )
+    .on_slice(
+        rt.slice_subscriber(MAP_BEV, Qos::sized(1))?,
+        WaitMode::Block,
+        Service::on_map,
+    )
+    .on_slice(
+        rt.slice_subscriber(GRAPH_SCENE, Qos::sized(GRAPH_ELEMENTS))?,
+        WaitMode::Block,
+        Service::on_graph,
+    )
+    .every(
+        "decide",
+        Duration::from_millis(cfg.tick_ms),
+        Service::on_tick,
+    );
     info!(policy = ?cfg.policy, "candidate_ranker starting");
     let reason = exec.run(rt, &mut state)?;
     let summary = state.ranker.summary();

@@ -202,7 +202,10 @@ pub fn run(
         WaitMode::Block,
         Service::on_map,
     )
-    .on_message(rt.subscriber(SENSOR_ODOM, Qos::sized(1))?, Service::on_odom)
+    .on_message(
+        rt.subscriber(SENSOR_ODOM, seeker_runtime::topics::odometry())?,
+        Service::on_odom,
+    )
     .on_message(
         rt.subscriber(DECISION_WAYPOINT, Qos::default())?,
         Service::on_waypoint,

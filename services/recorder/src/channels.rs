@@ -93,7 +93,8 @@ pub fn qos_of(topic: &str) -> Qos {
         topics::HEARTBEAT | topics::PROFILE | topics::LOG => topics::many_to_few(),
         topics::CLOCK => topics::clock(),
         topics::TRACE => topics::trace(),
-        "raw/odom" | "sim/truth_pose" => Qos {
+        "raw/odom" | "sensor/odom" => topics::odometry(),
+        "sim/truth_pose" => Qos {
             buffer: 16,
             ..Qos::default()
         },

@@ -63,6 +63,17 @@ pub fn clock() -> Qos {
     }
 }
 
+/// QoS of the odometry topics (`raw/odom`, `sensor/odom`): odometry comes several times per
+/// camera frame and in bursts (a replay, a restarted publisher, a reader the scheduler left out
+/// for a while), so each reader holds 16. Every port of these topics uses it, so that whichever
+/// process opens one first, the others can join it.
+pub fn odometry() -> Qos {
+    Qos {
+        buffer: 16,
+        ..Qos::default()
+    }
+}
+
 /// QoS of `sys/trace`: every process publishes a batch of spans once a second, the recorder and
 /// tools listen. A short queue: a batch is up to 64 KiB and a slow reader only loses old batches.
 pub fn trace() -> Qos {

@@ -264,7 +264,7 @@ pub fn run(rt: Runtime, cfg: Config, robot: &Embodiment) -> Result<Outcome, Serv
         instances: rt.slice_publisher(topics::SENSOR_INSTANCES, topics::qos(pixels))?,
         detections: rt.slice_publisher(topics::SENSOR_DETECTIONS, topics::qos(64))?,
         scan: rt.slice_publisher(topics::SENSOR_SCAN, topics::qos(robot.lidar.beams as usize))?,
-        odom: rt.publisher(topics::SENSOR_ODOM, topics::qos(1))?,
+        odom: rt.publisher(topics::SENSOR_ODOM, seeker_runtime::topics::odometry())?,
         carmen: None,
         summarised_total: None,
     };
@@ -273,7 +273,7 @@ pub fn run(rt: Runtime, cfg: Config, robot: &Embodiment) -> Result<Outcome, Serv
         None => {
             let q = topics::qos(1);
             exec.on_message(
-                rt.subscriber(topics::RAW_ODOM, topics::raw_odom_qos())?,
+                rt.subscriber(topics::RAW_ODOM, seeker_runtime::topics::odometry())?,
                 Service::on_odom,
             )
             .on_slice(

@@ -32,13 +32,3 @@ pub const SENSOR_ODOM: &str = "sensor/odom";
 pub fn qos(len: usize) -> Qos {
     Qos::sized(len)
 }
-
-/// QoS of `raw/odom`: odometry comes faster than the camera and in bursts (a replay, a restart),
-/// so it is buffered deeper; the buffer the simulator, the recorder and the replay open it with,
-/// so that whichever process opens the topic first, the others can join it.
-pub fn raw_odom_qos() -> Qos {
-    Qos {
-        buffer: 16,
-        ..qos(1)
-    }
-}

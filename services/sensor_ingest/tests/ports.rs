@@ -51,7 +51,7 @@ fn only_good_depth_frames_come_out_posed_at_their_stamps() {
     let iso = IsolatedEnv::new("sia");
     let driver = Runtime::new(RuntimeOptions::new("driver", iso.env.clone())).unwrap();
     let mut odom_in = driver
-        .publisher::<Odometry>(topics::RAW_ODOM, topics::raw_odom_qos())
+        .publisher::<Odometry>(topics::RAW_ODOM, seeker_runtime::topics::odometry())
         .unwrap();
     let pixels = (W * H) as usize;
     let mut depth_in = driver

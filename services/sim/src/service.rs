@@ -220,13 +220,7 @@ impl Sim {
             instances: rt.slice_publisher("raw/instances", Qos::sized(n))?,
             detections: rt.slice_publisher("raw/detections", Qos::sized(64))?,
             scan: rt.slice_publisher("raw/scan", Qos::sized(lidar.beams))?,
-            odom: rt.publisher(
-                "raw/odom",
-                Qos {
-                    buffer: 16,
-                    ..Qos::default()
-                },
-            )?,
+            odom: rt.publisher("raw/odom", topics::odometry())?,
             truth: rt.publisher(
                 "sim/truth_pose",
                 Qos {
