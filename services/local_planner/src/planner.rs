@@ -11,6 +11,8 @@
 
 use std::time::Instant;
 
+use tracing::warn;
+
 use ipc_types::{planner_state, waypoint_kind};
 
 use crate::astar::{self, Path, PlanError, SnapParams};
@@ -114,6 +116,46 @@ pub struct Output {
     pub pose_age_ms: f64,
 }
 
+/// Keeps in `new` the obstacle cells of `old` that `new` has not observed, and returns how many.
+///
+/// The mapper's explored area only grows while it runs; a cell observed before and unknown now
+/// means the map was reset — the mapper restarted from an older checkpoint, or from nothing —
+/// and an obstacle seen in between would be forgotten, so driving past it where the sensors do
+/// not look (beside or behind the robot) would hit it. Cells `new` observed keep its value (a
+/// moved obstacle clears); cells outside `new`'s window are dropped. A map of another
+/// resolution, or whose origin is not a whole number of cells away, carries nothing over.
+fn carry_obstacles(old: &MapCopy, new: &mut MapCopy) -> usize {
+    if old.occupancy.is_empty() || old.resolution_m != new.resolution_m {
+        return 0;
+    }
+    let res = new.resolution_m;
+    let shift = |a: f64, b: f64| {
+        let d = (a - b) / res;
+        ((d - d.round()).abs() < 1e-6).then_some(d.round() as i64)
+    };
+    let (Some(dc), Some(dr)) = (
+        shift(old.origin_x_m, new.origin_x_m),
+        shift(old.origin_y_m, new.origin_y_m),
+    ) else {
+        return 0;
+    };
+    let (w, h) = (new.width as i64, new.height as i64);
+    let mut kept = 0;
+    for (i, _) in old.occupancy.iter().enumerate().filter(|(_, v)| **v != 0) {
+        let (c, r) = ((i % old.width) as i64 + dc, (i / old.width) as i64 + dr);
+        if !(0..w).contains(&c) || !(0..h).contains(&r) {
+            continue;
+        }
+        let j = (r * w + c) as usize;
+        if new.explored[j] == 0 {
+            new.occupancy[j] = 1;
+            new.explored[j] = 1;
+            kept += 1;
+        }
+    }
+    kept
+}
+
 /// A copy of the latest map's layers (the shared-memory sample is released at once).
 #[derive(Debug, Clone, Default)]
 struct MapCopy {
@@ -176,6 +218,9 @@ pub struct PlannerStats {
     pub blocked_replans: u64,
     /// Back-offs started after the robot stayed blocked.
     pub escapes: u64,
+    /// Most obstacle cells kept at once from an earlier map because a newer one no longer knew
+    /// them.
+    pub remembered_cells: u64,
 }
 
 /// The planner.
@@ -183,6 +228,10 @@ pub struct PlannerStats {
 pub struct Planner {
     p: PlannerParams,
     map: Option<MapCopy>,
+    /// The map before the latest (its buffers reused), for [`carry_obstacles`].
+    previous_map: MapCopy,
+    /// The latest map kept obstacles of an earlier one.
+    carrying: bool,
     pose: Option<(u64, Pose2)>,
     goal: Option<Goal>,
     path: Option<Path>,
@@ -211,6 +260,8 @@ impl Planner {
             inflation_offsets: Vec::new(),
             p,
             map: None,
+            previous_map: MapCopy::default(),
+            carrying: false,
             pose: None,
             goal: None,
             path: None,
@@ -267,6 +318,7 @@ impl Planner {
     pub fn on_map(&mut self, stamp_ns: u64, grid: &GridView<'_>) -> Result<(), GridError> {
         grid.validate()?;
         let m = self.map.get_or_insert_with(MapCopy::default);
+        std::mem::swap(m, &mut self.previous_map);
         m.stamp_ns = stamp_ns;
         m.width = grid.width;
         m.height = grid.height;
@@ -277,6 +329,15 @@ impl Planner {
         m.occupancy.extend_from_slice(grid.occupancy);
         m.explored.clear();
         m.explored.extend_from_slice(grid.explored);
+        let kept = carry_obstacles(&self.previous_map, m);
+        if kept > 0 && !self.carrying {
+            warn!(
+                cells = kept,
+                "the map no longer knows obstacles seen before (mapper restarted?); keeping them"
+            );
+        }
+        self.carrying = kept > 0;
+        self.stats.remembered_cells = self.stats.remembered_cells.max(kept as u64);
         if self.path_blocked() {
             self.stats.blocked_replans += 1;
             self.need_replan = true;
@@ -1046,5 +1107,109 @@ mod tests {
         // A new decision starts a fresh count.
         pl.on_waypoint(goal(2, waypoint_kind::EXPLORE, 1.0, 1.0));
         assert_eq!(pl.escapes, 0);
+    }
+
+    /// The room with a pillar (0.5 m square) at x 2.5–3.0, y 1.75–2.25.
+    fn room_with_pillar() -> Room {
+        let mut room = Room::new();
+        for r in 35..45 {
+            for c in 50..60 {
+                room.occ[r * Room::W + c] = 1;
+            }
+        }
+        room
+    }
+
+    /// Closest approach of the footprint's centre to the pillar's boundary.
+    fn pillar_clearance(p: Point2) -> f64 {
+        let dx = (2.5 - p.x).max(p.x - 3.0).max(0.0);
+        let dy = (1.75 - p.y).max(p.y - 2.25).max(0.0);
+        dx.hypot(dy)
+    }
+
+    #[test]
+    fn obstacles_a_reset_map_no_longer_knows_are_kept_and_driven_around() {
+        let seen = room_with_pillar();
+        // The mapper restarted from an old checkpoint: only the walls and the start are known.
+        let mut reset = Room::new();
+        for r in 0..Room::H {
+            for c in 0..Room::W {
+                let (x, y) = ((c as f64 + 0.5) * 0.05, (r as f64 + 0.5) * 0.05);
+                let border = r == 0 || c == 0 || r == Room::H - 1 || c == Room::W - 1;
+                if !border && Point2::new(x, y).dist(Point2::new(1.0, 2.0)) > 0.6 {
+                    reset.exp[r * Room::W + c] = 0;
+                }
+            }
+        }
+        for remember in [true, false] {
+            let mut pl = Planner::new(params());
+            let mut pose = Pose2::new(1.0, 2.0, 0.0);
+            let mut t = 1000 * MS;
+            pl.on_pose(t, pose);
+            if remember {
+                pl.on_map(t, &seen.view()).unwrap();
+            }
+            pl.on_map(t, &reset.view()).unwrap();
+            assert_eq!(pl.stats.remembered_cells > 0, remember);
+            assert!(pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 2.0)));
+            let mut closest = f64::INFINITY;
+            let mut out = pl.step(t);
+            for _ in 0..400 {
+                out = step_once(&mut pl, &reset, &mut pose, &mut t, out.twist);
+                closest = closest.min(pillar_clearance(pose.point()));
+                if out.state == planner_state::ARRIVED {
+                    break;
+                }
+            }
+            if remember {
+                assert_eq!(out.state, planner_state::ARRIVED, "{out:?} at {pose:?}");
+                assert!(closest > 0.25, "passed {closest} m from the pillar");
+            } else {
+                // Without the pillar in its map the planner drives straight through it: the
+                // case the memory is for.
+                assert!(closest < 0.25, "{closest}");
+            }
+        }
+    }
+
+    fn copy(room: &Room, origin_x_m: f64) -> MapCopy {
+        MapCopy {
+            stamp_ns: 0,
+            width: Room::W,
+            height: Room::H,
+            resolution_m: 0.05,
+            origin_x_m,
+            origin_y_m: 0.0,
+            occupancy: room.occ.clone(),
+            explored: room.exp.clone(),
+        }
+    }
+
+    #[test]
+    fn carried_obstacles_follow_a_moved_window_and_yield_to_new_observations() {
+        let old = copy(&room_with_pillar(), 0.0);
+        let mut unknown = Room::new();
+        unknown.occ.fill(0);
+        unknown.exp.fill(0);
+        // The window moved 10 cells (0.5 m) in +x: the pillar's columns 50–59 are 40–49 now.
+        let mut new = copy(&unknown, 0.5);
+        let kept = carry_obstacles(&old, &mut new);
+        assert_eq!(new.occupancy[40 * Room::W + 40], 1);
+        assert_eq!(new.occupancy[40 * Room::W + 50], 0);
+        // Walls and pillar, less the 10 columns of the old window's left that fell outside.
+        let walls_and_pillar = old.occupancy.iter().filter(|v| **v != 0).count();
+        assert_eq!(kept, walls_and_pillar - 10 * 2 - (Room::H - 2));
+        // A cell the new map observed free keeps the new value.
+        let mut observed = copy(&unknown, 0.0);
+        observed.explored[40 * Room::W + 55] = 1;
+        carry_obstacles(&old, &mut observed);
+        assert_eq!(observed.occupancy[40 * Room::W + 55], 0);
+        assert_eq!(observed.occupancy[40 * Room::W + 54], 1);
+        // Another resolution, or an origin off the cell grid: nothing is carried.
+        let mut finer = copy(&unknown, 0.0);
+        finer.resolution_m = 0.025;
+        assert_eq!(carry_obstacles(&old, &mut finer), 0);
+        let mut off = copy(&unknown, 0.012);
+        assert_eq!(carry_obstacles(&old, &mut off), 0);
     }
 }

@@ -225,6 +225,7 @@ pub fn run(
         collision_stops = stats.collision_stops,
         escapes = stats.escapes,
         blocked_replans = stats.blocked_replans,
+        remembered_cells = stats.remembered_cells,
         "local_planner stopped"
     );
     Ok((reason, stats))
