@@ -495,5 +495,11 @@ fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic
         text.contains("map its sensor channels onto raw/*"),
         "{text}"
     );
+    // … naming the channels it could import and where.
+    assert!(
+        text.contains("/tf (foxglove.FrameTransforms) → raw/odom")
+            && text.contains("/camera/color/image_raw (foxglove.RawImage) → raw/depth or raw/rgb"),
+        "{text}"
+    );
     t.assert_nothing_left();
 }

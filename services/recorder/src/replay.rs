@@ -170,9 +170,14 @@ pub enum ReplayError {
     Read(#[from] ReadError),
     #[error(
         "{file}: no replay channels (recorded with `replay_topics = []`, or by another tool: \
-         map its sensor channels onto raw/* topics to import them); nothing to replay"
+         map its sensor channels onto raw/* topics to import them{}); nothing to replay",
+        importable_hint(importable)
     )]
-    NoReplayChannels { file: PathBuf },
+    NoReplayChannels {
+        file: PathBuf,
+        /// Channels the importer could take, as `topic (schema) → targets`.
+        importable: Vec<String>,
+    },
     #[error("--map {topic}={target}: {why}")]
     Import {
         topic: String,
@@ -203,6 +208,14 @@ pub enum Feed {
         why: String,
     },
     End(Option<String>),
+}
+
+fn importable_hint(importable: &[String]) -> String {
+    if importable.is_empty() {
+        String::new()
+    } else {
+        format!("; it has {}", importable.join(", "))
+    }
 }
 
 /// The replay channels of `file` as (target topic, type), in channel order: from the summary,
@@ -254,8 +267,26 @@ pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
         }
     }
     if found.is_empty() {
+        let importable = channels
+            .iter()
+            .filter_map(|(topic, encoding, schema)| {
+                let source = Source::of(schema, encoding)?;
+                let targets: Vec<&str> = [
+                    (IpcType::Depth, "raw/depth"),
+                    (IpcType::Rgb, "raw/rgb"),
+                    (IpcType::Scan, "raw/scan"),
+                    (IpcType::Odometry, "raw/odom"),
+                ]
+                .into_iter()
+                .filter(|(t, _)| source.feeds(*t))
+                .map(|(_, name)| name)
+                .collect();
+                Some(format!("{topic} ({schema}) → {}", targets.join(" or ")))
+            })
+            .collect();
         return Err(ReplayError::NoReplayChannels {
             file: cfg.file.clone(),
+            importable,
         });
     }
     Ok(found)
