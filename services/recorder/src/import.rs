@@ -11,6 +11,11 @@
 //! - `raw/odom`: `foxglove.FrameTransform(s)` or ROS 1 `tf2_msgs/TFMessage` (the transform
 //!   `odom_parent` → `odom_child`), or `foxglove.PoseInFrame`/`PosesInFrame` (the pose itself).
 //!
+//! The ROS 2 counterparts (`sensor_msgs/msg/Image`, `CompressedImage`, `CameraInfo`,
+//! `LaserScan`, `tf2_msgs/msg/TFMessage`, `nav_msgs/msg/Odometry`,
+//! `geometry_msgs/msg/PoseStamped`, CDR-encoded as rosbag2 records them) are read by
+//! [`crate::cdr`] into the same Foxglove messages and imported alike.
+//!
 //! Images without a calibration take the robot's camera (square pixels, centred principal
 //! point); sensor_ingest poses every frame from the odometry and the robot's mounts, as it does
 //! for live data. Pure functions of the bytes and the state below: no shared memory, no I/O.
@@ -22,6 +27,7 @@ use ipc_types::{
 use seeker_runtime::robot::Embodiment;
 use serde::Deserialize;
 
+use crate::cdr;
 use crate::ipc_record::{self, IpcType};
 
 /// Import settings (`[services.replay.settings.import]`).
@@ -73,6 +79,16 @@ pub enum Source {
     PosesInFrame,
     /// ROS 1 `tf2_msgs/TFMessage` (`ros1` message encoding).
     Ros1Tf,
+    /// ROS 2 messages (`cdr` message encoding, see [`crate::cdr`]): `sensor_msgs/msg/Image`,
+    /// `CompressedImage`, `CameraInfo`, `LaserScan`, `tf2_msgs/msg/TFMessage`,
+    /// `nav_msgs/msg/Odometry`, `geometry_msgs/msg/PoseStamped`.
+    Ros2Image,
+    Ros2CompressedImage,
+    Ros2CameraInfo,
+    Ros2LaserScan,
+    Ros2Tf,
+    Ros2Odometry,
+    Ros2PoseStamped,
 }
 
 impl Source {
@@ -88,6 +104,13 @@ impl Source {
             ("protobuf", "foxglove.PoseInFrame") => Source::PoseInFrame,
             ("protobuf", "foxglove.PosesInFrame") => Source::PosesInFrame,
             ("ros1", "tf2_msgs/TFMessage") => Source::Ros1Tf,
+            ("cdr", "sensor_msgs/msg/Image") => Source::Ros2Image,
+            ("cdr", "sensor_msgs/msg/CompressedImage") => Source::Ros2CompressedImage,
+            ("cdr", "sensor_msgs/msg/CameraInfo") => Source::Ros2CameraInfo,
+            ("cdr", "sensor_msgs/msg/LaserScan") => Source::Ros2LaserScan,
+            ("cdr", "tf2_msgs/msg/TFMessage") => Source::Ros2Tf,
+            ("cdr", "nav_msgs/msg/Odometry") => Source::Ros2Odometry,
+            ("cdr", "geometry_msgs/msg/PoseStamped") => Source::Ros2PoseStamped,
             _ => return None,
         })
     }
@@ -95,16 +118,20 @@ impl Source {
     /// Whether this source can feed a topic of type `target`.
     pub fn feeds(self, target: IpcType) -> bool {
         match self {
-            Source::RawImage | Source::CameraCalibration => {
-                matches!(target, IpcType::Depth | IpcType::Rgb)
-            }
-            Source::CompressedImage => target == IpcType::Rgb,
-            Source::LaserScan => target == IpcType::Scan,
+            Source::RawImage
+            | Source::CameraCalibration
+            | Source::Ros2Image
+            | Source::Ros2CameraInfo => matches!(target, IpcType::Depth | IpcType::Rgb),
+            Source::CompressedImage | Source::Ros2CompressedImage => target == IpcType::Rgb,
+            Source::LaserScan | Source::Ros2LaserScan => target == IpcType::Scan,
             Source::FrameTransform
             | Source::FrameTransforms
             | Source::PoseInFrame
             | Source::PosesInFrame
-            | Source::Ros1Tf => target == IpcType::Odometry,
+            | Source::Ros1Tf
+            | Source::Ros2Tf
+            | Source::Ros2Odometry
+            | Source::Ros2PoseStamped => target == IpcType::Odometry,
         }
     }
 }
@@ -112,15 +139,20 @@ impl Source {
 /// The schemas a topic of type `target` can be imported from, for error messages.
 pub fn sources_for(target: IpcType) -> &'static str {
     match target {
-        IpcType::Depth => "foxglove.RawImage (32FC1, 16UC1, mono16), foxglove.CameraCalibration",
+        IpcType::Depth => {
+            "foxglove.RawImage (32FC1, 16UC1, mono16), foxglove.CameraCalibration, \
+             sensor_msgs/msg/Image, sensor_msgs/msg/CameraInfo (cdr)"
+        }
         IpcType::Rgb => {
             "foxglove.RawImage (rgb8, bgr8, rgba8, bgra8, mono8), foxglove.CompressedImage \
-             (jpeg, png), foxglove.CameraCalibration"
+             (jpeg, png), foxglove.CameraCalibration, sensor_msgs/msg/Image, \
+             sensor_msgs/msg/CompressedImage, sensor_msgs/msg/CameraInfo (cdr)"
         }
-        IpcType::Scan => "foxglove.LaserScan",
+        IpcType::Scan => "foxglove.LaserScan, sensor_msgs/msg/LaserScan (cdr)",
         IpcType::Odometry => {
             "foxglove.FrameTransform(s), foxglove.PoseInFrame, foxglove.PosesInFrame, \
-             tf2_msgs/TFMessage (ros1)"
+             tf2_msgs/TFMessage (ros1), tf2_msgs/msg/TFMessage, nav_msgs/msg/Odometry, \
+             geometry_msgs/msg/PoseStamped (cdr)"
         }
         _ => "none (only raw/depth, raw/rgb, raw/scan and raw/odom are imported)",
     }
@@ -134,6 +166,8 @@ pub enum ImportError {
     Protobuf(String),
     #[error("ros1 message: {0}")]
     Ros1(String),
+    #[error("ros2 message: {0}")]
+    Ros2(String),
     #[error("{schema:?} cannot feed a {target:?} topic")]
     Mismatch {
         schema: &'static str,
@@ -422,29 +456,10 @@ impl Importer {
             });
         }
         match source {
-            Source::CameraCalibration => {
-                let c: fg::CameraCalibration = protobuf(data)?;
-                self.calibration[stream_index(target)] = Some(calibration(&c)?);
-                Ok(None)
-            }
-            Source::RawImage => {
-                let img: fg::RawImage = protobuf(data)?;
-                let stamp = stamp_of(img.timestamp.as_ref(), log_time_ns);
-                match target {
-                    IpcType::Depth => self.depth(&img, stamp).map(Some),
-                    _ => self.rgb(&img, stamp).map(Some),
-                }
-            }
-            Source::CompressedImage => {
-                let img: fg::CompressedImage = protobuf(data)?;
-                let stamp = stamp_of(img.timestamp.as_ref(), log_time_ns);
-                let (w, h, px) = decompress(&img.format, &img.data)?;
-                self.rgb_packed(w, h, px, stamp, &img.frame_id).map(Some)
-            }
-            Source::LaserScan => {
-                let s: fg::LaserScan = protobuf(data)?;
-                self.scan(&s, log_time_ns).map(Some)
-            }
+            Source::CameraCalibration => self.calibrate(target, &protobuf(data)?),
+            Source::RawImage => self.raw_image(target, &protobuf(data)?, log_time_ns),
+            Source::CompressedImage => self.compressed(&protobuf(data)?, log_time_ns),
+            Source::LaserScan => self.scan(&protobuf(data)?, log_time_ns).map(Some),
             Source::FrameTransform => {
                 let t: fg::FrameTransform = protobuf(data)?;
                 self.transforms(std::slice::from_ref(&t), log_time_ns)
@@ -453,11 +468,7 @@ impl Importer {
                 let t: fg::FrameTransforms = protobuf(data)?;
                 self.transforms(&t.transforms, log_time_ns)
             }
-            Source::PoseInFrame => {
-                let p: fg::PoseInFrame = protobuf(data)?;
-                let stamp = stamp_of(p.timestamp.as_ref(), log_time_ns);
-                self.odom(stamp, fg_pose(p.pose.as_ref())?).map(Some)
-            }
+            Source::PoseInFrame => self.pose_in_frame(&protobuf(data)?, log_time_ns),
             Source::PosesInFrame => {
                 let p: fg::PosesInFrame = protobuf(data)?;
                 let stamp = stamp_of(p.timestamp.as_ref(), log_time_ns);
@@ -482,7 +493,57 @@ impl Importer {
                 self.odom(stamp, pose3(t.translation, t.rotation)?)
                     .map(Some)
             }
+            Source::Ros2Image => self.raw_image(target, &cdr::image(data)?, log_time_ns),
+            Source::Ros2CompressedImage => {
+                self.compressed(&cdr::compressed_image(data)?, log_time_ns)
+            }
+            Source::Ros2CameraInfo => self.calibrate(target, &cdr::camera_info(data)?),
+            Source::Ros2LaserScan => self.scan(&cdr::laser_scan(data)?, log_time_ns).map(Some),
+            Source::Ros2Tf => self.transforms(&cdr::tf(data)?, log_time_ns),
+            Source::Ros2Odometry => self.pose_in_frame(&cdr::odometry(data)?, log_time_ns),
+            Source::Ros2PoseStamped => self.pose_in_frame(&cdr::pose_stamped(data)?, log_time_ns),
         }
+    }
+
+    fn calibrate(
+        &mut self,
+        target: IpcType,
+        c: &fg::CameraCalibration,
+    ) -> Result<Option<Vec<u8>>, ImportError> {
+        self.calibration[stream_index(target)] = Some(calibration(c)?);
+        Ok(None)
+    }
+
+    fn raw_image(
+        &mut self,
+        target: IpcType,
+        img: &fg::RawImage,
+        log_time_ns: u64,
+    ) -> Result<Option<Vec<u8>>, ImportError> {
+        let stamp = stamp_of(img.timestamp.as_ref(), log_time_ns);
+        match target {
+            IpcType::Depth => self.depth(img, stamp).map(Some),
+            _ => self.rgb(img, stamp).map(Some),
+        }
+    }
+
+    fn compressed(
+        &mut self,
+        img: &fg::CompressedImage,
+        log_time_ns: u64,
+    ) -> Result<Option<Vec<u8>>, ImportError> {
+        let stamp = stamp_of(img.timestamp.as_ref(), log_time_ns);
+        let (w, h, px) = decompress(&img.format, &img.data)?;
+        self.rgb_packed(w, h, px, stamp, &img.frame_id).map(Some)
+    }
+
+    fn pose_in_frame(
+        &mut self,
+        p: &fg::PoseInFrame,
+        log_time_ns: u64,
+    ) -> Result<Option<Vec<u8>>, ImportError> {
+        let stamp = stamp_of(p.timestamp.as_ref(), log_time_ns);
+        self.odom(stamp, fg_pose(p.pose.as_ref())?).map(Some)
     }
 
     fn transforms(
@@ -696,6 +757,13 @@ fn source_name(s: Source) -> &'static str {
         Source::PoseInFrame => "foxglove.PoseInFrame",
         Source::PosesInFrame => "foxglove.PosesInFrame",
         Source::Ros1Tf => "tf2_msgs/TFMessage",
+        Source::Ros2Image => "sensor_msgs/msg/Image",
+        Source::Ros2CompressedImage => "sensor_msgs/msg/CompressedImage",
+        Source::Ros2CameraInfo => "sensor_msgs/msg/CameraInfo",
+        Source::Ros2LaserScan => "sensor_msgs/msg/LaserScan",
+        Source::Ros2Tf => "tf2_msgs/msg/TFMessage",
+        Source::Ros2Odometry => "nav_msgs/msg/Odometry",
+        Source::Ros2PoseStamped => "geometry_msgs/msg/PoseStamped",
     }
 }
 

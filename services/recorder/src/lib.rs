@@ -13,8 +13,10 @@
 //! - [`service`]: the process adapter (`seeker service recorder`).
 //! - [`replay`]: `seeker service replay`, which publishes a recording into a fresh pipeline.
 //! - [`import`]: Foxglove-schema (and ROS 1 `/tf`) channels of recordings made elsewhere →
-//!   seeker's raw sensor messages, for the replay.
+//!   seeker's raw sensor messages, for the replay; [`cdr`]: the ROS 2 (rosbag2) messages it
+//!   takes.
 
+pub mod cdr;
 pub mod channels;
 pub mod config;
 pub mod encode;

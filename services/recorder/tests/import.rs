@@ -491,7 +491,14 @@ fn ros1_tf_of_a_real_recording_decodes_and_feeds_odometry_with_its_frames() {
     assert!(import::ros1_tf(&huge).is_err());
 }
 
-const SOURCES: [Source; 9] = [
+const SOURCES: [Source; 16] = [
+    Source::Ros2Image,
+    Source::Ros2CompressedImage,
+    Source::Ros2CameraInfo,
+    Source::Ros2LaserScan,
+    Source::Ros2Tf,
+    Source::Ros2Odometry,
+    Source::Ros2PoseStamped,
     Source::RawImage,
     Source::CompressedImage,
     Source::CameraCalibration,
@@ -574,4 +581,285 @@ proptest! {
             prop_assert!(rec.len() > 4);
         }
     }
+}
+
+/// A CDR payload as ROS 2 serialises it (for the importer's ROS 2 path).
+struct CdrWriter {
+    body: Vec<u8>,
+    big_endian: bool,
+}
+
+impl CdrWriter {
+    fn new(big_endian: bool) -> Self {
+        Self {
+            body: Vec::new(),
+            big_endian,
+        }
+    }
+    fn align(&mut self, n: usize) {
+        while !self.body.len().is_multiple_of(n) {
+            self.body.push(0);
+        }
+    }
+    fn raw<const N: usize>(&mut self, mut le: [u8; N]) -> &mut Self {
+        self.align(N);
+        if self.big_endian {
+            le.reverse();
+        }
+        self.body.extend_from_slice(&le);
+        self
+    }
+    fn u8(&mut self, v: u8) -> &mut Self {
+        self.body.push(v);
+        self
+    }
+    fn u32(&mut self, v: u32) -> &mut Self {
+        self.raw(v.to_le_bytes())
+    }
+    fn f32(&mut self, v: f32) -> &mut Self {
+        self.raw(v.to_le_bytes())
+    }
+    fn f64(&mut self, v: f64) -> &mut Self {
+        self.raw(v.to_le_bytes())
+    }
+    fn string(&mut self, s: &str) -> &mut Self {
+        self.u32(s.len() as u32 + 1);
+        self.body.extend_from_slice(s.as_bytes());
+        self.body.push(0);
+        self
+    }
+    fn bytes(&mut self, b: &[u8]) -> &mut Self {
+        self.u32(b.len() as u32);
+        self.body.extend_from_slice(b);
+        self
+    }
+    fn header(&mut self, sec: u32, nsec: u32, frame: &str) -> &mut Self {
+        self.u32(sec).u32(nsec).string(frame)
+    }
+    fn pose(&mut self, x: f64, y: f64, q: [f64; 4]) -> &mut Self {
+        self.f64(x).f64(y).f64(0.0);
+        for v in q {
+            self.f64(v);
+        }
+        self
+    }
+    fn finish(&self) -> Vec<u8> {
+        let mut out = vec![0, u8::from(!self.big_endian), 0, 0];
+        out.extend_from_slice(&self.body);
+        out
+    }
+}
+
+#[test]
+fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
+    let mut imp = importer();
+    // CameraInfo: K of a 4 × 2 camera, with a 5-element distortion sequence before it.
+    let mut info = CdrWriter::new(false);
+    info.header(3, 0, "camera")
+        .u32(2)
+        .u32(4)
+        .string("plumb_bob");
+    info.u32(5);
+    for _ in 0..5 {
+        info.f64(0.0);
+    }
+    for k in [40.0, 0.0, 2.0, 0.0, 40.0, 1.0, 0.0, 0.0, 1.0] {
+        info.f64(k);
+    }
+    let info = info.finish();
+    let src = |name| Source::of(name, "cdr").unwrap_or_else(|| panic!("{name}"));
+    assert_eq!(
+        imp.import(src("sensor_msgs/msg/CameraInfo"), IpcType::Depth, &info, 0),
+        Ok(None)
+    );
+    // A big-endian 16-bit depth image (as some drivers publish): millimetres in network order.
+    let mut depth = CdrWriter::new(true);
+    depth
+        .header(3, 500, "camera")
+        .u32(2)
+        .u32(4)
+        .string("16UC1")
+        .u8(1)
+        .u32(8);
+    let px: Vec<u8> = [1000u16, 0, 2000, 3000, 4000, 5000, 6000, 7000]
+        .iter()
+        .flat_map(|v| v.to_be_bytes())
+        .collect();
+    depth.bytes(&px);
+    let rec = imp
+        .import(
+            src("sensor_msgs/msg/Image"),
+            IpcType::Depth,
+            &depth.finish(),
+            0,
+        )
+        .unwrap()
+        .unwrap();
+    let (h, d): (DepthImage, Vec<f32>) = decode_slice(&rec).unwrap();
+    assert_eq!(h.header.stamp_ns, 3_000_000_500);
+    assert_eq!(
+        (h.camera.width, h.camera.fx_px, h.camera.cx_px),
+        (4, 40.0, 2.0)
+    );
+    assert!((d[0] - 1.0).abs() < 1e-6 && (d[7] - 7.0).abs() < 1e-5, "{d:?}");
+    assert!(d[1].is_nan());
+    // A JPEG in image_transport's format string.
+    let mut jpeg = Vec::new();
+    jpeg_encoder::Encoder::new(&mut jpeg, 95)
+        .encode(&gradient(), 16, 8, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    let mut c = CdrWriter::new(false);
+    c.header(4, 0, "camera")
+        .string("bgr8; jpeg compressed bgr8")
+        .bytes(&jpeg);
+    imp.import(
+        Source::CameraCalibration,
+        IpcType::Rgb,
+        &calibration(16, 8, 20.0, 8.0),
+        0,
+    )
+    .unwrap();
+    let rec = imp
+        .import(
+            src("sensor_msgs/msg/CompressedImage"),
+            IpcType::Rgb,
+            &c.finish(),
+            0,
+        )
+        .unwrap()
+        .unwrap();
+    let (h, _): (RgbImage, Vec<u8>) = decode_slice(&rec).unwrap();
+    assert_eq!((h.camera.width, h.camera.height), (16, 8));
+    // LaserScan: the last beam's angle from the increment.
+    let mut scan = CdrWriter::new(false);
+    scan.header(5, 0, "laser");
+    for v in [-1.0f32, 1.0, 0.5, 0.0, 0.1, 0.05, 20.0] {
+        scan.f32(v);
+    }
+    scan.u32(5);
+    for r in [1.0f32, 2.0, 3.0, 4.0, 5.0] {
+        scan.f32(r);
+    }
+    scan.u32(0);
+    let rec = imp
+        .import(
+            src("sensor_msgs/msg/LaserScan"),
+            IpcType::Scan,
+            &scan.finish(),
+            0,
+        )
+        .unwrap()
+        .unwrap();
+    let (h, r): (LaserScan, Vec<f32>) = decode_slice(&rec).unwrap();
+    assert_eq!(
+        (h.count, h.angle_min_rad, h.angle_increment_rad),
+        (5, -1.0, 0.5)
+    );
+    assert_eq!(r[4], 5.0);
+    // TFMessage: odom → base_link among static transforms.
+    let mut tf = CdrWriter::new(false);
+    tf.u32(2);
+    tf.header(6, 0, "odom")
+        .string("base_link")
+        .pose(1.5, 2.5, [0.0, 0.0, 0.0, 1.0]);
+    tf.header(6, 0, "base_link")
+        .string("laser")
+        .pose(0.1, 0.0, [0.0, 0.0, 0.0, 1.0]);
+    let rec = imp
+        .import(
+            src("tf2_msgs/msg/TFMessage"),
+            IpcType::Odometry,
+            &tf.finish(),
+            0,
+        )
+        .unwrap()
+        .unwrap();
+    let o: Odometry = decode_fixed(&rec).unwrap();
+    assert_eq!((o.pose_world_base.x_m, o.pose_world_base.y_m), (1.5, 2.5));
+    // nav_msgs/Odometry and geometry_msgs/PoseStamped: the pose.
+    let mut odom = CdrWriter::new(false);
+    odom.header(7, 0, "odom")
+        .string("base_link")
+        .pose(3.0, 4.0, [0.0, 0.0, 0.0, 1.0]);
+    for _ in 0..36 {
+        odom.f64(0.0);
+    }
+    let mut ps = CdrWriter::new(false);
+    ps.header(8, 0, "map").pose(5.0, 6.0, [0.0, 0.0, 0.0, 1.0]);
+    for (name, msg, x) in [
+        ("nav_msgs/msg/Odometry", odom.finish(), 3.0),
+        ("geometry_msgs/msg/PoseStamped", ps.finish(), 5.0),
+    ] {
+        let rec = imp
+            .import(src(name), IpcType::Odometry, &msg, 0)
+            .unwrap()
+            .unwrap();
+        let o: Odometry = decode_fixed(&rec).unwrap();
+        assert_eq!(o.pose_world_base.x_m, x, "{name}");
+    }
+    // Cut, a parameter-list encapsulation, a sequence longer than the payload: refused.
+    let whole = info.clone();
+    let e = imp
+        .import(
+            src("sensor_msgs/msg/CameraInfo"),
+            IpcType::Depth,
+            &whole[..whole.len() - 9],
+            0,
+        )
+        .unwrap_err();
+    assert!(matches!(e, ImportError::Ros2(_)), "{e}");
+    let mut pl = whole.clone();
+    pl[1] = 3;
+    assert!(seeker_recorder::cdr::Cdr::new(&pl).is_err());
+    let mut huge = CdrWriter::new(false);
+    huge.u32(u32::MAX);
+    assert!(seeker_recorder::cdr::tf(&huge.finish()).is_err());
+}
+
+const ROSBAG2: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../../shared/data/mcap/mcap_rosbag2/rosbag2_py/test/resources/mcap"
+);
+
+#[test]
+fn the_cdr_reader_reads_real_rosbag2_messages() {
+    let talker = std::path::Path::new(ROSBAG2).join("talker/talker.mcap");
+    if !talker.is_file() {
+        eprintln!("skipped: no shared rosbag2 data at {ROSBAG2}");
+        return;
+    }
+    // rcl_interfaces/msg/Log: stamp, level (u8), then strings aligned after it.
+    let mut logs = 0;
+    read::for_each_record(&talker, |m, data| {
+        if m.schema == "rcl_interfaces/msg/Log" {
+            let mut r = seeker_recorder::cdr::Cdr::new(data).unwrap();
+            let stamp = r.time().unwrap();
+            assert!(stamp.sec() > 1_500_000_000, "{stamp:?}");
+            assert_eq!(r.u8().unwrap(), 20, "INFO");
+            assert_eq!(r.string().unwrap(), "minimal_publisher");
+            let text = r.string().unwrap();
+            assert!(text.starts_with("Publishing: 'Hello, world! "), "{text}");
+            logs += 1;
+        }
+        true
+    })
+    .unwrap();
+    assert!(logs > 0);
+    // std_msgs/msg/String of a split bag.
+    let split = std::path::Path::new(ROSBAG2)
+        .join("reindex_test_bags/multiple_files/multiple_files_0.mcap");
+    let mut strings = 0;
+    read::for_each_record(&split, |m, data| {
+        if m.schema == "std_msgs/msg/String" {
+            let s = seeker_recorder::cdr::Cdr::new(data)
+                .unwrap()
+                .string()
+                .unwrap();
+            assert!(!s.is_empty() && s.is_ascii(), "{s:?}");
+            strings += 1;
+        }
+        true
+    })
+    .unwrap();
+    assert!(strings > 0);
 }
