@@ -1,9 +1,11 @@
 //! `seeker replay` fed by a recording made elsewhere: a short episode's sensor streams rewritten
-//! the way a ROS-style robot records them (Foxglove schemas, a 16-bit depth camera with its
+//! the way another robot records them — in Foxglove's schemas (a 16-bit depth camera with its
 //! calibration, a BGR colour camera with padded rows, a LiDAR in its own frame, odometry in `/tf`
-//! among static transforms), mapped onto `raw/*`, go through sensor_ingest and the mapper as live
-//! data would: every frame accepted, posed as in the original run, depths within the 16-bit
-//! quantisation, a map built. A mapping the channels cannot feed is refused before anything runs.
+//! among static transforms) and as a rosbag2 of ROS 2 messages (`sensor_msgs` images, camera info
+//! and scans, `nav_msgs/Odometry`, CDR) — mapped onto `raw/*`, go through sensor_ingest and the
+//! mapper as live data would: the frames accepted, posed as in the original run, depths within the
+//! 16-bit quantisation, colour byte-identical, a map built. A mapping the channels cannot feed is
+//! refused before anything runs.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -16,6 +18,7 @@ use ipc_types::{DepthImage, LaserScan, Odometry, RgbImage};
 use mcap::records::MessageHeader;
 use seeker_recorder::ipc_record::{decode_fixed, decode_slice};
 use seeker_recorder::read;
+use seeker_testkit::cdr::CdrWriter;
 
 mod harness;
 
@@ -73,6 +76,17 @@ const INFO: &str = "/camera/depth/camera_info";
 const COLOR: &str = "/camera/color/image_raw";
 const SCAN: &str = "/scan";
 const TF: &str = "/tf";
+/// The rosbag2 recording's odometry (`nav_msgs/msg/Odometry`).
+const ODOM: &str = "/odom";
+
+/// How the external robot records.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Format {
+    /// Foxglove's protobuf schemas.
+    Foxglove,
+    /// rosbag2: ROS 2 messages, CDR.
+    Ros2,
+}
 
 fn ts(ns: u64) -> Option<fg::Timestamp> {
     Some(fg::Timestamp::new(
@@ -85,7 +99,8 @@ fn quat(x: f64, y: f64, z: f64, w: f64) -> Option<fg::Quaternion> {
     Some(fg::Quaternion { x, y, z, w })
 }
 
-/// An MCAP writer with one channel per topic in Foxglove's protobuf schemas.
+/// An MCAP writer with one channel per topic, in Foxglove's protobuf schemas or as rosbag2
+/// records ROS 2 messages.
 struct External {
     w: mcap::Writer<std::io::BufWriter<std::fs::File>>,
     ids: BTreeMap<&'static str, u16>,
@@ -97,25 +112,46 @@ struct External {
 }
 
 impl External {
-    fn new(path: &Path) -> Self {
+    fn new(path: &Path, format: Format) -> Self {
         let f = std::io::BufWriter::new(std::fs::File::create(path).expect("create"));
         let mut w = mcap::WriteOptions::new()
             .library("an external robot's recorder")
             .create(f)
             .expect("mcap writer");
         let mut ids = BTreeMap::new();
-        let mut channel = |topic: &'static str, s: foxglove::Schema| {
+        let mut channel = |topic: &'static str, s: foxglove::Schema, encoding: &str| {
             let schema = w.add_schema(&s.name, &s.encoding, &s.data).expect("schema");
             let id = w
-                .add_channel(schema, topic, "protobuf", &BTreeMap::new())
+                .add_channel(schema, topic, encoding, &BTreeMap::new())
                 .expect("channel");
             ids.insert(topic, id);
         };
-        channel(DEPTH, fg::RawImage::get_schema().unwrap());
-        channel(INFO, fg::CameraCalibration::get_schema().unwrap());
-        channel(COLOR, fg::RawImage::get_schema().unwrap());
-        channel(SCAN, fg::LaserScan::get_schema().unwrap());
-        channel(TF, fg::FrameTransforms::get_schema().unwrap());
+        match format {
+            Format::Foxglove => {
+                channel(DEPTH, fg::RawImage::get_schema().unwrap(), "protobuf");
+                channel(
+                    INFO,
+                    fg::CameraCalibration::get_schema().unwrap(),
+                    "protobuf",
+                );
+                channel(COLOR, fg::RawImage::get_schema().unwrap(), "protobuf");
+                channel(SCAN, fg::LaserScan::get_schema().unwrap(), "protobuf");
+                channel(TF, fg::FrameTransforms::get_schema().unwrap(), "protobuf");
+            }
+            Format::Ros2 => {
+                // rosbag2 stores each type's message definition; the importer goes by name.
+                let ros2 = |name: &str| foxglove::Schema {
+                    name: name.into(),
+                    encoding: "ros2msg".into(),
+                    data: format!("# {name}\n").into_bytes().into(),
+                };
+                channel(DEPTH, ros2("sensor_msgs/msg/Image"), "cdr");
+                channel(INFO, ros2("sensor_msgs/msg/CameraInfo"), "cdr");
+                channel(COLOR, ros2("sensor_msgs/msg/Image"), "cdr");
+                channel(SCAN, ros2("sensor_msgs/msg/LaserScan"), "cdr");
+                channel(ODOM, ros2("nav_msgs/msg/Odometry"), "cdr");
+            }
+        }
         Self {
             w,
             ids,
@@ -125,11 +161,14 @@ impl External {
     }
 
     fn write(&mut self, topic: &'static str, stamp_ns: u64, msg: &impl prost::Message) {
+        self.write_bytes(topic, stamp_ns, msg.encode_to_vec());
+    }
+
+    fn write_bytes(&mut self, topic: &'static str, stamp_ns: u64, data: Vec<u8>) {
         self.seq += 1;
-        self.queued.insert(
-            (stamp_ns, topic != TF, self.seq),
-            (topic, msg.encode_to_vec()),
-        );
+        let odometry = topic == TF || topic == ODOM;
+        self.queued
+            .insert((stamp_ns, !odometry, self.seq), (topic, data));
     }
 
     fn finish(mut self) {
@@ -177,8 +216,9 @@ fn fingerprint(h: &RgbImage, px: &[u8]) -> u64 {
 }
 
 /// Rewrites the episode's `replay/sensor/*` channels as an external robot would record them.
-fn externalise(src: &Path, dst: &Path) -> Written {
-    let mut out = External::new(dst);
+fn externalise(src: &Path, dst: &Path, format: Format) -> Written {
+    let mut out = External::new(dst, format);
+    let ros2 = format == Format::Ros2;
     let mut written = Written::default();
     let mut calibrated = false;
     read::for_each_record(src, |m, data| {
@@ -198,7 +238,20 @@ fn externalise(src: &Path, dst: &Path) -> Written {
                         k,
                         ..fg::CameraCalibration::default()
                     };
-                    out.write(INFO, h.header.stamp_ns, &cal);
+                    if ros2 {
+                        let mut w = CdrWriter::new(false);
+                        w.header(h.header.stamp_ns, "camera_depth_optical_frame")
+                            .u32(c.height)
+                            .u32(c.width)
+                            .string("plumb_bob")
+                            .u32(5);
+                        for v in [0.0; 5].iter().chain(&cal.k) {
+                            w.f64(*v);
+                        }
+                        out.write_bytes(INFO, h.header.stamp_ns, w.finish());
+                    } else {
+                        out.write(INFO, h.header.stamp_ns, &cal);
+                    }
                     calibrated = true;
                 }
                 // Millimetres, 0 for no return, as a ROS depth camera publishes.
@@ -222,7 +275,11 @@ fn externalise(src: &Path, dst: &Path) -> Written {
                     step: c.width * 2,
                     data: data.into(),
                 };
-                out.write(DEPTH, h.header.stamp_ns, &img);
+                if ros2 {
+                    out.write_bytes(DEPTH, h.header.stamp_ns, ros2_image(&img));
+                } else {
+                    out.write(DEPTH, h.header.stamp_ns, &img);
+                }
                 written.depth.insert(h.header.stamp_ns, (h, px));
             }
             "replay/sensor/rgb" => {
@@ -247,7 +304,11 @@ fn externalise(src: &Path, dst: &Path) -> Written {
                     step: step as u32,
                     data: data.into(),
                 };
-                out.write(COLOR, h.header.stamp_ns, &img);
+                if ros2 {
+                    out.write_bytes(COLOR, h.header.stamp_ns, ros2_image(&img));
+                } else {
+                    out.write(COLOR, h.header.stamp_ns, &img);
+                }
                 written.rgb += 1;
                 written.rgb_stamps.push(h.header.stamp_ns);
                 written
@@ -266,7 +327,30 @@ fn externalise(src: &Path, dst: &Path) -> Written {
                     ranges: r.iter().map(|&v| v as f64).collect(),
                     intensities: Vec::new(),
                 };
-                out.write(SCAN, h.header.stamp_ns, &scan);
+                if ros2 {
+                    let mut w = CdrWriter::new(false);
+                    w.header(h.header.stamp_ns, "laser");
+                    let angle_max = h.angle_min_rad + h.angle_increment_rad * (n as f32 - 1.0);
+                    for v in [
+                        h.angle_min_rad,
+                        angle_max,
+                        h.angle_increment_rad,
+                        0.0,
+                        0.1,
+                        h.range_min_m,
+                        h.range_max_m,
+                    ] {
+                        w.f32(v);
+                    }
+                    w.u32(r.len() as u32);
+                    for v in &r {
+                        w.f32(*v);
+                    }
+                    w.u32(0);
+                    out.write_bytes(SCAN, h.header.stamp_ns, w.finish());
+                } else {
+                    out.write(SCAN, h.header.stamp_ns, &scan);
+                }
                 written.scans += 1;
                 written.scan_stamps.push(h.header.stamp_ns);
             }
@@ -294,7 +378,18 @@ fn externalise(src: &Path, dst: &Path) -> Written {
                         tf("base_link", "laser", 0.1, 0.0, quat(0.0, 0.0, 0.0, 1.0)),
                     ],
                 };
-                out.write(TF, o.header.stamp_ns, &msg);
+                if ros2 {
+                    let mut w = CdrWriter::new(false);
+                    w.header(o.header.stamp_ns, "odom")
+                        .string("base_link")
+                        .pose([p.x_m, p.y_m, p.z_m], [p.qx, p.qy, p.qz, p.qw]);
+                    for _ in 0..36 + 6 + 36 {
+                        w.f64(0.0);
+                    }
+                    out.write_bytes(ODOM, o.header.stamp_ns, w.finish());
+                } else {
+                    out.write(TF, o.header.stamp_ns, &msg);
+                }
                 written.odom += 1;
                 written.odom_stamps.push(o.header.stamp_ns);
             }
@@ -305,6 +400,24 @@ fn externalise(src: &Path, dst: &Path) -> Written {
     .expect("read the episode");
     out.finish();
     written
+}
+
+/// A Foxglove raw image as `sensor_msgs/msg/Image` (little-endian).
+fn ros2_image(img: &fg::RawImage) -> Vec<u8> {
+    let mut w = CdrWriter::new(false);
+    w.header(
+        img.timestamp.map_or(0, |t| {
+            u64::from(t.sec()) * 1_000_000_000 + u64::from(t.nsec())
+        }),
+        &img.frame_id,
+    )
+    .u32(img.height)
+    .u32(img.width)
+    .string(&img.encoding)
+    .u8(0)
+    .u32(img.step)
+    .bytes(&img.data);
+    w.finish()
 }
 
 fn replay(t: &TestRun, file: &Path, args: &[&str]) -> (i32, String) {
@@ -333,15 +446,10 @@ const MAPS: [&str; 5] = [
     "--map",
 ];
 
-#[test]
-fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic_mapping() {
-    let t = TestRun::new("itimport");
-    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", EPISODE);
-    let mut run = t.run(&[]);
-    assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
-    let episode = t.dir.join("out/recordings/episode.mcap");
-    let external = t.dir.join("external.mcap");
-    let written = externalise(&episode, &external);
+/// Writes the episode as `format` into `external`, replays it through ingest, mapper and a
+/// recorder, and checks what ingest made of it against the original run.
+fn import_and_check(t: &TestRun, episode: &Path, external: &Path, format: Format) {
+    let written = externalise(episode, external, format);
     assert!(
         written.depth.len() >= 5,
         "{} depth frames",
@@ -349,37 +457,40 @@ fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic
     );
     assert!(written.rgb > 0 && written.scans > 0 && written.odom > 0);
     // The external file has no seeker channels at all.
-    let info = read::validate(&external).unwrap_or_else(|e| panic!("{e}"));
-    assert!(
-        info.channels
-            .iter()
-            .all(|c| c.message_encoding == "protobuf")
-    );
-    t.assert_nothing_left();
+    let info = read::validate(external).unwrap_or_else(|e| panic!("{e}"));
+    let encoding = match format {
+        Format::Foxglove => "protobuf",
+        Format::Ros2 => "cdr",
+    };
+    assert!(info.channels.iter().all(|c| c.message_encoding == encoding));
 
     t.pipeline("max_duration_s = 40.0", IMPORT);
+    let out = format!("imported-{format:?}");
     let mut args: Vec<&str> = MAPS.to_vec();
     args.extend([
         "/camera/color/image_raw=raw/rgb",
         "--map",
         "/scan=raw/scan",
         "--map",
-        "/tf=raw/odom",
+        match format {
+            Format::Foxglove => "/tf=raw/odom",
+            Format::Ros2 => "/odom=raw/odom",
+        },
         "--services",
         "sensor_ingest,bev_mapper,recorder",
         "--speed",
         "0",
         "--lockstep",
         "--out",
-        "imported",
+        &out,
     ]);
-    let (code, text) = replay(&t, &external, &args);
+    let (code, text) = replay(t, external, &args);
     assert_eq!(code, 0, "{text}");
     assert!(text.contains("damaged=0"), "{text}");
     t.assert_nothing_left();
 
     // What sensor_ingest published from the imported streams, as the replay's recorder saw it.
-    let rec = t.dir.join("imported/recordings/imported.mcap");
+    let rec = t.dir.join(format!("{out}/recordings/imported.mcap"));
     let (mut depth, mut rgb, mut scans, mut odom, mut maps) = (0u64, 0u64, 0u64, 0u64, 0u64);
     // Per frame, how far the camera is posed from where the original run posed it.
     let mut pose_errors: Vec<f64> = Vec::new();
@@ -460,7 +571,7 @@ fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic
     let exact = pose_errors.iter().filter(|e| **e < 1e-6).count();
     let worst = pose_errors.iter().fold(0.0f64, |m, e| m.max(*e));
     eprintln!(
-        "{exact} of {} frames posed as in the original run, worst {worst:.4} m; depth within \
+        "{format:?}: {exact} of {} frames posed as in the original run, worst {worst:.4} m; depth within \
          {worst_depth} m; accepted {odom} of {} odometry, {depth} of {frames} depth, {rgb} of \
          {colour} colour, {scans} of {beams} scans (those with odometry)",
         pose_errors.len(),
@@ -468,7 +579,7 @@ fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic
     );
     assert!(
         exact * 2 > pose_errors.len(),
-        "{exact} of {} frames posed as in the original run: {pose_errors:?}",
+        "{format:?}: {exact} of {} frames posed as in the original run: {pose_errors:?}",
         pose_errors.len()
     );
     assert!(
@@ -480,6 +591,20 @@ fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic
         "depth off by {worst_depth} m after 16-bit mm"
     );
     assert!(maps > 0, "the mapper published no map: {text}");
+    t.assert_nothing_left();
+}
+
+#[test]
+fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic_mapping() {
+    let t = TestRun::new("itimport");
+    t.pipeline("max_duration_s = 40.0\nclock = \"sim\"", EPISODE);
+    let mut run = t.run(&[]);
+    assert_eq!(run.exit_code(Duration::from_secs(90)), 0, "{}", t.log());
+    let episode = t.dir.join("out/recordings/episode.mcap");
+    t.assert_nothing_left();
+    import_and_check(&t, &episode, &t.dir.join("ros2.mcap"), Format::Ros2);
+    let external = t.dir.join("external.mcap");
+    import_and_check(&t, &episode, &external, Format::Foxglove);
 
     // A mapping the channel cannot feed is refused before any process starts, naming what fits.
     let (code, text) = replay(

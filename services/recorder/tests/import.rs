@@ -10,6 +10,7 @@ use prost::Message as _;
 use seeker_recorder::import::{self, ImportError, Importer, Source};
 use seeker_recorder::ipc_record::{IpcType, decode_fixed, decode_slice};
 use seeker_recorder::read;
+use seeker_testkit::cdr::CdrWriter;
 
 const SHARED_TF: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -583,79 +584,12 @@ proptest! {
     }
 }
 
-/// A CDR payload as ROS 2 serialises it (for the importer's ROS 2 path).
-struct CdrWriter {
-    body: Vec<u8>,
-    big_endian: bool,
-}
-
-impl CdrWriter {
-    fn new(big_endian: bool) -> Self {
-        Self {
-            body: Vec::new(),
-            big_endian,
-        }
-    }
-    fn align(&mut self, n: usize) {
-        while !self.body.len().is_multiple_of(n) {
-            self.body.push(0);
-        }
-    }
-    fn raw<const N: usize>(&mut self, mut le: [u8; N]) -> &mut Self {
-        self.align(N);
-        if self.big_endian {
-            le.reverse();
-        }
-        self.body.extend_from_slice(&le);
-        self
-    }
-    fn u8(&mut self, v: u8) -> &mut Self {
-        self.body.push(v);
-        self
-    }
-    fn u32(&mut self, v: u32) -> &mut Self {
-        self.raw(v.to_le_bytes())
-    }
-    fn f32(&mut self, v: f32) -> &mut Self {
-        self.raw(v.to_le_bytes())
-    }
-    fn f64(&mut self, v: f64) -> &mut Self {
-        self.raw(v.to_le_bytes())
-    }
-    fn string(&mut self, s: &str) -> &mut Self {
-        self.u32(s.len() as u32 + 1);
-        self.body.extend_from_slice(s.as_bytes());
-        self.body.push(0);
-        self
-    }
-    fn bytes(&mut self, b: &[u8]) -> &mut Self {
-        self.u32(b.len() as u32);
-        self.body.extend_from_slice(b);
-        self
-    }
-    fn header(&mut self, sec: u32, nsec: u32, frame: &str) -> &mut Self {
-        self.u32(sec).u32(nsec).string(frame)
-    }
-    fn pose(&mut self, x: f64, y: f64, q: [f64; 4]) -> &mut Self {
-        self.f64(x).f64(y).f64(0.0);
-        for v in q {
-            self.f64(v);
-        }
-        self
-    }
-    fn finish(&self) -> Vec<u8> {
-        let mut out = vec![0, u8::from(!self.big_endian), 0, 0];
-        out.extend_from_slice(&self.body);
-        out
-    }
-}
-
 #[test]
 fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
     let mut imp = importer();
     // CameraInfo: K of a 4 × 2 camera, with a 5-element distortion sequence before it.
     let mut info = CdrWriter::new(false);
-    info.header(3, 0, "camera")
+    info.header(3_000_000_000, "camera")
         .u32(2)
         .u32(4)
         .string("plumb_bob");
@@ -675,7 +609,7 @@ fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
     // A big-endian 16-bit depth image (as some drivers publish): millimetres in network order.
     let mut depth = CdrWriter::new(true);
     depth
-        .header(3, 500, "camera")
+        .header(3_000_000_500, "camera")
         .u32(2)
         .u32(4)
         .string("16UC1")
@@ -701,7 +635,10 @@ fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
         (h.camera.width, h.camera.fx_px, h.camera.cx_px),
         (4, 40.0, 2.0)
     );
-    assert!((d[0] - 1.0).abs() < 1e-6 && (d[7] - 7.0).abs() < 1e-5, "{d:?}");
+    assert!(
+        (d[0] - 1.0).abs() < 1e-6 && (d[7] - 7.0).abs() < 1e-5,
+        "{d:?}"
+    );
     assert!(d[1].is_nan());
     // A JPEG in image_transport's format string.
     let mut jpeg = Vec::new();
@@ -709,7 +646,7 @@ fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
         .encode(&gradient(), 16, 8, jpeg_encoder::ColorType::Rgb)
         .unwrap();
     let mut c = CdrWriter::new(false);
-    c.header(4, 0, "camera")
+    c.header(4_000_000_000, "camera")
         .string("bgr8; jpeg compressed bgr8")
         .bytes(&jpeg);
     imp.import(
@@ -732,7 +669,7 @@ fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
     assert_eq!((h.camera.width, h.camera.height), (16, 8));
     // LaserScan: the last beam's angle from the increment.
     let mut scan = CdrWriter::new(false);
-    scan.header(5, 0, "laser");
+    scan.header(5_000_000_000, "laser");
     for v in [-1.0f32, 1.0, 0.5, 0.0, 0.1, 0.05, 20.0] {
         scan.f32(v);
     }
@@ -759,12 +696,12 @@ fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
     // TFMessage: odom → base_link among static transforms.
     let mut tf = CdrWriter::new(false);
     tf.u32(2);
-    tf.header(6, 0, "odom")
+    tf.header(6_000_000_000, "odom")
         .string("base_link")
-        .pose(1.5, 2.5, [0.0, 0.0, 0.0, 1.0]);
-    tf.header(6, 0, "base_link")
+        .pose([1.5, 2.5, 0.0], [0.0, 0.0, 0.0, 1.0]);
+    tf.header(6_000_000_000, "base_link")
         .string("laser")
-        .pose(0.1, 0.0, [0.0, 0.0, 0.0, 1.0]);
+        .pose([0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
     let rec = imp
         .import(
             src("tf2_msgs/msg/TFMessage"),
@@ -778,14 +715,15 @@ fn ros2_sensor_messages_import_like_their_foxglove_counterparts() {
     assert_eq!((o.pose_world_base.x_m, o.pose_world_base.y_m), (1.5, 2.5));
     // nav_msgs/Odometry and geometry_msgs/PoseStamped: the pose.
     let mut odom = CdrWriter::new(false);
-    odom.header(7, 0, "odom")
+    odom.header(7_000_000_000, "odom")
         .string("base_link")
-        .pose(3.0, 4.0, [0.0, 0.0, 0.0, 1.0]);
+        .pose([3.0, 4.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
     for _ in 0..36 {
         odom.f64(0.0);
     }
     let mut ps = CdrWriter::new(false);
-    ps.header(8, 0, "map").pose(5.0, 6.0, [0.0, 0.0, 0.0, 1.0]);
+    ps.header(8_000_000_000, "map")
+        .pose([5.0, 6.0, 0.0], [0.0, 0.0, 0.0, 1.0]);
     for (name, msg, x) in [
         ("nav_msgs/msg/Odometry", odom.finish(), 3.0),
         ("geometry_msgs/msg/PoseStamped", ps.finish(), 5.0),

@@ -3,6 +3,8 @@
 //! truncated files, flipped bits, a stray character), and a scratch directory that goes away
 //! even when the test fails. A dev-dependency only.
 
+pub mod cdr;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
