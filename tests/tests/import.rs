@@ -9,7 +9,6 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
 use foxglove::Encode;
@@ -22,7 +21,7 @@ use seeker_testkit::cdr::CdrWriter;
 
 mod harness;
 
-use harness::{SEEKER, TestRun};
+use harness::TestRun;
 
 /// A short nearest-frontier episode recorded at full depth resolution.
 const EPISODE: &str = r#"
@@ -420,24 +419,6 @@ fn ros2_image(img: &fg::RawImage) -> Vec<u8> {
     w.finish()
 }
 
-fn replay(t: &TestRun, file: &Path, args: &[&str]) -> (i32, String) {
-    let out = Command::new(SEEKER)
-        .arg("replay")
-        .arg(file)
-        .args(["--config", "pipeline.toml"])
-        .args(args)
-        .current_dir(&t.dir)
-        .env("SEEKER_LOG", "info")
-        .output()
-        .expect("run seeker replay");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.code().unwrap_or(-1), text)
-}
-
 const MAPS: [&str; 5] = [
     "--map",
     "/camera/depth/image_rect_raw=raw/depth",
@@ -484,7 +465,7 @@ fn import_and_check(t: &TestRun, episode: &Path, external: &Path, format: Format
         "--out",
         &out,
     ]);
-    let (code, text) = replay(t, external, &args);
+    let (code, text) = t.replay(external, &args);
     assert_eq!(code, 0, "{text}");
     assert!(text.contains("damaged=0"), "{text}");
     t.assert_nothing_left();
@@ -607,14 +588,10 @@ fn a_recording_made_elsewhere_feeds_sensor_ingest_and_the_mapper_through_a_topic
     import_and_check(&t, &episode, &external, Format::Foxglove);
 
     // A mapping the channel cannot feed is refused before any process starts, naming what fits.
-    let (code, text) = replay(
-        &t,
-        &external,
-        &["--map", "/tf=raw/depth", "--out", "refused"],
-    );
+    let (code, text) = t.replay(&external, &["--map", "/tf=raw/depth", "--out", "refused"]);
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("foxglove.RawImage"), "{text}");
-    let (code, text) = replay(&t, &external, &["--out", "nothing"]);
+    let (code, text) = t.replay(&external, &["--out", "nothing"]);
     assert_eq!(code, 2, "{text}");
     assert!(
         text.contains("map its sensor channels onto raw/*"),

@@ -2,12 +2,11 @@
 //! real processes, drives the mapper and the ranker to decisions, the same decisions on every
 //! replay under the lock-step clock; damaged and unreplayable recordings get a clear answer.
 
-use std::process::Command;
 use std::time::Duration;
 
 mod harness;
 
-use harness::{SEEKER, TestRun};
+use harness::TestRun;
 
 /// The sensing half of the short episodes: simulator, ingest and mapper.
 const SENSING: &str = r#"
@@ -49,25 +48,6 @@ settings = {{ policy = \"nearest_frontier\" }}
     )
 }
 
-/// `seeker replay <file> --config pipeline.toml <args…>` in the run directory: exit code and output.
-fn replay(t: &TestRun, file: &std::path::Path, args: &[&str]) -> (i32, String) {
-    let out = Command::new(SEEKER)
-        .arg("replay")
-        .arg(file)
-        .args(["--config", "pipeline.toml"])
-        .args(args)
-        .current_dir(&t.dir)
-        .env("SEEKER_LOG", "info")
-        .output()
-        .expect("run seeker replay");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    (out.status.code().unwrap_or(-1), text)
-}
-
 /// Replays `file` twice through `services` under the lock-step clock into `out/1` and `out/2`,
 /// and checks that both took the same, non-empty sequence of decisions, stamps included (each
 /// decision at the same run-clock instant). Returns the replay's output.
@@ -88,7 +68,7 @@ fn replay_twice_in_lockstep(
         "--out",
         out,
     ];
-    let (code, text) = replay(t, file, &args);
+    let (code, text) = t.replay(file, &args);
     assert_eq!(code, 0, "{text}");
     assert!(text.contains("2 replays took the same"), "{text}");
     let read = |n: u32| {
@@ -147,8 +127,7 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     }
     t.assert_nothing_left();
 
-    let (code, text) = replay(
-        &t,
+    let (code, text) = t.replay(
         &file,
         &[
             "--services",
@@ -195,8 +174,7 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
             episode()
         ),
     );
-    let (code, text) = replay(
-        &t,
+    let (code, text) = t.replay(
         &file,
         &[
             "--services",
@@ -228,8 +206,7 @@ fn a_recorded_episode_replays_into_a_fresh_pipeline_that_decides_again() {
     let bytes = std::fs::read(&file).expect("read recording");
     let cut = t.dir.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).expect("write cut file");
-    let (code, text) = replay(
-        &t,
+    let (code, text) = t.replay(
         &cut,
         &["--services", "bev_mapper", "--speed", "0", "--out", "cut"],
     );
@@ -249,7 +226,7 @@ fn files_that_cannot_be_replayed_are_refused_with_the_reason() {
     t.pipeline("max_duration_s = 20.0", "");
     let junk = t.dir.join("junk.mcap");
     std::fs::write(&junk, b"definitely not an mcap file").expect("write");
-    let (code, text) = replay(&t, &junk, &[]);
+    let (code, text) = t.replay(&junk, &[]);
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("not an MCAP file"), "{text}");
 
@@ -276,7 +253,7 @@ settings = {{ out_dir = "{}", name = "plain", topics = ["sys/heartbeat"], replay
         "max_duration_s = 20.0",
         "[services.idle]\nrole = \"fixture.listener\"\nsettings = { topic = \"t/none\" }\n",
     );
-    let (code, text) = replay(&t, &plain, &[]);
+    let (code, text) = t.replay(&plain, &[]);
     assert_eq!(code, 2, "{text}");
     assert!(text.contains("no replay channels"), "{text}");
     t.assert_nothing_left();

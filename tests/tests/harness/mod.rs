@@ -87,6 +87,26 @@ impl TestRun {
         self.start(&args)
     }
 
+    /// `seeker replay <file> --config pipeline.toml <args…>` in the run directory, to the end:
+    /// its exit code and output.
+    pub fn replay(&self, file: &Path, args: &[&str]) -> (i32, String) {
+        let out = Command::new(SEEKER)
+            .arg("replay")
+            .arg(file)
+            .args(["--config", "pipeline.toml"])
+            .args(args)
+            .current_dir(&self.dir)
+            .env("SEEKER_LOG", "info")
+            .output()
+            .expect("run seeker replay");
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (out.status.code().unwrap_or(-1), text)
+    }
+
     /// The report written by [`TestRun::run`].
     pub fn report(&self) -> serde_json::Value {
         let path = self.dir.join("out/report.json");
