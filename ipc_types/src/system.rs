@@ -104,7 +104,7 @@ pub const PROFILE_MAX_ENTRIES: usize = 16;
 /// Statistics of one callback since the service started (nanoseconds).
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("seeker.ProfileEntry.v1")]
+#[type_name("seeker.ProfileEntry.v2")]
 pub struct ProfileEntry {
     /// Callback name: the input topic or timer name.
     pub name: Name,
@@ -122,12 +122,15 @@ pub struct ProfileEntry {
     pub age_p90_ns: u64,
     pub age_p99_ns: u64,
     pub age_max_ns: u64,
+    /// Messages that never reached the callback: gaps in their publisher's sequence numbers
+    /// (the subscriber's queue overflowed, or the publisher dropped them).
+    pub missed: u64,
 }
 
 /// A service's profile, published once a second on `sys/profile`; cumulative since start.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("seeker.ProfileReport.v1")]
+#[type_name("seeker.ProfileReport.v2")]
 pub struct ProfileReport {
     pub header: MsgHeader,
     pub service: Name,
@@ -142,7 +145,7 @@ pub struct ProfileReport {
     pub total: ProfileEntry,
     pub entries: [ProfileEntry; PROFILE_MAX_ENTRIES],
 }
-impl_message!(ProfileReport, 1);
+impl_message!(ProfileReport, 2);
 
 /// An opaque byte payload (benchmarks, fixtures): `len` bytes.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]

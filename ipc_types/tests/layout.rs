@@ -179,16 +179,17 @@ fn system_layouts_are_pinned() {
         sim_time_ns: 88,
         real_time_factor: 96
     });
-    pin::<ProfileEntry>(120, 8, "seeker.ProfileEntry.v1");
+    pin::<ProfileEntry>(128, 8, "seeker.ProfileEntry.v2");
     offsets!(ProfileEntry {
         name: 0,
         count: 32,
         errors: 40,
         refused: 48,
         proc_p50_ns: 56,
-        age_max_ns: 112
+        age_max_ns: 112,
+        missed: 120
     });
-    pin::<ProfileReport>(2184, 8, "seeker.ProfileReport.v1");
+    pin::<ProfileReport>(2320, 8, "seeker.ProfileReport.v2");
     offsets!(ProfileReport {
         header: 0,
         service: 88,
@@ -197,7 +198,7 @@ fn system_layouts_are_pinned() {
         cpu_time_ns: 128,
         max_rss_kb: 136,
         total: 144,
-        entries: 264,
+        entries: 272,
     });
     pin::<RawBytes>(112, 8, "seeker.RawBytes.v1");
     offsets!(RawBytes {

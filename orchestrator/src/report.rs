@@ -49,6 +49,9 @@ pub struct ServiceReport {
     pub callbacks: u64,
     pub callback_errors: u64,
     pub refused_messages: u64,
+    /// Input messages that never reached a callback (gaps in their publishers' sequence
+    /// numbers: a queue that overflowed, or messages the publisher dropped).
+    pub missed_messages: u64,
     pub heartbeat_timeouts: u32,
     /// For every restart: time from detecting the failure to the new process's first heartbeat.
     pub recovery_ms: Vec<f64>,
@@ -60,6 +63,7 @@ pub struct ServiceReport {
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct CallbackReport {
     pub count: u64,
+    pub missed: u64,
     pub latency_ms: Percentiles,
     pub age_ms: Percentiles,
 }
@@ -101,6 +105,7 @@ impl ServiceReport {
         self.callbacks = p.total.count;
         self.callback_errors = p.total.errors;
         self.refused_messages = p.total.refused;
+        self.missed_messages = p.total.missed;
         let n = (p.entry_count as usize).min(p.entries.len());
         self.callbacks_by_name = p.entries[..n]
             .iter()
@@ -109,6 +114,7 @@ impl ServiceReport {
                     e.name.as_str().to_owned(),
                     CallbackReport {
                         count: e.count,
+                        missed: e.missed,
                         latency_ms: proc_pct(e),
                         age_ms: age_pct(e),
                     },

@@ -327,6 +327,7 @@ struct EntryJson<'a> {
     age_p90_ns: u64,
     age_p99_ns: u64,
     age_max_ns: u64,
+    missed: u64,
 }
 
 impl<'a> From<&'a ProfileEntry> for EntryJson<'a> {
@@ -344,6 +345,7 @@ impl<'a> From<&'a ProfileEntry> for EntryJson<'a> {
             age_p90_ns: e.age_p90_ns,
             age_p99_ns: e.age_p99_ns,
             age_max_ns: e.age_max_ns,
+            missed: e.missed,
         }
     }
 }

@@ -614,6 +614,7 @@ impl<S: 'static> Executor<S> {
                     break;
                 }
             }
+            profiler.record_missed(id, sub.take_missed());
             handled
         });
         let input = Input {
@@ -667,6 +668,7 @@ impl<S: 'static> Executor<S> {
                     break;
                 }
             }
+            profiler.record_missed(id, sub.take_missed());
             handled
         });
         let input = Input {

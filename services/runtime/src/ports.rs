@@ -404,6 +404,41 @@ pub struct Subscriber<M: Message> {
     topic: String,
     port: IoxSubscriber<ipc::Service, M, ()>,
     listener: Option<Listener<ipc::Service>>,
+    gaps: std::cell::RefCell<Gaps>,
+}
+
+/// The last sequence number seen from each publisher of a topic: a jump is messages this
+/// subscriber never got (its queue overflowed while it was not reading, or the publisher
+/// dropped them), counted for the service's profile.
+#[derive(Debug, Default)]
+struct Gaps {
+    last: Vec<(iceoryx2::identifiers::UniquePublisherId, u64)>,
+    missed: u64,
+}
+
+/// Publishers remembered per subscriber (a restarted publisher is a new one).
+const GAP_PUBLISHERS: usize = 8;
+/// A jump this large is a corrupted or reset sequence number, not lost messages.
+const GAP_MAX: u64 = 10_000;
+
+impl Gaps {
+    fn note(&mut self, publisher: iceoryx2::identifiers::UniquePublisherId, seq: u64) {
+        match self.last.iter_mut().find(|(p, _)| *p == publisher) {
+            Some((_, last)) => {
+                let gap = seq.saturating_sub(*last).saturating_sub(1);
+                if gap < GAP_MAX {
+                    self.missed += gap;
+                }
+                *last = seq;
+            }
+            None => {
+                if self.last.len() >= GAP_PUBLISHERS {
+                    self.last.remove(0);
+                }
+                self.last.push((publisher, seq));
+            }
+        }
+    }
 }
 
 impl<M: Message> Subscriber<M> {
@@ -426,6 +461,7 @@ impl<M: Message> Subscriber<M> {
             topic: topic.to_owned(),
             port,
             listener,
+            gaps: std::cell::RefCell::new(Gaps::default()),
         })
     }
 
@@ -444,11 +480,19 @@ impl<M: Message> Subscriber<M> {
             return Ok(None);
         };
         let msg = *sample.payload();
+        self.gaps
+            .borrow_mut()
+            .note(sample.header().publisher_id(), msg.header().seq);
         check_version(&msg).map_err(|refusal| ReceiveError::Refused {
             topic: self.topic.clone(),
             refusal,
         })?;
         Ok(Some(msg))
+    }
+
+    /// Messages missed since the previous call (gaps in the publishers' sequence numbers).
+    pub fn take_missed(&self) -> u64 {
+        std::mem::take(&mut self.gaps.borrow_mut().missed)
     }
 
     /// The listener the publisher's notifications arrive on (attach it to a WaitSet).
@@ -710,6 +754,7 @@ pub struct SliceSubscriber<M: SliceMessage> {
     topic: String,
     port: IoxSubscriber<ipc::Service, [M::Element], M>,
     listener: Option<Listener<ipc::Service>>,
+    gaps: std::cell::RefCell<Gaps>,
 }
 
 impl<M: SliceMessage> SliceSubscriber<M> {
@@ -732,6 +777,7 @@ impl<M: SliceMessage> SliceSubscriber<M> {
             topic: topic.to_owned(),
             port,
             listener,
+            gaps: std::cell::RefCell::new(Gaps::default()),
         })
     }
 
@@ -751,6 +797,9 @@ impl<M: SliceMessage> SliceSubscriber<M> {
             return Ok(None);
         };
         let header = sample.user_header();
+        self.gaps
+            .borrow_mut()
+            .note(sample.header().publisher_id(), header.header().seq);
         let refused = |refusal| ReceiveError::Refused {
             topic: self.topic.clone(),
             refusal,
@@ -761,6 +810,11 @@ impl<M: SliceMessage> SliceSubscriber<M> {
             return Err(refused(Refusal::Length { got, expected }));
         }
         Ok(Some(SliceSample { sample }))
+    }
+
+    /// Messages missed since the previous call (gaps in the publishers' sequence numbers).
+    pub fn take_missed(&self) -> u64 {
+        std::mem::take(&mut self.gaps.borrow_mut().missed)
     }
 
     /// The listener notifications arrive on; `None` once an executor has taken it.

@@ -19,6 +19,7 @@ pub struct CallbackStats {
     age_ns: Histogram<u64>,
     errors: u64,
     refused: u64,
+    missed: u64,
 }
 
 fn histogram() -> Histogram<u64> {
@@ -33,6 +34,7 @@ impl CallbackStats {
             age_ns: histogram(),
             errors: 0,
             refused: 0,
+            missed: 0,
         }
     }
 
@@ -57,6 +59,7 @@ impl CallbackStats {
             age_p90_ns: q(&self.age_ns, 0.9),
             age_p99_ns: q(&self.age_ns, 0.99),
             age_max_ns: self.age_ns.max(),
+            missed: self.missed,
         }
     }
 }
@@ -156,6 +159,14 @@ impl Profiler {
         self.spans.clear();
         self.spans_dropped = 0;
         r
+    }
+
+    /// Counts messages of a callback's input that never reached it (sequence gaps).
+    pub fn record_missed(&mut self, id: CallbackId, n: u64) {
+        if n > 0 {
+            self.callbacks[id.0].missed += n;
+            self.total.missed += n;
+        }
     }
 
     /// Counts a message refused before its callback.

@@ -126,6 +126,46 @@ fn a_fixed_message_of_another_schema_version_is_refused() {
     assert_eq!(s.receive().unwrap().unwrap().sim_time_ns, 5);
 }
 
+#[test]
+fn messages_a_full_queue_lost_are_counted_as_missed_per_publisher() {
+    let iso = IsolatedEnv::new("rtg");
+    let rt = Runtime::new(RuntimeOptions::new("pub", iso.env.clone())).unwrap();
+    let qos = Qos {
+        buffer: 2,
+        ..Qos::default()
+    };
+    let s = rt.subscriber::<ClockTick>("t/gap", qos).unwrap();
+    let mut p = rt.publisher::<ClockTick>("t/gap", qos).unwrap();
+    let tick = |t| ClockTick {
+        sim_time_ns: t,
+        ..ClockTick::default()
+    };
+    // Read in step: nothing missed.
+    for t in 0..3 {
+        p.send(tick(t)).unwrap();
+        assert!(s.receive().unwrap().is_some());
+    }
+    assert_eq!(s.take_missed(), 0);
+    // Ten sent while the subscriber is away: its 2-deep queue keeps the newest two.
+    for t in 3..13 {
+        p.send(tick(t)).unwrap();
+    }
+    let mut got = Vec::new();
+    while let Some(m) = s.receive().unwrap() {
+        got.push(m.sim_time_ns);
+    }
+    assert_eq!(got, vec![11, 12]);
+    assert_eq!(s.take_missed(), 8);
+    assert_eq!(s.take_missed(), 0, "taken once");
+    // A new publisher (a restarted service) starts its own sequence: no gap.
+    drop(p);
+    let mut p2 = rt.publisher::<ClockTick>("t/gap", qos).unwrap();
+    p2.send(tick(20)).unwrap();
+    p2.send(tick(21)).unwrap();
+    while s.receive().unwrap().is_some() {}
+    assert_eq!(s.take_missed(), 0);
+}
+
 #[derive(Default)]
 struct Counter {
     good: Vec<u64>,

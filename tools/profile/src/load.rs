@@ -41,6 +41,8 @@ pub struct Callback {
     pub count: u64,
     pub errors: u64,
     pub refused: u64,
+    /// Input messages that never reached it (sequence gaps).
+    pub missed: u64,
     /// p99 processing time from the service's own histogram, for comparison with the spans.
     pub hdr_p99_ns: u64,
     pub spans: Vec<SpanRec>,
@@ -108,6 +110,9 @@ struct EntryJson {
     count: u64,
     errors: u64,
     refused: u64,
+    /// Absent in profiles recorded before the field existed.
+    #[serde(default)]
+    missed: u64,
     proc_p99_ns: u64,
 }
 
@@ -196,6 +201,7 @@ fn add_profile(rec: &mut Recording, log_ns: u64, p: ProfileJson) {
         c.count = e.count;
         c.errors = e.errors;
         c.refused = e.refused;
+        c.missed = e.missed;
         c.hdr_p99_ns = e.proc_p99_ns;
     }
 }

@@ -50,19 +50,20 @@ pub fn markdown(rec: &Recording) -> String {
         let _ = writeln!(s, "\n## {}\n", svc.name);
         let _ = writeln!(
             s,
-            "| callback | runs | errors | refused | p50 ms | p90 ms | p99 ms | max ms | hdr p99 ms |"
+            "| callback | runs | errors | refused | missed | p50 ms | p90 ms | p99 ms | max ms | hdr p99 ms |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
         for c in &svc.callbacks {
             let mut d: Vec<u64> = c.spans.iter().map(|sp| sp.dur_ns).collect();
             d.sort_unstable();
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
                 c.name,
                 c.count.max(c.spans.len() as u64),
                 c.errors,
                 c.refused,
+                c.missed,
                 ms(percentile(&d, 0.5)),
                 ms(percentile(&d, 0.9)),
                 ms(percentile(&d, 0.99)),
@@ -157,7 +158,7 @@ mod tests {
         assert!(md.contains("| bev_mapper | 42 | 0.500 |"), "{md}");
         // p50 = 50 µs, p99 = 99 µs, max = 100 µs.
         assert!(
-            md.contains("| sensor/depth | 100 | 0 | 0 | 0.050 | 0.090 | 0.099 | 0.100 |"),
+            md.contains("| sensor/depth | 100 | 0 | 0 | 0 | 0.050 | 0.090 | 0.099 | 0.100 |"),
             "{md}"
         );
     }
