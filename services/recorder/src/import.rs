@@ -207,6 +207,52 @@ pub struct Importer {
     /// Images share frame numbers by stamp: an RGB frame stamped like a depth frame gets its
     /// number, so the two join downstream as a live camera's would.
     image_seq: Option<(u64, u64)>,
+    /// The latest transform of each frame from its parent, from the odometry channels.
+    tf: Vec<Edge>,
+}
+
+/// One transform of the tree: `child` in `parent`.
+#[derive(Debug, Clone)]
+struct Edge {
+    child: String,
+    parent: String,
+    pose: Pose3,
+    stamp_ns: u64,
+}
+
+/// Frames a chain from the base up to the odometry frame may pass through.
+const MAX_CHAIN: usize = 16;
+/// Frames the transform tree remembers.
+const MAX_FRAMES: usize = 256;
+
+/// `a · b` of two rigid transforms (`b` expressed in `a`'s child frame).
+fn compose(a: &Pose3, b: &Pose3) -> Pose3 {
+    let (ax, ay, az, aw) = (a.qx, a.qy, a.qz, a.qw);
+    let (bx, by, bz, bw) = (b.qx, b.qy, b.qz, b.qw);
+    // Rotate b's translation by a's unit quaternion: t' = t + 2w(u × t) + 2u × (u × t).
+    let (tx, ty, tz) = (b.x_m, b.y_m, b.z_m);
+    let (cx, cy, cz) = (ay * tz - az * ty, az * tx - ax * tz, ax * ty - ay * tx);
+    let (dx, dy, dz) = (ay * cz - az * cy, az * cx - ax * cz, ax * cy - ay * cx);
+    Pose3 {
+        x_m: a.x_m + tx + 2.0 * (aw * cx + dx),
+        y_m: a.y_m + ty + 2.0 * (aw * cy + dy),
+        z_m: a.z_m + tz + 2.0 * (aw * cz + dz),
+        qx: aw * bx + ax * bw + ay * bz - az * by,
+        qy: aw * by - ax * bz + ay * bw + az * bx,
+        qz: aw * bz + ax * by - ay * bx + az * bw,
+        qw: aw * bw - ax * bx - ay * by - az * bz,
+    }
+}
+
+fn unit(p: Pose3) -> Pose3 {
+    let n = (p.qx * p.qx + p.qy * p.qy + p.qz * p.qz + p.qw * p.qw).sqrt();
+    Pose3 {
+        qx: p.qx / n,
+        qy: p.qy / n,
+        qz: p.qz / n,
+        qw: p.qw / n,
+        ..p
+    }
 }
 
 fn stream_index(t: IpcType) -> usize {
@@ -369,11 +415,6 @@ pub fn ros1_tf(data: &[u8]) -> Result<Vec<Ros1Transform>, ImportError> {
     Ok(out)
 }
 
-/// Frame ids compare without a leading `/` (ROS 1 wrote `/odom`, tf2 writes `odom`).
-fn same_frame(a: &str, b: &str) -> bool {
-    a.trim_start_matches('/') == b.trim_start_matches('/')
-}
-
 impl Importer {
     /// An importer; `robot` (from `cfg.robot`, resolved by the caller) supplies the fallback
     /// intrinsics and the sensor limits.
@@ -392,6 +433,7 @@ impl Importer {
             calibration: [None; 2],
             next_seq: [0; 4],
             image_seq: None,
+            tf: Vec::new(),
         }
     }
 
@@ -478,20 +520,29 @@ impl Importer {
                 self.odom(stamp, fg_pose(Some(last))?).map(Some)
             }
             Source::Ros1Tf => {
-                let (parent, child) = (&self.cfg.odom_parent, &self.cfg.odom_child);
-                let Some(t) = ros1_tf(data)?
+                let list: Vec<fg::FrameTransform> = ros1_tf(data)?
                     .into_iter()
-                    .rfind(|t| same_frame(&t.parent, parent) && same_frame(&t.child, child))
-                else {
-                    return Ok(None);
-                };
-                let stamp = if t.stamp_ns == 0 {
-                    log_time_ns
-                } else {
-                    t.stamp_ns
-                };
-                self.odom(stamp, pose3(t.translation, t.rotation)?)
-                    .map(Some)
+                    .map(|t| fg::FrameTransform {
+                        timestamp: fg::Timestamp::new_checked(
+                            (t.stamp_ns / 1_000_000_000) as u32,
+                            (t.stamp_ns % 1_000_000_000) as u32,
+                        ),
+                        parent_frame_id: t.parent,
+                        child_frame_id: t.child,
+                        translation: Some(fg::Vector3 {
+                            x: t.translation[0],
+                            y: t.translation[1],
+                            z: t.translation[2],
+                        }),
+                        rotation: Some(fg::Quaternion {
+                            x: t.rotation[0],
+                            y: t.rotation[1],
+                            z: t.rotation[2],
+                            w: t.rotation[3],
+                        }),
+                    })
+                    .collect();
+                self.transforms(&list, log_time_ns)
             }
             Source::Ros2Image => self.raw_image(target, &cdr::image(data)?, log_time_ns),
             Source::Ros2CompressedImage => {
@@ -546,24 +597,78 @@ impl Importer {
         self.odom(stamp, fg_pose(p.pose.as_ref())?).map(Some)
     }
 
+    /// Adds a message's transforms to the tree and, when one of them lies on the chain from
+    /// `odom_child` up to `odom_parent` and the chain is complete, the composed pose as
+    /// odometry (stamped with the newest transform of the message on the chain). So
+    /// `odom → base_footprint` on `/tf` and `base_footprint → base_link` once on `/tf_static`
+    /// (both mapped onto `raw/odom`) give the pose of `base_link` in `odom`.
     fn transforms(
         &mut self,
         list: &[fg::FrameTransform],
         log_time_ns: u64,
     ) -> Result<Option<Vec<u8>>, ImportError> {
-        let (parent, child) = (&self.cfg.odom_parent, &self.cfg.odom_child);
-        let Some(t) = list.iter().rfind(|t| {
-            same_frame(&t.parent_frame_id, parent) && same_frame(&t.child_frame_id, child)
-        }) else {
-            return Ok(None);
+        let norm = |f: &str| f.trim_start_matches('/').to_owned();
+        let (top, base) = (norm(&self.cfg.odom_parent), norm(&self.cfg.odom_child));
+        let mut touched: Vec<(String, u64)> = Vec::new();
+        for t in list {
+            let (child, parent) = (norm(&t.child_frame_id), norm(&t.parent_frame_id));
+            let tr = t.translation.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
+            let q = t
+                .rotation
+                .as_ref()
+                .map_or([0.0, 0.0, 0.0, 1.0], |q| [q.x, q.y, q.z, q.w]);
+            let pose = match pose3(tr, q) {
+                Ok(p) => unit(p),
+                // The odometry itself broken is an error; another broken transform is skipped.
+                Err(e) if child == base && parent == top => return Err(e),
+                Err(_) => continue,
+            };
+            let stamp_ns = stamp_of(t.timestamp.as_ref(), log_time_ns);
+            match self.tf.iter_mut().find(|e| e.child == child) {
+                Some(e) => {
+                    e.parent = parent;
+                    e.pose = pose;
+                    e.stamp_ns = stamp_ns;
+                }
+                None => {
+                    // A bounded tree: a recording naming ever new frames does not grow it.
+                    if self.tf.len() >= MAX_FRAMES {
+                        self.tf.remove(0);
+                    }
+                    self.tf.push(Edge {
+                        child: child.clone(),
+                        parent,
+                        pose,
+                        stamp_ns,
+                    })
+                }
+            }
+            touched.push((child, stamp_ns));
+        }
+        // Walk from the base up: acc = T(frame ← base), one parent at a time.
+        let mut acc = Pose3 {
+            qw: 1.0,
+            ..Pose3::default()
         };
-        let tr = t.translation.as_ref().map_or([0.0; 3], |v| [v.x, v.y, v.z]);
-        let q = t
-            .rotation
-            .as_ref()
-            .map_or([0.0, 0.0, 0.0, 1.0], |q| [q.x, q.y, q.z, q.w]);
-        let stamp = stamp_of(t.timestamp.as_ref(), log_time_ns);
-        self.odom(stamp, pose3(tr, q)?).map(Some)
+        let mut frame = base;
+        let mut stamp = None;
+        for _ in 0..MAX_CHAIN {
+            if frame == top {
+                return match stamp {
+                    Some(s) => self.odom(s, acc).map(Some),
+                    None => Ok(None),
+                };
+            }
+            let Some(edge) = self.tf.iter().find(|e| e.child == frame) else {
+                return Ok(None);
+            };
+            acc = compose(&edge.pose, &acc);
+            if let Some((_, s)) = touched.iter().find(|(c, _)| *c == frame) {
+                stamp = Some(stamp.map_or(*s, |m: u64| m.max(*s)));
+            }
+            frame = edge.parent.clone();
+        }
+        Ok(None)
     }
 
     fn odom(&mut self, stamp_ns: u64, pose: Pose3) -> Result<Vec<u8>, ImportError> {

@@ -440,6 +440,76 @@ fn odometry_is_the_configured_transform_among_others_or_a_pose() {
 }
 
 #[test]
+fn odometry_through_a_chain_of_transforms_is_composed() {
+    let mut imp = importer();
+    let half = std::f64::consts::FRAC_1_SQRT_2;
+    let tf = |parent: &str, child: &str, x: f64, y: f64, q: [f64; 4], stamp: u64| {
+        fg::FrameTransform {
+            timestamp: ts(stamp),
+            parent_frame_id: parent.into(),
+            child_frame_id: child.into(),
+            translation: Some(fg::Vector3 { x, y, z: 0.0 }),
+            rotation: Some(fg::Quaternion {
+                x: q[0],
+                y: q[1],
+                z: q[2],
+                w: q[3],
+            }),
+        }
+        .encode_to_vec()
+    };
+    // The static link first (as /tf_static sends it once): no odometry yet.
+    let static_link = tf(
+        "base_footprint",
+        "base_link",
+        0.5,
+        0.0,
+        [0.0, 0.0, 0.0, 1.0],
+        1,
+    );
+    assert_eq!(
+        imp.import(Source::FrameTransform, IpcType::Odometry, &static_link, 0),
+        Ok(None)
+    );
+    // odom → base_footprint, turned 90° left at (1, 0): base_link is 0.5 m ahead, at (1, 0.5).
+    let moving = tf(
+        "odom",
+        "base_footprint",
+        1.0,
+        0.0,
+        [0.0, 0.0, half, half],
+        50,
+    );
+    let rec = imp
+        .import(Source::FrameTransform, IpcType::Odometry, &moving, 0)
+        .unwrap()
+        .expect("the chain is complete");
+    let o: Odometry = decode_fixed(&rec).unwrap();
+    let p = o.pose_world_base;
+    assert!(
+        (p.x_m - 1.0).abs() < 1e-9 && (p.y_m - 0.5).abs() < 1e-9,
+        "{p:?}"
+    );
+    assert!(
+        (p.qz - half).abs() < 1e-9 && (p.qw - half).abs() < 1e-9,
+        "{p:?}"
+    );
+    assert_eq!(o.header.stamp_ns, 50, "stamped by the moving link");
+    // A chain with a missing link gives nothing.
+    let mut other = Importer::new(
+        import::Config {
+            odom_child: "camera".into(),
+            ..import::Config::default()
+        },
+        None,
+    );
+    assert_eq!(
+        other.import(Source::FrameTransform, IpcType::Odometry, &moving, 0),
+        Ok(None)
+    );
+}
+
+#[test]
 fn ros1_tf_of_a_real_recording_decodes_and_feeds_odometry_with_its_frames() {
     if !std::path::Path::new(SHARED_TF).is_file() {
         eprintln!("skipped: no shared MCAP data at {SHARED_TF}");
