@@ -7,29 +7,31 @@
 //! own size counted from the end of the header; a string is a `u32` length that counts its
 //! terminating NUL, then the bytes; a sequence a `u32` count, then its elements; a fixed array
 //! its elements alone.
+//!
+//! ROS 1 (`ros1` message encoding) serialises the same way without the header and without
+//! alignment padding, strings without their NUL: [`Cdr::ros1`] reads it, for `/tf`.
 
 use foxglove::messages as fg;
 
 use crate::import::ImportError;
 
-/// A bounded reader of one CDR payload: every read checks the bytes are there.
+/// A bounded reader of one CDR (or ROS 1) payload: every read checks the bytes are there.
 pub struct Cdr<'a> {
     body: &'a [u8],
     at: usize,
     little_endian: bool,
-}
-
-fn short(what: &str, need: usize, at: usize, len: usize) -> ImportError {
-    ImportError::Ros2(format!(
-        "{what}: {need} bytes needed at offset {at} of {len}"
-    ))
+    /// ROS 1 serialisation: no alignment padding, and errors say so.
+    ros1: bool,
 }
 
 impl<'a> Cdr<'a> {
     /// A reader past the encapsulation header; only plain CDR (not parameter lists) is read.
     pub fn new(data: &'a [u8]) -> Result<Self, ImportError> {
         if data.len() < 4 {
-            return Err(short("encapsulation header", 4, 0, data.len()));
+            return Err(ImportError::Ros2(format!(
+                "encapsulation header: 4 bytes needed, {} there",
+                data.len()
+            )));
         }
         let little_endian = match (data[0], data[1]) {
             (0, 1) => true,
@@ -44,15 +46,37 @@ impl<'a> Cdr<'a> {
             body: &data[4..],
             at: 0,
             little_endian,
+            ros1: false,
         })
     }
 
+    /// A reader of a ROS 1 payload (little-endian, unaligned, no header).
+    pub fn ros1(data: &'a [u8]) -> Self {
+        Self {
+            body: data,
+            at: 0,
+            little_endian: true,
+            ros1: true,
+        }
+    }
+
+    fn error(&self, why: String) -> ImportError {
+        if self.ros1 {
+            ImportError::Ros1(why)
+        } else {
+            ImportError::Ros2(why)
+        }
+    }
+
     fn take(&mut self, n: usize, align: usize, what: &str) -> Result<&'a [u8], ImportError> {
+        let align = if self.ros1 { 1 } else { align };
         let start = self.at.div_ceil(align) * align;
-        let end = start
-            .checked_add(n)
-            .filter(|&e| e <= self.body.len())
-            .ok_or_else(|| short(what, n, start, self.body.len()))?;
+        let Some(end) = start.checked_add(n).filter(|&e| e <= self.body.len()) else {
+            let len = self.body.len();
+            return Err(self.error(format!(
+                "{what}: {n} bytes needed at offset {start} of {len}"
+            )));
+        };
         self.at = end;
         Ok(&self.body[start..end])
     }
@@ -91,7 +115,7 @@ impl<'a> Cdr<'a> {
         let n = self.u32()? as usize;
         let b = self.take(n, 1, "string")?;
         let b = b.strip_suffix(&[0]).unwrap_or(b);
-        String::from_utf8(b.to_vec()).map_err(|_| ImportError::Ros2("string not UTF-8".into()))
+        String::from_utf8(b.to_vec()).map_err(|_| self.error("string not UTF-8".into()))
     }
 
     /// A `uint8[]` sequence, borrowed.
@@ -104,10 +128,10 @@ impl<'a> Cdr<'a> {
     /// beyond the payload is damage, not a reason to allocate).
     fn count(&mut self, size: usize) -> Result<usize, ImportError> {
         let n = self.u32()? as usize;
-        if n.saturating_mul(size) > self.body.len() - self.at.min(self.body.len()) {
-            return Err(ImportError::Ros2(format!(
-                "sequence of {n} elements of {size} bytes in {} bytes",
-                self.body.len() - self.at.min(self.body.len())
+        let left = self.body.len() - self.at.min(self.body.len());
+        if n.saturating_mul(size) > left {
+            return Err(self.error(format!(
+                "sequence of {n} elements of {size} bytes in {left} bytes"
             )));
         }
         Ok(n)
@@ -258,6 +282,36 @@ pub fn laser_scan(data: &[u8]) -> Result<fg::LaserScan, ImportError> {
         ranges: ranges.into_iter().map(f64::from).collect(),
         intensities: Vec::new(),
     })
+}
+
+/// ROS 1 `tf2_msgs/TFMessage`: a count, then per transform a `std_msgs/Header` (seq, stamp,
+/// frame id), the child frame id and the transform; nothing may follow.
+pub fn ros1_tf(data: &[u8]) -> Result<Vec<fg::FrameTransform>, ImportError> {
+    let mut r = Cdr::ros1(data);
+    // A transform takes at least 4 + 8 + 4 + 4 + 56 bytes.
+    let n = r.count(76)?;
+    let list = (0..n)
+        .map(|_| {
+            let _seq = r.u32()?;
+            let (timestamp, parent) = r.header()?;
+            let child = r.string()?;
+            let pose = r.pose()?;
+            Ok(fg::FrameTransform {
+                timestamp: Some(timestamp),
+                parent_frame_id: parent,
+                child_frame_id: child,
+                translation: pose.position,
+                rotation: pose.orientation,
+            })
+        })
+        .collect::<Result<Vec<_>, ImportError>>()?;
+    if r.at != r.body.len() {
+        return Err(r.error(format!(
+            "{} bytes after the last transform",
+            r.body.len() - r.at
+        )));
+    }
+    Ok(list)
 }
 
 /// `tf2_msgs/msg/TFMessage`.

@@ -325,96 +325,6 @@ fn protobuf<T: prost::Message + Default>(data: &[u8]) -> Result<T, ImportError> 
     T::decode(data).map_err(|e| ImportError::Protobuf(e.to_string()))
 }
 
-/// One transform of a `tf2_msgs/TFMessage` (ROS 1 serialisation: little-endian, strings as a
-/// `u32` length and bytes).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Ros1Transform {
-    pub stamp_ns: u64,
-    pub parent: String,
-    pub child: String,
-    pub translation: [f64; 3],
-    pub rotation: [f64; 4],
-}
-
-struct Ros1Reader<'a> {
-    data: &'a [u8],
-    at: usize,
-}
-
-impl<'a> Ros1Reader<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], ImportError> {
-        let end = self
-            .at
-            .checked_add(n)
-            .filter(|&e| e <= self.data.len())
-            .ok_or_else(|| {
-                ImportError::Ros1(format!(
-                    "ends at byte {} where {n} more were expected",
-                    self.data.len()
-                ))
-            })?;
-        let s = &self.data[self.at..end];
-        self.at = end;
-        Ok(s)
-    }
-
-    fn u32(&mut self) -> Result<u32, ImportError> {
-        let b = self.take(4)?;
-        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-    }
-
-    fn f64(&mut self) -> Result<f64, ImportError> {
-        let b = self.take(8)?;
-        let mut a = [0u8; 8];
-        a.copy_from_slice(b);
-        Ok(f64::from_le_bytes(a))
-    }
-
-    fn string(&mut self) -> Result<String, ImportError> {
-        let n = self.u32()? as usize;
-        let b = self.take(n)?;
-        String::from_utf8(b.to_vec()).map_err(|_| ImportError::Ros1("frame id not UTF-8".into()))
-    }
-}
-
-/// Decodes a ROS 1 `tf2_msgs/TFMessage`.
-pub fn ros1_tf(data: &[u8]) -> Result<Vec<Ros1Transform>, ImportError> {
-    let mut r = Ros1Reader { data, at: 0 };
-    let n = r.u32()? as usize;
-    // Each transform takes at least 76 bytes: a count beyond the data is damage, not a reason
-    // to reserve gigabytes.
-    if n > data.len() / 76 {
-        return Err(ImportError::Ros1(format!(
-            "{n} transforms promised in {} bytes",
-            data.len()
-        )));
-    }
-    let mut out = Vec::with_capacity(n);
-    for _ in 0..n {
-        let _seq = r.u32()?;
-        let sec = r.u32()?;
-        let nsec = r.u32()?;
-        let parent = r.string()?;
-        let child = r.string()?;
-        let translation = [r.f64()?, r.f64()?, r.f64()?];
-        let rotation = [r.f64()?, r.f64()?, r.f64()?, r.f64()?];
-        out.push(Ros1Transform {
-            stamp_ns: u64::from(sec) * 1_000_000_000 + u64::from(nsec),
-            parent,
-            child,
-            translation,
-            rotation,
-        });
-    }
-    if r.at != data.len() {
-        return Err(ImportError::Ros1(format!(
-            "{} bytes after the last transform",
-            data.len() - r.at
-        )));
-    }
-    Ok(out)
-}
-
 impl Importer {
     /// An importer; `robot` (from `cfg.robot`, resolved by the caller) supplies the fallback
     /// intrinsics and the sensor limits.
@@ -519,31 +429,7 @@ impl Importer {
                 };
                 self.odom(stamp, fg_pose(Some(last))?).map(Some)
             }
-            Source::Ros1Tf => {
-                let list: Vec<fg::FrameTransform> = ros1_tf(data)?
-                    .into_iter()
-                    .map(|t| fg::FrameTransform {
-                        timestamp: fg::Timestamp::new_checked(
-                            (t.stamp_ns / 1_000_000_000) as u32,
-                            (t.stamp_ns % 1_000_000_000) as u32,
-                        ),
-                        parent_frame_id: t.parent,
-                        child_frame_id: t.child,
-                        translation: Some(fg::Vector3 {
-                            x: t.translation[0],
-                            y: t.translation[1],
-                            z: t.translation[2],
-                        }),
-                        rotation: Some(fg::Quaternion {
-                            x: t.rotation[0],
-                            y: t.rotation[1],
-                            z: t.rotation[2],
-                            w: t.rotation[3],
-                        }),
-                    })
-                    .collect();
-                self.transforms(&list, log_time_ns)
-            }
+            Source::Ros1Tf => self.transforms(&cdr::ros1_tf(data)?, log_time_ns),
             Source::Ros2Image => self.raw_image(target, &cdr::image(data)?, log_time_ns),
             Source::Ros2CompressedImage => {
                 self.compressed(&cdr::compressed_image(data)?, log_time_ns)

@@ -531,7 +531,7 @@ fn ros1_tf_of_a_real_recording_decodes_and_feeds_odometry_with_its_frames() {
             Some(Source::Ros1Tf)
         );
         messages += 1;
-        let tf = import::ros1_tf(data).unwrap();
+        let tf = seeker_recorder::cdr::ros1_tf(data).unwrap();
         assert!(!tf.is_empty());
         if let Some(rec) = imp
             .import(Source::Ros1Tf, IpcType::Odometry, data, m.log_time_ns)
@@ -556,10 +556,10 @@ fn ros1_tf_of_a_real_recording_decodes_and_feeds_odometry_with_its_frames() {
         data.is_empty()
     })
     .unwrap();
-    assert!(import::ros1_tf(&data[..data.len() - 3]).is_err());
+    assert!(seeker_recorder::cdr::ros1_tf(&data[..data.len() - 3]).is_err());
     let mut huge = data.clone();
     huge[..4].copy_from_slice(&u32::MAX.to_le_bytes());
-    assert!(import::ros1_tf(&huge).is_err());
+    assert!(seeker_recorder::cdr::ros1_tf(&huge).is_err());
 }
 
 const SOURCES: [Source; 16] = [
@@ -600,7 +600,7 @@ proptest! {
         let robot = seeker_runtime::robot::resolve("wheeled").unwrap();
         let mut imp = Importer::new(import::Config::default(), Some(&robot));
         let _ = imp.import(SOURCES[s], TARGETS[t], &bytes, 1);
-        let _ = import::ros1_tf(&bytes);
+        let _ = seeker_recorder::cdr::ros1_tf(&bytes);
     }
 
     /// A real JPEG and PNG with bytes flipped, overwritten, inserted or cut: decoded or
