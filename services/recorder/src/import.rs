@@ -91,28 +91,65 @@ pub enum Source {
     Ros2PoseStamped,
 }
 
+/// Every source with the message encoding and schema name of its channels.
+const SCHEMAS: [(Source, &str, &str); 16] = [
+    (Source::RawImage, "protobuf", "foxglove.RawImage"),
+    (
+        Source::CompressedImage,
+        "protobuf",
+        "foxglove.CompressedImage",
+    ),
+    (
+        Source::CameraCalibration,
+        "protobuf",
+        "foxglove.CameraCalibration",
+    ),
+    (Source::LaserScan, "protobuf", "foxglove.LaserScan"),
+    (
+        Source::FrameTransform,
+        "protobuf",
+        "foxglove.FrameTransform",
+    ),
+    (
+        Source::FrameTransforms,
+        "protobuf",
+        "foxglove.FrameTransforms",
+    ),
+    (Source::PoseInFrame, "protobuf", "foxglove.PoseInFrame"),
+    (Source::PosesInFrame, "protobuf", "foxglove.PosesInFrame"),
+    (Source::Ros1Tf, "ros1", "tf2_msgs/TFMessage"),
+    (Source::Ros2Image, "cdr", "sensor_msgs/msg/Image"),
+    (
+        Source::Ros2CompressedImage,
+        "cdr",
+        "sensor_msgs/msg/CompressedImage",
+    ),
+    (Source::Ros2CameraInfo, "cdr", "sensor_msgs/msg/CameraInfo"),
+    (Source::Ros2LaserScan, "cdr", "sensor_msgs/msg/LaserScan"),
+    (Source::Ros2Tf, "cdr", "tf2_msgs/msg/TFMessage"),
+    (Source::Ros2Odometry, "cdr", "nav_msgs/msg/Odometry"),
+    (
+        Source::Ros2PoseStamped,
+        "cdr",
+        "geometry_msgs/msg/PoseStamped",
+    ),
+];
+
 impl Source {
     /// The source a channel's schema name and message encoding stand for.
     pub fn of(schema: &str, message_encoding: &str) -> Option<Self> {
-        Some(match (message_encoding, schema) {
-            ("protobuf", "foxglove.RawImage") => Source::RawImage,
-            ("protobuf", "foxglove.CompressedImage") => Source::CompressedImage,
-            ("protobuf", "foxglove.CameraCalibration") => Source::CameraCalibration,
-            ("protobuf", "foxglove.LaserScan") => Source::LaserScan,
-            ("protobuf", "foxglove.FrameTransform") => Source::FrameTransform,
-            ("protobuf", "foxglove.FrameTransforms") => Source::FrameTransforms,
-            ("protobuf", "foxglove.PoseInFrame") => Source::PoseInFrame,
-            ("protobuf", "foxglove.PosesInFrame") => Source::PosesInFrame,
-            ("ros1", "tf2_msgs/TFMessage") => Source::Ros1Tf,
-            ("cdr", "sensor_msgs/msg/Image") => Source::Ros2Image,
-            ("cdr", "sensor_msgs/msg/CompressedImage") => Source::Ros2CompressedImage,
-            ("cdr", "sensor_msgs/msg/CameraInfo") => Source::Ros2CameraInfo,
-            ("cdr", "sensor_msgs/msg/LaserScan") => Source::Ros2LaserScan,
-            ("cdr", "tf2_msgs/msg/TFMessage") => Source::Ros2Tf,
-            ("cdr", "nav_msgs/msg/Odometry") => Source::Ros2Odometry,
-            ("cdr", "geometry_msgs/msg/PoseStamped") => Source::Ros2PoseStamped,
-            _ => return None,
-        })
+        SCHEMAS
+            .iter()
+            .find(|(_, e, n)| *e == message_encoding && *n == schema)
+            .map(|(s, _, _)| *s)
+    }
+
+    /// The schema name of this source's channels.
+    pub fn schema(self) -> &'static str {
+        SCHEMAS
+            .iter()
+            .find(|(s, _, _)| *s == self)
+            .map_or("?", |(_, _, n)| n)
     }
 
     /// Whether this source can feed a topic of type `target`.
@@ -403,7 +440,7 @@ impl Importer {
     ) -> Result<Option<Vec<u8>>, ImportError> {
         if !source.feeds(target) {
             return Err(ImportError::Mismatch {
-                schema: source_name(source),
+                schema: source.schema(),
                 target,
             });
         }
@@ -734,27 +771,6 @@ fn decompress(format: &str, data: &[u8]) -> Result<(u32, u32, Vec<u8>), ImportEr
             Ok((info.width, info.height, px))
         }
         _ => Err(ImportError::Encoding(format.to_owned())),
-    }
-}
-
-fn source_name(s: Source) -> &'static str {
-    match s {
-        Source::RawImage => "foxglove.RawImage",
-        Source::CompressedImage => "foxglove.CompressedImage",
-        Source::CameraCalibration => "foxglove.CameraCalibration",
-        Source::LaserScan => "foxglove.LaserScan",
-        Source::FrameTransform => "foxglove.FrameTransform",
-        Source::FrameTransforms => "foxglove.FrameTransforms",
-        Source::PoseInFrame => "foxglove.PoseInFrame",
-        Source::PosesInFrame => "foxglove.PosesInFrame",
-        Source::Ros1Tf => "tf2_msgs/TFMessage",
-        Source::Ros2Image => "sensor_msgs/msg/Image",
-        Source::Ros2CompressedImage => "sensor_msgs/msg/CompressedImage",
-        Source::Ros2CameraInfo => "sensor_msgs/msg/CameraInfo",
-        Source::Ros2LaserScan => "sensor_msgs/msg/LaserScan",
-        Source::Ros2Tf => "tf2_msgs/msg/TFMessage",
-        Source::Ros2Odometry => "nav_msgs/msg/Odometry",
-        Source::Ros2PoseStamped => "geometry_msgs/msg/PoseStamped",
     }
 }
 

@@ -79,12 +79,17 @@ impl Default for Config {
 }
 
 /// Where a channel's messages go.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 enum Channel<'a> {
     /// A `replay/<topic>` channel: published byte for byte on (the remapping of) `<topic>`.
     Replay(&'a str),
-    /// A channel of another tool, remapped onto a raw sensor topic: decoded by the importer.
-    Import(Source),
+    /// A channel of another tool, remapped onto the raw sensor topic `target` of type `ty`:
+    /// decoded by the importer.
+    Import {
+        source: Source,
+        target: String,
+        ty: IpcType,
+    },
 }
 
 impl Config {
@@ -128,7 +133,7 @@ impl Config {
             ));
         };
         match Source::of(schema, encoding) {
-            Some(s) if s.feeds(ty) => Ok(Some(Channel::Import(s))),
+            Some(source) if source.feeds(ty) => Ok(Some(Channel::Import { source, target, ty })),
             _ => Err(import_error(format!(
                 "schema {schema:?} ({encoding}) cannot be imported onto it; it takes {}",
                 import::sources_for(ty)
@@ -245,11 +250,9 @@ pub fn plan(cfg: &Config) -> Result<Vec<(String, IpcType)>, ReplayError> {
         let src = match cfg.channel(topic, encoding, schema)? {
             None => continue,
             Some(Channel::Replay(src)) => src,
-            Some(Channel::Import(_)) => {
-                let dst = cfg.target(topic);
-                let ty = IpcType::of_topic(&dst).expect("checked by `channel`");
-                if !found.iter().any(|(t, _)| *t == dst) {
-                    found.push((dst, ty));
+            Some(Channel::Import { target, ty, .. }) => {
+                if !found.iter().any(|(t, _)| *t == target) {
+                    found.push((target, ty));
                 }
                 continue;
             }
@@ -319,11 +322,9 @@ pub fn spawn_reader(
                     };
                     (cfg.target(src), ty, data.to_vec())
                 }
-                Ok(Some(Channel::Import(source))) => {
-                    let topic = cfg.target(m.topic);
-                    let ty = IpcType::of_topic(&topic).expect("checked by `channel`");
+                Ok(Some(Channel::Import { source, target, ty })) => {
                     match importer.import(source, ty, data, m.log_time_ns) {
-                        Ok(Some(rec)) => (topic, ty, rec),
+                        Ok(Some(rec)) => (target, ty, rec),
                         Ok(None) => return true,
                         Err(e) => {
                             let skipped = Feed::Skipped {

@@ -871,3 +871,10 @@ fn the_cdr_reader_reads_real_rosbag2_messages() {
     .unwrap();
     assert!(strings > 0);
 }
+
+#[test]
+fn every_source_names_its_schema() {
+    for s in SOURCES {
+        assert_ne!(s.schema(), "?", "{s:?}");
+    }
+}
