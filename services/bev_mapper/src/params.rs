@@ -30,6 +30,11 @@ pub struct MapParams {
     /// Keep only LiDAR beams within this horizontal sector around the heading (§C.7: the 79°
     /// camera-facing sector); 0 keeps all beams.
     pub scan_sector_deg: f32,
+    /// LiDAR beams outside this sector around the heading still mark their obstacles but explore
+    /// no cells; 0 lets every kept beam explore. Set to the camera's field of view, the explored
+    /// layer (and so the frontiers) follows what the camera has looked at, as the thesis' BEV
+    /// does with its 79° camera-facing sector (§C.7), while obstacles all around stay mapped.
+    pub scan_explore_sector_deg: f32,
     /// Robot footprint radius: obstacles are dilated by it before frontier masking (§C.7).
     pub robot_radius_m: f64,
     /// Fastest plausible sensor motion; a pose implying more is a jump and the frame is dropped.
@@ -55,6 +60,7 @@ impl Default for MapParams {
             scan_band_min_m: -0.4,
             scan_band_max_m: 1.2,
             scan_sector_deg: 0.0,
+            scan_explore_sector_deg: 0.0,
             robot_radius_m: 0.2,
             max_speed_mps: 3.0,
             jump_slack_m: 0.25,

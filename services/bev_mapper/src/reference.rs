@@ -200,6 +200,7 @@ pub fn scan_integrate(
     let sx = (pose.t[0] - ox) as f32;
     let sy = (pose.t[1] - oy) as f32;
     let sector = (p.scan_sector_deg as f64).to_radians();
+    let explore_sector = (p.scan_explore_sector_deg as f64).to_radians();
     let mut stats = ScanStats::default();
     scratch.ends.clear();
     scratch.ends.reserve(ranges.len());
@@ -231,6 +232,8 @@ pub fn scan_integrate(
                 continue;
             }
         }
+        let explores = explore_sector <= 0.0
+            || wrap(d[1].atan2(d[0]) - heading_rad).abs() <= explore_sector / 2.0;
         let (ex, ey) = (sx + d[0] as f32, sy + d[1] as f32);
         let z = (pose.t[2] + d[2] - floor_z_m) as f32;
         let (cf, rf) = (ex * inv_res, ey * inv_res);
@@ -243,7 +246,8 @@ pub fn scan_integrate(
             map.mark_occupied(cf as usize, rf as usize);
             stats.hits += 1;
         }
-        scratch.ends.push((ex, ey, r));
+        // Range 0: pass 2 casts no free-space ray along this beam.
+        scratch.ends.push((ex, ey, if explores { r } else { 0.0 }));
     }
 
     // Pass 2: hierarchical free-space rays.

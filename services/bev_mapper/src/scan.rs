@@ -1,6 +1,7 @@
 //! LiDAR scans into the map (§C.7): returns in the robot-relative height band [−0.4, 1.2] m are
 //! obstacles; cells along each beam are explored by ray casting that stops at occupied cells; an
-//! optional camera-facing sector filter.
+//! optional camera-facing sector filter, and a sector outside which beams map obstacles but explore
+//! nothing.
 //!
 //! Casting every beam from the sensor would visit the cells near the sensor once per beam. Beams
 //! are instead cast hierarchically: a beam whose index is a multiple of 2^k (and not of 2^(k+1))
@@ -70,6 +71,7 @@ pub fn integrate(
     let sx = (pose.t[0] - ox) as f32;
     let sy = (pose.t[1] - oy) as f32;
     let sector = (p.scan_sector_deg as f64).to_radians();
+    let explore_sector = (p.scan_explore_sector_deg as f64).to_radians();
     let mut stats = ScanStats::default();
     scratch.ends.clear();
     scratch.ends.reserve(ranges.len());
@@ -119,6 +121,8 @@ pub fn integrate(
                 continue;
             }
         }
+        let explores = explore_sector <= 0.0
+            || crate::depth::wrap(d[1].atan2(d[0]) - heading_rad).abs() <= explore_sector / 2.0;
         let (ex, ey) = (sx + d[0] as f32, sy + d[1] as f32);
         let z = (pose.t[2] + d[2] - floor_z_m) as f32;
         let (cf, rf) = (ex * inv_res, ey * inv_res);
@@ -131,7 +135,8 @@ pub fn integrate(
             map.mark_occupied(cf as usize, rf as usize);
             stats.hits += 1;
         }
-        scratch.ends.push((ex, ey, r));
+        // Range 0: pass 2 casts no free-space ray along this beam.
+        scratch.ends.push((ex, ey, if explores { r } else { 0.0 }));
     }
     counters.samples_nan += nan;
     counters.samples_infinite += inf;

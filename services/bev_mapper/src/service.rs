@@ -59,6 +59,10 @@ pub struct Config {
     pub frontier_min_cells: usize,
     /// Keep only LiDAR beams within this sector around the heading; 0 keeps all (§C.7: 79°).
     pub scan_sector_deg: f32,
+    /// LiDAR beams outside this sector around the heading map obstacles but explore nothing, so
+    /// frontiers stay until the camera has looked (§C.7's camera-facing sector). Unset: the
+    /// robot camera's horizontal field of view; 0: every beam explores.
+    pub scan_explore_sector_deg: Option<f32>,
     /// Map checkpoint file; empty disables checkpoints. Restored at start when it exists.
     pub checkpoint_path: String,
     /// Period of checkpoint writes.
@@ -73,6 +77,7 @@ impl Default for Config {
             full_recompute_every: 20,
             frontier_min_cells: FrontierParams::default().min_size_cells,
             scan_sector_deg: 0.0,
+            scan_explore_sector_deg: None,
             checkpoint_path: String::new(),
             checkpoint_period_s: 10.0,
         }
@@ -95,6 +100,12 @@ impl Config {
         }
         if !(0.0..=360.0).contains(&self.scan_sector_deg) {
             return Err(bad("scan_sector_deg", "must lie in [0, 360]"));
+        }
+        if self
+            .scan_explore_sector_deg
+            .is_some_and(|d| !(0.0..=360.0).contains(&d))
+        {
+            return Err(bad("scan_explore_sector_deg", "must lie in [0, 360]"));
         }
         if !(self.checkpoint_period_s.is_finite() && self.checkpoint_period_s > 0.0) {
             return Err(bad("checkpoint_period_s", "must be a positive number"));
@@ -313,15 +324,20 @@ impl Service {
     }
 }
 
-/// Runs bev_mapper on `rt` until it is stopped.
+/// Runs bev_mapper on `rt` until it is stopped, for a robot of footprint `robot_radius_m` whose
+/// camera sees `camera_hfov_deg` wide.
 pub fn run(
     rt: Runtime,
     cfg: &Config,
     robot_radius_m: f64,
+    camera_hfov_deg: f64,
 ) -> Result<(StopReason, Mapper), ServiceError> {
     let params = MapParams {
         robot_radius_m,
         scan_sector_deg: cfg.scan_sector_deg,
+        scan_explore_sector_deg: cfg
+            .scan_explore_sector_deg
+            .unwrap_or(camera_hfov_deg as f32),
         ..MapParams::default()
     };
     let mut mapper = Mapper::new(params);
@@ -417,7 +433,7 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     cfg.validate(file)?;
     let robot = robot::resolve(&cfg.robot)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
-    Ok(run(rt, &cfg, robot.footprint_radius_m)?.0)
+    Ok(run(rt, &cfg, robot.footprint_radius_m, robot.camera.hfov_deg)?.0)
 }
 
 #[cfg(test)]
@@ -442,6 +458,7 @@ mod tests {
             ("map_period_ms = 0", "map_period_ms"),
             ("full_recompute_every = 0", "full_recompute_every"),
             ("scan_sector_deg = 400.0", "scan_sector_deg"),
+            ("scan_explore_sector_deg = -1.0", "scan_explore_sector_deg"),
         ] {
             match parse(text) {
                 Err(ConfigError::Invalid { key: k, .. }) => assert_eq!(k, key, "{text}"),

@@ -115,7 +115,8 @@ fn the_optimised_depth_update_marks_exactly_the_cells_of_the_per_pixel_update() 
 fn the_optimised_scan_update_marks_the_cells_of_the_per_sample_update_but_for_cell_edge_ties() {
     let (world, path) = poses(30, 12);
     let wheeled = robot::resolve("wheeled").unwrap();
-    for beams in [360usize, 20_000] {
+    // The last case explores along the camera-facing sector only (§C.7).
+    for (beams, explore_deg) in [(360usize, 0.0f32), (20_000, 0.0), (360, 79.0)] {
         let mut mount = wheeled.lidar.clone();
         mount.beams = beams as u32;
         let lidar = LidarModel::from_mount(&mount, 0.0);
@@ -125,7 +126,11 @@ fn the_optimised_scan_update_marks_the_cells_of_the_per_sample_update_but_for_ce
             range_min_m: lidar.min_range_m as f32,
             range_max_m: lidar.max_range_m as f32,
         };
-        let (mut fast, mut slow) = (GlobalMap::new(params()), GlobalMap::new(params()));
+        let p = MapParams {
+            scan_explore_sector_deg: explore_deg,
+            ..params()
+        };
+        let (mut fast, mut slow) = (GlobalMap::new(p), GlobalMap::new(p));
         let (mut cf, mut cs) = (Counters::default(), Counters::default());
         let mut scratch = ScanScratch::default();
         let mut rng = Rng::new(1);

@@ -361,6 +361,39 @@ fn the_camera_sector_filter_keeps_only_beams_facing_forward() {
 }
 
 #[test]
+fn beams_outside_the_explore_sector_map_obstacles_but_explore_nothing() {
+    let mut m = Mapper::new(MapParams {
+        scan_explore_sector_deg: 79.0,
+        ..MapParams::default()
+    });
+    m.set_robot(RobotPose::default());
+    let pose = Pose3 {
+        z_m: 0.35,
+        ..Pose3::default()
+    };
+    m.on_scan(&scan_msg(pose, 360, 0), &room_ranges(360, 3.0))
+        .unwrap();
+    // Ahead: obstacle and the floor before it; behind and beside: the obstacle only.
+    assert!(occupied(&m, 3.01, 0.0) && explored(&m, 1.0, 0.0));
+    assert!(occupied(&m, -2.99, 0.0) && occupied(&m, 0.0, 3.01));
+    assert!(!explored(&m, -1.0, 0.0) && !explored(&m, 0.0, 1.0));
+    // Turned to face +y, the same scan explores that side too.
+    let turned = Pose3 {
+        z_m: 0.35,
+        qz: std::f64::consts::FRAC_PI_4.sin(),
+        qw: std::f64::consts::FRAC_PI_4.cos(),
+        ..Pose3::default()
+    };
+    m.set_robot(RobotPose {
+        yaw_rad: std::f64::consts::FRAC_PI_2,
+        ..RobotPose::default()
+    });
+    m.on_scan(&scan_msg(turned, 360, 1), &room_ranges(360, 3.0))
+        .unwrap();
+    assert!(explored(&m, 0.0, 1.0) && !explored(&m, -1.0, 0.0));
+}
+
+#[test]
 fn bad_ranges_are_counted_and_a_mismatched_scan_is_dropped() {
     let mut m = mapper_at_origin();
     let msg = scan_msg(Pose3::default(), 4, 0);

@@ -349,3 +349,66 @@ fn objects_stand_in_free_space_of_their_room_and_a_share_defies_the_statistics()
         "{against} of {total} against the statistics"
     );
 }
+
+#[test]
+fn generated_homes_keep_walkways_a_planner_with_a_safety_margin_can_take() {
+    // The wheeled robot grown by 8 cm, the planner's 2 cm safety margin and a 5 cm map cell with
+    // room to spare: every door of the home must be reachable from the start with this footprint
+    // (door openings are only as wide as they are built: within 0.6 m of a door centre the bare
+    // footprint suffices).
+    let wheeled = robot::resolve("wheeled").unwrap();
+    let cfg = WorldConfig::default();
+    let mut wide = wheeled.clone();
+    wide.footprint_radius_m += 0.08;
+    for n in 1..=6 {
+        let source: WorldSource = format!("generated:{n}").parse().unwrap();
+        let w = World::build(&source, &cfg).unwrap();
+        let plan = &w.plan;
+        let (width, height) = (plan.width as i64, plan.height as i64);
+        let near_door = |x: f64, y: f64| {
+            w.doors
+                .iter()
+                .any(|d| (d.x_m - x).hypot(d.y_m - y) < 0.6)
+        };
+        let open = |c: i64, r: i64| {
+            let (x, y) = plan.center_of(c, r);
+            if near_door(x, y) {
+                !motion::in_collision(&w, &wheeled, x, y)
+            } else {
+                !motion::in_collision(&w, &wide, x, y)
+            }
+        };
+        let mut seen = vec![false; plan.width * plan.height];
+        let start = plan.cell_of(w.start.x_m, w.start.y_m);
+        let mut stack = vec![start];
+        while let Some((c, r)) = stack.pop() {
+            if c < 0 || r < 0 || c >= width || r >= height {
+                continue;
+            }
+            let i = (r * width + c) as usize;
+            if seen[i] || !open(c, r) {
+                continue;
+            }
+            seen[i] = true;
+            stack.extend([(c + 1, r), (c - 1, r), (c, r + 1), (c, r - 1)]);
+        }
+        for d in &w.doors {
+            let (c, r) = plan.cell_of(d.x_m, d.y_m);
+            let reached = (-2..=2).any(|dr| {
+                (-2..=2).any(|dc| {
+                    let (c, r) = (c + dc, r + dr);
+                    c >= 0 && r >= 0 && c < width && r < height && seen[(r * width + c) as usize]
+                })
+            });
+            assert!(
+                reached,
+                "generated:{n}: door at ({:.2}, {:.2}) between rooms {:?} is cut off for a \
+                 footprint of {:.2} m",
+                d.x_m,
+                d.y_m,
+                d.rooms,
+                wide.footprint_radius_m
+            );
+        }
+    }
+}

@@ -26,6 +26,11 @@ pub struct PopulateConfig {
     pub door_keepout_m: f64,
     /// The robot that must still pass between objects (footprint radius).
     pub robot_radius_m: f64,
+    /// Clearance beyond the footprint on each side that the walkways between doors keep. A
+    /// planner keeps a safety margin off obstacles and sees them through a grid that widens each
+    /// by up to a cell; a slot only the bare footprint fits through (0.5 m for the wheeled
+    /// robot) is not a walkway any real home leaves, and no safe planner would take it.
+    pub pass_margin_m: f64,
 }
 
 impl Default for PopulateConfig {
@@ -37,6 +42,7 @@ impl Default for PopulateConfig {
             max_per_room: 20,
             door_keepout_m: 0.9,
             robot_radius_m: 0.25,
+            pass_margin_m: 0.1,
         }
     }
 }
@@ -405,7 +411,8 @@ pub fn populate(
         }
         // The robot must still get from every door of the room to every other and into the room:
         // drop floor objects, last first, until it can.
-        while !room_passable(plan, rooms, &fp, info.label, doors, cfg.robot_radius_m) {
+        let pass_radius_m = cfg.robot_radius_m + cfg.pass_margin_m;
+        while !room_passable(plan, rooms, &fp, info.label, doors, pass_radius_m) {
             let Some(pos) = objects[first_in_room..].iter().rposition(|o| o.z_m == 0.0) else {
                 break;
             };
