@@ -107,6 +107,9 @@ pub struct Config {
     pub stuck_s: f32,
     /// Decide only once a task arrived on `mission/task`; false explores from the start.
     pub wait_for_task: bool,
+    /// Turns of the panoramic sweep in place that opens every episode (§5.3's opening sweep);
+    /// 0 = none.
+    pub opening_sweep_turns: u32,
     /// Detection buffer (§C.4: 2 of 3), persistence (N_miss), fallback commit confidence.
     pub detection_window: usize,
     pub detection_required: usize,
@@ -141,6 +144,7 @@ impl Default for Config {
             unreachable_block_s: r.unreachable_block_s,
             stuck_s: r.stuck_s,
             wait_for_task: r.wait_for_task,
+            opening_sweep_turns: r.opening_sweep_turns,
             detection_window: t.window,
             detection_required: t.required,
             max_missed: t.max_missed,
@@ -202,6 +206,12 @@ impl Config {
         if !(0.0..=1.0).contains(&self.fallback_confidence) {
             return bad("fallback_confidence", "must lie in [0, 1]");
         }
+        if self.opening_sweep_turns == 1 || self.opening_sweep_turns > 36 {
+            return bad(
+                "opening_sweep_turns",
+                "must be 0 (no sweep) or lie in 2..=36",
+            );
+        }
         if self.max_missed == 0 {
             return bad("max_missed", "must be at least 1");
         }
@@ -231,6 +241,7 @@ impl Config {
             unreachable_block_s: self.unreachable_block_s,
             stuck_s: self.stuck_s,
             wait_for_task: self.wait_for_task,
+            opening_sweep_turns: self.opening_sweep_turns,
             field: FieldParams {
                 unknown_cost: self.unknown_cost,
                 ..FieldParams::default()

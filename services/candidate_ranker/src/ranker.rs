@@ -48,6 +48,14 @@ pub struct RankerParams {
     pub stuck_s: f32,
     /// Decide only once a task arrived (else explore from the start, without a target).
     pub wait_for_task: bool,
+    /// An episode opens with a panoramic sweep in place (the 12-step sweep that opens IntentNav's
+    /// episodes, §5.3): this many turns, each to the next of as many equally spaced headings,
+    /// before the policy's first decision; 0 goes straight to the policy. Turning costs no
+    /// path length, and the camera then has seen all around: a target near the start is found
+    /// at once, and the first frontiers lie where nothing has been seen yet.
+    pub opening_sweep_turns: u32,
+    /// A sweep turn the planner has not finished in this long is given up (and so the sweep).
+    pub sweep_turn_timeout_s: f32,
     pub field: FieldParams,
     pub target: TargetParams,
 }
@@ -67,6 +75,8 @@ impl Default for RankerParams {
             unreachable_block_s: 20.0,
             stuck_s: 15.0,
             wait_for_task: true,
+            opening_sweep_turns: 4,
+            sweep_turn_timeout_s: 6.0,
             field: FieldParams::default(),
             target: TargetParams::default(),
         }
@@ -113,6 +123,15 @@ struct Current {
     x_m: f32,
     y_m: f32,
     tolerance_m: f32,
+}
+
+/// The opening sweep in progress: where it turns, the heading it started from, the turns done
+/// and the turn in flight (decision id, when it was published).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sweep {
+    at: Option<(f32, f32, f32)>,
+    turns_done: u32,
+    turn: Option<(u64, u64)>,
 }
 
 /// A goal given up until `until_ns`.
@@ -181,6 +200,7 @@ pub struct Ranker {
     blocked: Vec<Blocked>,
     pursuing: Option<u32>,
     stopped: bool,
+    sweep: Option<Sweep>,
     out: Vec<Out>,
     pub stats: Stats,
 }
@@ -223,6 +243,7 @@ impl Ranker {
             blocked: Vec::new(),
             pursuing: None,
             stopped: false,
+            sweep: None,
             out: Vec::new(),
             stats: Stats {
                 policy: policy_name.to_owned(),
@@ -271,6 +292,11 @@ impl Ranker {
         self.blocked.clear();
         self.idle_since = None;
         self.force_decision = true;
+        self.sweep = (self.p.opening_sweep_turns > 0).then_some(Sweep {
+            at: None,
+            turns_done: 0,
+            turn: None,
+        });
         self.step(now_ns);
     }
 
@@ -317,6 +343,7 @@ impl Ranker {
             && self.robot.is_some()
             && self.pursuing.is_none()
             && !self.stopped
+            && self.sweep.is_none()
             && let Some(plan) = self.with_world(now_ns, |p, w| p.on_scene(w))
         {
             self.apply(plan, now_ns);
@@ -434,6 +461,9 @@ impl Ranker {
         if self.target_step(now_ns) {
             return;
         }
+        if self.sweep_step(now_ns) {
+            return;
+        }
         let idle = self.idle();
         if idle && let Some(cur) = self.current {
             self.note_arrival(cur, now_ns);
@@ -448,6 +478,62 @@ impl Ranker {
             let plan = self.with_world(now_ns, |p, w| p.plan(w));
             self.apply(plan, now_ns);
         }
+    }
+
+    /// Drives the opening sweep; true while it holds the robot. A target being handled ends it.
+    fn sweep_step(&mut self, now_ns: u64) -> bool {
+        let Some(mut sw) = self.sweep else {
+            return false;
+        };
+        let Some(robot) = self.robot else {
+            return true;
+        };
+        if self.pursuing.is_some() || self.stopped {
+            self.sweep = None;
+            return false;
+        }
+        if let Some((id, since)) = sw.turn {
+            // A turn is done when the planner faces its heading (ARRIVED) or cannot (NO_PATH).
+            let finished = self.status.is_some_and(|s| {
+                s.decision_id == id
+                    && matches!(s.state, planner_state::ARRIVED | planner_state::NO_PATH)
+            });
+            let late = now_ns.saturating_sub(since) as f64
+                >= f64::from(self.p.sweep_turn_timeout_s) * S;
+            if late {
+                warn!(decision = id, turns = sw.turns_done, "sweep turn not finished in time; sweep ends");
+                sw.turns_done = self.p.opening_sweep_turns;
+            } else if !finished {
+                return true;
+            } else {
+                sw.turns_done += 1;
+            }
+        }
+        if sw.turns_done >= self.p.opening_sweep_turns {
+            info!(turns = sw.turns_done, "opening sweep done");
+            self.sweep = None;
+            self.force_decision = true;
+            return false;
+        }
+        let (x, y, yaw0) = *sw
+            .at
+            .get_or_insert((robot.x_m, robot.y_m, robot.yaw_rad));
+        let n = self.p.opening_sweep_turns as f32;
+        let yaw = crate::geometry::wrap(yaw0 + std::f32::consts::TAU * (sw.turns_done + 1) as f32 / n);
+        let c = Choice {
+            x_m: x,
+            y_m: y,
+            kind: waypoint_kind::EXPLORE,
+            ref_id: 0,
+            source: Source::Geometric,
+            why: "opening sweep",
+        };
+        let tolerance = self.p.explore_tolerance_m.max(0.5);
+        self.publish_waypoint(c, tolerance, yaw, now_ns);
+        self.stats.sweep_turns += 1;
+        sw.turn = self.current.map(|cur| (cur.decision_id, now_ns));
+        self.sweep = Some(sw);
+        true
     }
 
     fn update_field(&mut self, now_ns: u64) {
@@ -1026,6 +1112,12 @@ impl Ranker {
     }
 
     fn publish_with_tolerance(&mut self, c: Choice, tolerance_m: f32, now_ns: u64) {
+        self.publish_waypoint(c, tolerance_m, f32::NAN, now_ns);
+    }
+
+    /// Publishes `c` (facing `yaw_rad` at the goal; NaN = any heading) unless it repeats the
+    /// current goal.
+    fn publish_waypoint(&mut self, c: Choice, tolerance_m: f32, yaw_rad: f32, now_ns: u64) {
         if !(c.x_m.is_finite() && c.y_m.is_finite()) {
             warn!(?c, "non-finite goal not published");
             return;
@@ -1034,6 +1126,7 @@ impl Ranker {
             && cur.kind == c.kind
             && cur.ref_id == c.ref_id
             && (cur.x_m - c.x_m).hypot(cur.y_m - c.y_m) < 0.3
+            && yaw_rad.is_nan()
             && !(self.idle()
                 && cur.kind == waypoint_kind::EXPLORE
                 && now_ns.saturating_sub(self.last_publish_ns) as f64
@@ -1051,7 +1144,7 @@ impl Ranker {
             x_m: f64::from(c.x_m),
             y_m: f64::from(c.y_m),
             tolerance_m,
-            yaw_rad: f32::NAN,
+            yaw_rad,
             policy: Name::new(self.policy_name),
             source: Name::new(c.source.as_str()),
             ..Waypoint::default()

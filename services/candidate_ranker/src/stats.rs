@@ -38,6 +38,8 @@ pub struct Stats {
     pub targets_unreachable: u64,
     /// EXPLORE waypoints given up because the robot made no progress towards them.
     pub stuck_waypoints: u64,
+    /// Turns of the opening panoramic sweep.
+    pub sweep_turns: u64,
     /// Seconds from needing a decision to having one while the robot had nothing to drive.
     #[serde(skip)]
     pub waits_s: Vec<f64>,

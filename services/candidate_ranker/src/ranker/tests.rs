@@ -62,8 +62,17 @@ fn requests(out: &[Out]) -> Vec<(VlmRequest, Vec<VlmCandidate>)> {
         .collect()
 }
 
+/// Parameters without the opening sweep: the decision-cycle tests start where the policy takes
+/// over (the sweep has tests of its own).
+fn no_sweep() -> RankerParams {
+    RankerParams {
+        opening_sweep_turns: 0,
+        ..RankerParams::default()
+    }
+}
+
 fn started(policy: Box<dyn Policy>) -> Ranker {
-    let mut r = Ranker::new(RankerParams::default(), policy);
+    let mut r = Ranker::new(no_sweep(), policy);
     r.on_task(&task(), 0);
     r.on_pose(pose(0.0, 0.0), 0);
     r
@@ -79,8 +88,56 @@ fn status(decision_id: u64, state: u32, remaining_m: f32) -> MissionStatus {
 }
 
 #[test]
-fn nothing_is_decided_before_a_task_and_a_pose() {
+fn an_episode_opens_with_a_sweep_in_place_then_the_policy_decides() {
     let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_pose(
+        Some(Pose2 {
+            x_m: 1.0,
+            y_m: 2.0,
+            yaw_rad: 0.5,
+        }),
+        0,
+    );
+    for k in 1..=4u64 {
+        let w = waypoints(&r.take_out());
+        assert_eq!(w.len(), 1, "turn {k}: {w:?}");
+        assert_eq!((w[0].decision_id, w[0].kind), (k, waypoint_kind::EXPLORE));
+        assert_eq!((w[0].x_m, w[0].y_m), (1.0, 2.0), "turns where it started");
+        let want = crate::geometry::wrap(0.5 + std::f32::consts::FRAC_PI_2 * k as f32);
+        assert!((w[0].yaw_rad - want).abs() < 1e-5, "turn {k}: {}", w[0].yaw_rad);
+        // Frontiers, poses and the timer do not interrupt a turn in flight.
+        r.on_frontiers(&[frontier(1, 2.0, 0.0)], k * SEC);
+        r.on_status(&status(k, planner_state::DRIVING, 0.0), k * SEC);
+        r.tick(k * SEC + SEC / 2);
+        assert!(waypoints(&r.take_out()).is_empty(), "turn {k} interrupted");
+        r.on_status(&status(k, planner_state::ARRIVED, 0.0), k * SEC + SEC / 2);
+    }
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.len(), 1);
+    assert_eq!((w[0].ref_id, w[0].decision_id), (1, 5), "the policy after the sweep");
+    assert!(w[0].yaw_rad.is_nan());
+    assert_eq!(r.summary()["sweep_turns"], 4);
+}
+
+#[test]
+fn a_sweep_turn_the_planner_does_not_finish_ends_the_sweep() {
+    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    assert_eq!(waypoints(&r.take_out())[0].ref_id, 0);
+    r.tick(5 * SEC);
+    assert!(waypoints(&r.take_out()).is_empty());
+    r.tick(7 * SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.last().map(|w| w.ref_id), Some(1), "{w:?}");
+}
+
+#[test]
+fn nothing_is_decided_before_a_task_and_a_pose() {
+    let mut r = Ranker::new(no_sweep(), Box::new(NearestFrontier::new(1.0)));
     r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
     r.on_pose(pose(0.0, 0.0), 0);
     assert!(r.take_out().is_empty());
@@ -96,7 +153,7 @@ fn nothing_is_decided_before_a_task_and_a_pose() {
 fn without_waiting_for_a_task_it_explores_from_the_start() {
     let p = RankerParams {
         wait_for_task: false,
-        ..RankerParams::default()
+        ..no_sweep()
     };
     let mut r = Ranker::new(p, Box::new(NearestFrontier::new(1.0)));
     r.on_pose(pose(0.0, 0.0), 0);
@@ -212,7 +269,7 @@ fn a_goal_without_a_path_is_refused_by_position_when_the_policy_names_it_again()
 
 #[test]
 fn non_finite_poses_are_ignored() {
-    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    let mut r = Ranker::new(no_sweep(), Box::new(NearestFrontier::new(1.0)));
     r.on_task(&task(), 0);
     r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
     r.on_pose(Pose2::from_pose3(&Pose3Nan::pose()), 0);
@@ -658,7 +715,7 @@ fn the_room_policies_still_drive_when_no_vlm_ever_answers() {
             policy: kind,
             ..Config::default()
         };
-        let mut r = Ranker::new(RankerParams::default(), cfg.build_policy());
+        let mut r = Ranker::new(no_sweep(), cfg.build_policy());
         r.on_task(&task(), 0);
         r.on_pose(pose(3.0, 3.0), 0);
         let scene = crate::policy::rooms::tests::rooms(
