@@ -338,6 +338,8 @@ mod tests {
             ("unknown_cost = 0.5", "unknown_cost"),
             ("detection_required = 4", "detection_required"),
             ("fallback_confidence = 1.5", "fallback_confidence"),
+            ("opening_sweep_turns = 1", "opening_sweep_turns"),
+            ("opening_sweep_turns = 99", "opening_sweep_turns"),
             ("[sysnav]\nhfov_deg = 0.0", "sysnav.hfov_deg"),
         ] {
             match parse(text) {

@@ -670,7 +670,7 @@ impl Ranker {
         now_ns.saturating_sub(self.last_plan_ns) as f64 >= self.p.requery_period_s as f64 * S
     }
 
-    fn candidates(&self) -> Vec<Candidate> {
+    fn candidates(&self, now_ns: u64) -> Vec<Candidate> {
         let Some(robot) = self.robot else {
             return Vec::new();
         };
@@ -688,12 +688,12 @@ impl Ranker {
             &robot,
             self.field.as_ref(),
             &frontiers,
-            &self.tracker.options(),
+            &self.tracker.options(now_ns),
         )
     }
 
     fn with_world<R>(&mut self, now_ns: u64, f: impl FnOnce(&mut dyn Policy, &World) -> R) -> R {
-        let cands = self.candidates();
+        let cands = self.candidates(now_ns);
         self.stats.candidates_offered_max =
             self.stats.candidates_offered_max.max(cands.len() as u64);
         let arrived = self.idle();
@@ -730,7 +730,7 @@ impl Ranker {
                 // The policy chose a goal given up a moment ago (a room's goal it cannot know is
                 // unreachable): the nearest open frontier instead, else stand.
                 match self
-                    .candidates()
+                    .candidates(now_ns)
                     .into_iter()
                     .find(|k| k.kind == candidate_kind::FRONTIER)
                 {

@@ -388,11 +388,14 @@ impl TargetTracker {
         }
     }
 
-    /// Accepted, unrejected, localised hypotheses as candidate options.
-    pub fn options(&self) -> Vec<TargetOption> {
+    /// Accepted, unrejected, localised hypotheses not waiting for a retry, as candidate options.
+    pub fn options(&self, now_ns: u64) -> Vec<TargetOption> {
+        // One waiting for a retry (the planner found no path to it) is no option either: a
+        // policy choosing it would drive nowhere, and ask again, until the retry.
         self.hyps
             .iter()
             .filter(|h| !matches!(h.stage, Stage::Buffering | Stage::Rejected))
+            .filter(|h| h.retry_at_ns <= now_ns)
             .filter_map(|h| {
                 let g = h.goal?;
                 Some(TargetOption {
@@ -480,7 +483,11 @@ mod tests {
         assert_eq!(t.get(5).unwrap().stage, Stage::Buffering);
         t.observe(&scene(3, &[chair(20, 0)]), &ROBOT, None, None);
         assert_eq!(t.get(5).unwrap().stage, Stage::Accepted);
-        assert_eq!(t.options().len(), 1);
+        assert_eq!(t.options(0).len(), 1);
+        // No path to it: no option until its retry.
+        t.get_mut(5).unwrap().retry_at_ns = 20;
+        assert!(t.options(19).is_empty());
+        assert_eq!(t.options(20).len(), 1);
     }
 
     #[test]
@@ -494,7 +501,7 @@ mod tests {
         let h = t.get(5).unwrap();
         assert_eq!(h.positives(), 1, "window of 3: miss, miss, hit");
         assert_eq!(h.stage, Stage::Buffering);
-        assert!(t.options().is_empty());
+        assert!(t.options(0).is_empty());
     }
 
     /// A tracker holding chair 5, accepted after two positive frames.
@@ -537,7 +544,7 @@ mod tests {
         c.flags |= scene_flag::REJECTED;
         t.observe(&scene(2, &[c]), &ROBOT, None, None);
         assert_eq!(t.get(5).unwrap().stage, Stage::Rejected);
-        assert!(t.options().is_empty());
+        assert!(t.options(0).is_empty());
         assert!(t.pursuit(0, |_, _| Some(1.0)).is_none());
     }
 

@@ -610,6 +610,38 @@ fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_lat
 }
 
 #[test]
+fn a_target_without_a_path_is_not_offered_to_the_vlm_until_its_retry() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
+    let _ = r.take_out();
+    let out = accept_chair(&mut r, 0.9);
+    let approach = waypoints(&out)[0];
+    verify_yes(&mut r, &out, 2 * SEC);
+    let _ = r.take_out();
+    r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
+    let out = r.take_out();
+    verify_yes(&mut r, &out, 4 * SEC);
+    let stop = *waypoints(&r.take_out()).last().unwrap();
+    assert_eq!(stop.kind, waypoint_kind::STOP_AT_TARGET);
+    r.on_status(
+        &status(stop.decision_id, planner_state::NO_PATH, f32::NAN),
+        5 * SEC,
+    );
+    // The policy is asked again, with the frontier only: choosing the target would drive
+    // nowhere and ask again at every step.
+    let asked = requests(&r.take_out());
+    let (_, cands) = asked
+        .iter()
+        .rfind(|(q, _)| q.kind == vlm_kind::SELECT_CANDIDATE)
+        .expect("a candidate query after the NO_PATH");
+    assert!(
+        cands.iter().all(|c| c.kind == candidate_kind::FRONTIER),
+        "{cands:?}"
+    );
+    assert_eq!(r.candidates(26 * SEC)[0].kind, candidate_kind::TARGET);
+}
+
+#[test]
 fn a_target_the_vlm_rejects_is_dropped_and_exploration_resumes() {
     let mut r = started(Box::new(NearestFrontier::new(1.0)));
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
@@ -673,7 +705,7 @@ fn target_candidates_are_offered_to_the_vlm_beside_frontiers() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     let _ = accept_chair(&mut r, 0.9);
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 2 * SEC);
-    let cands = r.candidates();
+    let cands = r.candidates(2 * SEC);
     assert_eq!(cands[0].kind, candidate_kind::TARGET);
     assert_eq!(cands[0].ref_id, 7);
     assert_eq!(cands[1].kind, candidate_kind::FRONTIER);
