@@ -43,6 +43,9 @@ pub mod scene_flag {
     pub const TRUE_FRONTIER: u32 = 1 << 7;
     /// Room: has an inner frontier (unexplored space inside the room, §A.6).
     pub const INNER_FRONTIER: u32 = 1 << 8;
+    /// Object: its box is also that of a node of another category seen far more often: most
+    /// likely the detector confused the two (§C.3) and this label is the rare one.
+    pub const CONTESTED: u32 = 1 << 9;
 }
 
 /// Values of [`SceneElement::edge_kind`] (the five edge types of §4.2.1, plus viewpoint

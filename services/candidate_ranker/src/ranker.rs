@@ -459,6 +459,8 @@ impl Ranker {
             return;
         }
         if self.target_step(now_ns) {
+            // A target being handled ends the opening sweep.
+            self.sweep = None;
             return;
         }
         if self.sweep_step(now_ns) {
@@ -498,10 +500,14 @@ impl Ranker {
                 s.decision_id == id
                     && matches!(s.state, planner_state::ARRIVED | planner_state::NO_PATH)
             });
-            let late = now_ns.saturating_sub(since) as f64
-                >= f64::from(self.p.sweep_turn_timeout_s) * S;
+            let late =
+                now_ns.saturating_sub(since) as f64 >= f64::from(self.p.sweep_turn_timeout_s) * S;
             if late {
-                warn!(decision = id, turns = sw.turns_done, "sweep turn not finished in time; sweep ends");
+                warn!(
+                    decision = id,
+                    turns = sw.turns_done,
+                    "sweep turn not finished in time; sweep ends"
+                );
                 sw.turns_done = self.p.opening_sweep_turns;
             } else if !finished {
                 return true;
@@ -515,11 +521,10 @@ impl Ranker {
             self.force_decision = true;
             return false;
         }
-        let (x, y, yaw0) = *sw
-            .at
-            .get_or_insert((robot.x_m, robot.y_m, robot.yaw_rad));
+        let (x, y, yaw0) = *sw.at.get_or_insert((robot.x_m, robot.y_m, robot.yaw_rad));
         let n = self.p.opening_sweep_turns as f32;
-        let yaw = crate::geometry::wrap(yaw0 + std::f32::consts::TAU * (sw.turns_done + 1) as f32 / n);
+        let yaw =
+            crate::geometry::wrap(yaw0 + std::f32::consts::TAU * (sw.turns_done + 1) as f32 / n);
         let c = Choice {
             x_m: x,
             y_m: y,

@@ -357,7 +357,12 @@ impl TargetTracker {
             if o.has(scene_flag::REJECTED) {
                 h.stage = Stage::Rejected;
             }
-            if h.stage == Stage::Buffering && h.positives() >= p.required {
+            // A label the same box mostly shows as something else is not acted on (§C.3's
+            // confusions); it may still win its box later.
+            if h.stage == Stage::Buffering
+                && h.positives() >= p.required
+                && !o.has(scene_flag::CONTESTED)
+            {
                 h.stage = Stage::Accepted;
                 let (a, _) = localise(o, robot);
                 h.accepted_distance_m = robot.dist_to(a.0, a.1);
@@ -488,6 +493,22 @@ mod tests {
         t.get_mut(5).unwrap().retry_at_ns = 20;
         assert!(t.options(19).is_empty());
         assert_eq!(t.options(20).len(), 1);
+    }
+
+    #[test]
+    fn a_contested_label_is_not_accepted_until_it_wins_its_box() {
+        let contested = |seen: u64| {
+            let mut e = chair(seen, 0);
+            e.flags |= scene_flag::CONTESTED;
+            e
+        };
+        let mut t = TargetTracker::new(TargetParams::default());
+        for (rev, seen) in [(1, 10), (2, 20), (3, 30)] {
+            t.observe(&scene(rev, &[contested(seen)]), &ROBOT, None, None);
+        }
+        assert_eq!(t.get(5).unwrap().stage, Stage::Buffering);
+        t.observe(&scene(4, &[chair(40, 0)]), &ROBOT, None, None);
+        assert_eq!(t.get(5).unwrap().stage, Stage::Accepted);
     }
 
     #[test]

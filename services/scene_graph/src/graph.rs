@@ -329,10 +329,16 @@ impl SceneGraph {
                 ..SceneElement::default()
             });
         }
-        for (n, (_, room)) in self.objects.nodes().iter().zip(&object_room) {
+        let contested = self.objects.contested();
+        for ((n, (_, room)), contested) in
+            self.objects.nodes().iter().zip(&object_room).zip(contested)
+        {
             let mut flags = 0;
             if !self.task.target.is_empty() && n.category == self.task.target {
                 flags |= scene_flag::TARGET;
+            }
+            if contested {
+                flags |= scene_flag::CONTESTED;
             }
             let s = n.bbox.size();
             out.push(SceneElement {

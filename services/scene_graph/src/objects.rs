@@ -46,6 +46,13 @@ impl Default for ObjectParams {
     }
 }
 
+/// A node is contested by one of another category sharing its box with at least this IoU ...
+pub const CONTEST_IOU: f32 = 0.25;
+/// ... observed at least this many times as often ...
+pub const CONTEST_RATIO: u32 = 3;
+/// ... and at least this many times more.
+pub const CONTEST_MARGIN: u32 = 4;
+
 /// An axis-aligned 3D box in the world frame (m).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Aabb {
@@ -83,6 +90,11 @@ impl Aabb {
         (0..3)
             .map(|k| (self.max[k].min(o.max[k]) - self.min[k].max(o.min[k])).max(0.0))
             .product()
+    }
+
+    /// Whether the point lies inside the box seen from above.
+    pub fn contains_xy(&self, p: [f32; 3]) -> bool {
+        (0..2).all(|k| p[k] >= self.min[k] && p[k] <= self.max[k])
     }
 
     /// Intersection over union.
@@ -195,6 +207,26 @@ impl ObjectMap {
 
     pub fn nodes(&self) -> &[ObjectNode] {
         &self.nodes
+    }
+
+    /// Per node (as [`ObjectMap::nodes`]): whether another node of a different category shares
+    /// its box (IoU ≥ [`CONTEST_IOU`], or its centre inside the other's box) and was observed
+    /// at least [`CONTEST_RATIO`] times as often and [`CONTEST_MARGIN`] more times. A detector
+    /// that mixes up similar categories (a picture read as a tv in one frame of twenty) leaves
+    /// exactly this: a faint node of the wrong label inside a strong one.
+    pub fn contested(&self) -> Vec<bool> {
+        self.nodes
+            .iter()
+            .map(|n| {
+                let c = n.bbox.center();
+                self.nodes.iter().any(|m| {
+                    m.category != n.category
+                        && m.observations >= CONTEST_RATIO * n.observations
+                        && m.observations >= n.observations + CONTEST_MARGIN
+                        && (m.bbox.iou(&n.bbox) >= CONTEST_IOU || m.bbox.contains_xy(c))
+                })
+            })
+            .collect()
     }
 
     /// The nodes and the next id, for a checkpoint.
@@ -618,6 +650,42 @@ pub(crate) mod tests {
         }
         let ys: Vec<f32> = map.nodes().iter().map(|n| n.bbox.center()[1]).collect();
         assert!((ys[0] - ys[1]).abs() > 0.8, "{ys:?}");
+    }
+
+    #[test]
+    fn a_faint_node_inside_a_strong_one_of_another_label_is_contested() {
+        let node =
+            |id: u32, category: &str, observations: u32, min: [f32; 3], max: [f32; 3]| ObjectNode {
+                id,
+                category: category.into(),
+                confidence: 0.8,
+                observations,
+                points: Vec::new(),
+                bbox: Aabb { min, max },
+                best_view_seq: 0,
+                best_view_px: 0,
+                first_seen_ns: 0,
+                last_seen_ns: 0,
+                missed: 0,
+            };
+        let mut map = ObjectMap::new(ObjectParams::default());
+        map.nodes = vec![
+            node(1, "picture", 20, [0.0, 0.0, 1.0], [0.6, 0.1, 1.5]),
+            node(2, "tv", 2, [0.1, 0.0, 1.1], [0.5, 0.1, 1.4]),
+            // Seen as often as the picture: no verdict either way.
+            node(3, "monitor", 18, [0.05, 0.0, 1.0], [0.6, 0.1, 1.5]),
+            // Elsewhere.
+            node(4, "tv", 2, [3.0, 3.0, 1.0], [3.5, 3.1, 1.4]),
+        ];
+        assert_eq!(map.contested(), vec![false, true, false, false]);
+        // Three times as often but not four more: a close call stays uncontested.
+        map.nodes[0].observations = 5;
+        map.nodes[2].observations = 1;
+        map.nodes[1].observations = 1;
+        assert_eq!(map.contested(), vec![false, true, true, false]);
+        map.nodes[0].observations = 4;
+        map.nodes[2].observations = 2;
+        assert_eq!(map.contested(), vec![false, false, false, false]);
     }
 
     #[test]

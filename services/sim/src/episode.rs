@@ -40,6 +40,12 @@ pub struct EpisodeConfig {
     pub write_png: bool,
     /// Windows left out of LSR at the start (an opening panoramic sweep).
     pub lsr_skip_steps: usize,
+    /// A category is eligible for a seeded target only when one of its instances can be reached
+    /// by the footprint grown by this much on each side: a planner keeps a safety margin and
+    /// sees obstacles through map cells, so a target only the bare footprint can squeeze to
+    /// (through a slot a few centimetres wider than the robot) is no fair task. The judge
+    /// (success, geodesic, DTG) still uses the bare footprint.
+    pub choice_clearance_m: f64,
 }
 
 impl Default for EpisodeConfig {
@@ -53,6 +59,7 @@ impl Default for EpisodeConfig {
             task_period_s: 1.0,
             write_png: true,
             lsr_skip_steps: 0,
+            choice_clearance_m: 0.08,
         }
     }
 }
@@ -331,12 +338,29 @@ impl Episode {
         };
         let target = if cfg.target.is_empty() {
             let cats: BTreeSet<&str> = world.objects.iter().map(|o| o.category.as_str()).collect();
-            // Eligible: some instance reachable, and the robot does not start inside the region.
+            let clear = if cfg.choice_clearance_m > 0.0 {
+                let mut wide = robot.clone();
+                wide.footprint_radius_m += cfg.choice_clearance_m;
+                // A start the grown footprint does not fit leaves the bare one to judge.
+                Truth::new(world, &wide).ok()
+            } else {
+                None
+            };
+            // Eligible: some instance reachable (with the clearance), and the robot does not
+            // start inside the region.
             let eligible: Vec<&str> = cats
                 .into_iter()
                 .filter(|c| {
                     let reg = region_of(c);
-                    !reg.is_empty() && !reg.contains(&start)
+                    let reachable = match &clear {
+                        Some(t) => {
+                            let objs: Vec<&Object> =
+                                world.objects.iter().filter(|o| o.category == *c).collect();
+                            !success_region(world, t, &objs, cfg.success_distance_m).is_empty()
+                        }
+                        None => !reg.is_empty(),
+                    };
+                    reachable && !reg.contains(&start)
                 })
                 .collect();
             if eligible.is_empty() {

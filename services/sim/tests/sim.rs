@@ -365,11 +365,7 @@ fn generated_homes_keep_walkways_a_planner_with_a_safety_margin_can_take() {
         let w = World::build(&source, &cfg).unwrap();
         let plan = &w.plan;
         let (width, height) = (plan.width as i64, plan.height as i64);
-        let near_door = |x: f64, y: f64| {
-            w.doors
-                .iter()
-                .any(|d| (d.x_m - x).hypot(d.y_m - y) < 0.6)
-        };
+        let near_door = |x: f64, y: f64| w.doors.iter().any(|d| (d.x_m - x).hypot(d.y_m - y) < 0.6);
         let open = |c: i64, r: i64| {
             let (x, y) = plan.center_of(c, r);
             if near_door(x, y) {
@@ -404,11 +400,46 @@ fn generated_homes_keep_walkways_a_planner_with_a_safety_margin_can_take() {
                 reached,
                 "generated:{n}: door at ({:.2}, {:.2}) between rooms {:?} is cut off for a \
                  footprint of {:.2} m",
-                d.x_m,
-                d.y_m,
-                d.rooms,
-                wide.footprint_radius_m
+                d.x_m, d.y_m, d.rooms, wide.footprint_radius_m
             );
         }
     }
+}
+
+#[test]
+fn a_target_only_the_bare_footprint_squeezes_to_is_not_chosen_by_the_seed() {
+    use seeker_sim::episode::{Episode, EpisodeConfig};
+    // A plant at the end of a 0.55 m slot between two blocks (the wheeled robot is 0.50 m
+    // wide); a chair in the open.
+    let w = box_world(vec![
+        object("cabinet", 4.475, 4.6125, [2.675, 2.95, 0.8]),
+        object("cabinet", 4.475, 1.3875, [2.675, 2.95, 0.8]),
+        object("plant", 5.6, 3.0, [0.3, 0.3, 0.8]),
+        object("chair", 1.0, 5.0, [0.5, 0.5, 0.9]),
+    ]);
+    let wheeled = robot::resolve("wheeled").unwrap();
+    let chosen = |cfg: &EpisodeConfig| -> std::collections::BTreeSet<String> {
+        (0..24)
+            .map(|seed| Episode::new(&w, &wheeled, cfg, seed).unwrap().target)
+            .collect()
+    };
+    let bare = EpisodeConfig {
+        choice_clearance_m: 0.0,
+        ..EpisodeConfig::default()
+    };
+    assert!(chosen(&bare).contains("plant"), "{:?}", chosen(&bare));
+    let default = chosen(&EpisodeConfig::default());
+    assert!(!default.contains("plant"), "{default:?}");
+    // Named explicitly it is still a task, judged with the bare footprint.
+    let named = Episode::new(
+        &w,
+        &wheeled,
+        &EpisodeConfig {
+            target: "plant".into(),
+            ..EpisodeConfig::default()
+        },
+        1,
+    )
+    .unwrap();
+    assert!(named.geodesic_m().is_finite(), "the slot is passable");
 }

@@ -49,6 +49,8 @@ pub struct Object {
     pub missed: u32,
     pub verified: bool,
     pub rejected: bool,
+    /// The same box is seen far more often under another label.
+    pub contested: bool,
     pub best_view_seq: u64,
 }
 
@@ -133,6 +135,7 @@ impl Scene {
                     missed: e.missed,
                     verified: f(scene_flag::VERIFIED),
                     rejected: f(scene_flag::REJECTED),
+                    contested: f(scene_flag::CONTESTED),
                     best_view_seq: e.best_view_seq,
                 }),
                 scene_kind::EDGE => s.edges.push(Edge {

@@ -106,7 +106,11 @@ fn an_episode_opens_with_a_sweep_in_place_then_the_policy_decides() {
         assert_eq!((w[0].decision_id, w[0].kind), (k, waypoint_kind::EXPLORE));
         assert_eq!((w[0].x_m, w[0].y_m), (1.0, 2.0), "turns where it started");
         let want = crate::geometry::wrap(0.5 + std::f32::consts::FRAC_PI_2 * k as f32);
-        assert!((w[0].yaw_rad - want).abs() < 1e-5, "turn {k}: {}", w[0].yaw_rad);
+        assert!(
+            (w[0].yaw_rad - want).abs() < 1e-5,
+            "turn {k}: {}",
+            w[0].yaw_rad
+        );
         // Frontiers, poses and the timer do not interrupt a turn in flight.
         r.on_frontiers(&[frontier(1, 2.0, 0.0)], k * SEC);
         r.on_status(&status(k, planner_state::DRIVING, 0.0), k * SEC);
@@ -116,7 +120,11 @@ fn an_episode_opens_with_a_sweep_in_place_then_the_policy_decides() {
     }
     let w = waypoints(&r.take_out());
     assert_eq!(w.len(), 1);
-    assert_eq!((w[0].ref_id, w[0].decision_id), (1, 5), "the policy after the sweep");
+    assert_eq!(
+        (w[0].ref_id, w[0].decision_id),
+        (1, 5),
+        "the policy after the sweep"
+    );
     assert!(w[0].yaw_rad.is_nan());
     assert_eq!(r.summary()["sweep_turns"], 4);
 }

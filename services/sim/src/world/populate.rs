@@ -31,6 +31,10 @@ pub struct PopulateConfig {
     /// by up to a cell; a slot only the bare footprint fits through (0.5 m for the wheeled
     /// robot) is not a walkway any real home leaves, and no safe planner would take it.
     pub pass_margin_m: f64,
+    /// Every object of a room standing on the floor or hung on a wall can be walked up to (with
+    /// the footprint and margin above) within this distance of its footprint: furniture does
+    /// not wall off a corner of a room.
+    pub approach_m: f64,
 }
 
 impl Default for PopulateConfig {
@@ -43,6 +47,7 @@ impl Default for PopulateConfig {
             door_keepout_m: 0.9,
             robot_radius_m: 0.25,
             pass_margin_m: 0.1,
+            approach_m: 0.75,
         }
     }
 }
@@ -409,15 +414,32 @@ pub fn populate(
                 placed += 1;
             }
         }
-        // The robot must still get from every door of the room to every other and into the room:
-        // drop floor objects, last first, until it can.
-        let pass_radius_m = cfg.robot_radius_m + cfg.pass_margin_m;
-        while !room_passable(plan, rooms, &fp, info.label, doors, pass_radius_m) {
-            let Some(pos) = objects[first_in_room..].iter().rposition(|o| o.z_m == 0.0) else {
+        // The robot must still get from every door of the room to every other, into the room
+        // and up to every floor object: drop floor objects, last first, until it can.
+        let pass = Passage {
+            radius_m: cfg.robot_radius_m + cfg.pass_margin_m,
+            approach_m: cfg.approach_m,
+        };
+        loop {
+            let placed = &objects[first_in_room..];
+            let check = room_check(plan, rooms, &fp, info.label, doors, placed, pass);
+            if check.doors_joined && check.unreachable.is_empty() {
+                break;
+            }
+            // An object hung on a wall out of reach blocks nothing: it goes itself. Otherwise the
+            // last floor object goes (the newest is the likeliest to have closed a passage).
+            let hung = check
+                .unreachable
+                .iter()
+                .copied()
+                .find(|&i| placed[i].z_m > 0.0);
+            let Some(pos) = hung.or_else(|| placed.iter().rposition(|o| o.z_m == 0.0)) else {
                 break;
             };
             let removed = objects.remove(first_in_room + pos);
-            fp.mark(plan, &removed, false);
+            if removed.z_m == 0.0 {
+                fp.mark(plan, &removed, false);
+            }
             objects.retain(|o| o.supported_by != Some(removed.id));
         }
     }
@@ -533,16 +555,34 @@ fn place_on_surface(mut o: Object, room_objects: &[Object], rng: &mut Rng) -> Op
     Some(o)
 }
 
-/// Whether a robot of `radius` can move between every door of room `label` and its interior.
-fn room_passable(
+/// What a room must leave passable: a robot of `radius_m` moves between its doors and comes
+/// within `approach_m` of each object not standing on another.
+#[derive(Debug, Clone, Copy)]
+struct Passage {
+    radius_m: f64,
+    approach_m: f64,
+}
+
+/// What [`room_check`] found.
+struct RoomCheck {
+    /// Every door of the room reaches every other through the room.
+    doors_joined: bool,
+    /// Indices into `placed` of the objects (on the floor or on a wall) no one can walk up to.
+    unreachable: Vec<usize>,
+}
+
+/// Whether a robot can move between every door of room `label`, into it, and up to each of its
+/// objects among `placed` that stands on the floor or hangs on a wall.
+fn room_check(
     plan: &FloorPlan,
     rooms: &RoomMap,
     fp: &Footprints,
     label: u16,
     doors: &[Door],
-    radius: f64,
-) -> bool {
-    let rad = (radius / plan.resolution_m).ceil() as i64;
+    placed: &[Object],
+    pass: Passage,
+) -> RoomCheck {
+    let rad = (pass.radius_m / plan.resolution_m).ceil() as i64;
     let clear = |c: i64, r: i64| {
         for dr in -rad..=rad {
             for dc in -rad..=rad {
@@ -563,8 +603,11 @@ fn room_passable(
         .filter(|d| d.rooms.0 == label || d.rooms.1 == label)
         .map(|d| plan.cell_of(d.x_m, d.y_m))
         .collect();
-    if door_cells.len() < 2 {
-        return true;
+    if door_cells.is_empty() {
+        return RoomCheck {
+            doors_joined: true,
+            unreachable: Vec::new(),
+        };
     }
     // Flood from the first door through clear cells of the room (door cells themselves count as room).
     let (w, h) = (plan.width, plan.height);
@@ -586,7 +629,22 @@ fn room_passable(
         seen[idx(c, r)] = true;
         stack.extend([(c + 1, r), (c - 1, r), (c, r + 1), (c, r - 1)]);
     }
-    door_cells
+    let doors_joined = door_cells
         .iter()
-        .all(|&(c, r)| inside(c, r) && seen[idx(c, r)])
+        .all(|&(c, r)| inside(c, r) && seen[idx(c, r)]);
+    let unreachable = placed
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| o.supported_by.is_none())
+        .filter(|(_, o)| {
+            !footprint_cells(plan, o, pass.approach_m)
+                .into_iter()
+                .any(|(c, r)| inside(c, r) && seen[idx(c, r)])
+        })
+        .map(|(i, _)| i)
+        .collect();
+    RoomCheck {
+        doors_joined,
+        unreachable,
+    }
 }

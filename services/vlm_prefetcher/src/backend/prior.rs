@@ -522,6 +522,14 @@ fn verify(
         yes = false;
         steps.push("it was rejected before".to_owned());
     }
+    if o.contested {
+        // What a model looking at the best view would see: the thing the box mostly shows.
+        yes = false;
+        steps.push(format!(
+            "the same object is seen far more often as something other than a {}",
+            o.label
+        ));
+    }
     let label_ok = reasoner.matcher.same(&o.label, &r.target)
         || target.is_some_and(|t| {
             reasoner
@@ -818,6 +826,20 @@ mod tests {
             0,
             "a toilet beside a bed, seen once: {text}"
         );
+    }
+
+    #[test]
+    fn a_label_the_same_box_mostly_shows_as_something_else_is_refused() {
+        let mut els = two_rooms();
+        els.push(object(20, 2, "toilet", [6.5, 2.0], 0.8));
+        let scene = Scene::decode(1, 1, &els);
+        let mut r = req(Kind::VerifyTarget, "toilet");
+        r.subject_id = 20;
+        assert_eq!(ask(&query(Kind::VerifyTarget, scene, r.clone())).choice, 1);
+        els.last_mut().unwrap().flags |= scene_flag::CONTESTED;
+        let d = ask(&query(Kind::VerifyTarget, Scene::decode(1, 1, &els), r));
+        assert_eq!(d.choice, 0, "{d:?}");
+        assert!(d.reason.contains("far more often"), "{}", d.reason);
     }
 
     #[test]
