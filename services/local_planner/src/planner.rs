@@ -216,8 +216,10 @@ pub struct PlannerStats {
     pub plans_failed: u64,
     pub collision_stops: u64,
     pub blocked_replans: u64,
-    /// Back-offs started after the robot stayed blocked.
+    /// Back-offs started after the robot stayed blocked (or found no path next to an obstacle).
     pub escapes: u64,
+    /// Of those, back-offs started because no path led anywhere from next to an obstacle.
+    pub no_path_escapes: u64,
     /// Most obstacle cells kept at once from an earlier map because a newer one no longer knew
     /// them.
     pub remembered_cells: u64,
@@ -518,6 +520,44 @@ impl Planner {
             }
         }
         let Some(path) = &self.path else {
+            // Obstacle cells seen since the last plan can put the robot inside its own safety
+            // margin, its start snapped into a pocket the margin seals: every goal is NO_PATH
+            // from there. Next to an obstacle, back off it (as from a blocked sweep, at most
+            // `max_escapes` times per waypoint) and plan again before giving the goal up.
+            if let Some(e) = self.escape {
+                if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
+                    out.state = planner_state::DRIVING;
+                    out.remaining_m = f64::NAN;
+                    return cmd;
+                }
+                self.escape = None;
+                self.need_replan = true;
+            } else if matches!(
+                self.plan_error,
+                Some(PlanError::NoPath | PlanError::StartOccupied)
+            ) && self.escapes < self.p.max_escapes
+                && let Some(heading) = collision::repulsion(
+                    map,
+                    here,
+                    self.p.footprint_radius_m + ESCAPE_REACH_M,
+                )
+            {
+                self.escapes += 1;
+                self.stats.escapes += 1;
+                self.stats.no_path_escapes += 1;
+                let e = Escape {
+                    from: here,
+                    heading_rad: heading,
+                    until_ns: now_ns + ESCAPE_TIMEOUT_NS,
+                };
+                self.escape = Some(e);
+                if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
+                    out.state = planner_state::DRIVING;
+                    out.remaining_m = f64::NAN;
+                    return cmd;
+                }
+                self.escape = None;
+            }
             out.state = planner_state::NO_PATH;
             return Twist::ZERO;
         };
@@ -914,6 +954,38 @@ mod tests {
         let o = pl.step(10 * MS);
         assert_eq!((o.state, o.twist), (planner_state::NO_PATH, Twist::ZERO));
         assert_eq!(pl.plan_error(), Some(PlanError::NoPath));
+    }
+
+    #[test]
+    fn next_to_an_obstacle_with_no_path_it_backs_off_before_giving_the_goal_up() {
+        let mut room = Room::new();
+        for r in 0..Room::H {
+            room.occ[r * Room::W + 60] = 1;
+        }
+        let mut pl = Planner::new(params());
+        // 0.3 m from the south wall's face, facing along it; the goal lies behind the wall.
+        let mut pose = Pose2::new(1.0, 0.35, 0.0);
+        let mut t = 1000 * MS;
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
+        let first = pl.step(t);
+        assert_eq!(first.state, planner_state::DRIVING, "{first:?}");
+        let mut states = Vec::new();
+        let mut out = first;
+        for _ in 0..400 {
+            out = step_once(&mut pl, &room, &mut pose, &mut t, out.twist);
+            states.push(out.state);
+            if out.state == planner_state::NO_PATH {
+                break;
+            }
+        }
+        assert_eq!(out.state, planner_state::NO_PATH, "{states:?}");
+        assert_eq!(out.twist, Twist::ZERO);
+        // One back-off took it out of the wall's reach; planned again from there, still no way.
+        assert_eq!((pl.stats.no_path_escapes, pl.stats.escapes), (1, 1));
+        assert!(pose.y > 0.42, "backed off the wall: {pose:?}");
+        // In the open, far from everything, NO_PATH comes at once (the test above).
     }
 
     #[test]

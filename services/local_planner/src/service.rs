@@ -224,6 +224,7 @@ pub fn run(
         plans_failed = stats.plans_failed,
         collision_stops = stats.collision_stops,
         escapes = stats.escapes,
+        no_path_escapes = stats.no_path_escapes,
         blocked_replans = stats.blocked_replans,
         remembered_cells = stats.remembered_cells,
         "local_planner stopped"
