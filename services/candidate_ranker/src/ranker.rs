@@ -1006,7 +1006,8 @@ impl Ranker {
                 }
             }
             Stage::Confirmed => {
-                let (goal, tol) = stop_point(goal, h.near, self.p.target.success_radius_m);
+                let map = self.grid.as_ref().map(|g| (g, self.field.as_ref()));
+                let (goal, tol) = stop_point(goal, h.near, self.p.target.success_radius_m, map);
                 let source = if h.committed_by_fallback {
                     Source::Fallback
                 } else {
@@ -1193,14 +1194,22 @@ impl Ranker {
 
 /// Where to stop at a confirmed target, and the tolerance: the stop must end within the success
 /// radius of the object's nearest box point `near`, so a navigable goal retreated farther than
-/// that (§C.4 allows up to 2 m for a TV or a plant) is pulled back towards `near` (the planner
-/// snaps it to the nearest free cell when it lands in the object's inflation).
-fn stop_point(goal: (f32, f32), near: (f32, f32), success_radius_m: f32) -> ((f32, f32), f32) {
+/// that (§C.4 allows up to 2 m for a TV or a plant) is pulled back towards `near`. A point pulled
+/// back into the object's dilation would be snapped by the planner to the nearest free cell,
+/// which may lie outside the radius again (a pillow on a bed: 0.5 m back towards the robot), so
+/// where the map says it is not navigable, the navigable point within reach of `near` nearest by
+/// path is taken instead (the pulled-back point when none is).
+fn stop_point(
+    goal: (f32, f32),
+    near: (f32, f32),
+    success_radius_m: f32,
+    map: Option<(&NavGrid, Option<&DistanceField>)>,
+) -> ((f32, f32), f32) {
     const MARGIN_M: f32 = 0.15;
     const MIN_TOL_M: f32 = 0.1;
     let reach = (success_radius_m - MARGIN_M - MIN_TOL_M).max(0.0);
     let d = (goal.0 - near.0).hypot(goal.1 - near.1);
-    let stop = if d > reach && d > 0.0 {
+    let mut stop = if d > reach && d > 0.0 {
         let k = reach / d;
         (
             near.0 + (goal.0 - near.0) * k,
@@ -1209,8 +1218,52 @@ fn stop_point(goal: (f32, f32), near: (f32, f32), success_radius_m: f32) -> ((f3
     } else {
         goal
     };
+    if let Some((grid, field)) = map
+        && !navigable_stop(grid, field, stop)
+        && let Some(p) = nearest_navigable_within(grid, field, near, reach, stop)
+    {
+        stop = p;
+    }
     let left = success_radius_m - MARGIN_M - (stop.0 - near.0).hypot(stop.1 - near.1);
     (stop, left.clamp(MIN_TOL_M, 0.5))
+}
+
+fn navigable_stop(grid: &NavGrid, field: Option<&DistanceField>, p: (f32, f32)) -> bool {
+    grid.at(p.0, p.1) == crate::grid::Cell::Free
+        && field.is_none_or(|f| f.distance_m(p.0, p.1).is_some())
+}
+
+/// The navigable point within `reach` of `near` (rings of grid-cell spacing) with the least path
+/// distance from the robot, or without a field the one nearest to `prefer`.
+fn nearest_navigable_within(
+    grid: &NavGrid,
+    field: Option<&DistanceField>,
+    near: (f32, f32),
+    reach: f32,
+    prefer: (f32, f32),
+) -> Option<(f32, f32)> {
+    let step = grid.resolution_m.max(0.05);
+    let mut best: Option<(f32, (f32, f32))> = None;
+    let mut r = step;
+    while r <= reach + 1e-4 {
+        let n = ((std::f32::consts::TAU * r / step).ceil() as usize).max(8);
+        for k in 0..n {
+            let a = std::f32::consts::TAU * k as f32 / n as f32;
+            let p = (near.0 + r * a.cos(), near.1 + r * a.sin());
+            if !navigable_stop(grid, field, p) {
+                continue;
+            }
+            let cost = match field {
+                Some(f) => f.distance_m(p.0, p.1).unwrap_or(f32::INFINITY),
+                None => (p.0 - prefer.0).hypot(p.1 - prefer.1),
+            };
+            if best.is_none_or(|(c, _)| cost < c) {
+                best = Some((cost, p));
+            }
+        }
+        r += step;
+    }
+    best.map(|(_, p)| p)
 }
 
 fn kind_label(kind: u32) -> &'static str {

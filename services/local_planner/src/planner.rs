@@ -536,11 +536,8 @@ impl Planner {
                 self.plan_error,
                 Some(PlanError::NoPath | PlanError::StartOccupied)
             ) && self.escapes < self.p.max_escapes
-                && let Some(heading) = collision::repulsion(
-                    map,
-                    here,
-                    self.p.footprint_radius_m + ESCAPE_REACH_M,
-                )
+                && let Some(heading) =
+                    collision::repulsion(map, here, self.p.footprint_radius_m + ESCAPE_REACH_M)
             {
                 self.escapes += 1;
                 self.stats.escapes += 1;

@@ -1,4 +1,5 @@
 use super::*;
+use crate::grid::Cell;
 use crate::policy::{IntentNav, NearestFrontier};
 use crate::scene::tests::object_element;
 use ipc_types::{SceneElement, SceneGraph, candidate_kind, scene_flag};
@@ -782,18 +783,47 @@ fn the_room_policies_still_drive_when_no_vlm_ever_answers() {
 #[test]
 fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_object() {
     // A TV's goal may retreat 2 m; stopping there could never succeed.
-    let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), 1.0);
+    let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), 1.0, None);
     assert!(y == 0.0 && (tol - 0.1).abs() < 1e-6, "{x} {y} {tol}");
     assert!(
         (x - 1.75).abs() < 1e-6 && x - 1.0 + tol <= 0.85 + 1e-6,
         "{x}"
     );
     // A goal already close is kept, with the tolerance that is left (at most 0.5 m).
-    let ((x, _), tol) = stop_point((1.3, 0.0), (1.0, 0.0), 1.0);
+    let ((x, _), tol) = stop_point((1.3, 0.0), (1.0, 0.0), 1.0, None);
     assert!((x - 1.3).abs() < 1e-6 && tol == 0.5, "{x} {tol}");
-    let ((x, _), tol) = stop_point((1.6, 0.0), (1.0, 0.0), 1.0);
+    let ((x, _), tol) = stop_point((1.6, 0.0), (1.0, 0.0), 1.0, None);
     assert!(
         (x - 1.6).abs() < 1e-6 && (tol - 0.25).abs() < 1e-6,
         "{x} {tol}"
+    );
+}
+
+#[test]
+fn a_stop_point_pulled_into_an_obstacle_moves_to_a_navigable_one_within_reach() {
+    // A bed (x in [0, 2], y in [-1, 1]) with a pillow whose nearest box point is (1.6, 0.9);
+    // the robot came from the far side (+x): pulled back towards the pillow, the stop lands
+    // on the bed.
+    let mut g = NavGrid::unknown(60, 40, 0.1, (-1.0, -2.0));
+    for r in 0..40 {
+        for c in 0..60 {
+            let (x, y) = (-1.0 + (c as f32 + 0.5) * 0.1, -2.0 + (r as f32 + 0.5) * 0.1);
+            let bed = (-0.25..=2.25).contains(&x) && (-1.25..=1.25).contains(&y);
+            g.set(c, r, if bed { Cell::Occupied } else { Cell::Free });
+        }
+    }
+    let near = (1.6, 0.9);
+    let ((x, y), _) = stop_point((3.5, 0.0), near, 1.0, None);
+    assert_eq!(
+        g.at(x, y),
+        Cell::Occupied,
+        "without a map: on the bed at ({x}, {y})"
+    );
+    let ((x, y), tol) = stop_point((3.5, 0.0), near, 1.0, Some((&g, None)));
+    assert_eq!(g.at(x, y), Cell::Free, "({x}, {y})");
+    let d = (x - near.0).hypot(y - near.1);
+    assert!(
+        d + tol <= 0.85 + 1e-4,
+        "stops within the radius: {d} + {tol}"
     );
 }
