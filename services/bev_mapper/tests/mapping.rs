@@ -343,12 +343,10 @@ fn returns_outside_the_robot_relative_band_are_not_obstacles() {
     assert!(explored(&m, 1.0, 0.0));
 }
 
-#[test]
-fn the_camera_sector_filter_keeps_only_beams_facing_forward() {
-    let mut m = Mapper::new(MapParams {
-        scan_sector_deg: 79.0,
-        ..MapParams::default()
-    });
+/// A mapper with `params` at the origin facing +x after one 360-beam scan of a 6 m square room
+/// from a LiDAR 0.35 m up.
+fn scanned_room(params: MapParams) -> Mapper {
+    let mut m = Mapper::new(params);
     m.set_robot(RobotPose::default());
     let pose = Pose3 {
         z_m: 0.35,
@@ -356,23 +354,25 @@ fn the_camera_sector_filter_keeps_only_beams_facing_forward() {
     };
     m.on_scan(&scan_msg(pose, 360, 0), &room_ranges(360, 3.0))
         .unwrap();
+    m
+}
+
+#[test]
+fn the_camera_sector_filter_keeps_only_beams_facing_forward() {
+    let m = scanned_room(MapParams {
+        scan_sector_deg: 79.0,
+        ..MapParams::default()
+    });
     assert!(occupied(&m, 3.01, 0.0));
     assert!(!occupied(&m, -3.01, 0.0) && !explored(&m, -1.0, 0.0));
 }
 
 #[test]
 fn beams_outside_the_explore_sector_map_obstacles_but_explore_nothing() {
-    let mut m = Mapper::new(MapParams {
+    let mut m = scanned_room(MapParams {
         scan_explore_sector_deg: 79.0,
         ..MapParams::default()
     });
-    m.set_robot(RobotPose::default());
-    let pose = Pose3 {
-        z_m: 0.35,
-        ..Pose3::default()
-    };
-    m.on_scan(&scan_msg(pose, 360, 0), &room_ranges(360, 3.0))
-        .unwrap();
     // Ahead: obstacle and the floor before it; behind and beside: the obstacle only.
     assert!(occupied(&m, 3.01, 0.0) && explored(&m, 1.0, 0.0));
     assert!(occupied(&m, -2.99, 0.0) && occupied(&m, 0.0, 3.01));

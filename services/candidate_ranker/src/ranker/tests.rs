@@ -576,20 +576,27 @@ fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
     assert!(waypoints(&r.take_out()).is_empty());
 }
 
-#[test]
-fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_later() {
-    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+/// A frontier at (−3, 0) and the chair accepted, verified, approached, re-verified: returns the
+/// STOP_AT_TARGET waypoint (sent at 4 s).
+fn confirmed_stop(r: &mut Ranker) -> Waypoint {
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
     let _ = r.take_out();
-    let out = accept_chair(&mut r, 0.9);
+    let out = accept_chair(r, 0.9);
     let approach = waypoints(&out)[0];
-    verify_yes(&mut r, &out, 2 * SEC);
+    verify_yes(r, &out, 2 * SEC);
     let _ = r.take_out();
     r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
     let out = r.take_out();
-    verify_yes(&mut r, &out, 4 * SEC);
+    verify_yes(r, &out, 4 * SEC);
     let stop = *waypoints(&r.take_out()).last().unwrap();
     assert_eq!(stop.kind, waypoint_kind::STOP_AT_TARGET);
+    stop
+}
+
+#[test]
+fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_later() {
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    let stop = confirmed_stop(&mut r);
     // The planner finds no way there: the robot explores on instead of waiting for ever.
     r.on_status(
         &status(stop.decision_id, planner_state::NO_PATH, f32::NAN),
@@ -621,17 +628,7 @@ fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_lat
 #[test]
 fn a_target_without_a_path_is_not_offered_to_the_vlm_until_its_retry() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
-    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
-    let _ = r.take_out();
-    let out = accept_chair(&mut r, 0.9);
-    let approach = waypoints(&out)[0];
-    verify_yes(&mut r, &out, 2 * SEC);
-    let _ = r.take_out();
-    r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
-    let out = r.take_out();
-    verify_yes(&mut r, &out, 4 * SEC);
-    let stop = *waypoints(&r.take_out()).last().unwrap();
-    assert_eq!(stop.kind, waypoint_kind::STOP_AT_TARGET);
+    let stop = confirmed_stop(&mut r);
     r.on_status(
         &status(stop.decision_id, planner_state::NO_PATH, f32::NAN),
         5 * SEC,
