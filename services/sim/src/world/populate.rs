@@ -302,6 +302,10 @@ pub fn populate(
     rng: &mut Rng,
 ) -> Vec<Object> {
     let mut objects: Vec<Object> = Vec::new();
+    // Ids while placing never repeat (objects are removed on the way, so the list's length
+    // would give a later object the id of an earlier one and its support references would
+    // point at the wrong object); they become positions in the final list at the end.
+    let mut next_id = 0u32;
     let mut fp = Footprints {
         width: plan.width,
         height: plan.height,
@@ -370,7 +374,8 @@ pub fn populate(
                 kind.size_m[2] * jitter(&mut rrng),
             ];
             let (colour, material) = colour_and_material(kind, &mut rrng);
-            let id = objects.len() as u32;
+            let id = next_id;
+            next_id += 1;
             let base = Object {
                 id,
                 category: kind.name.to_owned(),
