@@ -27,7 +27,8 @@ after = ["sim"]
 [services.bev_mapper]
 role = "bev_mapper"
 after = ["sensor_ingest"]
-settings = {{ robot = "wheeled", map_period_ms = 200, checkpoint_path = "{checkpoint}", checkpoint_period_s = 0.5 }}
+# The robot stands still (no planner): every LiDAR beam explores, so the map fills quickly.
+settings = {{ robot = "wheeled", map_period_ms = 200, checkpoint_path = "{checkpoint}", checkpoint_period_s = 0.5, scan_explore_sector_deg = 0.0 }}
 restart = {{ policy = "on-failure", backoff_ms = 100, max_restarts = 3, window_s = 60.0 }}
 "#
     )

@@ -16,7 +16,8 @@ use seeker_runtime::{Qos, Runtime, RuntimeOptions};
 const SERVICES: &str = r#"
 [services.candidate_ranker]
 role = "candidate_ranker"
-settings = { policy = "intentnav", max_idle_wait_ms = 800 }
+# No planner here to turn the robot: the opening sweep is left out (its own tests cover it).
+settings = { policy = "intentnav", max_idle_wait_ms = 800, opening_sweep_turns = 0 }
 restart = { policy = "never" }
 "#;
 

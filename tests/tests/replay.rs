@@ -271,7 +271,8 @@ settings = {{ prior = {{ latency = \"intentnav\" }} }}
 [services.candidate_ranker]
 role = \"candidate_ranker\"
 after = [\"bev_mapper\", \"vlm_prefetcher\"]
-settings = {{ policy = \"intentnav\" }}
+# Straight to the VLM's choices (no opening sweep): the short episode must ask for candidates.
+settings = {{ policy = \"intentnav\", opening_sweep_turns = 0 }}
 {DRIVING}"
     )
 }
