@@ -18,7 +18,7 @@ use crate::grid::{DistanceField, FieldParams, NavGrid};
 use crate::policy::{Choice, Plan, Policy, Query, Source, World};
 use crate::scene::SceneView;
 use crate::stats::Stats;
-use crate::targets::{Stage, TargetParams, TargetTracker};
+use crate::targets::{Stage, TargetParams, TargetTracker, navigable};
 
 /// Parameters of the decision cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1219,18 +1219,13 @@ fn stop_point(
         goal
     };
     if let Some((grid, field)) = map
-        && !navigable_stop(grid, field, stop)
+        && !navigable(grid, field, stop.0, stop.1)
         && let Some(p) = nearest_navigable_within(grid, field, near, reach, stop)
     {
         stop = p;
     }
     let left = success_radius_m - MARGIN_M - (stop.0 - near.0).hypot(stop.1 - near.1);
     (stop, left.clamp(MIN_TOL_M, 0.5))
-}
-
-fn navigable_stop(grid: &NavGrid, field: Option<&DistanceField>, p: (f32, f32)) -> bool {
-    grid.at(p.0, p.1) == crate::grid::Cell::Free
-        && field.is_none_or(|f| f.distance_m(p.0, p.1).is_some())
 }
 
 /// The navigable point within `reach` of `near` (rings of grid-cell spacing) with the least path
@@ -1250,7 +1245,7 @@ fn nearest_navigable_within(
         for k in 0..n {
             let a = std::f32::consts::TAU * k as f32 / n as f32;
             let p = (near.0 + r * a.cos(), near.1 + r * a.sin());
-            if !navigable_stop(grid, field, p) {
+            if !navigable(grid, field, p.0, p.1) {
                 continue;
             }
             let cost = match field {

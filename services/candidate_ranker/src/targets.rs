@@ -144,7 +144,8 @@ pub struct MapView<'a> {
     pub field: Option<&'a DistanceField>,
 }
 
-fn navigable(grid: &NavGrid, field: Option<&DistanceField>, x: f32, y: f32) -> bool {
+/// Free in the dilated grid and, with a field, reachable from the robot.
+pub(crate) fn navigable(grid: &NavGrid, field: Option<&DistanceField>, x: f32, y: f32) -> bool {
     grid.at(x, y) == Cell::Free && field.is_none_or(|f| f.distance_m(x, y).is_some())
 }
 

@@ -524,36 +524,35 @@ impl Planner {
             // margin, its start snapped into a pocket the margin seals: every goal is NO_PATH
             // from there. Next to an obstacle, back off it (as from a blocked sweep, at most
             // `max_escapes` times per waypoint) and plan again before giving the goal up.
-            if let Some(e) = self.escape {
-                if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
-                    out.state = planner_state::DRIVING;
-                    out.remaining_m = f64::NAN;
-                    return cmd;
-                }
-                self.escape = None;
-                self.need_replan = true;
-            } else if matches!(
-                self.plan_error,
-                Some(PlanError::NoPath | PlanError::StartOccupied)
-            ) && self.escapes < self.p.max_escapes
+            let mut started = false;
+            if self.escape.is_none()
+                && matches!(
+                    self.plan_error,
+                    Some(PlanError::NoPath | PlanError::StartOccupied)
+                )
+                && self.escapes < self.p.max_escapes
                 && let Some(heading) =
                     collision::repulsion(map, here, self.p.footprint_radius_m + ESCAPE_REACH_M)
             {
                 self.escapes += 1;
                 self.stats.escapes += 1;
                 self.stats.no_path_escapes += 1;
-                let e = Escape {
+                self.escape = Some(Escape {
                     from: here,
                     heading_rad: heading,
                     until_ns: now_ns + ESCAPE_TIMEOUT_NS,
-                };
-                self.escape = Some(e);
+                });
+                started = true;
+            }
+            if let Some(e) = self.escape {
                 if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
                     out.state = planner_state::DRIVING;
                     out.remaining_m = f64::NAN;
                     return cmd;
                 }
+                // Over (or blocked at once): plan again from here, unless it never moved.
                 self.escape = None;
+                self.need_replan |= !started;
             }
             out.state = planner_state::NO_PATH;
             return Twist::ZERO;

@@ -293,16 +293,7 @@ pub fn ros1_tf(data: &[u8]) -> Result<Vec<fg::FrameTransform>, ImportError> {
     let list = (0..n)
         .map(|_| {
             let _seq = r.u32()?;
-            let (timestamp, parent) = r.header()?;
-            let child = r.string()?;
-            let pose = r.pose()?;
-            Ok(fg::FrameTransform {
-                timestamp: Some(timestamp),
-                parent_frame_id: parent,
-                child_frame_id: child,
-                translation: pose.position,
-                rotation: pose.orientation,
-            })
+            transform(&mut r)
         })
         .collect::<Result<Vec<_>, ImportError>>()?;
     if r.at != r.body.len() {
@@ -319,20 +310,22 @@ pub fn tf(data: &[u8]) -> Result<Vec<fg::FrameTransform>, ImportError> {
     let mut r = Cdr::new(data)?;
     // A transform takes at least 4 + 4 + 4 + 4 + 56 bytes.
     let n = r.count(72)?;
-    (0..n)
-        .map(|_| {
-            let (timestamp, parent) = r.header()?;
-            let child = r.string()?;
-            let pose = r.pose()?;
-            Ok(fg::FrameTransform {
-                timestamp: Some(timestamp),
-                parent_frame_id: parent,
-                child_frame_id: child,
-                translation: pose.position,
-                rotation: pose.orientation,
-            })
-        })
-        .collect()
+    (0..n).map(|_| transform(&mut r)).collect()
+}
+
+/// One `geometry_msgs/TransformStamped` after its header's sequence number (ROS 1) or from its
+/// stamp (ROS 2): stamp and parent frame, child frame, translation and rotation.
+fn transform(r: &mut Cdr<'_>) -> Result<fg::FrameTransform, ImportError> {
+    let (timestamp, parent) = r.header()?;
+    let child = r.string()?;
+    let pose = r.pose()?;
+    Ok(fg::FrameTransform {
+        timestamp: Some(timestamp),
+        parent_frame_id: parent,
+        child_frame_id: child,
+        translation: pose.position,
+        rotation: pose.orientation,
+    })
 }
 
 /// `nav_msgs/msg/Odometry` (its pose; covariance and twist are not read).

@@ -332,10 +332,11 @@ impl Episode {
         let (sc, sr) = world.plan.cell_of(world.start.x_m, world.start.y_m);
         let start =
             cell_index(truth.width, truth.height, sc, sr).ok_or(EpisodeError::StartBlocked)?;
-        let region_of = |cat: &str| {
+        let region_in = |truth: &Truth, cat: &str| {
             let objs: Vec<&Object> = world.objects.iter().filter(|o| o.category == cat).collect();
-            success_region(world, &truth, &objs, cfg.success_distance_m)
+            success_region(world, truth, &objs, cfg.success_distance_m)
         };
+        let region_of = |cat: &str| region_in(&truth, cat);
         let target = if cfg.target.is_empty() {
             let cats: BTreeSet<&str> = world.objects.iter().map(|o| o.category.as_str()).collect();
             let clear = if cfg.choice_clearance_m > 0.0 {
@@ -353,11 +354,7 @@ impl Episode {
                 .filter(|c| {
                     let reg = region_of(c);
                     let reachable = match &clear {
-                        Some(t) => {
-                            let objs: Vec<&Object> =
-                                world.objects.iter().filter(|o| o.category == *c).collect();
-                            !success_region(world, t, &objs, cfg.success_distance_m).is_empty()
-                        }
+                        Some(t) => !region_in(t, c).is_empty(),
                         None => !reg.is_empty(),
                     };
                     reachable && !reg.contains(&start)
