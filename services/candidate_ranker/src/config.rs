@@ -41,7 +41,9 @@ pub struct SysNavConfig {
     pub hfov_deg: f32,
     /// Stochastic sampling + TSP restarts, the shortest tour kept (§4.2.2: K = 5).
     pub restarts: usize,
-    /// Prefetch NEXT_ROOM when at most this many viewpoints remain in the room (§B.4).
+    /// Keep a NEXT_ROOM prefetch in hand (asked again when the rooms on offer change) once at
+    /// most this many viewpoints remain in the room (§B.4); it is also asked on the way to a
+    /// chosen room.
     pub prefetch_below_viewpoints: usize,
 }
 
@@ -53,7 +55,7 @@ impl Default for SysNavConfig {
             view_range_m: 3.0,
             hfov_deg: 79.0,
             restarts: 5,
-            prefetch_below_viewpoints: 1,
+            prefetch_below_viewpoints: 3,
         }
     }
 }

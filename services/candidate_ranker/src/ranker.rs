@@ -536,6 +536,10 @@ impl Ranker {
         let tolerance = self.p.explore_tolerance_m.max(0.5);
         self.publish_waypoint(c, tolerance, yaw, now_ns);
         self.stats.sweep_turns += 1;
+        // What the policy would ask first is asked while the robot turns.
+        if let Some(plan) = self.with_world(now_ns, |p, w| p.ahead(w)) {
+            self.apply(plan, now_ns);
+        }
         sw.turn = self.current.map(|cur| (cur.decision_id, now_ns));
         self.sweep = Some(sw);
         true

@@ -86,12 +86,16 @@ impl Stats {
             );
             o.insert("waits".into(), n.into());
             o.insert("waits_over_100ms".into(), over.into());
+            // The opening sweep's turns are decisions no VLM takes part in: counting them
+            // would dilute the share with waits that cannot happen.
+            let asked = self.decisions.saturating_sub(self.sweep_turns);
+            o.insert("policy_decisions".into(), asked.into());
             o.insert(
                 "waits_over_100ms_share".into(),
-                if self.decisions == 0 {
+                if asked == 0 {
                     0.0.into()
                 } else {
-                    (over as f64 / self.decisions as f64).into()
+                    (over as f64 / asked as f64).into()
                 },
             );
             o.insert("wait_p50_s".into(), pct(0.5).into());
@@ -124,5 +128,24 @@ mod tests {
         assert_eq!(j["wait_max_s"], 1.0);
         assert_eq!(j["waits_over_100ms_share"], 0.5);
         assert_eq!(j["decisions"], 4);
+    }
+
+    #[test]
+    fn the_wait_share_leaves_out_the_opening_sweep() {
+        let mut s = Stats {
+            decisions: 6,
+            sweep_turns: 4,
+            ..Stats::default()
+        };
+        s.wait(0.5);
+        let j = s.summary();
+        assert_eq!(j["policy_decisions"], 2);
+        assert_eq!(j["waits_over_100ms_share"], 0.5);
+        let only_sweep = Stats {
+            decisions: 4,
+            sweep_turns: 4,
+            ..Stats::default()
+        };
+        assert_eq!(only_sweep.summary()["waits_over_100ms_share"], 0.0);
     }
 }

@@ -94,7 +94,15 @@ impl SysNav {
     }
 
     fn next_room_query(&self, w: &World, flags: u32) -> Option<(Query, Option<Choice>)> {
-        let options = room_options(w, &self.done, |_, _, d| d);
+        self.next_room_query_from(w, room_options(w, &self.done, |_, _, d| d), flags)
+    }
+
+    fn next_room_query_from(
+        &self,
+        w: &World,
+        options: Vec<crate::candidates::Candidate>,
+        flags: u32,
+    ) -> Option<(Query, Option<Choice>)> {
         let fallback = nearest_option(&options).map(|c| Choice {
             kind: waypoint_kind::EXPLORE,
             ..Choice::explore(c, Source::Fallback, "nearest unexplored room")
@@ -112,6 +120,55 @@ impl SysNav {
             },
             fallback,
         ))
+    }
+
+    /// Keeps a NEXT_ROOM prefetch asked for the rooms that will be on offer once `focus` is done
+    /// (§B.4: the query is answered while the robot still works, so the room's end costs no
+    /// wait): asked when none is in hand, asked again (the old one discarded) when the rooms on
+    /// offer changed. `plan` is what the robot drives meanwhile; it is returned unchanged when
+    /// the prefetch in hand still fits or the robot has nothing to drive.
+    fn with_prefetch(&mut self, w: &World, focus: u32, plan: Plan) -> Plan {
+        let meanwhile = match &plan {
+            Plan::Go(c) => Some(*c),
+            Plan::Keep => None,
+            _ => return plan,
+        };
+        if self.prefetch.as_ref().is_some_and(|p| p.committed) {
+            return plan;
+        }
+        let mut after = self.done.clone();
+        after.push(focus);
+        let options = room_options(w, &after, |_, _, d| d);
+        let rooms: Vec<u32> = options.iter().map(|c| c.ref_id).collect();
+        if rooms.is_empty() || self.prefetch.as_ref().is_some_and(|p| p.rooms == rooms) {
+            return plan;
+        }
+        let Some((query, _)) = self.next_room_query_from(w, options, vlm_flag::PREFETCH) else {
+            return plan;
+        };
+        let stale = self.prefetch.replace(Prefetch {
+            request_id: query.request_id,
+            rooms,
+            answer: None,
+            committed: false,
+            query: query.clone(),
+        });
+        let ask = Plan::Ask {
+            query,
+            fallback: meanwhile,
+        };
+        match stale {
+            Some(old) => {
+                let mut discard = old.query;
+                discard.candidates.clear();
+                discard.flags = vlm_flag::DISCARD;
+                Plan::Control {
+                    query: discard,
+                    then: Box::new(ask),
+                }
+            }
+            None => ask,
+        }
     }
 
     fn room_finished(&mut self, w: &World) -> Plan {
@@ -137,10 +194,14 @@ impl SysNav {
                     }
                     Some(_) => Box::new(self.fallback_room(w)),
                     None => {
-                        // The answer follows the commit; keep moving meanwhile.
-                        let then = Box::new(self.fallback_room_or_keep(w));
+                        // The prefetcher publishes the answer it holds on the commit (at once
+                        // when it is ready): wait for it rather than drive a guess for a few
+                        // milliseconds; the ranker falls back after `max_idle_wait_ms`.
                         self.prefetch = Some(pf);
-                        return Plan::Control { query: ctrl, then };
+                        return Plan::Control {
+                            query: ctrl,
+                            then: Box::new(Plan::Keep),
+                        };
                     }
                 };
                 return Plan::Control { query: ctrl, then };
@@ -150,14 +211,6 @@ impl SysNav {
             return Plan::Control { query: ctrl, then };
         }
         self.ask_next_room(w)
-    }
-
-    fn fallback_room_or_keep(&self, w: &World) -> Plan {
-        if w.arrived {
-            self.fallback_room(w)
-        } else {
-            Plan::Keep
-        }
     }
 
     fn fallback_room(&self, w: &World) -> Plan {
@@ -188,11 +241,14 @@ impl Policy for SysNav {
         let here = Self::current_room(w);
         if let Some(h) = self.heading {
             if here != h {
-                return if w.arrived {
+                let plan = if w.arrived {
                     self.go_room(w, h, Source::Geometric)
                 } else {
                     Plan::Keep
                 };
+                // On the way, the room after this one is asked for already: a room found
+                // explored on arrival is finished at once.
+                return self.with_prefetch(w, h, plan);
             }
             self.heading = None;
         }
@@ -249,21 +305,8 @@ impl Policy for SysNav {
             source: Source::Geometric,
             why: "in-room coverage viewpoint",
         };
-        if self.tour.len() <= self.prefetch_below
-            && self.prefetch.is_none()
-            && let Some((query, _)) = self.next_room_query(w, vlm_flag::PREFETCH)
-        {
-            self.prefetch = Some(Prefetch {
-                request_id: query.request_id,
-                rooms: query.candidates.iter().map(|c| c.ref_id).collect(),
-                answer: None,
-                committed: false,
-                query: query.clone(),
-            });
-            return Plan::Ask {
-                query,
-                fallback: Some(go),
-            };
+        if self.tour.len() <= self.prefetch_below {
+            return self.with_prefetch(w, here, Plan::Go(go));
         }
         Plan::Go(go)
     }
@@ -344,6 +387,19 @@ impl Policy for SysNav {
             },
             fallback: stay,
         })
+    }
+
+    fn ahead(&mut self, w: &World) -> Option<Plan> {
+        // During the opening sweep: the room after the one the robot stands in, so the sweep's
+        // end (which often finds that room explored) needs no fresh query.
+        let here = Self::current_room(w);
+        if w.scene.rooms.is_empty() || here == 0 || self.heading.is_some() {
+            return None;
+        }
+        match self.with_prefetch(w, here, Plan::Keep) {
+            Plan::Keep => None,
+            p => Some(p),
+        }
     }
 
     fn reset(&mut self) {
@@ -509,6 +565,108 @@ mod tests {
                 }
             }
             other => panic!("expected a discard, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_room_after_the_chosen_one_is_prefetched_on_the_way_and_committed_on_arrival() {
+        let f = field((1.0, 1.0), |_, _| false);
+        let ids = Cell::new(0);
+        let mut s = SysNav::new(params(), 1, 3, 1.0);
+        let start = rooms(
+            1,
+            &[
+                (1, scene_flag::CURRENT | scene_flag::EXPLORED),
+                (2, 0),
+                (3, 0),
+            ],
+            &[],
+        );
+        let w = world(&[], &start, &f, &ids);
+        let q = match s.plan(&w) {
+            Plan::Ask { query, .. } => query,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(
+            (q.kind, q.flags, q.candidates.len()),
+            (vlm_kind::NEXT_ROOM, 0, 2)
+        );
+        assert_eq!(go(&s.on_answer(&w, &q, Some(2))).ref_id, 2);
+        // Driving to room 2: the room after it is asked for, the robot keeps its goal.
+        let mut w = world(&[], &start, &f, &ids);
+        w.arrived = false;
+        let pf = match s.plan(&w) {
+            Plan::Ask {
+                query,
+                fallback: None,
+            } => query,
+            other => panic!("expected a prefetch while driving, got {other:?}"),
+        };
+        assert_eq!(pf.flags, vlm_flag::PREFETCH);
+        assert_eq!(
+            pf.candidates.iter().map(|c| c.ref_id).collect::<Vec<_>>(),
+            vec![3]
+        );
+        assert_eq!(s.plan(&w), Plan::Keep, "asked once while the rooms stay");
+        assert_eq!(s.on_answer(&w, &pf, Some(3)), Plan::Keep);
+        // Room 2 turns out explored on arrival: the prefetched answer is committed at once.
+        let arrived = rooms(
+            2,
+            &[
+                (1, scene_flag::EXPLORED),
+                (2, scene_flag::CURRENT | scene_flag::EXPLORED),
+                (3, 0),
+            ],
+            &[],
+        );
+        match s.plan(&world(&[], &arrived, &f, &ids)) {
+            Plan::Control { query, then } => {
+                assert_eq!(
+                    (query.flags, query.request_id),
+                    (vlm_flag::COMMIT, pf.request_id)
+                );
+                assert_eq!((go(&then).ref_id, go(&then).source), (3, Source::Prefetch));
+            }
+            other => panic!("expected a commit, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_prefetch_is_asked_again_when_the_rooms_on_offer_change() {
+        let unknown = |x: f32, y: f32| (4.5..6.0).contains(&x) && (4.5..6.0).contains(&y);
+        let f = field((1.0, 1.0), unknown);
+        let ids = Cell::new(0);
+        let mut s = SysNav::new(params(), 5, 3, 1.0);
+        let two = rooms(1, &[(1, scene_flag::CURRENT), (2, 0)], &[]);
+        let first = match s.plan(&world(&[], &two, &f, &ids)) {
+            Plan::Ask { query, .. } => query,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(first.flags, vlm_flag::PREFETCH);
+        assert!(
+            matches!(s.plan(&world(&[], &two, &f, &ids)), Plan::Go(_)),
+            "the prefetch in hand still fits"
+        );
+        let three = rooms(1, &[(1, scene_flag::CURRENT), (2, 0), (3, 0)], &[]);
+        match s.plan(&world(&[], &three, &f, &ids)) {
+            Plan::Control { query, then } => {
+                assert_eq!(
+                    (query.flags, query.request_id),
+                    (vlm_flag::DISCARD, first.request_id)
+                );
+                match *then {
+                    Plan::Ask {
+                        query,
+                        fallback: Some(c),
+                    } => {
+                        assert_eq!(query.flags, vlm_flag::PREFETCH);
+                        assert_eq!(query.candidates.len(), 2);
+                        assert_eq!((c.ref_id, c.source), (1, Source::Geometric));
+                    }
+                    other => panic!("{other:?}"),
+                }
+            }
+            other => panic!("expected the stale prefetch discarded, got {other:?}"),
         }
     }
 

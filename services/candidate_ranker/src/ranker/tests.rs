@@ -778,6 +778,70 @@ fn the_room_policies_still_drive_when_no_vlm_ever_answers() {
 }
 
 #[test]
+fn sysnav_asks_for_the_next_room_during_the_opening_sweep_and_drives_it_without_waiting() {
+    use crate::config::{Config, PolicyKind};
+    let cfg = Config {
+        policy: PolicyKind::Sysnav,
+        ..Config::default()
+    };
+    let mut r = Ranker::new(RankerParams::default(), cfg.build_policy());
+    r.on_task(&task(), 0);
+    let scene = crate::policy::rooms::tests::rooms(
+        1,
+        &[(1, scene_flag::CURRENT | scene_flag::EXPLORED), (2, 0)],
+        &[],
+    );
+    r.on_scene(scene, 0);
+    r.on_pose(pose(3.0, 3.0), 0);
+    let out = r.take_out();
+    assert_eq!(waypoints(&out).len(), 1, "the first turn");
+    let asked = requests(&out);
+    assert_eq!(asked.len(), 1, "{asked:?}");
+    let pf = asked[0].0;
+    assert_eq!(
+        (pf.kind, pf.flags),
+        (vlm_kind::NEXT_ROOM, vlm_flag::PREFETCH)
+    );
+    assert_eq!(
+        asked[0].1.iter().map(|c| c.ref_id).collect::<Vec<_>>(),
+        vec![2]
+    );
+    let mut t = 0;
+    for k in 1..=4u64 {
+        t = k * SEC;
+        r.on_status(&status(k, planner_state::ARRIVED, 0.0), t);
+        if k < 4 {
+            assert!(
+                requests(&r.take_out()).is_empty(),
+                "turn {k}: asked once while the rooms stay"
+            );
+        }
+    }
+    // The sweep is over and room 1 is explored: the prefetch is committed, and the answer the
+    // prefetcher held arrives a moment later.
+    let out = r.take_out();
+    let commit = requests(&out);
+    assert_eq!(commit.len(), 1, "{commit:?}");
+    assert_eq!(
+        (commit[0].0.request_id, commit[0].0.flags),
+        (pf.request_id, vlm_flag::COMMIT)
+    );
+    assert!(
+        waypoints(&out).is_empty(),
+        "no guess driven for the moment the answer takes"
+    );
+    let mut a = answer(pf.request_id, vlm_kind::NEXT_ROOM, answer_status::OK, 2);
+    a.prefetched = 1;
+    r.on_answer(&a, t + 5 * MS);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.len(), 1);
+    assert_eq!((w[0].ref_id, w[0].source.as_str()), (2, "prefetch"));
+    let s = r.summary();
+    assert_eq!(s["waits_over_100ms"], 0, "{s}");
+    assert_eq!(s["policy_decisions"], 1);
+}
+
+#[test]
 fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_object() {
     // A TV's goal may retreat 2 m; stopping there could never succeed.
     let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), 1.0, None);
