@@ -90,6 +90,8 @@ pub struct Config {
     pub robot: String,
     pub trigger_remaining_m: f32,
     pub requery_period_s: f32,
+    /// The trigger grows with the VLM's latency up to this distance (0 = fixed trigger).
+    pub trigger_lead_max_m: f32,
     pub vlm_timeout_ms: u64,
     pub max_idle_wait_ms: u64,
     pub vlm_absent_after: u32,
@@ -133,6 +135,7 @@ impl Default for Config {
             robot: "wheeled".into(),
             trigger_remaining_m: r.trigger_remaining_m,
             requery_period_s: r.requery_period_s,
+            trigger_lead_max_m: r.trigger_lead_max_m,
             vlm_timeout_ms: r.vlm_timeout_ms,
             max_idle_wait_ms: r.max_idle_wait_ms,
             vlm_absent_after: r.vlm_absent_after,
@@ -187,6 +190,9 @@ impl Config {
         if !(self.hysteresis_m.is_finite() && self.hysteresis_m >= 0.0) {
             return bad("hysteresis_m", "must be zero or positive");
         }
+        if !(self.trigger_lead_max_m.is_finite() && self.trigger_lead_max_m >= 0.0) {
+            return bad("trigger_lead_max_m", "must be zero (off) or positive");
+        }
         if !(self.unknown_cost.is_finite() && self.unknown_cost >= 1.0) {
             return bad(
                 "unknown_cost",
@@ -234,6 +240,7 @@ impl Config {
         RankerParams {
             trigger_remaining_m: self.trigger_remaining_m,
             requery_period_s: self.requery_period_s,
+            trigger_lead_max_m: self.trigger_lead_max_m,
             vlm_timeout_ms: self.vlm_timeout_ms,
             max_idle_wait_ms: self.max_idle_wait_ms,
             vlm_absent_after: self.vlm_absent_after,
@@ -337,6 +344,7 @@ mod tests {
     fn out_of_range_values_are_refused_naming_the_key() {
         for (text, key) in [
             ("trigger_remaining_m = 0.0", "trigger_remaining_m"),
+            ("trigger_lead_max_m = -1.0", "trigger_lead_max_m"),
             ("unknown_cost = 0.5", "unknown_cost"),
             ("detection_required = 4", "detection_required"),
             ("fallback_confidence = 1.5", "fallback_confidence"),

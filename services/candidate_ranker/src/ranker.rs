@@ -20,6 +20,9 @@ use crate::scene::SceneView;
 use crate::stats::Stats;
 use crate::targets::{Stage, TargetParams, TargetTracker, navigable};
 
+/// Answers whose latency sets the trigger's lead.
+const LATENCY_MEMORY: usize = 16;
+
 /// Parameters of the decision cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RankerParams {
@@ -27,6 +30,11 @@ pub struct RankerParams {
     pub trigger_remaining_m: f32,
     /// ... or this long after the last decision (§5.3.4: 5 s).
     pub requery_period_s: f32,
+    /// The trigger distance grows to what the robot covers while an answer takes: the goal
+    /// tolerance plus the approach speed times the upper quartile of the last answers' latency,
+    /// so the answer lands before the robot stands at its goal (Table 5.4's budget assumes the
+    /// robot never waits); at most this far (0 = the fixed trigger only).
+    pub trigger_lead_max_m: f32,
     /// A VLM answer later than this is given up on.
     pub vlm_timeout_ms: u64,
     /// With nothing to drive, wait at most this long for an answer before taking the fallback.
@@ -65,6 +73,7 @@ impl Default for RankerParams {
         Self {
             trigger_remaining_m: 0.5,
             requery_period_s: 5.0,
+            trigger_lead_max_m: 3.0,
             vlm_timeout_ms: 3000,
             max_idle_wait_ms: 1500,
             vlm_absent_after: 2,
@@ -189,6 +198,12 @@ pub struct Ranker {
     vlm_available: bool,
     consecutive_timeouts: u32,
     idle_since: Option<u64>,
+    /// Latencies of the last policy answers that were not prefetched, seconds.
+    answer_latency_s: VecDeque<f64>,
+    /// The last remaining distance of the current decision and when it came, and the speed at
+    /// which it shrinks (smoothed), for the latency lead of the trigger.
+    approach: (u64, f32, u64),
+    approach_mps: f32,
     last_publish_ns: u64,
     arrived_for: u64,
     /// Progress towards the current waypoint: its decision, the least remaining path so far, and
@@ -237,6 +252,9 @@ impl Ranker {
             vlm_available: true,
             consecutive_timeouts: 0,
             idle_since: None,
+            answer_latency_s: VecDeque::new(),
+            approach: (0, 0.0, 0),
+            approach_mps: 0.0,
             last_publish_ns: 0,
             arrived_for: 0,
             progress: (0, f64::INFINITY, 0),
@@ -381,6 +399,9 @@ impl Ranker {
             if s.state == planner_state::DRIVING && cur.kind == waypoint_kind::EXPLORE {
                 self.watch_progress(cur, f64::from(s.remaining_m), now_ns);
             }
+            if s.state == planner_state::DRIVING && s.remaining_m.is_finite() {
+                self.track_approach(cur.decision_id, s.remaining_m, now_ns);
+            }
             if s.state == planner_state::STOPPED_AT_TARGET && !self.stopped {
                 self.stopped = true;
                 self.stats.stopped_at_object = Some(cur.ref_id);
@@ -420,6 +441,13 @@ impl Ranker {
         self.consecutive_timeouts = 0;
         let pend = self.pending.remove(i);
         self.remember_expired(pend.query.request_id);
+        if pend.owner == Owner::Policy && a.prefetched == 0 {
+            self.answer_latency_s
+                .push_back(now_ns.saturating_sub(pend.issued_ns) as f64 / S);
+            while self.answer_latency_s.len() > LATENCY_MEMORY {
+                self.answer_latency_s.pop_front();
+            }
+        }
         let choice = if a.kind != pend.query.kind {
             self.stats.vlm_answers_invalid += 1;
             warn!(
@@ -660,6 +688,41 @@ impl Ranker {
             .is_some_and(|r| r.dist_to(cur.x_m, cur.y_m) <= cur.tolerance_m)
     }
 
+    /// How fast the remaining distance of the current decision shrinks, smoothed over the
+    /// planner's status reports at least 0.2 s apart (a replanned, longer path counts as 0).
+    fn track_approach(&mut self, decision: u64, remaining_m: f32, now_ns: u64) {
+        let (d, r0, t0) = self.approach;
+        if d != decision {
+            self.approach = (decision, remaining_m, now_ns);
+            return;
+        }
+        let dt = now_ns.saturating_sub(t0) as f64 / S;
+        if dt < 0.2 {
+            return;
+        }
+        let v = (((r0 - remaining_m) as f64 / dt) as f32).clamp(0.0, 3.0);
+        self.approach_mps = if self.approach_mps == 0.0 {
+            v
+        } else {
+            0.5 * self.approach_mps + 0.5 * v
+        };
+        self.approach = (decision, remaining_m, now_ns);
+    }
+
+    /// The remaining distance below which a decision is due: the fixed trigger, or the
+    /// tolerance plus what the robot covers during an answer's upper-quartile latency.
+    fn trigger_m(&self) -> f32 {
+        let base = self.p.trigger_remaining_m;
+        if self.p.trigger_lead_max_m <= 0.0 || self.answer_latency_s.is_empty() {
+            return base;
+        }
+        let mut l: Vec<f64> = self.answer_latency_s.iter().copied().collect();
+        l.sort_by(f64::total_cmp);
+        let q75 = l[((l.len() - 1) as f64 * 0.75).round() as usize] as f32;
+        let lead = self.p.explore_tolerance_m + self.approach_mps * q75;
+        base.max(lead.min(self.p.trigger_lead_max_m))
+    }
+
     fn decision_due(&mut self, now_ns: u64, idle: bool, waiting: bool) -> bool {
         if self.stopped || waiting {
             return false;
@@ -670,7 +733,7 @@ impl Ranker {
         if let (Some(cur), Some(s)) = (self.current, self.status)
             && s.decision_id == cur.decision_id
             && s.remaining_m.is_finite()
-            && s.remaining_m < self.p.trigger_remaining_m
+            && s.remaining_m < self.trigger_m()
             && self.triggered_for != cur.decision_id
         {
             self.triggered_for = cur.decision_id;

@@ -435,6 +435,53 @@ fn while_driving_the_trigger_requeries_and_the_robot_keeps_its_goal() {
 }
 
 #[test]
+fn a_slow_vlm_moves_the_trigger_out_so_the_answer_lands_before_the_robot_arrives() {
+    // Answers take 1.5 s and the robot approaches at 0.5 m/s: the trigger moves out to
+    // 0.25 m (tolerance) + 0.75 m; with the lead switched off it stays at 0.5 m.
+    for (lead_max, fires_at_0_95) in [(3.0, true), (0.0, false)] {
+        let mut r = Ranker::new(
+            RankerParams {
+                trigger_lead_max_m: lead_max,
+                ..no_sweep()
+            },
+            Box::new(IntentNav::new(1.0)),
+        );
+        r.on_task(&task(), 0);
+        r.on_pose(pose(0.0, 0.0), 0);
+        r.on_frontiers(&[frontier(1, 4.0, 0.0), frontier(2, 0.0, 6.0)], 0);
+        let (req, _) = requests(&r.take_out())[0].clone();
+        let t0 = 3 * SEC / 2;
+        r.on_answer(
+            &answer(
+                req.request_id,
+                vlm_kind::SELECT_CANDIDATE,
+                answer_status::OK,
+                0,
+            ),
+            t0,
+        );
+        let id = waypoints(&r.take_out())[0].decision_id;
+        // (All before the 5 s timer.)
+        for (k, remaining) in [1.75f32, 1.5, 1.25].into_iter().enumerate() {
+            r.on_status(
+                &status(id, planner_state::DRIVING, remaining),
+                t0 + k as u64 * SEC / 2,
+            );
+            assert!(
+                requests(&r.take_out()).is_empty(),
+                "lead {lead_max}: not yet at {remaining} m"
+            );
+        }
+        r.on_status(&status(id, planner_state::DRIVING, 0.95), t0 + 8 * SEC / 5);
+        assert_eq!(
+            requests(&r.take_out()).len(),
+            usize::from(fires_at_0_95),
+            "lead {lead_max} at 0.95 m"
+        );
+    }
+}
+
+#[test]
 fn the_five_second_timer_requeries_while_driving() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     r.on_frontiers(&[frontier(1, 8.0, 0.0), frontier(2, 0.0, 9.0)], 0);
