@@ -408,6 +408,16 @@ impl Ranker {
                 info!(object = cur.ref_id, "stopped at the target");
             }
         }
+        if self.sweep.is_some_and(|sw| sw.turns_done == 0) && s.decision_id > self.next_decision {
+            // The planner drives a decision this process never made: a ranker restarted into an
+            // episode underway, whose robot has looked around long ago.
+            info!(
+                decision = s.decision_id,
+                "the planner drives an earlier ranker's decision; no opening sweep"
+            );
+            self.sweep = None;
+            self.force_decision = true;
+        }
         self.status = Some(*s);
         self.step(now_ns);
     }

@@ -145,6 +145,31 @@ fn a_sweep_turn_the_planner_does_not_finish_ends_the_sweep() {
 }
 
 #[test]
+fn a_ranker_restarted_into_an_episode_underway_skips_the_sweep() {
+    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    assert_eq!(waypoints(&r.take_out())[0].ref_id, 0, "the first turn");
+    // The planner still reports decision 25 of the ranker that ran before.
+    r.on_status(&status(25, planner_state::DRIVING, 3.0), SEC / 10);
+    let w = waypoints(&r.take_out());
+    assert_eq!(
+        w.last().map(|w| w.ref_id),
+        Some(1),
+        "the policy at once: {w:?}"
+    );
+    assert_eq!(r.summary()["sweep_turns"], 1);
+    // A fresh episode's planner reports no decision (0) or this ranker's own: the sweep stays.
+    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    r.on_status(&status(0, planner_state::IDLE, f32::NAN), SEC / 10);
+    r.on_status(&status(1, planner_state::DRIVING, 0.0), SEC / 5);
+    assert!(waypoints(&r.take_out()).iter().all(|w| w.ref_id == 0));
+}
+
+#[test]
 fn nothing_is_decided_before_a_task_and_a_pose() {
     let mut r = Ranker::new(no_sweep(), Box::new(NearestFrontier::new(1.0)));
     r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
