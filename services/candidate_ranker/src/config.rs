@@ -42,8 +42,7 @@ pub struct SysNavConfig {
     /// Stochastic sampling + TSP restarts, the shortest tour kept (§4.2.2: K = 5).
     pub restarts: usize,
     /// Keep a NEXT_ROOM prefetch in hand (asked again when the rooms on offer change) once at
-    /// most this many viewpoints remain in the room (§B.4); it is also asked on the way to a
-    /// chosen room.
+    /// most this many viewpoints remain in the room (§B.4).
     pub prefetch_below_viewpoints: usize,
 }
 
@@ -55,7 +54,7 @@ impl Default for SysNavConfig {
             view_range_m: 3.0,
             hfov_deg: 79.0,
             restarts: 5,
-            prefetch_below_viewpoints: 3,
+            prefetch_below_viewpoints: 1,
         }
     }
 }

@@ -574,8 +574,11 @@ impl Ranker {
         let tolerance = self.p.explore_tolerance_m.max(0.5);
         self.publish_waypoint(c, tolerance, yaw, now_ns);
         self.stats.sweep_turns += 1;
-        // What the policy would ask first is asked while the robot turns.
-        if let Some(plan) = self.with_world(now_ns, |p, w| p.ahead(w)) {
+        // What the policy would ask first is asked during the last turn: late enough to
+        // see what the sweep saw, early enough to be answered when it ends.
+        if sw.turns_done + 1 == self.p.opening_sweep_turns
+            && let Some(plan) = self.with_world(now_ns, |p, w| p.ahead(w))
+        {
             self.apply(plan, now_ns);
         }
         sw.turn = self.current.map(|cur| (cur.decision_id, now_ns));

@@ -53,7 +53,11 @@ pub struct SchedulerConfig {
     pub default_deadline_ms: u32,
     /// Deadline of a prefetch that gives none; a prefetch past it holds a `TIMEOUT` answer.
     pub prefetch_deadline_ms: u32,
-    /// An answer computed on a graph more than this many revisions old is `STALE`.
+    /// An answer computed on a graph more than this many revisions old is `STALE`. The graph
+    /// counts every change (each integrated detection frame: ≈ 8.4 revisions per second of
+    /// episode time in the simulated homes), so this is a horizon of about 18 s; at 50 (6 s) a
+    /// NEXT_ROOM prefetch asked before the room's last viewpoint was often refused at its commit. What the answer
+    /// depends on is the requester's to check (SysNav asks again when the rooms on offer change).
     pub max_revision_lag: u64,
     /// A held prefetch answer nobody commits is dropped after this long.
     pub hold_ttl_ms: u64,
@@ -64,7 +68,7 @@ impl Default for SchedulerConfig {
         Self {
             default_deadline_ms: 5_000,
             prefetch_deadline_ms: 15_000,
-            max_revision_lag: 50,
+            max_revision_lag: 150,
             hold_ttl_ms: 60_000,
         }
     }

@@ -167,8 +167,8 @@ pub trait Policy {
     fn on_scene(&mut self, _w: &World) -> Option<Plan> {
         None
     }
-    /// The robot is busy with something the policy does not drive (the opening sweep): a query
-    /// worth asking ahead of the first decision, as a prefetch `Ask` with no fallback (or a
+    /// The robot is busy with something the policy does not drive (the opening sweep's last
+    /// turn): a query worth asking ahead of the first decision, as a prefetch `Ask` with no fallback (or a
     /// `Control` discarding a stale one first).
     fn ahead(&mut self, _w: &World) -> Option<Plan> {
         None

@@ -241,14 +241,11 @@ impl Policy for SysNav {
         let here = Self::current_room(w);
         if let Some(h) = self.heading {
             if here != h {
-                let plan = if w.arrived {
+                return if w.arrived {
                     self.go_room(w, h, Source::Geometric)
                 } else {
                     Plan::Keep
                 };
-                // On the way, the room after this one is asked for already: a room found
-                // explored on arrival is finished at once.
-                return self.with_prefetch(w, h, plan);
             }
             self.heading = None;
         }
@@ -390,8 +387,8 @@ impl Policy for SysNav {
     }
 
     fn ahead(&mut self, w: &World) -> Option<Plan> {
-        // During the opening sweep: the room after the one the robot stands in, so the sweep's
-        // end (which often finds that room explored) needs no fresh query.
+        // At the opening sweep's last turn: the room after the one the robot stands in, so the
+        // sweep's end (which often finds that room explored) needs no fresh query.
         let here = Self::current_room(w);
         if w.scene.rooms.is_empty() || here == 0 || self.heading.is_some() {
             return None;
@@ -565,69 +562,6 @@ mod tests {
                 }
             }
             other => panic!("expected a discard, got {other:?}"),
-        }
-    }
-
-    #[test]
-    fn the_room_after_the_chosen_one_is_prefetched_on_the_way_and_committed_on_arrival() {
-        let f = field((1.0, 1.0), |_, _| false);
-        let ids = Cell::new(0);
-        let mut s = SysNav::new(params(), 1, 3, 1.0);
-        let start = rooms(
-            1,
-            &[
-                (1, scene_flag::CURRENT | scene_flag::EXPLORED),
-                (2, 0),
-                (3, 0),
-            ],
-            &[],
-        );
-        let w = world(&[], &start, &f, &ids);
-        let q = match s.plan(&w) {
-            Plan::Ask { query, .. } => query,
-            other => panic!("{other:?}"),
-        };
-        assert_eq!(
-            (q.kind, q.flags, q.candidates.len()),
-            (vlm_kind::NEXT_ROOM, 0, 2)
-        );
-        assert_eq!(go(&s.on_answer(&w, &q, Some(2))).ref_id, 2);
-        // Driving to room 2: the room after it is asked for, the robot keeps its goal.
-        let mut w = world(&[], &start, &f, &ids);
-        w.arrived = false;
-        let pf = match s.plan(&w) {
-            Plan::Ask {
-                query,
-                fallback: None,
-            } => query,
-            other => panic!("expected a prefetch while driving, got {other:?}"),
-        };
-        assert_eq!(pf.flags, vlm_flag::PREFETCH);
-        assert_eq!(
-            pf.candidates.iter().map(|c| c.ref_id).collect::<Vec<_>>(),
-            vec![3]
-        );
-        assert_eq!(s.plan(&w), Plan::Keep, "asked once while the rooms stay");
-        assert_eq!(s.on_answer(&w, &pf, Some(3)), Plan::Keep);
-        // Room 2 turns out explored on arrival: the prefetched answer is committed at once.
-        let arrived = rooms(
-            2,
-            &[
-                (1, scene_flag::EXPLORED),
-                (2, scene_flag::CURRENT | scene_flag::EXPLORED),
-                (3, 0),
-            ],
-            &[],
-        );
-        match s.plan(&world(&[], &arrived, &f, &ids)) {
-            Plan::Control { query, then } => {
-                assert_eq!(
-                    (query.flags, query.request_id),
-                    (vlm_flag::COMMIT, pf.request_id)
-                );
-                assert_eq!((go(&then).ref_id, go(&then).source), (3, Source::Prefetch));
-            }
-            other => panic!("expected a commit, got {other:?}"),
         }
     }
 

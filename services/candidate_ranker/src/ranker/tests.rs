@@ -850,7 +850,7 @@ fn the_room_policies_still_drive_when_no_vlm_ever_answers() {
 }
 
 #[test]
-fn sysnav_asks_for_the_next_room_during_the_opening_sweep_and_drives_it_without_waiting() {
+fn sysnav_asks_for_the_next_room_during_the_sweeps_last_turn_and_drives_it_without_waiting() {
     use crate::config::{Config, PolicyKind};
     let cfg = Config {
         policy: PolicyKind::Sysnav,
@@ -867,7 +867,14 @@ fn sysnav_asks_for_the_next_room_during_the_opening_sweep_and_drives_it_without_
     r.on_pose(pose(3.0, 3.0), 0);
     let out = r.take_out();
     assert_eq!(waypoints(&out).len(), 1, "the first turn");
-    let asked = requests(&out);
+    assert!(requests(&out).is_empty(), "nothing asked at the first turn");
+    for k in 1..=2u64 {
+        r.on_status(&status(k, planner_state::ARRIVED, 0.0), k * SEC);
+        assert!(requests(&r.take_out()).is_empty(), "turn {}", k + 1);
+    }
+    // The last turn starts: the next room is asked ahead.
+    r.on_status(&status(3, planner_state::ARRIVED, 0.0), 3 * SEC);
+    let asked = requests(&r.take_out());
     assert_eq!(asked.len(), 1, "{asked:?}");
     let pf = asked[0].0;
     assert_eq!(
@@ -878,17 +885,8 @@ fn sysnav_asks_for_the_next_room_during_the_opening_sweep_and_drives_it_without_
         asked[0].1.iter().map(|c| c.ref_id).collect::<Vec<_>>(),
         vec![2]
     );
-    let mut t = 0;
-    for k in 1..=4u64 {
-        t = k * SEC;
-        r.on_status(&status(k, planner_state::ARRIVED, 0.0), t);
-        if k < 4 {
-            assert!(
-                requests(&r.take_out()).is_empty(),
-                "turn {k}: asked once while the rooms stay"
-            );
-        }
-    }
+    let t = 4 * SEC;
+    r.on_status(&status(4, planner_state::ARRIVED, 0.0), t);
     // The sweep is over and room 1 is explored: the prefetch is committed, and the answer the
     // prefetcher held arrives a moment later.
     let out = r.take_out();
