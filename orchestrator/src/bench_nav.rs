@@ -20,8 +20,10 @@ pub struct Options {
     pub config: Option<PathBuf>,
     /// Extra `--set` overrides for every run.
     pub overrides: Vec<String>,
-    /// Episodes (seeds 1..=N) per world, policy and robot.
+    /// Episodes (seeds first_seed..first_seed + N) per world, policy and robot.
     pub episodes: u64,
+    /// The first episode seed (a sample can go on where another stopped).
+    pub first_seed: u64,
     pub worlds: Vec<String>,
     /// Policies; `none` runs without `--policy` (pipelines without a ranker).
     pub policies: Vec<String>,
@@ -47,7 +49,7 @@ pub fn plan(o: &Options) -> Vec<Planned> {
     for policy in &o.policies {
         for robot in &o.robots {
             for (wi, world) in o.worlds.iter().enumerate() {
-                for seed in 1..=o.episodes {
+                for seed in o.first_seed..o.first_seed.saturating_add(o.episodes) {
                     let k = out.len();
                     out.push(Planned {
                         name: format!("{policy}-{robot}-w{wi}-s{seed}"),
@@ -276,6 +278,7 @@ mod tests {
             config: None,
             overrides: Vec::new(),
             episodes: 2,
+            first_seed: 1,
             worlds: vec!["generated:1".into(), "generated:2".into()],
             policies: vec!["nearest_frontier".into(), "intentnav".into()],
             robots: vec!["wheeled".into()],
@@ -314,6 +317,15 @@ mod tests {
                 .all(|x| x.prefix.len() <= 24 && x.prefix.ends_with('_'))
         );
         assert_eq!(p[0].name, "nearest_frontier-wheeled-w0-s1");
+        let later = plan(&Options {
+            first_seed: 4,
+            ..opts()
+        });
+        assert_eq!(
+            later.iter().map(|x| x.seed).take(2).collect::<Vec<_>>(),
+            vec![4, 5]
+        );
+        assert_eq!(later[1].name, "nearest_frontier-wheeled-w0-s5");
         assert!(
             plan(&Options {
                 episodes: 0,

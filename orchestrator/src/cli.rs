@@ -303,9 +303,12 @@ pub enum BenchCmd {
     },
     /// Navigation episodes: every policy × robot × world × seed as a full `seeker run`, summarised.
     Nav {
-        /// Episodes (seeds 1..=N) per world, policy and robot.
+        /// Episodes (seeds first-seed..first-seed + N) per world, policy and robot.
         #[arg(long, default_value_t = 1)]
         episodes: u64,
+        /// The first episode seed.
+        #[arg(long, default_value_t = 1)]
+        first_seed: u64,
         /// World specs.
         #[arg(long, num_args = 1.., default_values_t = ["generated:1".to_string()])]
         worlds: Vec<String>,
@@ -1159,6 +1162,7 @@ fn bench(what: BenchCmd) -> i32 {
         }
         BenchCmd::Nav {
             episodes,
+            first_seed,
             worlds,
             policies,
             robots,
@@ -1182,6 +1186,7 @@ fn bench(what: BenchCmd) -> i32 {
                 config,
                 overrides,
                 episodes,
+                first_seed,
                 worlds,
                 policies,
                 robots,
