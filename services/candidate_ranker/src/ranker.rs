@@ -198,8 +198,10 @@ pub struct Ranker {
     vlm_available: bool,
     consecutive_timeouts: u32,
     idle_since: Option<u64>,
-    /// Latencies of the last policy answers that were not prefetched, seconds.
+    /// Latencies of the last policy answers that were not prefetched, seconds, and their upper
+    /// quartile (kept with them: the trigger reads it at every status report).
     answer_latency_s: VecDeque<f64>,
+    latency_q75_s: f32,
     /// The last remaining distance of the current decision and when it came, and the speed at
     /// which it shrinks (smoothed), for the latency lead of the trigger.
     approach: (u64, f32, u64),
@@ -253,6 +255,7 @@ impl Ranker {
             consecutive_timeouts: 0,
             idle_since: None,
             answer_latency_s: VecDeque::new(),
+            latency_q75_s: 0.0,
             approach: (0, 0.0, 0),
             approach_mps: 0.0,
             last_publish_ns: 0,
@@ -457,6 +460,9 @@ impl Ranker {
             while self.answer_latency_s.len() > LATENCY_MEMORY {
                 self.answer_latency_s.pop_front();
             }
+            let mut l: Vec<f64> = self.answer_latency_s.iter().copied().collect();
+            l.sort_by(f64::total_cmp);
+            self.latency_q75_s = l[((l.len() - 1) as f64 * 0.75).round() as usize] as f32;
         }
         let choice = if a.kind != pend.query.kind {
             self.stats.vlm_answers_invalid += 1;
@@ -729,10 +735,7 @@ impl Ranker {
         if self.p.trigger_lead_max_m <= 0.0 || self.answer_latency_s.is_empty() {
             return base;
         }
-        let mut l: Vec<f64> = self.answer_latency_s.iter().copied().collect();
-        l.sort_by(f64::total_cmp);
-        let q75 = l[((l.len() - 1) as f64 * 0.75).round() as usize] as f32;
-        let lead = self.p.explore_tolerance_m + self.approach_mps * q75;
+        let lead = self.p.explore_tolerance_m + self.approach_mps * self.latency_q75_s;
         base.max(lead.min(self.p.trigger_lead_max_m))
     }
 

@@ -26,6 +26,17 @@ struct Prefetch {
     query: Query,
 }
 
+impl Prefetch {
+    /// The COMMIT or DISCARD of this prefetch: its query, flagged, without the options.
+    fn control(&self, flags: u32) -> Query {
+        Query {
+            flags,
+            candidates: Vec::new(),
+            ..self.query.clone()
+        }
+    }
+}
+
 /// SysNav.
 #[derive(Debug, Clone)]
 pub struct SysNav {
@@ -93,11 +104,7 @@ impl SysNav {
         self.fallback.choose(w, source).map_or(Plan::Hold, Plan::Go)
     }
 
-    fn next_room_query(&self, w: &World, flags: u32) -> Option<(Query, Option<Choice>)> {
-        self.next_room_query_from(w, room_options(w, &self.done, |_, _, d| d), flags)
-    }
-
-    fn next_room_query_from(
+    fn next_room_query(
         &self,
         w: &World,
         options: Vec<crate::candidates::Candidate>,
@@ -143,7 +150,7 @@ impl SysNav {
         if rooms.is_empty() || self.prefetch.as_ref().is_some_and(|p| p.rooms == rooms) {
             return plan;
         }
-        let Some((query, _)) = self.next_room_query_from(w, options, vlm_flag::PREFETCH) else {
+        let Some((query, _)) = self.next_room_query(w, options, vlm_flag::PREFETCH) else {
             return plan;
         };
         let stale = self.prefetch.replace(Prefetch {
@@ -158,15 +165,10 @@ impl SysNav {
             fallback: meanwhile,
         };
         match stale {
-            Some(old) => {
-                let mut discard = old.query;
-                discard.candidates.clear();
-                discard.flags = vlm_flag::DISCARD;
-                Plan::Control {
-                    query: discard,
-                    then: Box::new(ask),
-                }
-            }
+            Some(old) => Plan::Control {
+                query: old.control(vlm_flag::DISCARD),
+                then: Box::new(ask),
+            },
             None => ask,
         }
     }
@@ -182,10 +184,8 @@ impl SysNav {
             .map(|c| c.ref_id)
             .collect();
         if let Some(mut pf) = self.prefetch.take() {
-            let mut ctrl = pf.query.clone();
-            ctrl.candidates.clear();
             if pf.rooms == rooms_now && !rooms_now.is_empty() {
-                ctrl.flags = vlm_flag::COMMIT;
+                let ctrl = pf.control(vlm_flag::COMMIT);
                 pf.committed = true;
                 let then = match pf.answer {
                     Some(Some(room)) if rooms_now.contains(&(room as u32)) => {
@@ -206,9 +206,11 @@ impl SysNav {
                 };
                 return Plan::Control { query: ctrl, then };
             }
-            ctrl.flags = vlm_flag::DISCARD;
             let then = Box::new(self.ask_next_room(w));
-            return Plan::Control { query: ctrl, then };
+            return Plan::Control {
+                query: pf.control(vlm_flag::DISCARD),
+                then,
+            };
         }
         self.ask_next_room(w)
     }
@@ -222,7 +224,7 @@ impl SysNav {
     }
 
     fn ask_next_room(&self, w: &World) -> Plan {
-        match self.next_room_query(w, 0) {
+        match self.next_room_query(w, room_options(w, &self.done, |_, _, d| d), 0) {
             Some((query, fallback)) => Plan::Ask { query, fallback },
             None => self.geometric(w, Source::Geometric),
         }
