@@ -32,7 +32,7 @@ use super::{Backend, BackendError, RawAnswer};
 use crate::latency::{LatencyModel, LatencySampler, RunClock};
 use crate::prompt::room_distance;
 use crate::query::{Kind, Query};
-use crate::scene::{Room, Scene};
+use crate::scene::{Object, Room, Scene};
 use crate::text_match::{Match, Matcher, normalise};
 
 const N_TYPES: usize = ROOM_TYPES.len();
@@ -249,7 +249,8 @@ impl Reasoner {
         )
     }
 
-    /// A room's semantic score for the target and a phrase saying why.
+    /// A room's semantic score for the target and a phrase saying why: 0.95 where the target
+    /// was credibly seen, else how well the room's likely type suits it.
     pub fn room_score(
         &self,
         scene: &Scene,
@@ -259,13 +260,24 @@ impl Reasoner {
     ) -> (f64, String) {
         if let Some(o) = scene
             .objects_in(room.id)
-            .find(|o| !o.rejected && self.matcher.same(&o.label, target))
+            .find(|o| credible_sighting(o) && self.matcher.same(&o.label, target))
         {
             return (
                 0.95,
                 format!("a {} (object {}) was already seen there", o.label, o.id),
             );
         }
+        self.room_type_score(scene, room, affinity)
+    }
+
+    /// How well the room's likely type suits the target, from the labels seen there (a
+    /// sighting of the target counts as one more label) and the graph's category.
+    pub fn room_type_score(
+        &self,
+        scene: &Scene,
+        room: &Room,
+        affinity: &TypeDist,
+    ) -> (f64, String) {
         let p = self.room_dist(scene, room, None);
         let score: f64 = p.iter().zip(affinity).map(|(a, b)| a * b).sum();
         let (ty, tp) = Self::best_type(&p);
@@ -277,6 +289,15 @@ impl Reasoner {
         };
         (score, why)
     }
+}
+
+/// Sightings the §C.4 detection buffer would pass (two positives): a single frame's label, a
+/// confusion or a false positive, does not make a room "where the target was seen".
+const CREDIBLE_OBSERVATIONS: u32 = 2;
+
+/// Whether a scene object is evidence enough that its label is really there.
+fn credible_sighting(o: &Object) -> bool {
+    !o.rejected && !o.contested && (o.verified || o.observations >= CREDIBLE_OBSERVATIONS)
 }
 
 /// The embedded backend of one query kind.
@@ -449,9 +470,12 @@ pub fn answer_text(
                         Some(room) => reasoner.room_score(scene, room, &r.target, &affinity),
                         None => (0.1, "an unknown room".to_owned()),
                     },
+                    // A frontier leads to space not seen yet: a target already seen in its room
+                    // is offered as its own candidate when the ranker holds it, so here the
+                    // sighting tells only what kind of room the frontier opens.
                     _ => match scene.room_at(c.x_m, c.y_m) {
                         Some(room) => {
-                            let (s, why) = reasoner.room_score(scene, room, &r.target, &affinity);
+                            let (s, why) = reasoner.room_type_score(scene, room, &affinity);
                             let f = if room.explored { 0.3 } else { 1.0 };
                             (s * f, format!("borders room {} ({why})", room.id))
                         }
@@ -892,6 +916,64 @@ mod tests {
             ..VlmCandidate::default()
         });
         assert_eq!(ask(&query(Kind::SelectCandidate, scene, r)).choice, 2);
+    }
+
+    /// Room 3 (kitchen-like) with a toilet seen `count` times.
+    fn toilet_in_the_kitchen(count: u32) -> Scene {
+        let mut toilet = object(20, 3, "toilet", [3.0, 7.0], 0.5);
+        toilet.count = count;
+        Scene::decode(1, 1, &[two_rooms(), vec![toilet]].concat())
+    }
+
+    #[test]
+    fn a_target_label_seen_once_does_not_make_its_room_the_next_one() {
+        let d = ask(&query(
+            Kind::NextRoom,
+            toilet_in_the_kitchen(1),
+            req(Kind::NextRoom, "toilet"),
+        ));
+        assert_eq!(d.choice, 2, "one frame's label is not a sighting: {d:?}");
+        let d = ask(&query(
+            Kind::NextRoom,
+            toilet_in_the_kitchen(3),
+            req(Kind::NextRoom, "toilet"),
+        ));
+        assert_eq!(d.choice, 3, "a buffered sighting is: {d:?}");
+        assert!(d.reason.contains("already seen there"), "{}", d.reason);
+        let mut contested = toilet_in_the_kitchen(3);
+        contested.objects.last_mut().unwrap().contested = true;
+        let d = ask(&query(
+            Kind::NextRoom,
+            contested,
+            req(Kind::NextRoom, "toilet"),
+        ));
+        assert_eq!(d.choice, 2, "a contested label is not a sighting: {d:?}");
+    }
+
+    #[test]
+    fn a_frontier_is_scored_by_its_room_type_not_by_a_target_seen_in_that_room() {
+        // Both frontiers 2.5 m from the robot at (2, 2): one at the kitchen's edge, where a
+        // toilet was seen (the ranker does not hold it as a hypothesis), one into the
+        // bathroom-like room.
+        let f = |id, x, y| VlmCandidate {
+            id,
+            kind: candidate_kind::FRONTIER,
+            x_m: x,
+            y_m: y,
+            distance_m: 2.5,
+            ..VlmCandidate::default()
+        };
+        let mut r = req(Kind::SelectCandidate, "toilet");
+        r.candidates = vec![f(0, 2.0, 4.5), f(1, 4.5, 2.0)];
+        let text = answer_text(
+            reasoner(),
+            &PriorConfig::default(),
+            &query(Kind::SelectCandidate, toilet_in_the_kitchen(3), r.clone()),
+        )
+        .unwrap();
+        assert!(!text.contains("already seen there"), "{text}");
+        let d = ask(&query(Kind::SelectCandidate, toilet_in_the_kitchen(3), r));
+        assert_eq!(d.choice, 1, "the frontier into the bathroom-like room");
     }
 
     #[test]
