@@ -134,6 +134,10 @@ struct Current {
     tolerance_m: f32,
 }
 
+/// How long the opening sweep's first turn waits for the planner's first status report (it
+/// reports at its control rate, 20 Hz); a ranker without a planner sweeps after it.
+const FIRST_STATUS_GRACE_S: f64 = 0.5;
+
 /// The opening sweep in progress: where it turns, the heading it started from, the turns done
 /// and the turn in flight (decision id, when it was published).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -537,6 +541,16 @@ impl Ranker {
         if self.pursuing.is_some() || self.stopped {
             self.sweep = None;
             return false;
+        }
+        if sw.turn.is_none()
+            && sw.turns_done == 0
+            && self.status.is_none()
+            && (now_ns.saturating_sub(self.episode_start_ns) as f64) < FIRST_STATUS_GRACE_S * S
+        {
+            // The first turn waits for the planner's first report: a ranker restarted into an
+            // episode underway learns from it that the robot has looked around already (see
+            // `on_status`), and a turn published before it would take that report's place.
+            return true;
         }
         if let Some((id, since)) = sw.turn {
             // A turn is done when the planner faces its heading (ARRIVED) or cannot (NO_PATH).

@@ -93,6 +93,7 @@ fn an_episode_opens_with_a_sweep_in_place_then_the_policy_decides() {
     let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
     r.on_task(&task(), 0);
     r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_status(&status(0, planner_state::IDLE, f32::NAN), 0);
     r.on_pose(
         Some(Pose2 {
             x_m: 1.0,
@@ -136,7 +137,10 @@ fn a_sweep_turn_the_planner_does_not_finish_ends_the_sweep() {
     r.on_task(&task(), 0);
     r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
     r.on_pose(pose(0.0, 0.0), 0);
-    assert_eq!(waypoints(&r.take_out())[0].ref_id, 0);
+    // No planner reports: the first turn waits out the grace, then the turn never finishes.
+    assert!(waypoints(&r.take_out()).is_empty(), "waits for the planner");
+    r.tick(SEC / 2);
+    assert_eq!(waypoints(&r.take_out())[0].ref_id, 0, "the first turn");
     r.tick(5 * SEC);
     assert!(waypoints(&r.take_out()).is_empty());
     r.tick(7 * SEC);
@@ -146,19 +150,35 @@ fn a_sweep_turn_the_planner_does_not_finish_ends_the_sweep() {
 
 #[test]
 fn a_ranker_restarted_into_an_episode_underway_skips_the_sweep() {
-    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
-    r.on_task(&task(), 0);
-    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
-    r.on_pose(pose(0.0, 0.0), 0);
-    assert_eq!(waypoints(&r.take_out())[0].ref_id, 0, "the first turn");
-    // The planner still reports decision 25 of the ranker that ran before.
-    r.on_status(&status(25, planner_state::DRIVING, 3.0), SEC / 10);
+    let restarted = || {
+        let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+        r.on_task(&task(), 0);
+        r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+        r.on_pose(pose(0.0, 0.0), 0);
+        r
+    };
+    // Task, map and pose are there before the planner's first report: the first turn waits
+    // for it, and it says the planner drives decision 25 of the ranker that ran before.
+    let mut r = restarted();
+    assert!(
+        waypoints(&r.take_out()).is_empty(),
+        "no turn before a report"
+    );
+    r.on_status(&status(25, planner_state::DRIVING, 3.0), SEC / 20);
     let w = waypoints(&r.take_out());
     assert_eq!(
-        w.last().map(|w| w.ref_id),
-        Some(1),
-        "the policy at once: {w:?}"
+        w.iter().map(|w| w.ref_id).collect::<Vec<_>>(),
+        vec![1],
+        "the policy at once, no turn: {w:?}"
     );
+    assert_eq!(r.summary()["sweep_turns"], 0);
+    // A report that comes only after the grace still ends the sweep at its first turn.
+    let mut r = restarted();
+    r.tick(SEC / 2);
+    assert_eq!(waypoints(&r.take_out())[0].ref_id, 0, "the first turn");
+    r.on_status(&status(25, planner_state::DRIVING, 3.0), SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.last().map(|w| w.ref_id), Some(1), "{w:?}");
     assert_eq!(r.summary()["sweep_turns"], 1);
     // A fresh episode's planner reports no decision (0) or this ranker's own: the sweep stays.
     let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
@@ -166,7 +186,12 @@ fn a_ranker_restarted_into_an_episode_underway_skips_the_sweep() {
     r.on_pose(pose(0.0, 0.0), 0);
     r.on_status(&status(0, planner_state::IDLE, f32::NAN), SEC / 10);
     r.on_status(&status(1, planner_state::DRIVING, 0.0), SEC / 5);
-    assert!(waypoints(&r.take_out()).iter().all(|w| w.ref_id == 0));
+    let w = waypoints(&r.take_out());
+    assert!(
+        !w.is_empty() && w.iter().all(|w| w.ref_id == 0),
+        "sweep turns only: {w:?}"
+    );
+    assert_eq!(r.summary()["sweep_turns"], 1);
 }
 
 #[test]
@@ -864,6 +889,7 @@ fn sysnav_asks_for_the_next_room_during_the_sweeps_last_turn_and_drives_it_witho
         &[],
     );
     r.on_scene(scene, 0);
+    r.on_status(&status(0, planner_state::IDLE, f32::NAN), 0);
     r.on_pose(pose(3.0, 3.0), 0);
     let out = r.take_out();
     assert_eq!(waypoints(&out).len(), 1, "the first turn");
