@@ -599,7 +599,7 @@ impl Ranker {
         if sw.turns_done + 1 == self.p.opening_sweep_turns
             && let Some(plan) = self.with_world(now_ns, |p, w| p.ahead(w))
         {
-            self.apply(plan, now_ns);
+            self.apply_ahead(plan, now_ns);
         }
         sw.turn = self.current.map(|cur| (cur.decision_id, now_ns));
         self.sweep = Some(sw);
@@ -817,6 +817,26 @@ impl Ranker {
             ids: &self.ids,
         };
         f(self.policy.as_mut(), &w)
+    }
+
+    /// A plan from [`Policy::ahead`]: its questions are sent and nothing is driven (the sweep
+    /// holds the robot); an `Ask`'s fallback stays with its question, for an answer still
+    /// missing `max_idle_wait_ms` after its commit.
+    fn apply_ahead(&mut self, plan: Plan, now_ns: u64) {
+        match plan {
+            Plan::Ask { query, fallback } => self.send(query, Owner::Policy, fallback, now_ns),
+            Plan::Control { query, then } => {
+                self.apply(
+                    Plan::Control {
+                        query,
+                        then: Box::new(Plan::Keep),
+                    },
+                    now_ns,
+                );
+                self.apply_ahead(*then, now_ns);
+            }
+            Plan::Go(_) | Plan::Keep | Plan::Hold => {}
+        }
     }
 
     fn apply(&mut self, plan: Plan, now_ns: u64) {

@@ -168,8 +168,9 @@ pub trait Policy {
         None
     }
     /// The robot is busy with something the policy does not drive (the opening sweep's last
-    /// turn): a query worth asking ahead of the first decision, as a prefetch `Ask` with no fallback (or a
-    /// `Control` discarding a stale one first).
+    /// turn): a query worth asking ahead of the first decision, as a prefetch `Ask` (or a
+    /// `Control` discarding a stale one first). Nothing is driven meanwhile; the `Ask`'s
+    /// fallback only lets the ranker stop waiting for an answer late after its commit.
     fn ahead(&mut self, _w: &World) -> Option<Plan> {
         None
     }

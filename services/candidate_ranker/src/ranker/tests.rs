@@ -938,6 +938,88 @@ fn sysnav_asks_for_the_next_room_during_the_sweeps_last_turn_and_drives_it_witho
 }
 
 #[test]
+fn intentnav_asks_its_first_choice_during_the_sweeps_last_turn_without_cutting_the_turn_short() {
+    let mut r = Ranker::new(RankerParams::default(), Box::new(IntentNav::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, 0.0, 4.0)], 0);
+    r.on_status(&status(0, planner_state::IDLE, f32::NAN), 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    assert_eq!(waypoints(&r.take_out()).len(), 1, "the first turn");
+    for k in 1..=2u64 {
+        r.on_status(&status(k, planner_state::ARRIVED, 0.0), k * SEC);
+        assert!(requests(&r.take_out()).is_empty(), "turn {}", k + 1);
+    }
+    r.on_status(&status(3, planner_state::ARRIVED, 0.0), 3 * SEC);
+    let out = r.take_out();
+    let asked = requests(&out);
+    assert_eq!(asked.len(), 1, "{asked:?}");
+    let pf = asked[0].0;
+    assert_eq!(
+        (pf.kind, pf.flags),
+        (vlm_kind::SELECT_CANDIDATE, vlm_flag::PREFETCH)
+    );
+    let w = waypoints(&out);
+    assert_eq!(
+        w.iter().map(|w| w.ref_id).collect::<Vec<_>>(),
+        vec![0],
+        "only the last turn is driven: {w:?}"
+    );
+    // The last turn ends: the prefetch is committed, nothing is guessed meanwhile.
+    let t = 4 * SEC;
+    r.on_status(&status(4, planner_state::ARRIVED, 0.0), t);
+    let out = r.take_out();
+    let commit = requests(&out);
+    assert_eq!(
+        commit
+            .iter()
+            .map(|c| (c.0.request_id, c.0.flags))
+            .collect::<Vec<_>>(),
+        vec![(pf.request_id, vlm_flag::COMMIT)]
+    );
+    assert!(waypoints(&out).is_empty(), "{out:?}");
+    // The VLM chose the second offered candidate (frontier 2).
+    let offered = &asked[0].1;
+    let k = offered.iter().find(|c| c.ref_id == 2).expect("offered").id;
+    let mut a = answer(
+        pf.request_id,
+        vlm_kind::SELECT_CANDIDATE,
+        answer_status::OK,
+        k as i32,
+    );
+    a.prefetched = 1;
+    r.on_answer(&a, t + 5 * MS);
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.len(), 1);
+    assert_eq!((w[0].ref_id, w[0].source.as_str()), (2, "prefetch"));
+    let s = r.summary();
+    assert_eq!(s["waits_over_100ms"], 0, "{s}");
+}
+
+#[test]
+fn an_ahead_answer_still_missing_after_its_commit_gives_way_to_the_fallback() {
+    let mut r = Ranker::new(RankerParams::default(), Box::new(IntentNav::new(1.0)));
+    r.on_task(&task(), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_status(&status(0, planner_state::IDLE, f32::NAN), 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    for k in 1..=4u64 {
+        r.on_status(&status(k, planner_state::ARRIVED, 0.0), k * SEC);
+    }
+    let _ = r.take_out();
+    let wait = RankerParams::default().max_idle_wait_ms * MS;
+    r.tick(4 * SEC + wait / 2);
+    assert!(waypoints(&r.take_out()).is_empty(), "still waiting");
+    r.tick(4 * SEC + wait + MS);
+    let w = waypoints(&r.take_out());
+    assert_eq!(
+        w.iter()
+            .map(|w| (w.ref_id, w.source.as_str()))
+            .collect::<Vec<_>>(),
+        vec![(1, "fallback")]
+    );
+}
+
+#[test]
 fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_object() {
     // A TV's goal may retreat 2 m; stopping there could never succeed.
     let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), 1.0, None);
