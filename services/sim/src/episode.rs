@@ -21,12 +21,42 @@ use crate::render::raycast;
 use crate::rng::Rng;
 use crate::world::{Object, World};
 
+/// The ObjectNav goal categories in the catalogue's spelling: MP3D's 21 (which hold HM3D's 6:
+/// chair, bed, plant, toilet, tv_monitor, sofa) less the three the catalogue has no kind for
+/// (gym_equipment, seating, clothes); MP3D's `counter` is the kitchen counter, `tv_monitor` the
+/// tv. These are the targets whose rooms a semantic prior can tell apart; a lamp or a cup
+/// stands in almost any room.
+pub const GOAL_CATEGORIES: [&str; 18] = [
+    "bathtub",
+    "bed",
+    "cabinet",
+    "chair",
+    "chest of drawers",
+    "cushion",
+    "fireplace",
+    "kitchen counter",
+    "picture",
+    "plant",
+    "shower",
+    "sink",
+    "sofa",
+    "stool",
+    "table",
+    "toilet",
+    "towel",
+    "tv",
+];
+
 /// Episode settings (`[episode]` of the sim config).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EpisodeConfig {
-    /// Target category; empty = chosen by the seed among the reachable categories of the world.
+    /// Target category; empty = chosen by the seed among the reachable categories of the world
+    /// that are in `target_categories`.
     pub target: String,
+    /// Categories a seeded target is drawn from: the ObjectNav goal categories by default
+    /// ([`GOAL_CATEGORIES`]); empty, or none of them reachable in the world = every category.
+    pub target_categories: Vec<String>,
     /// Success when the robot stops within this distance of a target footprint.
     pub success_distance_m: f64,
     /// Step budget (steps of `step_m` / `step_deg`); 0 = unlimited.
@@ -52,6 +82,7 @@ impl Default for EpisodeConfig {
     fn default() -> Self {
         Self {
             target: String::new(),
+            target_categories: GOAL_CATEGORIES.iter().map(|c| (*c).to_owned()).collect(),
             success_distance_m: 1.0,
             max_steps: 0,
             step_m: 0.25,
@@ -360,6 +391,12 @@ impl Episode {
                     reachable && !reg.contains(&start)
                 })
                 .collect();
+            let goals: Vec<&str> = eligible
+                .iter()
+                .copied()
+                .filter(|c| cfg.target_categories.iter().any(|g| g == c))
+                .collect();
+            let eligible = if goals.is_empty() { eligible } else { goals };
             if eligible.is_empty() {
                 return Err(EpisodeError::NothingReachable);
             }
@@ -654,6 +691,42 @@ mod tests {
             targets.len() > 2,
             "seeds pick different targets: {targets:?}"
         );
+    }
+
+    #[test]
+    fn seeded_targets_are_goal_categories_unless_the_world_has_none_reachable() {
+        let (w, r) = world();
+        let cfg = EpisodeConfig::default();
+        let drawn: BTreeSet<String> = (0..24)
+            .map(|s| Episode::new(&w, &r, &cfg, s).unwrap().target)
+            .collect();
+        assert!(
+            drawn.len() > 2 && drawn.iter().all(|t| GOAL_CATEGORIES.contains(&t.as_str())),
+            "{drawn:?}"
+        );
+        // No goal category configured that the world holds: any category.
+        let none = EpisodeConfig {
+            target_categories: vec!["spaceship".into()],
+            ..EpisodeConfig::default()
+        };
+        let any: BTreeSet<String> = (0..24)
+            .map(|s| Episode::new(&w, &r, &none, s).unwrap().target)
+            .collect();
+        assert!(
+            any.iter().any(|t| !GOAL_CATEGORIES.contains(&t.as_str())),
+            "{any:?}"
+        );
+        // One configured: only it.
+        let one = EpisodeConfig {
+            target_categories: vec![drawn.iter().next().unwrap().clone()],
+            ..EpisodeConfig::default()
+        };
+        for s in 0..6 {
+            assert_eq!(
+                Episode::new(&w, &r, &one, s).unwrap().target,
+                one.target_categories[0]
+            );
+        }
     }
 
     #[test]
