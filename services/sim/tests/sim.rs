@@ -443,3 +443,46 @@ fn a_target_only_the_bare_footprint_squeezes_to_is_not_chosen_by_the_seed() {
     .unwrap();
     assert!(named.geodesic_m().is_finite(), "the slot is passable");
 }
+
+#[test]
+fn the_furniture_that_makes_a_room_what_it_is_stands_in_it() {
+    // Wall-standing kinds (beds, toilets, sofas, counters) are placed as often as the
+    // statistics ask.
+    let (mut bedrooms, mut with_bed, mut bathrooms, mut with_toilet) = (0, 0, 0, 0);
+    for seed in 0..8 {
+        let w = World::build(
+            &WorldSource::Generated(seed),
+            &WorldConfig {
+                seed,
+                ..WorldConfig::default()
+            },
+        )
+        .unwrap();
+        let has = |room: u16, cat: &str| {
+            w.objects
+                .iter()
+                .any(|o| o.room == room && o.category == cat)
+        };
+        for r in &w.room_info {
+            match r.category.as_str() {
+                "bedroom" => {
+                    bedrooms += 1;
+                    with_bed += has(r.label, "bed") as usize;
+                }
+                "bathroom" => {
+                    bathrooms += 1;
+                    with_toilet += has(r.label, "toilet") as usize;
+                }
+                _ => {}
+            }
+        }
+    }
+    // Each of a room's draws picks a kind by its share of the room type's sightings (a bed is
+    // about one bedroom draw in ten), so a third is what a handful of draws per room gives;
+    // before wall-standing kinds could be placed it was none.
+    let msg = format!(
+        "{with_bed} of {bedrooms} bedrooms have a bed, {with_toilet} of {bathrooms} bathrooms a toilet"
+    );
+    assert!(bedrooms > 3 && with_bed * 3 >= bedrooms, "{msg}");
+    assert!(bathrooms > 3 && with_toilet * 3 >= bathrooms, "{msg}");
+}

@@ -461,6 +461,9 @@ pub fn populate(
     objects
 }
 
+/// A floor object keeps this much free space from walls and other footprints.
+const FLOOR_CLEARANCE_M: f64 = 0.05;
+
 #[allow(clippy::too_many_arguments)] // one call site; a struct would only rename the arguments
 fn place_on_floor(
     plan: &FloorPlan,
@@ -478,7 +481,11 @@ fn place_on_floor(
         let (c, r) = cells[rng.range_usize(0, cells.len() - 1)];
         let (cx, cy) = plan.center_of(c, r);
         if placement == Placement::AgainstWall {
-            let (dx, dy) = wall_direction(plan, c, r, reach)?;
+            // A cell away from every wall is no spot for this kind: draw another (most cells of a
+            // large room are such, so giving up here would leave beds and toilets unplaced).
+            let Some((dx, dy)) = wall_direction(plan, c, r, reach) else {
+                continue;
+            };
             // Back to the wall: the front faces away from it.
             o.yaw_rad = (-dy).atan2(-dx);
             // Slide until the back touches the wall.
@@ -488,7 +495,9 @@ fn place_on_floor(
             }
             let wall_x = cx + dx * (k as f64 + 0.5) * plan.resolution_m;
             let wall_y = cy + dy * (k as f64 + 0.5) * plan.resolution_m;
-            let back = o.size_m[1] / 2.0 + 0.02;
+            // The gap must exceed the clearance the footprint test below keeps from walls,
+            // else the wall cell behind the back fails it and no such object is ever placed.
+            let back = o.size_m[1] / 2.0 + FLOOR_CLEARANCE_M + 0.01;
             o.x_m = wall_x - dx * back;
             o.y_m = wall_y - dy * back;
         } else {
@@ -497,12 +506,15 @@ fn place_on_floor(
             o.x_m = cx;
             o.y_m = cy;
         }
-        let ok = footprint_cells(plan, &o, 0.05).iter().all(|&(fc, fr)| {
-            plan.get(fc, fr) == Cell::Free && rooms.get(fc, fr) == o.room && !fp.get(fc, fr)
-        }) && doors.iter().all(|d| {
-            (d.x_m - o.x_m).hypot(d.y_m - o.y_m)
-                > cfg.door_keepout_m + o.size_m[0].max(o.size_m[1]) / 2.0
-        });
+        let ok = footprint_cells(plan, &o, FLOOR_CLEARANCE_M)
+            .iter()
+            .all(|&(fc, fr)| {
+                plan.get(fc, fr) == Cell::Free && rooms.get(fc, fr) == o.room && !fp.get(fc, fr)
+            })
+            && doors.iter().all(|d| {
+                (d.x_m - o.x_m).hypot(d.y_m - o.y_m)
+                    > cfg.door_keepout_m + o.size_m[0].max(o.size_m[1]) / 2.0
+            });
         if ok {
             return Some(o);
         }
