@@ -17,7 +17,7 @@ use seeker_sim::episode::Truth;
 use seeker_sim::world::{World, WorldConfig, WorldSource};
 
 const WORLD: &str = "generated:3";
-const SEED: u64 = 2;
+const SEED: u64 = 1;
 
 fn pipeline() -> String {
     format!(

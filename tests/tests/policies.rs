@@ -1,6 +1,6 @@
 //! Every candidate_ranker policy closes the loop on the real pipeline (sim → sensor_ingest →
 //! bev_mapper → scene_graph → vlm_prefetcher (prior) → candidate_ranker → local_planner, each its
-//! own process): on a small generated home whose target (a mirror, named) stands in the next
+//! own process): on a small generated home whose target (a toilet, named) stands in the next
 //! room's view, the robot finds it, has it verified and stops within the success distance,
 //! without a collision or a safety-monitor breach.
 
@@ -55,7 +55,7 @@ fn every_policy_finds_the_target_of_a_small_home_and_stops_there() {
     ] {
         let mut t = TestRun::new(&format!("itpo{}", &policy[..2]));
         t.pipeline("clock = \"sim\"\nmax_duration_s = 90.0", SERVICES);
-        let mut s = t.run(&["--seed", "1", "--target", "mirror", "--policy", policy]);
+        let mut s = t.run(&["--seed", "1", "--target", "toilet", "--policy", policy]);
         assert_eq!(
             s.exit_code(Duration::from_secs(120)),
             0,
@@ -72,7 +72,7 @@ fn every_policy_finds_the_target_of_a_small_home_and_stops_there() {
                 e["success"], e["end_reason"], e["collisions"], r["invariants"]["violations"]
             ));
         }
-        assert_eq!(e["target"], "mirror", "{policy}: the named target");
+        assert_eq!(e["target"], "toilet", "{policy}: the named target");
         t.assert_nothing_left();
     }
     assert!(failures.is_empty(), "{failures:#?}");
