@@ -301,20 +301,26 @@ fn a_generated_world_is_reproducible_and_survives_a_save_and_load() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-#[test]
-fn objects_stand_in_free_space_of_their_room_and_a_share_defies_the_statistics() {
-    let mut against = 0;
-    let mut total = 0;
-    let wheeled = robot::resolve("wheeled").unwrap();
-    for seed in 0..8 {
-        let w = World::build(
+/// Generated homes 0–7, each with its own seed.
+fn eight_homes() -> impl Iterator<Item = World> {
+    (0..8).map(|seed| {
+        World::build(
             &WorldSource::Generated(seed),
             &WorldConfig {
                 seed,
                 ..WorldConfig::default()
             },
         )
-        .unwrap();
+        .unwrap()
+    })
+}
+
+#[test]
+fn objects_stand_in_free_space_of_their_room_and_a_share_defies_the_statistics() {
+    let mut against = 0;
+    let mut total = 0;
+    let wheeled = robot::resolve("wheeled").unwrap();
+    for w in eight_homes() {
         for o in &w.objects {
             total += 1;
             against += o.against_stats as usize;
@@ -449,15 +455,7 @@ fn the_furniture_that_makes_a_room_what_it_is_stands_in_it() {
     // Wall-standing kinds (beds, toilets, sofas, counters) are placed as often as the
     // statistics ask.
     let (mut bedrooms, mut with_bed, mut bathrooms, mut with_toilet) = (0, 0, 0, 0);
-    for seed in 0..8 {
-        let w = World::build(
-            &WorldSource::Generated(seed),
-            &WorldConfig {
-                seed,
-                ..WorldConfig::default()
-            },
-        )
-        .unwrap();
+    for w in eight_homes() {
         let has = |room: u16, cat: &str| {
             w.objects
                 .iter()

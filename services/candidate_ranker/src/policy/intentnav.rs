@@ -189,6 +189,14 @@ mod tests {
     use crate::scene::SceneView;
     use std::cell::Cell;
 
+    /// Frontier 11 at 1 m, frontier 12 at 5 m.
+    fn near_and_far() -> [Candidate; 2] {
+        [
+            frontier(0, 11, 1.0, 0.0, 1.0),
+            frontier(1, 12, 5.0, 0.0, 5.0),
+        ]
+    }
+
     fn asked(p: Plan) -> (Query, Option<Choice>) {
         match p {
             Plan::Ask { query, fallback } => (query, fallback),
@@ -198,10 +206,7 @@ mod tests {
 
     #[test]
     fn the_vlm_choice_is_taken_when_it_names_an_offered_id() {
-        let cands = [
-            frontier(0, 11, 1.0, 0.0, 1.0),
-            frontier(1, 12, 5.0, 0.0, 5.0),
-        ];
+        let cands = near_and_far();
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let w = world(&cands, &scene, &ids);
@@ -218,10 +223,7 @@ mod tests {
 
     #[test]
     fn an_unusable_answer_falls_back_to_the_nearest_frontier() {
-        let cands = [
-            frontier(0, 11, 1.0, 0.0, 1.0),
-            frontier(1, 12, 5.0, 0.0, 5.0),
-        ];
+        let cands = near_and_far();
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let w = world(&cands, &scene, &ids);
@@ -261,10 +263,7 @@ mod tests {
 
     #[test]
     fn the_first_choice_asked_ahead_is_committed_and_driven_when_due() {
-        let cands = [
-            frontier(0, 11, 1.0, 0.0, 1.0),
-            frontier(1, 12, 5.0, 0.0, 5.0),
-        ];
+        let cands = near_and_far();
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let w = world(&cands, &scene, &ids);
@@ -292,10 +291,7 @@ mod tests {
 
     #[test]
     fn a_committed_choice_not_yet_answered_is_waited_for_and_a_vanished_one_asked_again() {
-        let cands = [
-            frontier(0, 11, 1.0, 0.0, 1.0),
-            frontier(1, 12, 5.0, 0.0, 5.0),
-        ];
+        let cands = near_and_far();
         let scene = SceneView::default();
         let ids = Cell::new(0);
         let w = world(&cands, &scene, &ids);

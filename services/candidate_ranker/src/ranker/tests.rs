@@ -926,15 +926,28 @@ fn sysnav_asks_for_the_next_room_during_the_sweeps_last_turn_and_drives_it_witho
         waypoints(&out).is_empty(),
         "no guess driven for the moment the answer takes"
     );
-    let mut a = answer(pf.request_id, vlm_kind::NEXT_ROOM, answer_status::OK, 2);
+    drives_the_prefetched_answer(&mut r, pf.request_id, vlm_kind::NEXT_ROOM, 2, t + 5 * MS, 2);
+    assert_eq!(r.summary()["policy_decisions"], 1);
+}
+
+/// The answer a prefetcher held arrives on the commit: the choice is driven, as `prefetch`,
+/// and the robot did not wait for it.
+fn drives_the_prefetched_answer(
+    r: &mut Ranker,
+    request_id: u64,
+    kind: u32,
+    choice: i32,
+    at_ns: u64,
+    ref_id: u32,
+) {
+    let mut a = answer(request_id, kind, answer_status::OK, choice);
     a.prefetched = 1;
-    r.on_answer(&a, t + 5 * MS);
+    r.on_answer(&a, at_ns);
     let w = waypoints(&r.take_out());
     assert_eq!(w.len(), 1);
-    assert_eq!((w[0].ref_id, w[0].source.as_str()), (2, "prefetch"));
+    assert_eq!((w[0].ref_id, w[0].source.as_str()), (ref_id, "prefetch"));
     let s = r.summary();
     assert_eq!(s["waits_over_100ms"], 0, "{s}");
-    assert_eq!(s["policy_decisions"], 1);
 }
 
 #[test]
@@ -980,19 +993,14 @@ fn intentnav_asks_its_first_choice_during_the_sweeps_last_turn_without_cutting_t
     // The VLM chose the second offered candidate (frontier 2).
     let offered = &asked[0].1;
     let k = offered.iter().find(|c| c.ref_id == 2).expect("offered").id;
-    let mut a = answer(
+    drives_the_prefetched_answer(
+        &mut r,
         pf.request_id,
         vlm_kind::SELECT_CANDIDATE,
-        answer_status::OK,
         k as i32,
+        t + 5 * MS,
+        2,
     );
-    a.prefetched = 1;
-    r.on_answer(&a, t + 5 * MS);
-    let w = waypoints(&r.take_out());
-    assert_eq!(w.len(), 1);
-    assert_eq!((w[0].ref_id, w[0].source.as_str()), (2, "prefetch"));
-    let s = r.summary();
-    assert_eq!(s["waits_over_100ms"], 0, "{s}");
 }
 
 #[test]
