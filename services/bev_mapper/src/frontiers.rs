@@ -4,7 +4,8 @@
 //! obstacle (obstacles are dilated first, §C.7) — in the robot-connected free component (seeded
 //! from every free cell within `seed_union_m` of the robot), with an
 //! unknown 4-neighbour. Isolated frontier cells are removed (morphological filtering), the rest
-//! are grouped into 8-connected pieces, pieces smaller than `min_size_cells` are dropped, and
+//! are grouped into 8-connected pieces, pieces smaller than `min_size_cells` are dropped (unless
+//! no larger piece is left), and
 //! candidates within `robot_clear_m` of the robot or near the crop border are removed. At most
 //! `max_candidates` remain, the best by size / distance. Ids and birth frames persist while a
 //! frontier stays within `match_radius_m` of where it was.
@@ -368,6 +369,7 @@ pub fn cluster(
         k
     };
     let mut pieces = Vec::new();
+    let mut small = Vec::new();
     let mut stack = Vec::new();
     let mut members = Vec::new();
     let mut nb = [0usize; 8];
@@ -398,9 +400,6 @@ pub fn cluster(
                 }
             }
         }
-        if members.len() < p.min_size_cells {
-            continue;
-        }
         // The member nearest the centroid: a curved frontier's centroid may lie in free space
         // or behind a wall, its nearest member is on the frontier itself.
         let (mx, my) = (sx / members.len() as f64, sy / members.len() as f64);
@@ -419,12 +418,23 @@ pub fn cluster(
         if d < p.robot_clear_m || dx.abs() > limit || dy.abs() > limit {
             continue;
         }
-        pieces.push(Piece {
+        let piece = Piece {
             size: members.len(),
             x_m: x,
             y_m: y,
             score: members.len() as f64 / d.max(p.robot_clear_m),
-        });
+        };
+        if members.len() < p.min_size_cells {
+            small.push(piece);
+        } else {
+            pieces.push(piece);
+        }
+    }
+    if pieces.is_empty() {
+        // Small pieces are dropped as clutter while larger ones remain; with none left they are
+        // what there is to explore — a doorway half hidden behind a sofa shows only a few
+        // frontier cells, and dropping them would end the search with rooms unseen.
+        pieces = small;
     }
     pieces.sort_by(|a, b| b.score.total_cmp(&a.score));
     pieces.truncate(p.max_candidates);

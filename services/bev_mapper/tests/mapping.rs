@@ -494,6 +494,40 @@ fn frontiers_behind_dilated_walls_and_in_unconnected_regions_are_not_candidates(
 }
 
 #[test]
+fn a_room_whose_only_way_on_shows_a_few_frontier_cells_keeps_them() {
+    // A walled room whose one opening (+x) leaves only a few frontier cells once the walls
+    // are dilated, fewer than `min_size_cells`: with nothing larger left, they are the
+    // candidate (a doorway half hidden behind furniture), not the end of the search.
+    let mut m = mapper_at_origin();
+    explore_rect(&mut m, -2.0, -2.0, 2.0, 2.0);
+    occupy_rect(&mut m, -2.0, 2.0, 2.0, 2.05);
+    occupy_rect(&mut m, -2.0, -2.05, 2.0, -2.0);
+    occupy_rect(&mut m, -2.05, -2.0, -2.0, 2.0);
+    occupy_rect(&mut m, 2.0, -2.0, 2.05, -0.3);
+    occupy_rect(&mut m, 2.0, 0.3, 2.05, 2.0);
+    let f = frontiers_of(&mut m, 1);
+    assert_eq!(f.len(), 1, "{f:?}");
+    assert!(
+        f[0].size_cells < FrontierParams::default().min_size_cells as u32,
+        "{f:?}"
+    );
+    assert!(
+        (f[0].center_x_m - 2.0).abs() < 0.2 && f[0].center_y_m.abs() < 0.2,
+        "{f:?}"
+    );
+    // Beside a larger frontier the few cells are clutter again.
+    let mut m = mapper_at_origin();
+    explore_rect(&mut m, -2.0, -2.0, 2.0, 2.0);
+    occupy_rect(&mut m, -2.0, 2.0, 2.0, 2.05);
+    occupy_rect(&mut m, -2.0, -2.05, 2.0, -2.0);
+    occupy_rect(&mut m, 2.0, -2.0, 2.05, -0.3);
+    occupy_rect(&mut m, 2.0, 0.3, 2.05, 2.0);
+    let f = frontiers_of(&mut m, 1);
+    assert_eq!(f.len(), 1, "{f:?}");
+    assert!(f[0].center_x_m < -1.9, "the open side only: {f:?}");
+}
+
+#[test]
 fn tiny_pieces_near_pieces_and_pieces_past_the_crop_border_are_filtered() {
     let mut m = mapper_at_origin();
     // A 0.8 m free disc around the robot closed by a wall, with a 0.5 m opening 0.5 m away:
