@@ -256,6 +256,34 @@ impl Costmap {
         }
     }
 
+    /// Makes the cells along the polyline `points` traversable at cost multiplier `mult` where
+    /// the inflation made them lethal; a cell holding an observed obstacle stays lethal.
+    pub fn open(&mut self, points: impl Iterator<Item = Point2>, mult: f64) {
+        let mut last: Option<Point2> = None;
+        for pt in points {
+            // A jump (an odometry reset) is no segment driven.
+            let from = match last {
+                Some(l) if l.dist(pt) <= 4.0 * self.resolution_m => l,
+                _ => pt,
+            };
+            // Every quarter cell along the segment, so that no cell of it is skipped.
+            let steps = (from.dist(pt) / (0.25 * self.resolution_m)).ceil().max(1.0) as usize;
+            for k in 0..=steps {
+                let f = k as f64 / steps as f64;
+                let q = Point2::new(from.x + (pt.x - from.x) * f, from.y + (pt.y - from.y) * f);
+                let (c, r) = self.cell_of(q);
+                if !self.contains(c, r) {
+                    continue;
+                }
+                let i = r as usize * self.width + c as usize;
+                if !self.occupied[i] && !self.mult[i].is_finite() {
+                    self.mult[i] = mult as f32;
+                }
+            }
+            last = Some(pt);
+        }
+    }
+
     /// Cell (col, row) containing world point `pt` (may lie outside the map).
     pub fn cell_of(&self, pt: Point2) -> (i64, i64) {
         (

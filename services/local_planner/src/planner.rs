@@ -9,6 +9,7 @@
 //! than its limit (zero velocity, resumes when fresh input arrives); NO_PATH when planning fails
 //! (zero velocity, retried every replan period and on every map).
 
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use tracing::warn;
@@ -223,6 +224,8 @@ pub struct PlannerStats {
     /// Most obstacle cells kept at once from an earlier map because a newer one no longer knew
     /// them.
     pub remembered_cells: u64,
+    /// Plans found only once the robot's own trail was opened (see [`Planner::trail`]).
+    pub trail_plans: u64,
 }
 
 /// The planner.
@@ -253,8 +256,19 @@ pub struct Planner {
     /// Back-offs for the current waypoint, and the remaining path when the last one began.
     escapes: u32,
     escaped_at_remaining_m: f64,
+    /// Where the robot has been this episode, every [`TRAIL_SPACING_M`]: its footprint stood
+    /// there, so those cells are traversable whatever the map has since drawn around them.
+    /// When no path leads anywhere — obstacles mapped after the robot passed seal the way it
+    /// came, the map drawing furniture a little larger on the side it sees — the plan is tried
+    /// again with these cells opened, and the robot can leave the way it came in.
+    trail: VecDeque<Point2>,
     pub stats: PlannerStats,
 }
+
+/// Spacing of the trail's points (half a 0.1 m map cell).
+const TRAIL_SPACING_M: f64 = 0.05;
+/// Trail points kept (the last 400 m of driving at the spacing above).
+const TRAIL_MAX_POINTS: usize = 8000;
 
 impl Planner {
     pub fn new(p: PlannerParams) -> Self {
@@ -280,6 +294,7 @@ impl Planner {
             escape: None,
             escapes: 0,
             escaped_at_remaining_m: f64::INFINITY,
+            trail: VecDeque::new(),
             stats: PlannerStats::default(),
         }
     }
@@ -313,6 +328,7 @@ impl Planner {
             self.arrived = false;
             self.stopped_at_target = false;
             self.travelled_m = 0.0;
+            self.trail.clear();
         }
     }
 
@@ -378,6 +394,16 @@ impl Planner {
             self.travelled_m += last.point().dist(pose.point());
         }
         self.pose = Some((stamp_ns, pose));
+        if self
+            .trail
+            .back()
+            .is_none_or(|t| t.dist(pose.point()) >= TRAIL_SPACING_M)
+        {
+            if self.trail.len() == TRAIL_MAX_POINTS {
+                self.trail.pop_front();
+            }
+            self.trail.push_back(pose.point());
+        }
     }
 
     /// A new decision. Returns whether it changed what the planner does.
@@ -502,9 +528,22 @@ impl Planner {
             self.need_replan = false;
             self.last_plan_ns = Some(now_ns);
             let started = Instant::now();
+            let mut through_trail = false;
             let result = Costmap::build(&map.view(), &self.p.cost, &[here, goal.point])
                 .map_err(|_| PlanError::NoPath)
-                .and_then(|cm| astar::plan(&cm, here, goal.point, &self.p.snap));
+                .and_then(|mut cm| {
+                    astar::plan(&cm, here, goal.point, &self.p.snap).or_else(|e| match e {
+                        PlanError::NoPath | PlanError::StartOccupied if !self.trail.is_empty() => {
+                            cm.open(self.trail.iter().copied(), 1.0 + self.p.cost.soft_cost);
+                            through_trail = true;
+                            astar::plan(&cm, here, goal.point, &self.p.snap)
+                        }
+                        e => Err(e),
+                    })
+                });
+            if through_trail && result.is_ok() {
+                self.stats.trail_plans += 1;
+            }
             self.stats.plan_ns.push(started.elapsed().as_nanos() as u64);
             match result {
                 Ok(path) => {
@@ -950,6 +989,53 @@ mod tests {
         let o = pl.step(10 * MS);
         assert_eq!((o.state, o.twist), (planner_state::NO_PATH, Twist::ZERO));
         assert_eq!(pl.plan_error(), Some(PlanError::NoPath));
+    }
+
+    #[test]
+    fn a_way_the_robot_came_that_the_map_has_since_sealed_is_taken_back_along_its_trail() {
+        // A wall at x = 3 m with a 0.5 m slot at y = 0.75–1.25 m: the inflation (0.27 m) seals
+        // it, yet the robot drove through it from (1, 1) to (4.5, 1).
+        let mut room = Room::new();
+        for r in 0..Room::H {
+            if !(15..25).contains(&r) {
+                room.occ[r * Room::W + 60] = 1;
+            }
+        }
+        let back = goal(2, waypoint_kind::EXPLORE, 1.0, 1.0);
+        let t = 2000 * MS;
+        // Without the trail: no path.
+        let mut fresh = Planner::new(params());
+        fresh.on_map(t, &room.view()).unwrap();
+        fresh.on_pose(t, Pose2::new(4.5, 1.0, std::f64::consts::PI));
+        fresh.on_waypoint(back);
+        assert_eq!(fresh.step(t).state, planner_state::NO_PATH);
+        assert_eq!(fresh.stats.trail_plans, 0);
+        // With it: the plan goes back through the slot.
+        let mut pl = Planner::new(params());
+        for k in 0..=70 {
+            pl.on_pose(k * 20 * MS, Pose2::new(1.0 + 0.05 * k as f64, 1.0, 0.0));
+        }
+        pl.on_map(t, &room.view()).unwrap();
+        pl.on_pose(t, Pose2::new(4.5, 1.0, std::f64::consts::PI));
+        pl.on_waypoint(back);
+        let o = pl.step(t);
+        assert_eq!(o.state, planner_state::DRIVING, "{:?}", pl.plan_error());
+        assert_eq!(pl.stats.trail_plans, 1);
+        let path = pl.path().expect("a path");
+        assert!(
+            path.points
+                .iter()
+                .any(|p| (p.x - 3.0).abs() < 0.1 && (p.y - 1.0).abs() < 0.25),
+            "through the slot: {:?}",
+            path.points
+        );
+        // A new episode forgets the trail.
+        pl.on_task(1);
+        pl.on_task(2);
+        pl.on_pose(t + MS, Pose2::new(4.5, 1.0, std::f64::consts::PI));
+        pl.on_map(t + MS, &room.view()).unwrap();
+        pl.on_waypoint(goal(3, waypoint_kind::EXPLORE, 1.0, 1.0));
+        assert_eq!(pl.step(t + 2 * MS).state, planner_state::NO_PATH);
     }
 
     #[test]

@@ -227,6 +227,7 @@ pub fn run(
         no_path_escapes = stats.no_path_escapes,
         blocked_replans = stats.blocked_replans,
         remembered_cells = stats.remembered_cells,
+        trail_plans = stats.trail_plans,
         "local_planner stopped"
     );
     Ok((reason, stats))
