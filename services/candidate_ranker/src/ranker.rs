@@ -542,15 +542,29 @@ impl Ranker {
             self.sweep = None;
             return false;
         }
-        if sw.turn.is_none()
-            && sw.turns_done == 0
-            && self.status.is_none()
-            && (now_ns.saturating_sub(self.episode_start_ns) as f64) < FIRST_STATUS_GRACE_S * S
-        {
-            // The first turn waits for the planner's first report: a ranker restarted into an
-            // episode underway learns from it that the robot has looked around already (see
-            // `on_status`), and a turn published before it would take that report's place.
-            return true;
+        if sw.turn.is_none() && sw.turns_done == 0 {
+            match self.status {
+                // The first turn waits for the planner's first report: a ranker restarted into
+                // an episode underway learns from it that the robot has looked around already,
+                // and a turn published before it would take that report's place.
+                None if (now_ns.saturating_sub(self.episode_start_ns) as f64)
+                    < FIRST_STATUS_GRACE_S * S =>
+                {
+                    return true;
+                }
+                // The report came before the task did (a restarted ranker hears the planner at
+                // once, the task at its next re-send).
+                Some(s) if s.decision_id > self.next_decision => {
+                    info!(
+                        decision = s.decision_id,
+                        "the planner drives an earlier ranker's decision; no opening sweep"
+                    );
+                    self.sweep = None;
+                    self.force_decision = true;
+                    return false;
+                }
+                _ => {}
+            }
         }
         if let Some((id, since)) = sw.turn {
             // A turn is done when the planner faces its heading (ARRIVED) or cannot (NO_PATH).

@@ -172,6 +172,19 @@ fn a_ranker_restarted_into_an_episode_underway_skips_the_sweep() {
         "the policy at once, no turn: {w:?}"
     );
     assert_eq!(r.summary()["sweep_turns"], 0);
+    // The planner's report comes before the task does (it is re-sent once a second).
+    let mut r = Ranker::new(RankerParams::default(), Box::new(NearestFrontier::new(1.0)));
+    r.on_status(&status(25, planner_state::DRIVING, 3.0), 0);
+    r.on_frontiers(&[frontier(1, 2.0, 0.0)], 0);
+    r.on_pose(pose(0.0, 0.0), 0);
+    r.on_task(&task(), SEC / 2);
+    let w = waypoints(&r.take_out());
+    assert_eq!(
+        w.iter().map(|w| w.ref_id).collect::<Vec<_>>(),
+        vec![1],
+        "the policy at once, no turn: {w:?}"
+    );
+    assert_eq!(r.summary()["sweep_turns"], 0);
     // A report that comes only after the grace still ends the sweep at its first turn.
     let mut r = restarted();
     r.tick(SEC / 2);
