@@ -48,8 +48,13 @@ fn a_generated_home_keeps_its_rooms_and_its_walls() {
         "{s:?}"
     );
     assert_eq!(s.wall_as_low, 0, "a wall of the plan judged low: {s:?}");
+    // Cabinets, beds and counters stand with their backs to the walls and hide some of them
+    // from every view (94 furniture cells read as wall, recall 97.6 % measured); the 3D
+    // evidence must still do no worse than the occupancy alone.
     assert!(
-        s.walls3d.precision >= 0.98 && s.walls3d.recall >= 0.99,
+        s.walls3d.precision >= 0.98
+            && s.walls3d.recall >= 0.97
+            && s.walls3d.recall >= s.plain.recall,
         "{s:?}"
     );
 }
@@ -63,8 +68,13 @@ fn furniture_seen_low_gives_back_the_room_area_on_an_office_plan() {
         return;
     }
     let s = evaluate(&format!("ipa:{}", plan.display()));
-    // Measured: recall 92.0 % from 2D, 99.8 % with the 3D walls; precision 98.5 % both.
-    assert!(s.walls3d.recall >= s.plain.recall + 0.05, "{s:?}");
+    // Measured: recall 95.9 % from 2D, 99.6 % with the 3D walls; precision 98.7 / 98.6 %
+    // (92.0 / 99.8 % before wall-standing furniture was placed: furniture in mid-room misled
+    // the 2D rules more).
+    assert!(
+        s.walls3d.recall >= 0.99 && s.walls3d.recall >= s.plain.recall + 0.02,
+        "{s:?}"
+    );
     assert!(s.walls3d.precision >= s.plain.precision - 0.005, "{s:?}");
     assert!(s.wall_as_low <= 2, "{s:?}");
 }
