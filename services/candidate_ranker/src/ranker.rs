@@ -415,16 +415,6 @@ impl Ranker {
                 info!(object = cur.ref_id, "stopped at the target");
             }
         }
-        if self.sweep.is_some_and(|sw| sw.turns_done == 0) && s.decision_id > self.next_decision {
-            // The planner drives a decision this process never made: a ranker restarted into an
-            // episode underway, whose robot has looked around long ago.
-            info!(
-                decision = s.decision_id,
-                "the planner drives an earlier ranker's decision; no opening sweep"
-            );
-            self.sweep = None;
-            self.force_decision = true;
-        }
         self.status = Some(*s);
         self.step(now_ns);
     }
@@ -542,18 +532,19 @@ impl Ranker {
             self.sweep = None;
             return false;
         }
-        if sw.turn.is_none() && sw.turns_done == 0 {
+        if sw.turns_done == 0 {
             match self.status {
                 // The first turn waits for the planner's first report: a ranker restarted into
                 // an episode underway learns from it that the robot has looked around already,
                 // and a turn published before it would take that report's place.
-                None if (now_ns.saturating_sub(self.episode_start_ns) as f64)
-                    < FIRST_STATUS_GRACE_S * S =>
+                None if sw.turn.is_none()
+                    && (now_ns.saturating_sub(self.episode_start_ns) as f64)
+                        < FIRST_STATUS_GRACE_S * S =>
                 {
                     return true;
                 }
-                // The report came before the task did (a restarted ranker hears the planner at
-                // once, the task at its next re-send).
+                // The planner drives a decision this process never made (heard before the task,
+                // or after a first turn published when no report came in the grace).
                 Some(s) if s.decision_id > self.next_decision => {
                     info!(
                         decision = s.decision_id,

@@ -18,6 +18,18 @@ struct Held {
     committed: bool,
 }
 
+/// Drive to the chosen candidate: approach a target hypothesis, explore a frontier.
+fn go_to(c: &Candidate, source: Source) -> Plan {
+    if c.kind == candidate_kind::TARGET {
+        Plan::Go(Choice {
+            kind: waypoint_kind::APPROACH_TARGET,
+            ..Choice::explore(c, source, "VLM chose the target candidate")
+        })
+    } else {
+        Plan::Go(Choice::explore(c, source, "VLM chose the candidate"))
+    }
+}
+
 /// IntentNav candidate selection.
 #[derive(Debug, Clone)]
 pub struct IntentNav {
@@ -55,11 +67,7 @@ impl IntentNav {
             .and_then(|k| u32::try_from(k).ok())
             .and_then(|k| q.candidates.iter().find(|c| c.id == k));
         match chosen {
-            Some(c) if c.kind == candidate_kind::TARGET => Plan::Go(Choice {
-                kind: waypoint_kind::APPROACH_TARGET,
-                ..Choice::explore(c, source, "VLM chose the target candidate")
-            }),
-            Some(c) => Plan::Go(Choice::explore(c, source, "VLM chose the candidate")),
+            Some(c) => go_to(c, source),
             None => self.fallback(w),
         }
     }
@@ -78,13 +86,7 @@ impl IntentNav {
             .and_then(|k| q.candidates.iter().find(|c| c.id == k))
             .and_then(now);
         match still {
-            Some(c) => {
-                let fresh = Query {
-                    candidates: vec![c],
-                    ..q.clone()
-                };
-                self.decide(w, &fresh, Some(c.id as i32), Source::Prefetch)
-            }
+            Some(c) => go_to(&c, Source::Prefetch),
             None => self.plan_fresh(w),
         }
     }
