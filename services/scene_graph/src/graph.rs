@@ -142,6 +142,9 @@ impl SceneGraph {
     ) -> Result<(ObserveOutcome, Vec<GraphEvent>), ObservationError> {
         let classifier = &self.classifier;
         let out = self.objects.observe(obs, |l| classifier.knows(l))?;
+        for (gone, kept) in &out.fused {
+            tracing::info!(gone, kept, "two object nodes of one object fused");
+        }
         let cam = obs.pose_world_camera.translation.vector;
         let robot = [cam.x, cam.y, 0.0];
         self.robot_m = Some(robot);

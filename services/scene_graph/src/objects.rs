@@ -178,6 +178,8 @@ pub struct ObserveOutcome {
     pub created: Vec<u32>,
     /// Nodes merged into, by id.
     pub merged: Vec<u32>,
+    /// Nodes fused into another of their category (absorbed id, kept id).
+    pub fused: Vec<(u32, u32)>,
     /// Detections dropped for too few valid depth points.
     pub too_few_points: u32,
     /// Detections dropped for an unknown or empty label.
@@ -361,6 +363,7 @@ impl ObjectMap {
                     n.bbox = Aabb::around(&n.points, vm / 2.0).unwrap_or(bbox);
                     seen_now.insert(n.id);
                     out.merged.push(n.id);
+                    self.fuse(k, &mut seen_now, &mut out);
                 }
                 None => {
                     let id = self.next_id;
@@ -389,6 +392,51 @@ impl ObjectMap {
         Ok(out)
     }
 
+    /// Fuses into one the nodes of node `k`'s category that its grown box now overlaps as a new
+    /// detection would have to merge. Two views that each saw part of an object (a cushion's
+    /// two ends, 0.1 m apart) make two nodes when neither box overlaps the other enough; once
+    /// views fill them in they overlap, but a detection merges into one node only, and every
+    /// frame that sees the object without matching the other raises the other's `missed`:
+    /// targets were dropped after confirmation (seven drops in one episode, and the robot left
+    /// its target). The node with more observations keeps its id.
+    fn fuse(&mut self, mut k: usize, seen: &mut HashSet<u32>, out: &mut ObserveOutcome) {
+        let p = self.params;
+        while let Some(j) = (0..self.nodes.len()).find(|&j| {
+            let (a, b) = (&self.nodes[k], &self.nodes[j]);
+            j != k && a.category == b.category && merge_score(&a.bbox, &b.bbox, &p).is_some()
+        }) {
+            let keep_j = (self.nodes[j].observations, u32::MAX - self.nodes[j].id)
+                > (self.nodes[k].observations, u32::MAX - self.nodes[k].id);
+            let (keep, gone) = if keep_j { (j, k) } else { (k, j) };
+            let g = self.nodes.remove(gone);
+            let keep = if gone < keep { keep - 1 } else { keep };
+            let n = &mut self.nodes[keep];
+            let total = n.observations + g.observations;
+            n.confidence = (n.confidence * n.observations as f32
+                + g.confidence * g.observations as f32)
+                / total.max(1) as f32;
+            n.observations = total;
+            n.first_seen_ns = n.first_seen_ns.min(g.first_seen_ns);
+            n.last_seen_ns = n.last_seen_ns.max(g.last_seen_ns);
+            n.missed = 0;
+            if g.best_view_px > n.best_view_px {
+                n.best_view_px = g.best_view_px;
+                n.best_view_seq = g.best_view_seq;
+            }
+            merge_points(&mut n.points, &g.points, p.voxel_m, p.max_points);
+            n.bbox = Aabb::around(&n.points, p.voxel_m / 2.0).unwrap_or(n.bbox);
+            seen.remove(&g.id);
+            seen.insert(n.id);
+            for id in out.merged.iter_mut().chain(out.created.iter_mut()) {
+                if *id == g.id {
+                    *id = n.id;
+                }
+            }
+            out.fused.push((g.id, n.id));
+            k = keep;
+        }
+    }
+
     /// The node of the same category whose box overlaps `bbox` most, if enough.
     fn best_match(&self, label: &str, bbox: &Aabb) -> Option<usize> {
         let p = &self.params;
@@ -396,13 +444,7 @@ impl ObjectMap {
             .iter()
             .enumerate()
             .filter(|(_, n)| n.category == label)
-            .filter_map(|(k, n)| {
-                let inter = n.bbox.intersection(bbox);
-                let smaller = n.bbox.volume().min(bbox.volume());
-                let contain = if smaller > 0.0 { inter / smaller } else { 0.0 };
-                let iou = n.bbox.iou(bbox);
-                (iou >= p.merge_iou || contain >= p.merge_containment).then_some((k, iou + contain))
-            })
+            .filter_map(|(k, n)| Some((k, merge_score(&n.bbox, bbox, p)?)))
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(k, _)| k)
     }
@@ -430,6 +472,20 @@ impl ObjectMap {
             }
         }
     }
+}
+
+/// Whether boxes `a` and `b` overlap enough to be one object — 3D IoU at least `merge_iou` or
+/// the intersection covering `merge_containment` of the smaller — and then how much (IoU plus
+/// containment, to rank candidates).
+fn merge_score(a: &Aabb, b: &Aabb, p: &ObjectParams) -> Option<f32> {
+    let smaller = a.volume().min(b.volume());
+    let contain = if smaller > 0.0 {
+        a.intersection(b) / smaller
+    } else {
+        0.0
+    };
+    let iou = a.iou(b);
+    (iou >= p.merge_iou || contain >= p.merge_containment).then_some(iou + contain)
 }
 
 /// Occlusion tolerance for `n`: the node's own half-depth extent plus the configured slack, so a
@@ -650,6 +706,82 @@ pub(crate) mod tests {
         }
         let ys: Vec<f32> = map.nodes().iter().map(|n| n.bbox.center()[1]).collect();
         assert!((ys[0] - ys[1]).abs() > 0.8, "{ys:?}");
+    }
+
+    #[test]
+    fn two_nodes_of_one_object_fuse_once_a_view_joins_them() {
+        // Two earlier views each boxed one end of a chair (boxes that only touch);
+        // a view of its whole front from 1.5 m merges into the first, whose box then covers two thirds of
+        // the second: one node, with both nodes' observations, under the better-seen id.
+        let grid = |min: [f32; 3], max: [f32; 3]| -> Vec<[f32; 3]> {
+            let steps = |a: f32, b: f32| (0..=4).map(move |i| a + (b - a) * i as f32 / 4.0);
+            let mut pts = Vec::new();
+            for x in steps(min[0], max[0]) {
+                for y in steps(min[1], max[1]) {
+                    for z in steps(min[2], max[2]) {
+                        pts.push([x, y, z]);
+                    }
+                }
+            }
+            pts
+        };
+        let node = |id: u32, observations: u32, min: [f32; 3], max: [f32; 3]| {
+            let points = grid(min, max);
+            ObjectNode {
+                id,
+                category: "chair".into(),
+                confidence: 0.8,
+                observations,
+                bbox: Aabb::around(&points, 0.025).unwrap(),
+                points,
+                best_view_seq: id as u64,
+                best_view_px: 100,
+                first_seen_ns: id as u64,
+                last_seen_ns: id as u64,
+                missed: 0,
+            }
+        };
+        let mut map = ObjectMap::new(ObjectParams::default());
+        map.import(
+            vec![
+                node(4, 2, [3.0, -0.5, 0.3], [3.3, 0.1, 0.8]),
+                node(7, 5, [3.1, 0.15, 0.3], [3.4, 0.5, 0.8]),
+            ],
+            8,
+        );
+        let scene = Scene {
+            objects: vec![([3.0, -0.5, 0.3], [3.6, 0.5, 0.8], 1)],
+        };
+        let out = observe(
+            &mut map,
+            &scene,
+            looking_along_x(1.5, 0.0),
+            &[(1, "chair")],
+            9,
+        );
+        assert_eq!(map.nodes().len(), 1, "{:#?}", map.nodes());
+        let n = &map.nodes()[0];
+        assert_eq!((n.id, n.observations, n.missed), (7, 8, 0));
+        assert_eq!(out.fused, vec![(4, 7)]);
+        assert_eq!(out.merged, vec![7]);
+        assert!(
+            n.bbox.min[1] < -0.45 && n.bbox.max[1] > 0.45,
+            "{:?}",
+            n.bbox
+        );
+        // Another category is never fused.
+        let mut map = ObjectMap::new(ObjectParams::default());
+        let mut sofa = node(7, 5, [3.1, 0.15, 0.3], [3.4, 0.5, 0.8]);
+        sofa.category = "sofa".into();
+        map.import(vec![node(4, 2, [3.0, -0.5, 0.3], [3.3, 0.1, 0.8]), sofa], 8);
+        let out = observe(
+            &mut map,
+            &scene,
+            looking_along_x(1.5, 0.0),
+            &[(1, "chair")],
+            9,
+        );
+        assert_eq!((map.nodes().len(), out.fused.len()), (2, 0));
     }
 
     #[test]
