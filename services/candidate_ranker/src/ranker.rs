@@ -1167,9 +1167,15 @@ impl Ranker {
             }
             Stage::Confirmed => {
                 let map = self.grid.as_ref().map(|g| (g, self.field.as_ref()));
+                let outline = self.scene.object(id).map(|o| {
+                    (
+                        (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
+                        (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
+                    )
+                });
                 let (goal, tol) = {
                     let own_room = own_room_test(&self.scene, id);
-                    stop_point(goal, h.near, &self.p.target, map, &own_room)
+                    stop_point(goal, h.near, outline, &self.p.target, map, &own_room)
                 };
                 let source = if h.committed_by_fallback {
                     Source::Fallback
@@ -1361,10 +1367,13 @@ impl Ranker {
 /// back into the object's dilation would be snapped by the planner to the nearest free cell,
 /// which may lie outside the radius again (a pillow on a bed: 0.5 m back towards the robot), so
 /// where the map says it is not navigable, the navigable point within reach of `near` nearest by
-/// path is taken instead (the pulled-back point when none is).
+/// path is taken instead; when there is none (a TV above a couch, seen from the couch's front),
+/// the one within reach of any point of the object's box `outline` (lo, hi) — success counts
+/// from the whole footprint. The pulled-back point when neither exists.
 fn stop_point(
     goal: (f32, f32),
     near: (f32, f32),
+    outline: Option<((f32, f32), (f32, f32))>,
     target: &TargetParams,
     map: Option<(&NavGrid, Option<&DistanceField>)>,
     accept: &dyn Fn((f32, f32)) -> bool,
@@ -1382,37 +1391,52 @@ fn stop_point(
     } else {
         goal
     };
+    let mut from = (near, near);
     if let Some((grid, field)) = map
         && !navigable(grid, field, stop.0, stop.1)
-        && let Some(p) = nearest_navigable_within(grid, field, near, reach, stop, accept)
     {
-        stop = p;
+        for area in std::iter::once((near, near)).chain(outline) {
+            if let Some(p) = nearest_navigable_within(grid, field, area, reach, stop, accept) {
+                (stop, from) = (p, area);
+                break;
+            }
+        }
     }
-    let left = inside - (stop.0 - near.0).hypot(stop.1 - near.1);
+    let left = inside - box_distance(from, stop);
     (stop, left.clamp(MIN_TOL_M, 0.5))
 }
 
-/// The navigable point within `reach` of `near` (rings of grid-cell spacing) with the least path
-/// distance from the robot, or without a field the one nearest to `prefer`; among those
-/// `accept` takes (the target's own room) when there are any.
+/// Distance from `p` to the axis-aligned box (lo, hi) (0 inside).
+fn box_distance((lo, hi): ((f32, f32), (f32, f32)), p: (f32, f32)) -> f32 {
+    (p.0 - p.0.clamp(lo.0, hi.0)).hypot(p.1 - p.1.clamp(lo.1, hi.1))
+}
+
+/// The navigable cell centre within `reach` of the box `area` (a point when lo = hi) with the
+/// least path distance from the robot, or without a field the one nearest to `prefer`; among
+/// those `accept` takes (the target's own room) when there are any.
 fn nearest_navigable_within(
     grid: &NavGrid,
     field: Option<&DistanceField>,
-    near: (f32, f32),
+    area: ((f32, f32), (f32, f32)),
     reach: f32,
     prefer: (f32, f32),
     accept: &dyn Fn((f32, f32)) -> bool,
 ) -> Option<(f32, f32)> {
-    let step = grid.resolution_m.max(0.05);
+    let ((lo, hi), res) = (area, grid.resolution_m);
+    let cell = |x: f32, y: f32| {
+        (
+            ((x - grid.origin_x_m) / res).floor().max(0.0) as usize,
+            ((y - grid.origin_y_m) / res).floor().max(0.0) as usize,
+        )
+    };
+    let (c0, r0) = cell(lo.0 - reach, lo.1 - reach);
+    let (c1, r1) = cell(hi.0 + reach, hi.1 + reach);
     // (cost, point) of the best accepted and of the best of all.
     let mut best: [Option<(f32, (f32, f32))>; 2] = [None, None];
-    let mut r = step;
-    while r <= reach + 1e-4 {
-        let n = ((std::f32::consts::TAU * r / step).ceil() as usize).max(8);
-        for k in 0..n {
-            let a = std::f32::consts::TAU * k as f32 / n as f32;
-            let p = (near.0 + r * a.cos(), near.1 + r * a.sin());
-            if !navigable(grid, field, p.0, p.1) {
+    for r in r0..=r1.min(grid.height.saturating_sub(1)) {
+        for c in c0..=c1.min(grid.width.saturating_sub(1)) {
+            let p = grid.center_of(c, r);
+            if box_distance(area, p) > reach || !navigable(grid, field, p.0, p.1) {
                 continue;
             }
             let cost = match field {
@@ -1430,7 +1454,6 @@ fn nearest_navigable_within(
                 }
             }
         }
-        r += step;
     }
     best[0].or(best[1]).map(|(_, p)| p)
 }

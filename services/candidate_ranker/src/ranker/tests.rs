@@ -1031,13 +1031,13 @@ fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_o
     // A TV's goal may retreat 2 m; stopping there could never succeed. With a 1.0 m radius and
     // a 0.3 m margin the stop and its tolerance end within 0.7 m of the mapped near point.
     let t = stop_params();
-    let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), &t, None, &|_| true);
+    let ((x, y), tol) = stop_point((3.0, 0.0), (1.0, 0.0), None, &t, None, &|_| true);
     assert!(y == 0.0 && (tol - 0.1).abs() < 1e-6, "{x} {y} {tol}");
     assert!((x - 1.6).abs() < 1e-6 && x - 1.0 + tol <= 0.7 + 1e-6, "{x}");
     // A goal already close is kept, with the tolerance that is left (at most 0.5 m).
-    let ((x, _), tol) = stop_point((1.1, 0.0), (1.0, 0.0), &t, None, &|_| true);
+    let ((x, _), tol) = stop_point((1.1, 0.0), (1.0, 0.0), None, &t, None, &|_| true);
     assert!((x - 1.1).abs() < 1e-6 && tol == 0.5, "{x} {tol}");
-    let ((x, _), tol) = stop_point((1.4, 0.0), (1.0, 0.0), &t, None, &|_| true);
+    let ((x, _), tol) = stop_point((1.4, 0.0), (1.0, 0.0), None, &t, None, &|_| true);
     assert!(
         (x - 1.4).abs() < 1e-6 && (tol - 0.3).abs() < 1e-6,
         "{x} {tol}"
@@ -1047,7 +1047,7 @@ fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_o
         stop_margin_m: 0.5,
         ..t
     };
-    let ((x, _), _) = stop_point((3.0, 0.0), (1.0, 0.0), &wide, None, &|_| true);
+    let ((x, _), _) = stop_point((3.0, 0.0), (1.0, 0.0), None, &wide, None, &|_| true);
     assert!((x - 1.4).abs() < 1e-6, "{x}");
 }
 
@@ -1055,16 +1055,20 @@ fn a_stop_point_retreated_beyond_the_success_radius_is_pulled_back_towards_the_o
 fn a_stop_point_moved_off_an_obstacle_stays_in_the_targets_room() {
     // A wall at x in [2.75, 3.25] (dilated) with a sink against its far side (x up to 3.75,
     // |y| < 0.5); the nearest box point (3.3, 0) faces the wall. The goal pulled back towards it
-    // lands in the wall; the navigable points within reach nearest to the old goal lie on the
-    // wall's near side, but the sink's room is the far one.
+    // lands in the wall (at (2.76, 0.45)); with a 0.2 m margin (reach 0.7 m) the navigable
+    // cells within reach nearest to it lie on the wall's near side (x = 2.65), but the sink's
+    // room is the far one (x = 3.25, beside the sink).
     let g = crate::grid::tests::sink_behind_wall();
     let near = (3.3, 0.0);
-    let t = stop_params();
-    let ((x, _), _) = stop_point((1.5, 0.0), near, &t, Some((&g, None)), &|_| true);
+    let t = TargetParams {
+        stop_margin_m: 0.2,
+        ..stop_params()
+    };
+    let ((x, _), _) = stop_point((1.5, 1.5), near, None, &t, Some((&g, None)), &|_| true);
     assert!(x < 2.75, "any room: the near side, {x}");
-    let ((x, y), tol) = stop_point((1.5, 0.0), near, &t, Some((&g, None)), &|p| p.0 > 3.0);
-    assert!(x > 3.25 && g.at(x, y) == Cell::Free, "({x}, {y})");
-    assert!((x - near.0).hypot(y - near.1) + tol <= 0.7 + 1e-4);
+    let ((x, y), tol) = stop_point((1.5, 1.5), near, None, &t, Some((&g, None)), &|p| p.0 > 3.0);
+    assert!(x > 3.2 && g.at(x, y) == Cell::Free, "({x}, {y})");
+    assert!((x - near.0).hypot(y - near.1) + tol <= 0.8 + 1e-4);
 }
 
 /// A 1.0 m success radius, a 0.3 m stop margin.
@@ -1076,34 +1080,78 @@ fn stop_params() -> TargetParams {
     }
 }
 
+/// A 6 m × 4 m grid of 0.1 m cells from `origin`, occupied where `blocked(x, y)` of the cell
+/// centre, free elsewhere.
+fn grid_60x40(origin: (f32, f32), blocked: impl Fn(f32, f32) -> bool) -> NavGrid {
+    let mut g = NavGrid::unknown(60, 40, 0.1, origin);
+    for r in 0..40 {
+        for c in 0..60 {
+            let (x, y) = g.center_of(c, r);
+            g.set(
+                c,
+                r,
+                if blocked(x, y) {
+                    Cell::Occupied
+                } else {
+                    Cell::Free
+                },
+            );
+        }
+    }
+    g
+}
+
 #[test]
 fn a_stop_point_pulled_into_an_obstacle_moves_to_a_navigable_one_within_reach() {
     // A bed (x in [0, 2], y in [-1, 1]) with a pillow whose nearest box point is (1.6, 0.9);
     // the robot came from the far side (+x): pulled back towards the pillow, the stop lands
     // on the bed.
-    let mut g = NavGrid::unknown(60, 40, 0.1, (-1.0, -2.0));
-    for r in 0..40 {
-        for c in 0..60 {
-            let (x, y) = (-1.0 + (c as f32 + 0.5) * 0.1, -2.0 + (r as f32 + 0.5) * 0.1);
-            let bed = (-0.25..=2.25).contains(&x) && (-1.25..=1.25).contains(&y);
-            g.set(c, r, if bed { Cell::Occupied } else { Cell::Free });
-        }
-    }
+    let g = grid_60x40((-1.0, -2.0), |x, y| {
+        (-0.25..=2.25).contains(&x) && (-1.25..=1.25).contains(&y)
+    });
     let near = (1.6, 0.9);
-    let ((x, y), _) = stop_point((3.5, 0.0), near, &stop_params(), None, &|_| true);
+    let ((x, y), _) = stop_point((3.5, 0.0), near, None, &stop_params(), None, &|_| true);
     assert_eq!(
         g.at(x, y),
         Cell::Occupied,
         "without a map: on the bed at ({x}, {y})"
     );
-    let ((x, y), tol) = stop_point((3.5, 0.0), near, &stop_params(), Some((&g, None)), &|_| {
-        true
-    });
+    let ((x, y), tol) = stop_point(
+        (3.5, 0.0),
+        near,
+        None,
+        &stop_params(),
+        Some((&g, None)),
+        &|_| true,
+    );
     assert_eq!(g.at(x, y), Cell::Free, "({x}, {y})");
     let d = (x - near.0).hypot(y - near.1);
     assert!(
         d + tol <= 0.7 + 1e-4,
         "stops within the radius: {d} + {tol}"
+    );
+}
+
+#[test]
+fn a_target_whose_near_point_is_walled_off_is_stopped_at_from_the_end_of_its_box() {
+    // A TV on the south wall (x in [1, 2], y in [0, 0.1]) above a couch that covers its whole
+    // front and more (dilated: x in [0.75, 2.85], y up to 1.45). The robot saw it from the
+    // couch's front: nothing navigable lies within reach of the nearest box point (1.6, 0.1);
+    // past the couch's west end, within reach of the TV's own west end, the floor is free.
+    let g = grid_60x40((-1.0, -0.5), |x, y| {
+        y < 0.0 || ((0.75..=2.85).contains(&x) && y <= 1.45)
+    });
+    let (near, tv) = ((1.6, 0.1), ((1.0, 0.0), (2.0, 0.1)));
+    let t = stop_params();
+    let ((x, y), _) = stop_point((1.6, 2.0), near, None, &t, Some((&g, None)), &|_| true);
+    assert_eq!(g.at(x, y), Cell::Occupied, "near point only: ({x}, {y})");
+    let ((x, y), tol) = stop_point((1.6, 2.0), near, Some(tv), &t, Some((&g, None)), &|_| true);
+    assert_eq!(g.at(x, y), Cell::Free, "({x}, {y})");
+    assert!(x < 0.75, "west of the couch: ({x}, {y})");
+    let d = (x - x.clamp(1.0, 2.0)).hypot(y - y.clamp(0.0, 0.1));
+    assert!(
+        d + tol <= 0.7 + 1e-4,
+        "within the radius of the box: {d} + {tol}"
     );
 }
 
