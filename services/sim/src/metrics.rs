@@ -14,6 +14,8 @@
 //! A step is one motion quantum of the trajectory (0.25 m or 30°, the HM3D action granularity
 //! the thesis counts in; see [`StepSampler`]).
 
+use std::collections::BTreeMap;
+
 use serde::{Deserialize, Serialize};
 
 /// Success weighted by path length for one episode.
@@ -247,7 +249,17 @@ pub struct Summary {
     /// VLM calls per minute of episode time.
     pub vlm_calls_per_min: f64,
     pub vlm_wait_s: f64,
+    /// The success rate had the time budget been each of [`SR_BUDGETS_S`] seconds: the share
+    /// of episodes that succeeded by then. Exact for a policy that does not read the budget
+    /// (all but strive, whose eq. 3.1 does): its run is the same up to that time. Small homes
+    /// rarely outlast the default 300 s, so SR there says little about how fast a policy finds
+    /// the target; this does.
+    #[serde(default)]
+    pub sr_within: BTreeMap<u32, f64>,
 }
+
+/// Time budgets (s) of [`Summary::sr_within`].
+pub const SR_BUDGETS_S: [u32; 3] = [60, 90, 120];
 
 impl Summary {
     /// Means of `eps` (all zero for none).
@@ -286,6 +298,13 @@ impl Summary {
                 0.0
             },
             vlm_wait_s: mean(&|e| e.vlm_wait_s),
+            sr_within: SR_BUDGETS_S
+                .iter()
+                .map(|&t| {
+                    let by_then = succ.iter().filter(|e| e.time_s <= f64::from(t)).count();
+                    (t, by_then as f64 / n as f64)
+                })
+                .collect(),
         }
     }
 }
@@ -429,5 +448,29 @@ mod tests {
         // 9 calls in 3 minutes.
         assert!((s.vlm_calls_per_min - 3.0).abs() < 1e-12);
         assert_eq!(Summary::of(&[]), Summary::default());
+    }
+
+    #[test]
+    fn the_success_rate_within_a_budget_counts_successes_by_then() {
+        let ep = |success: bool, time_s: f64| EpisodeMetrics {
+            success,
+            time_s,
+            ..EpisodeMetrics::default()
+        };
+        // Successes at 45 s, 90 s and 150 s; a failure that ran out the budget.
+        let s = Summary::of(&[
+            ep(true, 45.0),
+            ep(true, 90.0),
+            ep(true, 150.0),
+            ep(false, 300.0),
+        ]);
+        let got: Vec<(u32, f64)> = s.sr_within.iter().map(|(t, r)| (*t, *r)).collect();
+        assert_eq!(got, vec![(60, 0.25), (90, 0.5), (120, 0.5)]);
+        assert!((s.sr - 0.75).abs() < 1e-12);
+        // A report written before the field existed still reads.
+        let mut v = serde_json::to_value(&s).unwrap();
+        v.as_object_mut().unwrap().remove("sr_within");
+        let back: Summary = serde_json::from_value(v).unwrap();
+        assert!(back.sr_within.is_empty());
     }
 }
