@@ -50,6 +50,9 @@ pub struct Config {
     pub escape_distance_m: f64,
     /// Back-offs per waypoint before the planner reports it unreachable (NO_PATH).
     pub max_escapes: u32,
+    /// Commanded to move this long without moving, the robot marks a contact the map does not
+    /// hold and backs off it (0 = off).
+    pub stall_after_ms: u64,
 }
 
 impl Default for Config {
@@ -76,6 +79,7 @@ impl Default for Config {
             recover_after_ms: 1000,
             escape_distance_m: 0.15,
             max_escapes: 3,
+            stall_after_ms: 1500,
         }
     }
 }
@@ -166,6 +170,7 @@ impl Config {
             recover_after_ns: self.recover_after_ms * ms,
             escape_distance_m: self.escape_distance_m,
             max_escapes: self.max_escapes,
+            stall_after_ns: self.stall_after_ms * ms,
             control_dt_s: self.control_period_ms as f64 / 1e3,
         })
     }

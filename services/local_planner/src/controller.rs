@@ -92,8 +92,9 @@ pub fn rotate_to(pose: Pose2, yaw_rad: f64, p: &TrackParams, lim: &Limits) -> Tw
 /// (or the path's end), pulled back along the path until the straight chord from `here` to it is
 /// `clear`. The arc towards a far carrot cuts the corners the path goes round, and near a door
 /// jamb or between furniture that corner is an obstacle. Returns the carrot's index and whether
-/// its chord is clear (false: not even the nearest path point ahead is reachable in a straight
-/// line, the robot needs to back off).
+/// its chord is clear (false: not even the nearest path point ahead of the robot is reachable in
+/// a straight line; that point is returned, and the robot either creeps on while in contact or
+/// backs off).
 pub fn carrot(
     path: &[Point2],
     progress: usize,
@@ -115,15 +116,25 @@ pub fn carrot(
         }
     }
     loop {
-        if clear(here, path[k]) {
+        // A point where the robot already stands is no carrot (pursuit towards it is zero): a
+        // robot whose footprint touches mapped cells (a pocket the map sealed round it, a plan
+        // along its own trail) would see no clear chord past it and stand still for good.
+        let at_robot = k < last && path[k].dist(here) < CARROT_MIN_M;
+        if !at_robot && clear(here, path[k]) {
             return (k, true);
         }
-        if k == progress {
-            return (k, false);
+        if k == progress || at_robot {
+            let ahead = (k..=last)
+                .find(|&i| path[i].dist(here) >= CARROT_MIN_M)
+                .unwrap_or(last);
+            return (ahead, false);
         }
         k -= 1;
     }
 }
+
+/// A path point nearer than this to the robot is where it stands (a map cell is 0.05 m).
+const CARROT_MIN_M: f64 = 0.03;
 
 /// The command that follows `path` from `pose`; `progress` is the closest point index so far and
 /// `clear` tells whether the robot may drive the straight chord between two points (see
@@ -332,7 +343,16 @@ mod tests {
         // Unobstructed, the carrot is a lookahead along the path.
         let (k, ok) = carrot(&path, 14, here, 0.6, |_, _| true);
         assert!(ok && path[k].y > 0.2, "{:?}", path[k]);
-        // Nothing reachable in a straight line: the nearest point, flagged.
-        assert_eq!(carrot(&path, 14, here, 0.6, |_, _| false), (14, false));
+        // Nothing reachable in a straight line: the nearest point ahead of the robot, flagged.
+        // The nearest, 14, is where the robot stands; its zero-length chord is clear, but a
+        // carrot there is no way forward.
+        assert_eq!(carrot(&path, 14, here, 0.6, |_, _| false), (15, false));
+        let only_standing = |a: Point2, b: Point2| a.dist(b) < 1e-9;
+        assert_eq!(carrot(&path, 14, here, 0.6, only_standing), (15, false));
+        // A robot 4 cm short of the nearest point has it for carrot.
+        assert_eq!(
+            carrot(&path, 14, Point2::new(0.66, 0.0), 0.6, |_, _| false),
+            (14, false)
+        );
     }
 }

@@ -258,29 +258,52 @@ impl Costmap {
 
     /// Makes the cells along the polyline `points` traversable at cost multiplier `mult` where
     /// the inflation made them lethal; a cell holding an observed obstacle stays lethal.
+    ///
+    /// The opened cells are 4-connected: the search never cuts a lethal corner, and a segment
+    /// that only clips the corner of a cell between two diagonal ones (a few millimetres of it,
+    /// between two samples) would leave a diagonal step the search refuses. Both cells beside
+    /// such a step are opened: the footprint that drove there covered them.
     pub fn open(&mut self, points: impl Iterator<Item = Point2>, mult: f64) {
+        let res = self.resolution_m;
+        let mut prev: Option<(i64, i64)> = None;
         let mut last: Option<Point2> = None;
         for pt in points {
             // A jump (an odometry reset) is no segment driven.
             let from = match last {
-                Some(l) if l.dist(pt) <= 4.0 * self.resolution_m => l,
-                _ => pt,
+                Some(l) if l.dist(pt) <= 4.0 * res => l,
+                _ => {
+                    prev = None;
+                    pt
+                }
             };
             // Every quarter cell along the segment, so that no cell of it is skipped.
-            let steps = (from.dist(pt) / (0.25 * self.resolution_m)).ceil().max(1.0) as usize;
+            let steps = (from.dist(pt) / (0.25 * res)).ceil().max(1.0) as usize;
             for k in 0..=steps {
                 let f = k as f64 / steps as f64;
                 let q = Point2::new(from.x + (pt.x - from.x) * f, from.y + (pt.y - from.y) * f);
                 let (c, r) = self.cell_of(q);
-                if !self.contains(c, r) {
-                    continue;
+                if let Some((pc, pr)) = prev
+                    && (pc - c).abs() == 1
+                    && (pr - r).abs() == 1
+                {
+                    self.open_cell(pc, r, mult);
+                    self.open_cell(c, pr, mult);
                 }
-                let i = r as usize * self.width + c as usize;
-                if !self.occupied[i] && !self.mult[i].is_finite() {
-                    self.mult[i] = mult as f32;
-                }
+                self.open_cell(c, r, mult);
+                prev = Some((c, r));
             }
             last = Some(pt);
+        }
+    }
+
+    /// Makes cell (col, row) traversable at `mult` if the inflation made it lethal (not an
+    /// observed obstacle, not outside the map).
+    fn open_cell(&mut self, col: i64, row: i64, mult: f64) {
+        if self.contains(col, row) {
+            let i = row as usize * self.width + col as usize;
+            if !self.occupied[i] && !self.mult[i].is_finite() {
+                self.mult[i] = mult as f32;
+            }
         }
     }
 
@@ -452,6 +475,42 @@ mod tests {
             Costmap::build(&bad, &CostParams::default(), &[]),
             Err(GridError::Geometry { .. })
         ));
+    }
+
+    #[test]
+    fn an_opened_trail_is_4_connected_where_it_clips_a_cells_corner() {
+        // A 0.5 m corridor (walls at rows 5 and 16 of 0.05 m cells): the 0.27 m inflation makes
+        // all of it lethal. The trail along it steps up a row at (0.80, 0.55), where the segment
+        // (0.763, 0.535)–(0.810, 0.556) crosses 3 mm of cell (15, 11) between two samples (a
+        // stretch driven through a door, from a recorded episode).
+        let (w, h) = (40, 22);
+        let occ: Vec<bool> = (0..w * h).map(|i| matches!(i / w, 5 | 16)).collect();
+        let mut cm = Costmap::from_occupancy(
+            w,
+            h,
+            0.05,
+            Point2::new(0.0, 0.0),
+            occ,
+            &CostParams::default(),
+        );
+        let (a, b) = (Point2::new(0.2, 0.535), Point2::new(1.6, 0.556));
+        assert!((6..16).all(|r| cm.lethal(20, r)), "the corridor is sealed");
+        let snap = crate::astar::SnapParams {
+            start_snap_m: 0.0,
+            goal_snap_m: 0.0,
+        };
+        assert!(crate::astar::plan(&cm, a, b, &snap).is_err());
+        let trail: Vec<Point2> = (0..12)
+            .map(|k| Point2::new(0.2 + 0.05 * k as f64, 0.535))
+            .chain([Point2::new(0.763, 0.535), Point2::new(0.810, 0.556)])
+            .chain((1..=16).map(|k| Point2::new(0.81 + 0.05 * k as f64, 0.556)))
+            .collect();
+        cm.open(trail.into_iter(), 3.0);
+        let path = crate::astar::plan(&cm, a, b, &snap).expect("along the trail");
+        assert!(
+            path.points.iter().all(|p| (0.5..0.6).contains(&p.y)),
+            "{path:?}"
+        );
     }
 
     #[test]

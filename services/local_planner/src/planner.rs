@@ -9,7 +9,8 @@
 //! than its limit (zero velocity, resumes when fresh input arrives); NO_PATH when planning fails
 //! (zero velocity, retried every replan period and on every map).
 
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
+use std::f64::consts::{FRAC_1_SQRT_2, FRAC_PI_2, PI};
 use std::time::Instant;
 
 use tracing::warn;
@@ -49,6 +50,9 @@ pub struct PlannerParams {
     pub escape_distance_m: f64,
     /// Back-offs per waypoint before it is reported unreachable (NO_PATH).
     pub max_escapes: u32,
+    /// Commanded to move this long without moving, the robot is stalled against something the
+    /// map does not hold (0 = never).
+    pub stall_after_ns: u64,
     /// Control period (acceleration limits are applied per period).
     pub control_dt_s: f64,
 }
@@ -157,6 +161,84 @@ fn carry_obstacles(old: &MapCopy, new: &mut MapCopy) -> usize {
     kept
 }
 
+/// Marks the contact points inside `map` as observed obstacle cells.
+fn mark_contacts(map: &mut MapCopy, contacts: &VecDeque<Point2>) {
+    for &pt in contacts {
+        let (c, r) = map.cell_of(pt);
+        if c >= 0 && r >= 0 && (c as usize) < map.width && (r as usize) < map.height {
+            let i = r as usize * map.width + c as usize;
+            map.occupancy[i] = 1;
+            map.explored[i] = 1;
+        }
+    }
+}
+
+/// The key of map cell (col, row) in [`Planner::driven`] (the mapper's windows are aligned with
+/// the world grid of their resolution).
+fn driven_key(map: &MapCopy, col: i64, row: i64) -> (i64, i64) {
+    let centre = map.center_of(col, row);
+    let res = map.resolution_m;
+    (
+        (centre.x / res).floor() as i64,
+        (centre.y / res).floor() as i64,
+    )
+}
+
+/// Clears the obstacle cells of `map` whose centre lies within `within_m` of the trail (`driven`,
+/// at resolution `res_m`) and returns how many it cleared.
+fn clear_driven(
+    map: &mut MapCopy,
+    driven: &HashMap<(i64, i64), f32>,
+    res_m: f64,
+    within_m: f64,
+) -> usize {
+    if driven.is_empty() || map.resolution_m != res_m || within_m <= 0.0 {
+        return 0;
+    }
+    let mut cleared = 0;
+    // The occupied cells are few and the scan of a window is cheap; the set may be large.
+    for i in 0..map.occupancy.len() {
+        if map.occupancy[i] == 0 {
+            continue;
+        }
+        let key = driven_key(map, (i % map.width) as i64, (i / map.width) as i64);
+        if driven.get(&key).is_some_and(|&d| f64::from(d) <= within_m) {
+            map.occupancy[i] = 0;
+            cleared += 1;
+        }
+    }
+    cleared
+}
+
+/// The latest map as the swept check sees it: while the robot drives out along a plan that
+/// needed its trail, obstacle cells within `trust_m` of the trail are not obstacles (see
+/// [`Planner::driven`]); otherwise (`trust_m` < 0) the map itself.
+struct SweptGrid<'a> {
+    map: &'a MapCopy,
+    driven: &'a HashMap<(i64, i64), f32>,
+    trust_m: f64,
+}
+
+impl ObstacleGrid for SweptGrid<'_> {
+    fn resolution_m(&self) -> f64 {
+        self.map.resolution_m
+    }
+    fn cell_of(&self, pt: Point2) -> (i64, i64) {
+        self.map.cell_of(pt)
+    }
+    fn center_of(&self, col: i64, row: i64) -> Point2 {
+        self.map.center_of(col, row)
+    }
+    fn occupied(&self, col: i64, row: i64) -> bool {
+        self.map.occupied(col, row)
+            && (self.trust_m < 0.0
+                || self
+                    .driven
+                    .get(&driven_key(self.map, col, row))
+                    .is_none_or(|&d| f64::from(d) > self.trust_m))
+    }
+}
+
 /// A copy of the latest map's layers (the shared-memory sample is released at once).
 #[derive(Debug, Clone, Default)]
 struct MapCopy {
@@ -226,6 +308,11 @@ pub struct PlannerStats {
     pub remembered_cells: u64,
     /// Plans found only once the robot's own trail was opened (see [`Planner::trail`]).
     pub trail_plans: u64,
+    /// Stalls: commanded to move, the robot did not (see [`Planner::contacts`]).
+    pub stalls: u64,
+    /// Most obstacle cells at once cleared from a map because the footprint had covered them
+    /// (see [`Planner::driven`]).
+    pub driven_cleared_cells: u64,
 }
 
 /// The planner.
@@ -262,6 +349,28 @@ pub struct Planner {
     /// came, the map drawing furniture a little larger on the side it sees — the plan is tried
     /// again with these cells opened, and the robot can leave the way it came in.
     trail: VecDeque<Point2>,
+    /// Since when, and from where, the robot is commanded to move (for stall detection).
+    moving_since: Option<(u64, Point2)>,
+    /// Where the robot touched something the map does not hold: it was commanded to move and
+    /// did not (the map draws an obstacle a cell short, a dark or thin one the sensors miss, an
+    /// edge beside the robot inside the camera's minimum range). These points are obstacle cells
+    /// in every map for the rest of the episode, so the plan keeps the footprint off them.
+    contacts: VecDeque<Point2>,
+    /// The map cells near the robot's footprint this episode (world cell indices at the map's
+    /// resolution, `driven_res_m`), each with the distance from its centre to the nearest trail
+    /// point: within the footprint, the robot stood there. A cell wholly inside the footprint
+    /// is free whatever the map draws since (depth noise at an edge, furniture drawn a little
+    /// larger on the side the camera sees), and is cleared from every map, as a costmap clears
+    /// the footprint. While the robot drives out along a plan that needed its trail, the swept
+    /// check also trusts the cells within a cell of the footprint: the map sealed that way with
+    /// cells the footprint stood in or beside, and the path follows the trail a few centimetres
+    /// off it.
+    driven: HashMap<(i64, i64), f32>,
+    driven_res_m: f64,
+    /// The current path was found only with the trail opened.
+    path_via_trail: bool,
+    /// Trail points not yet added to `driven` (they came before the first map).
+    driven_pending: usize,
     pub stats: PlannerStats,
 }
 
@@ -269,6 +378,14 @@ pub struct Planner {
 const TRAIL_SPACING_M: f64 = 0.05;
 /// Trail points kept (the last 400 m of driving at the spacing above).
 const TRAIL_MAX_POINTS: usize = 8000;
+/// A command at least this fast is one to move (slower ones ramp or creep).
+const STALL_MIN_SPEED_MPS: f64 = 0.05;
+/// Moving less than this while commanded to move is not moving.
+const STALL_MAX_TRAVEL_M: f64 = 0.02;
+/// Half the arc of the footprint's edge marked at a contact, around its likeliest direction.
+const CONTACT_HALF_ARC_RAD: f64 = 0.6;
+/// Contact points kept (a stall marks a dozen).
+const CONTACTS_MAX_POINTS: usize = 2000;
 
 impl Planner {
     pub fn new(p: PlannerParams) -> Self {
@@ -295,6 +412,12 @@ impl Planner {
             escapes: 0,
             escaped_at_remaining_m: f64::INFINITY,
             trail: VecDeque::new(),
+            moving_since: None,
+            contacts: VecDeque::new(),
+            driven: HashMap::new(),
+            driven_res_m: 0.0,
+            driven_pending: 0,
+            path_via_trail: false,
             stats: PlannerStats::default(),
         }
     }
@@ -329,6 +452,10 @@ impl Planner {
             self.stopped_at_target = false;
             self.travelled_m = 0.0;
             self.trail.clear();
+            self.contacts.clear();
+            self.moving_since = None;
+            self.driven.clear();
+            self.driven_pending = 0;
         }
     }
 
@@ -347,7 +474,20 @@ impl Planner {
         m.occupancy.extend_from_slice(grid.occupancy);
         m.explored.clear();
         m.explored.extend_from_slice(grid.explored);
+        // Contacts first: marked observed, they are not counted as carried over below.
+        mark_contacts(m, &self.contacts);
         let kept = carry_obstacles(&self.previous_map, m);
+        // Where the footprint stood is free whatever the map drew since (or a contact guessed).
+        self.cover_pending_trail();
+        // Cells wholly inside the footprint at a trail point.
+        let inside = self.p.footprint_radius_m - FRAC_1_SQRT_2 * grid.resolution_m;
+        let cleared = clear_driven(
+            self.map.as_mut().expect("set above"),
+            &self.driven,
+            self.driven_res_m,
+            inside,
+        );
+        self.stats.driven_cleared_cells = self.stats.driven_cleared_cells.max(cleared as u64);
         if kept > 0 && !self.carrying {
             warn!(
                 cells = kept,
@@ -403,7 +543,45 @@ impl Planner {
                 self.trail.pop_front();
             }
             self.trail.push_back(pose.point());
+            self.driven_pending += 1;
+            self.cover_pending_trail();
         }
+    }
+
+    /// Adds the cells under the footprint at the trail points not yet covered to `driven`
+    /// (nothing before the first map: the resolution is not known yet).
+    fn cover_pending_trail(&mut self) {
+        let Some(map) = &self.map else {
+            return;
+        };
+        let res = map.resolution_m;
+        if res != self.driven_res_m {
+            // A map of another resolution: start again from the whole trail.
+            self.driven.clear();
+            self.driven_res_m = res;
+            self.driven_pending = self.trail.len();
+        }
+        // Cells whose centre lies within a cell beyond the footprint (see `driven`).
+        let reach = self.p.footprint_radius_m + res;
+        let n = (reach / res).ceil() as i64 + 1;
+        let skip = self.trail.len() - self.driven_pending.min(self.trail.len());
+        for pt in self.trail.iter().skip(skip) {
+            let (kx, ky) = ((pt.x / res).floor() as i64, (pt.y / res).floor() as i64);
+            for dy in -n..=n {
+                for dx in -n..=n {
+                    let (cx, cy) = ((kx + dx) as f64 + 0.5, (ky + dy) as f64 + 0.5);
+                    let d = (cx * res - pt.x).hypot(cy * res - pt.y);
+                    if d <= reach {
+                        let e = self
+                            .driven
+                            .entry((kx + dx, ky + dy))
+                            .or_insert(f32::INFINITY);
+                        *e = e.min(d as f32);
+                    }
+                }
+            }
+        }
+        self.driven_pending = 0;
     }
 
     /// A new decision. Returns whether it changed what the planner does.
@@ -431,6 +609,76 @@ impl Planner {
         self.path = None;
         self.need_replan = true;
         true
+    }
+
+    /// Stall detection. Commanded to move for `stall_after_ns` without moving, the robot is
+    /// against something its map does not hold (the simulator, like a bumper, stops it; here no
+    /// swept check predicted the contact). The footprint's edge towards the likeliest contact
+    /// becomes obstacle cells, in this map and every later one; the robot backs off it and plans
+    /// again around it. Without this a robot held by an unmapped edge pushes on until the budget
+    /// runs out: the map says the way is clear, so nothing else ever changes.
+    fn watch_stall(&mut self, now_ns: u64, pose: Pose2) {
+        let here = pose.point();
+        let v = self.last_cmd.v_mps;
+        if self.p.stall_after_ns == 0 || v.abs() < STALL_MIN_SPEED_MPS {
+            self.moving_since = None;
+            return;
+        }
+        let (since, from) = *self.moving_since.get_or_insert((now_ns, here));
+        if here.dist(from) > STALL_MAX_TRAVEL_M {
+            self.moving_since = Some((now_ns, here));
+            return;
+        }
+        if now_ns.saturating_sub(since) < self.p.stall_after_ns {
+            return;
+        }
+        self.moving_since = None;
+        let Some(map) = self.map.as_mut() else {
+            return;
+        };
+        let r = self.p.footprint_radius_m;
+        let travel = if v > 0.0 {
+            pose.yaw_rad
+        } else {
+            pose.yaw_rad + PI
+        };
+        // The likeliest contact: towards the mapped obstacles within reach when they lie on the
+        // side the robot moves to (the map has them, drawn a little small), else straight along
+        // the motion.
+        let toward = collision::repulsion(&*map, here, r + ESCAPE_REACH_M)
+            .map(|away| wrap(away + PI))
+            .filter(|c| wrap(c - travel).abs() < FRAC_PI_2)
+            .unwrap_or_else(|| wrap(travel));
+        // The cells just outside the footprint's edge, along an arc around that direction.
+        let half_cell = 0.5 * map.resolution_m;
+        let rim = r + half_cell;
+        let n = (CONTACT_HALF_ARC_RAD * rim / half_cell).ceil().max(1.0) as i64;
+        for k in -n..=n {
+            let a = toward + CONTACT_HALF_ARC_RAD * k as f64 / n as f64;
+            if self.contacts.len() == CONTACTS_MAX_POINTS {
+                self.contacts.pop_front();
+            }
+            self.contacts
+                .push_back(Point2::new(here.x + rim * a.cos(), here.y + rim * a.sin()));
+        }
+        mark_contacts(map, &self.contacts);
+        self.stats.stalls += 1;
+        warn!(
+            x = here.x,
+            y = here.y,
+            toward_deg = toward.to_degrees(),
+            "stalled: commanded to move, the robot does not; marking the contact and backing off"
+        );
+        // Backing off a real contact is always right, so the back-off count does not cap it;
+        // each stall marks new cells, so the plan cannot lead back into the same one.
+        self.escapes += 1;
+        self.stats.escapes += 1;
+        self.escape = Some(Escape {
+            from: here,
+            heading_rad: wrap(toward + PI),
+            until_ns: now_ns + ESCAPE_TIMEOUT_NS,
+        });
+        self.need_replan = true;
     }
 
     fn tolerance(&self, g: &Goal) -> f64 {
@@ -490,6 +738,9 @@ impl Planner {
             self.need_replan = true;
             return Twist::ZERO;
         }
+        if let Some((_, pose)) = self.pose {
+            self.watch_stall(now_ns, pose);
+        }
         let (Some(map), Some((_, pose))) = (&self.map, self.pose) else {
             out.state = planner_state::STALE_INPUT;
             return Twist::ZERO;
@@ -548,6 +799,7 @@ impl Planner {
             match result {
                 Ok(path) => {
                     self.path = Some(path);
+                    self.path_via_trail = through_trail;
                     self.progress = 0;
                     self.plan_error = None;
                 }
@@ -558,6 +810,16 @@ impl Planner {
                 }
             }
         }
+        // What the swept check and the back-offs test against (see `SweptGrid`).
+        let swept = SweptGrid {
+            map,
+            driven: &self.driven,
+            trust_m: if self.path.is_some() && self.path_via_trail {
+                self.p.footprint_radius_m + map.resolution_m
+            } else {
+                -1.0
+            },
+        };
         let Some(path) = &self.path else {
             // Obstacle cells seen since the last plan can put the robot inside its own safety
             // margin, its start snapped into a pocket the margin seals: every goal is NO_PATH
@@ -571,7 +833,7 @@ impl Planner {
                 )
                 && self.escapes < self.p.max_escapes
                 && let Some(heading) =
-                    collision::repulsion(map, here, self.p.footprint_radius_m + ESCAPE_REACH_M)
+                    collision::repulsion(&swept, here, self.p.footprint_radius_m + ESCAPE_REACH_M)
             {
                 self.escapes += 1;
                 self.stats.escapes += 1;
@@ -584,7 +846,8 @@ impl Planner {
                 started = true;
             }
             if let Some(e) = self.escape {
-                if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
+                if let Some(cmd) = escape_command(&e, now_ns, pose, &swept, &self.p, self.last_cmd)
+                {
                     out.state = planner_state::DRIVING;
                     out.remaining_m = f64::NAN;
                     return cmd;
@@ -606,7 +869,7 @@ impl Planner {
             self.escaped_at_remaining_m = f64::INFINITY;
         }
         if let Some(e) = self.escape {
-            if let Some(cmd) = escape_command(&e, now_ns, pose, map, &self.p, self.last_cmd) {
+            if let Some(cmd) = escape_command(&e, now_ns, pose, &swept, &self.p, self.last_cmd) {
                 return cmd;
             }
             self.escape = None;
@@ -618,13 +881,13 @@ impl Planner {
             self.progress,
             here,
             self.p.track.lookahead_m,
-            |a, b| collision::segment_clear(map, a, b, radius),
+            |a, b| collision::segment_clear(&swept, a, b, radius),
         );
         let carrot = path.points[k];
         let want = controller::pursue(pose, carrot, out.remaining_m, &self.p.track, &self.p.limits);
         let mut cmd = controller::limit(self.last_cmd, want, &self.p.limits, self.p.control_dt_s);
         match collision::sweep(
-            map,
+            &swept,
             pose,
             cmd,
             self.p.footprint_radius_m,
@@ -678,7 +941,7 @@ impl Planner {
                         self.escapes += 1;
                         self.stats.escapes += 1;
                         self.escaped_at_remaining_m = out.remaining_m;
-                        let heading = collision::repulsion(map, here, radius + ESCAPE_REACH_M)
+                        let heading = collision::repulsion(&swept, here, radius + ESCAPE_REACH_M)
                             .unwrap_or(pose.yaw_rad + std::f64::consts::PI);
                         self.escape = Some(Escape {
                             from: here,
@@ -720,7 +983,7 @@ fn escape_command(
     e: &Escape,
     now_ns: u64,
     pose: Pose2,
-    map: &MapCopy,
+    map: &impl ObstacleGrid,
     p: &PlannerParams,
     last: Twist,
 ) -> Option<Twist> {
@@ -784,6 +1047,7 @@ mod tests {
             recover_after_ns: 1000 * MS,
             escape_distance_m: 0.15,
             max_escapes: 3,
+            stall_after_ns: 1500 * MS,
             control_dt_s: 0.05,
         }
     }
@@ -1068,6 +1332,154 @@ mod tests {
         assert_eq!((pl.stats.no_path_escapes, pl.stats.escapes), (1, 1));
         assert!(pose.y > 0.42, "backed off the wall: {pose:?}");
         // In the open, far from everything, NO_PATH comes at once (the test above).
+    }
+
+    /// Drives like [`step_once`], except that a step which would put the footprint into the
+    /// box `hidden` (x0, y0, x1, y1; not in the map) is refused, as the simulator refuses it.
+    fn drive_past_hidden(
+        pl: &mut Planner,
+        room: &Room,
+        pose: &mut Pose2,
+        t_ns: &mut u64,
+        hidden: (f64, f64, f64, f64),
+        steps: usize,
+    ) -> Output {
+        let (x0, y0, x1, y1) = hidden;
+        let mut out = pl.step(*t_ns);
+        for _ in 0..steps {
+            let mut next = *pose;
+            next.yaw_rad += out.twist.w_radps * 0.05;
+            next.x += out.twist.v_mps * next.yaw_rad.cos() * 0.05;
+            next.y += out.twist.v_mps * next.yaw_rad.sin() * 0.05;
+            let (dx, dy) = (next.x - next.x.clamp(x0, x1), next.y - next.y.clamp(y0, y1));
+            if dx.hypot(dy) < 0.25 {
+                next.x = pose.x;
+                next.y = pose.y;
+            }
+            *pose = next;
+            *t_ns += 50 * MS;
+            pl.on_pose(*t_ns, *pose);
+            pl.on_map(*t_ns, &room.view()).unwrap();
+            out = pl.step(*t_ns);
+            if out.state == planner_state::ARRIVED {
+                break;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn held_by_an_obstacle_the_map_lacks_it_marks_the_contact_and_goes_around() {
+        let room = Room::new();
+        // A pillar across the straight way from (1, 1) to (5, 1) that the map never shows.
+        let pillar = (2.5, 0.6, 2.7, 1.4);
+        let start = Pose2::new(1.0, 1.0, 0.0);
+        let run = |stall_after_ns: u64| {
+            let mut pl = Planner::new(PlannerParams {
+                stall_after_ns,
+                ..params()
+            });
+            let (mut pose, mut t) = (start, 1000 * MS);
+            pl.on_pose(t, pose);
+            pl.on_map(t, &room.view()).unwrap();
+            pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 5.0, 1.0));
+            let out = drive_past_hidden(&mut pl, &room, &mut pose, &mut t, pillar, 1200);
+            (out, pose, pl)
+        };
+        let (out, pose, pl) = run(1500 * MS);
+        assert_eq!(out.state, planner_state::ARRIVED, "{out:?} at {pose:?}");
+        assert!(pl.stats.stalls >= 1, "{:?}", pl.stats);
+        assert!(!pl.contacts.is_empty());
+        // Every contact lies on the pillar's side of the robot, just off its face.
+        assert!(
+            pl.contacts.iter().all(|c| c.x > 2.2 && c.x < 2.8),
+            "{:?}",
+            pl.contacts
+        );
+        // Without stall detection it pushes against the pillar for the whole minute.
+        let (out, pose, pl) = run(0);
+        assert_ne!(out.state, planner_state::ARRIVED, "{out:?}");
+        assert!(pose.x < 2.26 && pl.stats.stalls == 0, "{pose:?}");
+        // A new episode forgets the contacts.
+        let (_, _, mut pl) = run(1500 * MS);
+        pl.on_task(1);
+        pl.on_task(2);
+        assert!(pl.contacts.is_empty());
+    }
+
+    #[test]
+    fn a_robot_the_map_has_walled_in_drives_out_along_its_trail() {
+        // A 0.45 m corridor (y in [0.8, 1.25]) from x = 0.5 to 3: the robot drove in from the
+        // open room east of it, and the walls mapped since overlap its footprint. It stands on
+        // a cell centre, where every chord ahead is blocked: it must still creep out along the
+        // trail and reach a goal in the room.
+        let mut room = Room::new();
+        for c in 10..60 {
+            for r in [15, 25] {
+                room.occ[r * Room::W + c] = 1;
+            }
+        }
+        let mut pl = Planner::new(params());
+        let mut t = 0;
+        for k in 0..=50 {
+            t += 20 * MS;
+            pl.on_pose(
+                t,
+                Pose2::new(3.525 - 0.05 * k as f64, 1.025, std::f64::consts::PI),
+            );
+        }
+        let mut pose = Pose2::new(1.025, 1.025, std::f64::consts::PI);
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 4.5, 1.0));
+        let out = drive(&mut pl, &room, &mut pose, &mut t, 600);
+        assert_eq!(out.state, planner_state::ARRIVED, "{out:?} at {pose:?}");
+        assert!(pl.stats.trail_plans > 0, "{:?}", pl.stats);
+    }
+
+    #[test]
+    fn a_wall_the_map_draws_across_the_way_the_robot_came_is_cleared_where_it_stood() {
+        // The robot drove east along y = 2 from x = 1 to 4; then the map draws a wall across
+        // the whole room at x = 2.5 (cells where its footprint stood: a mapping error). Going
+        // back west, the plan and the swept check see the wall only where the robot never was.
+        let mut room = Room::new();
+        let mut pl = Planner::new(params());
+        let mut t = 0;
+        pl.on_pose(t, Pose2::new(1.0, 2.0, 0.0));
+        pl.on_map(t, &room.view()).unwrap();
+        for k in 0..=60 {
+            t += 20 * MS;
+            pl.on_pose(t, Pose2::new(1.0 + 0.05 * k as f64, 2.0, 0.0));
+        }
+        for r in 1..Room::H - 1 {
+            room.occ[r * Room::W + 50] = 1;
+        }
+        let mut pose = Pose2::new(4.0, 2.0, PI);
+        pl.on_pose(t, pose);
+        pl.on_map(t, &room.view()).unwrap();
+        let map = pl.map.as_ref().unwrap();
+        // Cleared: the cells of the wall whose centre lies within the footprint (0.25 m) less
+        // half a cell of the trail, rows 35 to 44 (centres y = 1.775 to 2.225); kept beyond.
+        assert!(
+            (36..=43).all(|r| !map.occupied(50, r)),
+            "{:?}",
+            (30..50).map(|r| map.occupied(50, r)).collect::<Vec<_>>()
+        );
+        assert!(map.occupied(50, 35) && map.occupied(50, 44) && map.occupied(50, 10));
+        assert_eq!(pl.stats.driven_cleared_cells, 8);
+        pl.on_waypoint(goal(1, waypoint_kind::EXPLORE, 1.0, 2.0));
+        let out = drive(&mut pl, &room, &mut pose, &mut t, 600);
+        assert_eq!(
+            out.state,
+            planner_state::ARRIVED,
+            "{out:?} at {pose:?} {:?}",
+            pl.stats
+        );
+        // A new episode forgets where the robot stood.
+        pl.on_task(1);
+        pl.on_task(2);
+        pl.on_map(t, &room.view()).unwrap();
+        assert!(pl.map.as_ref().unwrap().occupied(50, 40));
     }
 
     #[test]

@@ -228,6 +228,8 @@ pub fn run(
         blocked_replans = stats.blocked_replans,
         remembered_cells = stats.remembered_cells,
         trail_plans = stats.trail_plans,
+        stalls = stats.stalls,
+        driven_cleared_cells = stats.driven_cleared_cells,
         "local_planner stopped"
     );
     Ok((reason, stats))
