@@ -27,9 +27,14 @@ pub struct ObjectParams {
     pub merge_iou: f32,
     /// ... or the intersection covers this share of the smaller box.
     pub merge_containment: f32,
-    /// Depth tolerance of the occlusion test (m): a node is occluded when the depth image is closer
-    /// than its centre by more than this.
+    /// Depth tolerance of the occlusion test (m): a pixel is hidden when the depth image there is
+    /// closer than the node box's nearest corner by more than this (less than the 0.1 m walls of
+    /// the generated homes, more than the depth noise at the box's padding).
     pub occlusion_tolerance_m: f32,
+    /// A node counts as missed only with at least this many pixels of its image rectangle not
+    /// hidden: a detector reports nothing smaller (the simulated one nothing under 150 visible
+    /// pixels), and the rectangle round a box is about twice its silhouette.
+    pub min_visible_px: u32,
 }
 
 impl Default for ObjectParams {
@@ -41,7 +46,8 @@ impl Default for ObjectParams {
             max_points: 2048,
             merge_iou: 0.15,
             merge_containment: 0.5,
-            occlusion_tolerance_m: 0.3,
+            occlusion_tolerance_m: 0.05,
+            min_visible_px: 400,
         }
     }
 }
@@ -449,29 +455,121 @@ impl ObjectMap {
             .map(|(k, _)| k)
     }
 
-    /// Raises `missed` of nodes that the camera should have seen but did not detect.
+    /// Raises `missed` of nodes that the camera should have seen but did not detect: centre in
+    /// range and in the image, and at least `min_visible_px` pixels of the image rectangle round
+    /// the node's box with nothing in front of the box (see [`visible_px`]). A centre-pixel test
+    /// alone counted a towel on the far side of a 0.1 m wall as missed (its centre lay within the
+    /// tolerance behind the wall's face), and one whose few visible pixels a detector cannot
+    /// report: the target was dropped and found again fourteen times in one episode.
     fn count_missed(&mut self, obs: &Observation<'_>, seen: &HashSet<u32>) {
         let inv = obs.pose_world_camera.inverse();
         let c = &obs.camera;
         let (w, h) = (c.width as usize, c.height as usize);
+        let p = self.params;
         for n in self.nodes.iter_mut().filter(|n| !seen.contains(&n.id)) {
             let ctr = n.bbox.center();
-            let p = inv * Point3::new(ctr[0] as f64, ctr[1] as f64, ctr[2] as f64);
-            if !(p.z >= obs.min_range_m as f64 && p.z <= obs.max_range_m as f64) {
+            let q = inv * Point3::new(ctr[0] as f64, ctr[1] as f64, ctr[2] as f64);
+            if !(q.z >= obs.min_range_m as f64 && q.z <= obs.max_range_m as f64) {
                 continue;
             }
-            let u = c.fx_px * p.x / p.z + c.cx_px;
-            let v = c.fy_px * p.y / p.z + c.cy_px;
+            let u = c.fx_px * q.x / q.z + c.cx_px;
+            let v = c.fy_px * q.y / q.z + c.cy_px;
             if !(u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h) {
                 continue;
             }
-            let d = obs.depth[v as usize * w + u as usize];
-            let occluded = !d.is_finite() || (d as f64) < p.z - obs_tolerance(n, self.params);
-            if !occluded {
+            if visible_px(&n.bbox, &inv, obs, p) >= p.min_visible_px {
                 n.missed += 1;
             }
         }
     }
+}
+
+/// How many pixels show box `b` or what lies behind it: among the pixels of the image rectangle
+/// round its eight projected corners, those whose ray enters the box (its silhouette, not the
+/// rectangle: a thin towel seen edge-on covers a sliver of it) with a depth no closer than where
+/// the ray enters it by more than `occlusion_tolerance_m` (per pixel: a wall seen obliquely in
+/// front of the box is closer than the box along every ray, though farther than its nearest
+/// corner). Sampled every `pixel_stride` pixels, each sample counted as stride² pixels; 0 when
+/// a corner lies behind the camera. No return hides the pixel.
+fn visible_px(
+    b: &Aabb,
+    world_to_camera: &Isometry3<f64>,
+    obs: &Observation<'_>,
+    p: ObjectParams,
+) -> u32 {
+    let c = &obs.camera;
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for k in 0..8 {
+        let pick = |axis: usize| {
+            if k >> axis & 1 == 0 {
+                b.min[axis]
+            } else {
+                b.max[axis]
+            }
+        };
+        let q = world_to_camera * Point3::new(pick(0) as f64, pick(1) as f64, pick(2) as f64);
+        if q.z <= 1e-3 {
+            return 0;
+        }
+        let (u, v) = (c.fx_px * q.x / q.z + c.cx_px, c.fy_px * q.y / q.z + c.cy_px);
+        (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
+    }
+    let (w, h) = (c.width as usize, c.height as usize);
+    let clip = |x: f64, n: usize| x.clamp(0.0, n as f64) as usize;
+    let (u0, u1, v0, v1) = (
+        clip(u0, w),
+        clip(u1.ceil(), w),
+        clip(v0, h),
+        clip(v1.ceil(), h),
+    );
+    let origin = obs.pose_world_camera.translation.vector;
+    let rot = obs.pose_world_camera.rotation;
+    let stride = p.pixel_stride.max(1);
+    let tol = p.occlusion_tolerance_m as f64;
+    let mut shown = 0u32;
+    for v in (v0..v1).step_by(stride) {
+        for u in (u0..u1).step_by(stride) {
+            let d = obs.depth[v * w + u];
+            if !d.is_finite() {
+                continue;
+            }
+            // The pixel's ray, scaled so that its camera z grows by 1 per unit: the ray
+            // parameter where it enters the box is that point's depth.
+            let ray = rot
+                * nalgebra::Vector3::new(
+                    (u as f64 + 0.5 - c.cx_px) / c.fx_px,
+                    (v as f64 + 0.5 - c.cy_px) / c.fy_px,
+                    1.0,
+                );
+            if let Some(enter) = ray_enters_box(origin.into(), ray, b)
+                && f64::from(d) >= enter - tol
+            {
+                shown += 1;
+            }
+        }
+    }
+    shown.saturating_mul((stride * stride) as u32)
+}
+
+/// The ray parameter (≥ 0) where `origin + t·dir` enters box `b`, if it meets it (slab test).
+fn ray_enters_box(origin: [f64; 3], dir: nalgebra::Vector3<f64>, b: &Aabb) -> Option<f64> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        let (lo, hi) = (b.min[k] as f64, b.max[k] as f64);
+        if dir[k].abs() < 1e-12 {
+            if origin[k] < lo || origin[k] > hi {
+                return None;
+            }
+            continue;
+        }
+        let (a, z) = ((lo - origin[k]) / dir[k], (hi - origin[k]) / dir[k]);
+        t0 = t0.max(a.min(z));
+        t1 = t1.min(a.max(z));
+        if t0 > t1 {
+            return None;
+        }
+    }
+    Some(t0)
 }
 
 /// Whether boxes `a` and `b` overlap enough to be one object — 3D IoU at least `merge_iou` or
@@ -486,13 +584,6 @@ fn merge_score(a: &Aabb, b: &Aabb, p: &ObjectParams) -> Option<f32> {
     };
     let iou = a.iou(b);
     (iou >= p.merge_iou || contain >= p.merge_containment).then_some(iou + contain)
-}
-
-/// Occlusion tolerance for `n`: the node's own half-depth extent plus the configured slack, so a
-/// large object's front face does not count as occluding its centre.
-fn obs_tolerance(n: &ObjectNode, p: ObjectParams) -> f64 {
-    let s = n.bbox.size();
-    (0.5 * s[0].max(s[1]) + p.occlusion_tolerance_m) as f64
 }
 
 /// The set of voxels containing `points`.
@@ -896,6 +987,49 @@ pub(crate) mod tests {
         };
         observe(&mut map, &wall, looking_along_x(0.0, 0.0), &[], 2);
         assert_eq!(map.nodes()[0].missed, 0);
+    }
+
+    #[test]
+    fn an_object_behind_a_thin_wall_or_too_small_to_detect_is_not_counted_as_missed() {
+        // This camera's focal length is a quarter of the robot camera's: a sixteenth the pixels.
+        let params = ObjectParams {
+            min_visible_px: 100,
+            ..ObjectParams::default()
+        };
+        let mut map = ObjectMap::new(params);
+        let chair = Scene {
+            objects: vec![([3.0, -0.25, 0.0], [3.5, 0.25, 0.9], 1)],
+        };
+        observe(
+            &mut map,
+            &chair,
+            looking_along_x(0.0, 0.0),
+            &[(1, "chair")],
+            1,
+        );
+        // A 0.1 m wall right against the chair's face, seen from its other side: the chair's
+        // centre lies 0.35 m behind the wall's face, within half its size plus 0.3 m, and a
+        // test of the centre pixel alone counted it as missed.
+        let wall = Scene {
+            objects: vec![([2.9, -2.0, -1.0], [3.0, 2.0, 3.0], 9)],
+        };
+        observe(&mut map, &wall, looking_along_x(0.0, 0.0), &[], 2);
+        assert_eq!(map.nodes()[0].missed, 0);
+        // In plain view and not detected: missed.
+        observe(&mut map, &chair, looking_along_x(0.0, 0.0), &[], 3);
+        assert_eq!(map.nodes()[0].missed, 1);
+
+        // A 0.15 m box seen from 1 m, then from 4 m: about 25 px, which no detector reports.
+        let mut map = ObjectMap::new(params);
+        let cup = Scene {
+            objects: vec![([4.0, -0.075, 0.8], [4.15, 0.075, 0.95], 1)],
+        };
+        observe(&mut map, &cup, looking_along_x(3.0, 0.0), &[(1, "cup")], 1);
+        assert_eq!(map.nodes().len(), 1);
+        observe(&mut map, &cup, looking_along_x(0.0, 0.0), &[], 2);
+        assert_eq!(map.nodes()[0].missed, 0);
+        observe(&mut map, &cup, looking_along_x(3.0, 0.0), &[], 3);
+        assert_eq!(map.nodes()[0].missed, 1, "from 1 m it would be seen");
     }
 
     #[test]
