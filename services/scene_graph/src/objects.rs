@@ -969,34 +969,18 @@ pub(crate) mod tests {
         assert_eq!(map.nodes()[0].missed, 0, "a detection resets it");
     }
 
-    #[test]
-    fn an_occluded_object_is_not_counted_as_missed() {
-        let mut map = ObjectMap::new(ObjectParams::default());
-        let chair = Scene {
-            objects: vec![([3.0, -0.25, 0.0], [3.5, 0.25, 0.9], 1)],
-        };
-        observe(
-            &mut map,
-            &chair,
-            looking_along_x(0.0, 0.0),
-            &[(1, "chair")],
-            1,
-        );
-        let wall = Scene {
-            objects: vec![([1.5, -2.0, -1.0], [1.6, 2.0, 3.0], 9)],
-        };
-        observe(&mut map, &wall, looking_along_x(0.0, 0.0), &[], 2);
-        assert_eq!(map.nodes()[0].missed, 0);
+    /// Object parameters for the test camera: its focal length is a quarter of the robot
+    /// camera's, so it sees a sixteenth the pixels.
+    fn small_camera_params() -> ObjectParams {
+        ObjectParams {
+            min_visible_px: 100,
+            ..ObjectParams::default()
+        }
     }
 
     #[test]
-    fn an_object_behind_a_thin_wall_or_too_small_to_detect_is_not_counted_as_missed() {
-        // This camera's focal length is a quarter of the robot camera's: a sixteenth the pixels.
-        let params = ObjectParams {
-            min_visible_px: 100,
-            ..ObjectParams::default()
-        };
-        let mut map = ObjectMap::new(params);
+    fn an_occluded_object_is_not_counted_as_missed() {
+        let mut map = ObjectMap::new(small_camera_params());
         let chair = Scene {
             objects: vec![([3.0, -0.25, 0.0], [3.5, 0.25, 0.9], 1)],
         };
@@ -1007,20 +991,25 @@ pub(crate) mod tests {
             &[(1, "chair")],
             1,
         );
-        // A 0.1 m wall right against the chair's face, seen from its other side: the chair's
-        // centre lies 0.35 m behind the wall's face, within half its size plus 0.3 m, and a
-        // test of the centre pixel alone counted it as missed.
-        let wall = Scene {
-            objects: vec![([2.9, -2.0, -1.0], [3.0, 2.0, 3.0], 9)],
-        };
-        observe(&mut map, &wall, looking_along_x(0.0, 0.0), &[], 2);
-        assert_eq!(map.nodes()[0].missed, 0);
+        // A wall well in front, then a 0.1 m wall right against the chair's face, seen from its
+        // other side: the chair's centre lies 0.35 m behind that wall's face, within half its
+        // size plus 0.3 m, and a test of the centre pixel alone counted it as missed.
+        for (seq, x) in [(2, 1.5), (3, 2.9)] {
+            let wall = Scene {
+                objects: vec![([x, -2.0, -1.0], [x + 0.1, 2.0, 3.0], 9)],
+            };
+            observe(&mut map, &wall, looking_along_x(0.0, 0.0), &[], seq);
+            assert_eq!(map.nodes()[0].missed, 0, "wall at {x}");
+        }
         // In plain view and not detected: missed.
-        observe(&mut map, &chair, looking_along_x(0.0, 0.0), &[], 3);
+        observe(&mut map, &chair, looking_along_x(0.0, 0.0), &[], 4);
         assert_eq!(map.nodes()[0].missed, 1);
+    }
 
+    #[test]
+    fn an_object_too_small_to_detect_is_not_counted_as_missed() {
         // A 0.15 m box seen from 1 m, then from 4 m: about 25 px, which no detector reports.
-        let mut map = ObjectMap::new(params);
+        let mut map = ObjectMap::new(small_camera_params());
         let cup = Scene {
             objects: vec![([4.0, -0.075, 0.8], [4.15, 0.075, 0.95], 1)],
         };
