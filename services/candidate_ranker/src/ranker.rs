@@ -14,7 +14,7 @@ use tracing::{debug, info, warn};
 
 use crate::candidates::{self, Candidate, distance_to};
 use crate::geometry::Pose2;
-use crate::grid::{DistanceField, FieldParams, NavGrid};
+use crate::grid::{Cell, DistanceField, FieldParams, NavGrid};
 use crate::policy::{Choice, NearestFrontier, Plan, Policy, Query, Source, World};
 use crate::scene::SceneView;
 use crate::stats::{Stats, WAIT_THRESHOLD_S};
@@ -191,6 +191,8 @@ pub struct Ranker {
     robot: Option<Pose2>,
     frontiers: Vec<Frontier>,
     grid: Option<NavGrid>,
+    /// The same window at the map's resolution, undilated: what a line of sight crosses.
+    sight: Option<NavGrid>,
     grid_fresh: bool,
     field: Option<DistanceField>,
     field_ns: u64,
@@ -249,6 +251,7 @@ impl Ranker {
             robot: None,
             frontiers: Vec::new(),
             grid: None,
+            sight: None,
             grid_fresh: false,
             field: None,
             field_ns: 0,
@@ -348,6 +351,12 @@ impl Ranker {
         self.frontiers.clear();
         self.frontiers.extend_from_slice(f);
         self.step(now_ns);
+    }
+
+    /// The latest map's window at its own resolution with obstacles undilated (for lines of
+    /// sight; comes with every [`Self::on_grid`]).
+    pub fn on_sight_grid(&mut self, g: NavGrid) {
+        self.sight = Some(g);
     }
 
     /// A navigation grid window of the latest map.
@@ -1175,7 +1184,50 @@ impl Ranker {
                 });
                 let (goal, tol) = {
                     let own_room = own_room_test(&self.scene, id);
-                    stop_point(goal, h.near, outline, &self.p.target, map, &own_room)
+                    let (mut goal, mut tol) =
+                        stop_point(goal, h.near, outline, &self.p.target, map, &own_room);
+                    // A stop within the success radius behind a wall (the target was seen through
+                    // a door from another room) ends out of its sight: no success. Take the nearest
+                    // navigable point within reach that sees it; with none (its own room not yet
+                    // explored) explore on and try again later, a bounded number of times.
+                    if let (Some(sight), Some((grid, field))) = (self.sight.as_ref(), map)
+                        && !sees_object(sight, goal, h.near, outline)
+                    {
+                        let sees = |p: (f32, f32)| sees_object(sight, p, h.near, outline);
+                        let inside = self.p.target.success_radius_m - self.p.target.stop_margin_m;
+                        let reach = (inside - 0.1).max(0.0);
+                        let area = outline.unwrap_or((h.near, h.near));
+                        match nearest_navigable_within(
+                            grid, field, area, reach, goal, &own_room, &sees,
+                        ) {
+                            Some(p) => {
+                                goal = p;
+                                tol = (inside - box_distance(area, p)).clamp(0.1, 0.5);
+                            }
+                            None if h.blind_stops < MAX_BLIND_STOPS => {
+                                let retry_at =
+                                    now_ns + (self.p.unreachable_block_s as f64 * S) as u64;
+                                if let Some(t) = self.tracker.get_mut(id) {
+                                    t.blind_stops += 1;
+                                    t.retry_at_ns = retry_at;
+                                }
+                                self.stats.stops_out_of_sight += 1;
+                                warn!(
+                                    object = id,
+                                    x = goal.0,
+                                    y = goal.1,
+                                    retry_s = self.p.unreachable_block_s,
+                                    "no stop within reach sees the target; exploring on and trying \
+                                 again later"
+                                );
+                                self.pursuing = None;
+                                self.force_decision = true;
+                                return false;
+                            }
+                            None => {}
+                        }
+                    }
+                    (goal, tol)
                 };
                 let source = if h.committed_by_fallback {
                     Source::Fallback
@@ -1396,7 +1448,9 @@ fn stop_point(
         && !navigable(grid, field, stop.0, stop.1)
     {
         for area in std::iter::once((near, near)).chain(outline) {
-            if let Some(p) = nearest_navigable_within(grid, field, area, reach, stop, accept) {
+            if let Some(p) =
+                nearest_navigable_within(grid, field, area, reach, stop, accept, &|_| true)
+            {
                 (stop, from) = (p, area);
                 break;
             }
@@ -1406,14 +1460,40 @@ fn stop_point(
     (stop, left.clamp(MIN_TOL_M, 0.5))
 }
 
+/// Stops out of the target's sight put off per target before one is taken anyway (the map may
+/// draw the object's own cells beyond its box, hiding it from every point).
+const MAX_BLIND_STOPS: u32 = 2;
+
+/// Whether the straight line from `p` to the nearest point of the object's box `outline` (to
+/// `near` without a box) crosses no occupied cell of the undilated grid `sight` outside the box
+/// grown by a cell (the object's own cells are obstacles on the map).
+fn sees_object(
+    sight: &NavGrid,
+    p: (f32, f32),
+    near: (f32, f32),
+    outline: Option<((f32, f32), (f32, f32))>,
+) -> bool {
+    let res = sight.resolution_m;
+    let (lo, hi) = outline.unwrap_or((near, near));
+    let aim = (p.0.clamp(lo.0, hi.0), p.1.clamp(lo.1, hi.1));
+    let steps = ((aim.0 - p.0).hypot(aim.1 - p.1) / (0.5 * res))
+        .ceil()
+        .max(1.0) as usize;
+    (0..=steps).all(|i| {
+        let t = i as f32 / steps as f32;
+        let q = (p.0 + t * (aim.0 - p.0), p.1 + t * (aim.1 - p.1));
+        box_distance((lo, hi), q) <= res || sight.at(q.0, q.1) != Cell::Occupied
+    })
+}
+
 /// Distance from `p` to the axis-aligned box (lo, hi) (0 inside).
 fn box_distance((lo, hi): ((f32, f32), (f32, f32)), p: (f32, f32)) -> f32 {
     (p.0 - p.0.clamp(lo.0, hi.0)).hypot(p.1 - p.1.clamp(lo.1, hi.1))
 }
 
-/// The navigable cell centre within `reach` of the box `area` (a point when lo = hi) with the
-/// least path distance from the robot, or without a field the one nearest to `prefer`; among
-/// those `accept` takes (the target's own room) when there are any.
+/// The navigable cell centre within `reach` of the box `area` (a point when lo = hi) that
+/// `require` takes, with the least path distance from the robot, or without a field the one
+/// nearest to `prefer`; among those `accept` takes (the target's own room) when there are any.
 fn nearest_navigable_within(
     grid: &NavGrid,
     field: Option<&DistanceField>,
@@ -1421,6 +1501,7 @@ fn nearest_navigable_within(
     reach: f32,
     prefer: (f32, f32),
     accept: &dyn Fn((f32, f32)) -> bool,
+    require: &dyn Fn((f32, f32)) -> bool,
 ) -> Option<(f32, f32)> {
     let ((lo, hi), res) = (area, grid.resolution_m);
     let cell = |x: f32, y: f32| {
@@ -1436,7 +1517,7 @@ fn nearest_navigable_within(
     for r in r0..=r1.min(grid.height.saturating_sub(1)) {
         for c in c0..=c1.min(grid.width.saturating_sub(1)) {
             let p = grid.center_of(c, r);
-            if box_distance(area, p) > reach || !navigable(grid, field, p.0, p.1) {
+            if box_distance(area, p) > reach || !navigable(grid, field, p.0, p.1) || !require(p) {
                 continue;
             }
             let cost = match field {

@@ -208,7 +208,20 @@ impl Service {
             self.cell_m,
             self.inflate_m,
         ) {
-            Some(g) => self.ranker.on_grid(g, ctx.now_ns()),
+            Some(g) => {
+                let res = s.header().resolution_m as f32;
+                if let Some(raw) = grid_window(
+                    s.header(),
+                    s.payload(),
+                    self.ranker.robot(),
+                    self.window_m,
+                    res,
+                    0.0,
+                ) {
+                    self.ranker.on_sight_grid(raw);
+                }
+                self.ranker.on_grid(g, ctx.now_ns())
+            }
             None => warn!("map without occupancy and explored layers ignored"),
         }
         self.flush(ctx)

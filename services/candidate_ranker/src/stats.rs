@@ -39,6 +39,8 @@ pub struct Stats {
     pub interim_goals: u64,
     /// Target approaches or stops the planner found no path to (the target is tried again later).
     pub targets_unreachable: u64,
+    /// Stops at a confirmed target put off because no point within reach had it in sight.
+    pub stops_out_of_sight: u64,
     /// EXPLORE waypoints given up because the robot made no progress towards them.
     pub stuck_waypoints: u64,
     /// Turns of the opening panoramic sweep.

@@ -117,6 +117,8 @@ pub struct Hypothesis {
     pub retry_at_ns: u64,
     /// Committed without a VLM verdict.
     pub committed_by_fallback: bool,
+    /// Stops put off because no point within reach had the object in sight.
+    pub blind_stops: u32,
 }
 
 impl Hypothesis {
@@ -356,6 +358,7 @@ impl TargetTracker {
                         first_seen_ns: o.last_seen_ns,
                         retry_at_ns: 0,
                         committed_by_fallback: false,
+                        blind_stops: 0,
                     });
                     self.hyps.last_mut().expect("just pushed")
                 }

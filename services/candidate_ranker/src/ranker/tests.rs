@@ -1071,6 +1071,27 @@ fn a_stop_point_moved_off_an_obstacle_stays_in_the_targets_room() {
     assert!((x - near.0).hypot(y - near.1) + tol <= 0.8 + 1e-4);
 }
 
+#[test]
+fn a_stop_behind_a_wall_does_not_see_the_target_and_one_beside_it_does() {
+    // The same wall and sink; its box (3.25..3.75, ±0.5). From the wall's near side the line to
+    // the box crosses the wall; from beside the sink it crosses nothing but the sink's own
+    // cells; the stop search that requires sight takes only the far side.
+    let g = crate::grid::tests::sink_behind_wall();
+    let (near, outline) = ((3.3, 0.0), Some(((3.25, -0.5), (3.75, 0.5))));
+    assert!(!sees_object(&g, (2.65, 0.0), near, outline));
+    assert!(!sees_object(&g, (2.65, 0.45), near, outline));
+    assert!(sees_object(&g, (3.45, 0.75), near, outline));
+    let sees = |p: (f32, f32)| sees_object(&g, p, near, outline);
+    let area = outline.unwrap();
+    let (x, y) = nearest_navigable_within(&g, None, area, 0.6, (2.65, 0.45), &|_| true, &sees)
+        .expect("beside the sink");
+    assert!(x > 3.2 && y.abs() > 0.5, "({x}, {y})");
+    // Without the requirement the nearest navigable point is the near side's.
+    let (x, _) =
+        nearest_navigable_within(&g, None, area, 0.6, (2.65, 0.45), &|_| true, &|_| true).unwrap();
+    assert!(x < 2.75, "{x}");
+}
+
 /// A 1.0 m success radius, a 0.3 m stop margin.
 fn stop_params() -> TargetParams {
     TargetParams {
