@@ -722,6 +722,56 @@ fn a_confirmed_target_without_a_path_is_left_for_exploration_and_tried_again_lat
 }
 
 #[test]
+fn a_stop_that_would_end_behind_a_wall_is_put_off_twice_while_the_robot_explores() {
+    // Free floor up to a wall at x in [3.4, 3.6]; beyond it nothing is explored, so the chair
+    // (box x in [3.75, 4.25]) can only be stopped at from the wall's near side, out of sight.
+    let mut g = NavGrid::unknown(100, 60, 0.1, (-4.0, -3.0));
+    for r in 0..60 {
+        for c in 0..100 {
+            let (x, _) = g.center_of(c, r);
+            if x < 3.4 {
+                g.set(c, r, Cell::Free);
+            } else if x < 3.6 {
+                g.set(c, r, Cell::Occupied);
+            }
+        }
+    }
+    let mut r = started(Box::new(NearestFrontier::new(1.0)));
+    r.on_sight_grid(g.clone());
+    r.on_grid(g, 0);
+    let _ = r.take_out();
+    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
+    let _ = r.take_out();
+    let out = accept_chair(&mut r, 0.9);
+    let approach = waypoints(&out)[0];
+    verify_yes(&mut r, &out, 2 * SEC);
+    let _ = r.take_out();
+    r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
+    let out = r.take_out();
+    verify_yes(&mut r, &out, 4 * SEC);
+    // Confirmed, but no stop within reach sees it: explore on.
+    let w = waypoints(&r.take_out());
+    assert!(
+        w.iter().all(|w| w.kind != waypoint_kind::STOP_AT_TARGET),
+        "{w:?}"
+    );
+    assert_eq!(w.last().map(|w| w.kind), Some(waypoint_kind::EXPLORE));
+    assert_eq!(r.stats.stops_out_of_sight, 1);
+    // Tried again after the block, put off once more, then taken anyway.
+    r.tick(26 * SEC);
+    let _ = r.take_out();
+    assert_eq!(r.stats.stops_out_of_sight, 2);
+    r.tick(48 * SEC);
+    let w = waypoints(&r.take_out());
+    assert_eq!(
+        w.last().map(|w| (w.kind, w.ref_id)),
+        Some((waypoint_kind::STOP_AT_TARGET, 7)),
+        "{w:?}"
+    );
+    assert_eq!(r.stats.stops_out_of_sight, 2);
+}
+
+#[test]
 fn a_target_without_a_path_is_not_offered_to_the_vlm_until_its_retry() {
     let mut r = started(Box::new(IntentNav::new(1.0)));
     let stop = confirmed_stop(&mut r);
