@@ -1194,15 +1194,14 @@ impl Ranker {
                         && !sees_object(sight, goal, h.near, outline)
                     {
                         let sees = |p: (f32, f32)| sees_object(sight, p, h.near, outline);
-                        let inside = self.p.target.success_radius_m - self.p.target.stop_margin_m;
-                        let reach = (inside - 0.1).max(0.0);
+                        let reach = stop_reach(&self.p.target);
                         let area = outline.unwrap_or((h.near, h.near));
                         match nearest_navigable_within(
                             grid, field, area, reach, goal, &own_room, &sees,
                         ) {
                             Some(p) => {
                                 goal = p;
-                                tol = (inside - box_distance(area, p)).clamp(0.1, 0.5);
+                                tol = stop_tolerance(&self.p.target, area, p);
                             }
                             None if h.blind_stops < MAX_BLIND_STOPS => {
                                 let retry_at =
@@ -1430,9 +1429,7 @@ fn stop_point(
     map: Option<(&NavGrid, Option<&DistanceField>)>,
     accept: &dyn Fn((f32, f32)) -> bool,
 ) -> ((f32, f32), f32) {
-    const MIN_TOL_M: f32 = 0.1;
-    let inside = target.success_radius_m - target.stop_margin_m;
-    let reach = (inside - MIN_TOL_M).max(0.0);
+    let reach = stop_reach(target);
     let d = (goal.0 - near.0).hypot(goal.1 - near.1);
     let mut stop = if d > reach && d > 0.0 {
         let k = reach / d;
@@ -1456,8 +1453,26 @@ fn stop_point(
             }
         }
     }
-    let left = inside - box_distance(from, stop);
-    (stop, left.clamp(MIN_TOL_M, 0.5))
+    (stop, stop_tolerance(target, from, stop))
+}
+
+/// Least arrival tolerance of a stop.
+const MIN_STOP_TOL_M: f32 = 0.1;
+
+/// How far inside the success radius a stop must end.
+fn stop_inside(target: &TargetParams) -> f32 {
+    target.success_radius_m - target.stop_margin_m
+}
+
+/// How far from the object a stop point may lie and keep the least tolerance.
+fn stop_reach(target: &TargetParams) -> f32 {
+    (stop_inside(target) - MIN_STOP_TOL_M).max(0.0)
+}
+
+/// The arrival tolerance of a stop at `stop` measured from `area` (a box, or a point when lo =
+/// hi): what is left of the distance inside the success radius, within [0.1, 0.5] m.
+fn stop_tolerance(target: &TargetParams, area: ((f32, f32), (f32, f32)), stop: (f32, f32)) -> f32 {
+    (stop_inside(target) - box_distance(area, stop)).clamp(MIN_STOP_TOL_M, 0.5)
 }
 
 /// Stops out of the target's sight put off per target before one is taken anyway (the map may

@@ -672,9 +672,9 @@ fn a_target_is_verified_twice_then_the_robot_stops_within_a_metre_of_it() {
     assert!(waypoints(&r.take_out()).is_empty());
 }
 
-/// A frontier at (−3, 0) and the chair accepted, verified, approached, re-verified: returns the
-/// STOP_AT_TARGET waypoint (sent at 4 s).
-fn confirmed_stop(r: &mut Ranker) -> Waypoint {
+/// A frontier at (−3, 0) and the chair accepted, verified, approached, re-verified (at 4 s):
+/// returns the waypoints published then.
+fn confirm_chair(r: &mut Ranker) -> Vec<Waypoint> {
     r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
     let _ = r.take_out();
     let out = accept_chair(r, 0.9);
@@ -684,7 +684,12 @@ fn confirmed_stop(r: &mut Ranker) -> Waypoint {
     r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
     let out = r.take_out();
     verify_yes(r, &out, 4 * SEC);
-    let stop = *waypoints(&r.take_out()).last().unwrap();
+    waypoints(&r.take_out())
+}
+
+/// [`confirm_chair`]'s STOP_AT_TARGET waypoint (sent at 4 s).
+fn confirmed_stop(r: &mut Ranker) -> Waypoint {
+    let stop = *confirm_chair(r).last().unwrap();
     assert_eq!(stop.kind, waypoint_kind::STOP_AT_TARGET);
     stop
 }
@@ -740,17 +745,8 @@ fn a_stop_that_would_end_behind_a_wall_is_put_off_twice_while_the_robot_explores
     r.on_sight_grid(g.clone());
     r.on_grid(g, 0);
     let _ = r.take_out();
-    r.on_frontiers(&[frontier(1, -3.0, 0.0)], 0);
-    let _ = r.take_out();
-    let out = accept_chair(&mut r, 0.9);
-    let approach = waypoints(&out)[0];
-    verify_yes(&mut r, &out, 2 * SEC);
-    let _ = r.take_out();
-    r.on_pose(pose(approach.x_m as f32, approach.y_m as f32), 3 * SEC);
-    let out = r.take_out();
-    verify_yes(&mut r, &out, 4 * SEC);
     // Confirmed, but no stop within reach sees it: explore on.
-    let w = waypoints(&r.take_out());
+    let w = confirm_chair(&mut r);
     assert!(
         w.iter().all(|w| w.kind != waypoint_kind::STOP_AT_TARGET),
         "{w:?}"
