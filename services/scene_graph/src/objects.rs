@@ -190,8 +190,12 @@ pub struct ObserveOutcome {
     pub too_few_points: u32,
     /// Detections dropped for an unknown or empty label.
     pub unknown_label: u32,
-    /// Detections whose instance id is 0 or absent from the mask.
+    /// Detections whose instance id is not in the frame's mask: the detections and the mask
+    /// disagree, an input fault.
     pub no_mask: u32,
+    /// Detections with instance id 0, which the message defines as "no mask pixels" (a box
+    /// without an instance, as a detector's false positives are): nothing to localise, skipped.
+    pub unmasked: u32,
     /// Depth samples of masked pixels that were NaN, infinite or out of range.
     pub invalid_depth: u32,
 }
@@ -311,9 +315,12 @@ impl ObjectMap {
                 out.unknown_label += 1;
                 continue;
             }
+            if det.instance_id == 0 {
+                out.unmasked += 1;
+                continue;
+            }
             let Some(px) = u16::try_from(det.instance_id)
                 .ok()
-                .filter(|&i| i != 0)
                 .and_then(|i| pixels.get(&i))
             else {
                 out.no_mask += 1;
@@ -1055,6 +1062,19 @@ pub(crate) mod tests {
         assert_eq!(out.unknown_label, 1);
         assert_eq!(out.too_few_points, 1);
         assert!(out.invalid_depth > 0);
+        assert_eq!((out.no_mask, out.unmasked), (0, 0));
+        assert!(map.nodes().is_empty());
+        // A box with no instance (id 0) is skipped as unmasked; an id the mask does not hold is
+        // an input fault.
+        let mut boxes = dets.clone();
+        boxes[1].instance_id = 0;
+        boxes.push(Detection {
+            instance_id: 9,
+            ..dets[1]
+        });
+        obs.detections = &boxes;
+        let out = map.observe(&obs, |l| l != "unicorn").unwrap();
+        assert_eq!((out.unmasked, out.no_mask, out.unknown_label), (1, 1, 1));
         assert!(map.nodes().is_empty());
         let mut bad_cam = obs;
         bad_cam.camera.fx_px = f64::NAN;

@@ -216,7 +216,10 @@ pub struct Counters {
     /// Frames refused as a whole (size mismatch, bad intrinsics or pose).
     pub frames_bad: u64,
     pub detections_unknown_label: u64,
+    /// Detections whose instance id the frame's mask does not hold.
     pub detections_no_mask: u64,
+    /// Detections without an instance (id 0): skipped, not counted as dropped input.
+    pub detections_unmasked: u64,
     pub detections_too_few_points: u64,
     pub depth_samples_invalid: u64,
     /// `map/bev` messages refused (no occupancy / explored layer, bad geometry).
@@ -373,6 +376,7 @@ impl Service {
                 let c = &mut self.counters;
                 c.detections_unknown_label += out.unknown_label as u64;
                 c.detections_no_mask += out.no_mask as u64;
+                c.detections_unmasked += out.unmasked as u64;
                 c.detections_too_few_points += out.too_few_points as u64;
                 c.depth_samples_invalid += out.invalid_depth as u64;
                 self.emit(ctx, &events)?;
@@ -686,6 +690,7 @@ pub fn run(rt: Runtime, cfg: &Config) -> Result<(StopReason, SceneGraph, Counter
         rooms = state.graph.rooms.rooms().len(),
         viewpoints = state.graph.viewpoints.nodes().len(),
         room_updates = c.room_updates,
+        detections_unmasked = c.detections_unmasked,
         wall_points = c.wall_points,
         wall_columns = state.graph.walls.len(),
         "scene_graph stopped"
