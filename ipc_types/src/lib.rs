@@ -58,7 +58,8 @@ pub use system::{
     corrupt_mode, fault_kind, log_level, service_state, span_flag, vlm_fault,
 };
 pub use vlm::{
-    VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_kind, vlm_flag, vlm_kind,
+    VlmAnswer, VlmCandidate, VlmRequest, answer_status, candidate_flag, candidate_kind, vlm_flag,
+    vlm_kind,
 };
 
 /// Implements [`Message`] for a struct whose first field is `header: MsgHeader`.

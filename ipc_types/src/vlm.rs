@@ -46,6 +46,15 @@ pub mod candidate_kind {
     pub const ROOM: u32 = 3;
 }
 
+/// Bits of [`VlmCandidate::flags`].
+pub mod candidate_flag {
+    /// A frontier that borders a small enclosed pocket of unknown space (behind furniture, inside
+    /// its room): it cannot lead to another room (an inner frontier, thesis app. A.6). Without
+    /// the bit a frontier may open onto space not seen yet; senders that do not classify leave it
+    /// clear.
+    pub const INNER_FRONTIER: u32 = 1;
+}
+
 /// One option offered to the VLM.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
@@ -57,7 +66,8 @@ pub struct VlmCandidate {
     pub kind: u32,
     /// The frontier id, object id or room id this option stands for.
     pub ref_id: u32,
-    pub _reserved: u32,
+    /// [`candidate_flag`] bits (0 from senders that set none).
+    pub flags: u32,
     /// Position in the world frame.
     pub x_m: f32,
     pub y_m: f32,

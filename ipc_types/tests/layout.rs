@@ -334,6 +334,7 @@ fn the_graph_vlm_and_mission_layouts_are_pinned() {
         id: 0,
         kind: 4,
         ref_id: 8,
+        flags: 12,
         x_m: 16,
         y_m: 20,
         geometry: 24,

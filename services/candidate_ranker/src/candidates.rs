@@ -19,6 +19,8 @@ pub struct Candidate {
     pub kind: u32,
     /// Frontier id, object id or room id.
     pub ref_id: u32,
+    /// [`ipc_types::candidate_flag`] bits.
+    pub flags: u32,
     pub x_m: f32,
     pub y_m: f32,
     /// eq. 5.4.
@@ -35,7 +37,7 @@ impl Candidate {
             id: self.id,
             kind: self.kind,
             ref_id: self.ref_id,
-            _reserved: 0,
+            flags: self.flags,
             x_m: self.x_m,
             y_m: self.y_m,
             geometry: self.geometry,
@@ -89,6 +91,7 @@ pub fn build(
             id: 0,
             kind,
             ref_id,
+            flags: 0,
             x_m: x,
             y_m: y,
             geometry: agent_geometry(robot, x, y),

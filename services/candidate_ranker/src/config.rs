@@ -107,6 +107,9 @@ pub struct Config {
     pub distance_cell_m: f32,
     pub unknown_cost: f32,
     pub unreachable_block_s: f32,
+    /// A frontier beside an enclosed unknown pocket of at most this area (m²) is offered to the
+    /// VLM as an inner frontier (unseen floor behind furniture, app. A.6); 0 marks none.
+    pub inner_pocket_max_m2: f32,
     /// An EXPLORE waypoint the robot drives towards without getting 0.3 m closer for this long
     /// is given up like an unreachable one (the robot is stuck or circling).
     pub stuck_s: f32,
@@ -151,6 +154,7 @@ impl Default for Config {
             distance_cell_m: 0.1,
             unknown_cost: r.field.unknown_cost,
             unreachable_block_s: r.unreachable_block_s,
+            inner_pocket_max_m2: r.inner_pocket_max_m2,
             stuck_s: r.stuck_s,
             wait_for_task: r.wait_for_task,
             opening_sweep_turns: r.opening_sweep_turns,
@@ -258,6 +262,7 @@ impl Config {
             approach_tolerance_m: self.approach_tolerance_m,
             distance_period_ms: self.distance_period_ms,
             unreachable_block_s: self.unreachable_block_s,
+            inner_pocket_max_m2: self.inner_pocket_max_m2,
             stuck_s: self.stuck_s,
             wait_for_task: self.wait_for_task,
             opening_sweep_turns: self.opening_sweep_turns,

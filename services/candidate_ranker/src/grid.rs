@@ -189,6 +189,55 @@ impl NavGrid {
         }
         best.map(|(_, (c, r))| self.center_of(c, r))
     }
+
+    /// Whether the unknown space beside a point is a small enclosed pocket — unseen floor behind
+    /// furniture, not a way out of the room: the 4-connected unknown cells reached from every
+    /// unknown cell within `seek_cells` of it number at most `max_cells` and none lies on the
+    /// window's edge. It is the inner-frontier test of thesis app. A.6 (the scene graph applies
+    /// it to its rooms), here for one frontier at a time; the search stops at `max_cells`. False
+    /// when no unknown cell is near or the point lies outside the window.
+    pub fn unknown_pocket_is_enclosed(
+        &self,
+        x_m: f32,
+        y_m: f32,
+        seek_cells: usize,
+        max_cells: usize,
+    ) -> bool {
+        let Some((c, r)) = self.cell_of(x_m, y_m) else {
+            return false;
+        };
+        let (w, h) = (self.width, self.height);
+        let k = seek_cells as isize;
+        let mut seen: std::collections::HashSet<usize> = std::collections::HashSet::new();
+        let mut stack = Vec::new();
+        for dr in -k..=k {
+            for dc in -k..=k {
+                let (cc, rr) = (c as isize + dc, r as isize + dr);
+                if cc < 0 || rr < 0 || cc as usize >= w || rr as usize >= h {
+                    continue;
+                }
+                let i = rr as usize * w + cc as usize;
+                if self.cells[i] == Cell::Unknown && seen.insert(i) {
+                    stack.push(i);
+                }
+            }
+        }
+        if stack.is_empty() {
+            return false;
+        }
+        while let Some(i) = stack.pop() {
+            let (cc, rr) = (i % w, i / w);
+            if cc == 0 || rr == 0 || cc == w - 1 || rr == h - 1 || seen.len() > max_cells {
+                return false;
+            }
+            for j in [i - 1, i + 1, i - w, i + w] {
+                if self.cells[j] == Cell::Unknown && seen.insert(j) {
+                    stack.push(j);
+                }
+            }
+        }
+        true
+    }
 }
 
 /// Costs of the distance field.
@@ -404,6 +453,45 @@ pub(crate) mod tests {
             }
         }
         g
+    }
+
+    #[test]
+    fn a_pocket_behind_furniture_is_enclosed_and_a_doorway_is_not() {
+        // A 4 m × 4 m room (0.05 m cells) seen but for a 0.5 m × 0.5 m pocket behind a sofa in
+        // its middle, walled all round but for a doorway onto unknown space on the east.
+        let mut g = NavGrid::unknown(120, 80, 0.05, (0.0, 0.0));
+        for r in 0..80 {
+            for c in 0..80 {
+                g.set(c, r, Cell::Free);
+            }
+        }
+        for i in 0..80 {
+            g.set(i, 0, Cell::Occupied);
+            g.set(i, 79, Cell::Occupied);
+            g.set(0, i, Cell::Occupied);
+            if !(30..40).contains(&i) {
+                g.set(79, i, Cell::Occupied);
+            }
+        }
+        for r in 36..46 {
+            for c in 36..46 {
+                g.set(c, r, Cell::Unknown);
+            }
+        }
+        for c in 34..48 {
+            g.set(c, 34, Cell::Occupied); // the sofa, seen from the south
+        }
+        // The pocket's edge (its frontier) at (1.75, 1.9): 100 unknown cells, enclosed.
+        assert!(g.unknown_pocket_is_enclosed(1.75, 1.9, 3, 1600));
+        assert!(
+            !g.unknown_pocket_is_enclosed(1.75, 1.9, 3, 50),
+            "larger than the bound"
+        );
+        // The doorway's frontier at (3.98, 1.75): unknown to the window's edge.
+        assert!(!g.unknown_pocket_is_enclosed(3.98, 1.75, 3, 1600));
+        // Nothing unknown near, or outside the window.
+        assert!(!g.unknown_pocket_is_enclosed(0.5, 0.5, 3, 1600));
+        assert!(!g.unknown_pocket_is_enclosed(-1.0, 0.5, 3, 1600));
     }
 
     #[test]

@@ -8,7 +8,8 @@ use std::collections::VecDeque;
 
 use ipc_types::{
     Frontier, MissionStatus, Name, Task, VlmAnswer, VlmCandidate, VlmRequest, Waypoint,
-    answer_status, candidate_kind, planner_state, vlm_flag, vlm_kind, waypoint_kind,
+    answer_status, candidate_flag, candidate_kind, planner_state, vlm_flag, vlm_kind,
+    waypoint_kind,
 };
 use tracing::{debug, info, warn};
 
@@ -60,6 +61,10 @@ pub struct RankerParams {
     pub distance_move_m: f32,
     /// A frontier the planner found no path to is not chosen again for this long.
     pub unreachable_block_s: f32,
+    /// A frontier whose unknown side is an enclosed pocket of at most this area is offered as
+    /// an inner frontier (app. A.6: unseen floor behind furniture, no way to another room; the
+    /// scene graph's rooms use the same bound); 0 marks none.
+    pub inner_pocket_max_m2: f32,
     /// An EXPLORE waypoint that gets no 0.3 m closer for this long is given up.
     pub stuck_s: f32,
     /// Decide only once a task arrived (else explore from the start, without a target).
@@ -91,6 +96,7 @@ impl Default for RankerParams {
             distance_period_ms: 500,
             distance_move_m: 0.5,
             unreachable_block_s: 20.0,
+            inner_pocket_max_m2: 4.0,
             stuck_s: 15.0,
             wait_for_task: true,
             opening_sweep_turns: 4,
@@ -836,18 +842,43 @@ impl Ranker {
             })
             .copied()
             .collect();
-        candidates::build(
+        let mut out = candidates::build(
             &robot,
             self.field.as_ref(),
             &frontiers,
             &self.tracker.options(now_ns),
-        )
+        );
+        if let Some(sight) = self
+            .sight
+            .as_ref()
+            .filter(|_| self.p.inner_pocket_max_m2 > 0.0)
+        {
+            let cell_m2 = sight.resolution_m * sight.resolution_m;
+            let max_cells = (self.p.inner_pocket_max_m2 / cell_m2).round() as usize;
+            // The frontier's point lies on free floor at the edge of the unknown: three cells
+            // reach past the edge cells it was built from.
+            for c in out
+                .iter_mut()
+                .filter(|c| c.kind == candidate_kind::FRONTIER)
+            {
+                if sight.unknown_pocket_is_enclosed(c.x_m, c.y_m, 3, max_cells) {
+                    c.flags |= candidate_flag::INNER_FRONTIER;
+                }
+            }
+        }
+        out
     }
 
     fn with_world<R>(&mut self, now_ns: u64, f: impl FnOnce(&mut dyn Policy, &World) -> R) -> R {
         let cands = self.candidates(now_ns);
         self.stats.candidates_offered_max =
             self.stats.candidates_offered_max.max(cands.len() as u64);
+        for c in cands.iter().filter(|c| c.kind == candidate_kind::FRONTIER) {
+            self.stats.frontiers_offered += 1;
+            if c.flags & candidate_flag::INNER_FRONTIER != 0 {
+                self.stats.inner_frontiers_offered += 1;
+            }
+        }
         let arrived = self.idle();
         let robot = self.robot.unwrap_or(Pose2 {
             x_m: 0.0,

@@ -57,6 +57,10 @@ pub struct Stats {
     /// The episode's stop: object id and how it was verified.
     pub stopped_at_object: Option<u32>,
     pub candidates_offered_max: u64,
+    /// Frontier candidates in every candidate set built, and those of them marked inner (an
+    /// enclosed pocket).
+    pub frontiers_offered: u64,
+    pub inner_frontiers_offered: u64,
     pub distance_fields: u64,
 }
 

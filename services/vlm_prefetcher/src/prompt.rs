@@ -7,7 +7,7 @@
 
 use std::sync::Arc;
 
-use ipc_types::candidate_kind;
+use ipc_types::{candidate_flag, candidate_kind};
 use serde_json::{Value, json};
 
 use crate::images::{FrameRing, Image};
@@ -418,7 +418,9 @@ frontier candidates green dots, your pose and heading a red arrow, your past pat
 your camera's field of view a yellow cone, and possibly an orange dot where the goal was \
 detected.\n\
 - Every candidate comes with an egocentric RGB memory image <image_ego> taken where it was first \
-seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative to your heading.\n\
+seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative to your heading; \
+type=inner_frontier marks a small enclosed unexplored pocket inside a room (behind furniture), \
+which cannot lead to another room.\n\
 - Goal: search for and navigate to **{}**.",
         goal_text(r)
     );
@@ -441,6 +443,7 @@ seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative t
         let kind = match c.kind {
             candidate_kind::TARGET => "target",
             candidate_kind::ROOM => "room",
+            _ if c.flags & candidate_flag::INNER_FRONTIER != 0 => "inner_frontier",
             _ => "frontier",
         };
         user.push_str(&format!(
@@ -618,6 +621,12 @@ mod tests {
                 birth_frame_seq: 39,
                 ..VlmCandidate::default()
             },
+            VlmCandidate {
+                id: 2,
+                kind: candidate_kind::FRONTIER,
+                flags: candidate_flag::INNER_FRONTIER,
+                ..VlmCandidate::default()
+            },
         ];
         let scene = Scene::default();
         let o = Options::of(&r, &scene);
@@ -635,10 +644,12 @@ mod tests {
         assert_eq!(p.images.len(), 2, "bev + the one birth view still held");
         assert_eq!(p.images[1].caption, "candidate <id_0>");
         assert!(p.user.contains("<cand> <id_1> type=target"));
+        assert!(p.user.contains("<cand> <id_0> type=frontier "));
+        assert!(p.user.contains("<cand> <id_2> type=inner_frontier "));
         assert!(p.user.ends_with("in the form <id_k>."));
         assert_eq!(
             p.schema.unwrap()["properties"]["candidate"]["enum"],
-            json!(["<id_0>", "<id_1>"])
+            json!(["<id_0>", "<id_1>", "<id_2>"])
         );
         let plain = build(
             Kind::SelectCandidate,

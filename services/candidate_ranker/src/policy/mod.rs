@@ -202,6 +202,7 @@ pub(crate) mod testing {
             id: k,
             kind: ipc_types::candidate_kind::FRONTIER,
             ref_id,
+            flags: 0,
             x_m: x,
             y_m: y,
             geometry: crate::geometry::agent_geometry(&ROBOT, x, y),

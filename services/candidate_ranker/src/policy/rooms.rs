@@ -68,6 +68,7 @@ pub fn room_options(
                 id: r.id,
                 kind: candidate_kind::ROOM,
                 ref_id: r.id,
+                flags: 0,
                 x_m: g.0,
                 y_m: g.1,
                 geometry: agent_geometry(&w.robot, g.0, g.1),

@@ -2,7 +2,7 @@ use super::*;
 use crate::grid::Cell;
 use crate::policy::{IntentNav, NearestFrontier};
 use crate::scene::tests::object_element;
-use ipc_types::{SceneElement, SceneGraph, candidate_kind, scene_flag};
+use ipc_types::{SceneElement, SceneGraph, candidate_flag, candidate_kind, scene_flag};
 
 const SEC: u64 = 1_000_000_000;
 
@@ -1320,4 +1320,48 @@ fn with_a_slow_vlm_a_robot_with_nothing_to_drive_heads_for_the_fallback_while_it
         SEC + SEC / 2,
     );
     assert!(waypoints(&r.take_out()).is_empty());
+}
+
+#[test]
+fn a_frontier_beside_an_enclosed_pocket_is_offered_as_inner() {
+    // Free floor around the robot; a 0.6 m × 0.6 m pocket behind furniture at x ≈ 2 m, and
+    // unknown space from x = 4 m to the window's edge.
+    let mut g = NavGrid::unknown(120, 60, 0.05, (-1.0, -1.5));
+    for r in 0..60 {
+        for c in 0..100 {
+            g.set(c, r, Cell::Free);
+        }
+    }
+    for r in 24..36 {
+        for c in 56..68 {
+            g.set(c, r, Cell::Unknown);
+        }
+        g.set(55, r, Cell::Occupied);
+    }
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_sight_grid(g.clone());
+    r.on_grid(g, 0);
+    // (1.72, 0.0) is the pocket's edge, (3.98, 0.5) the open unknown's.
+    r.on_frontiers(&[frontier(1, 1.72, 0.0), frontier(2, 3.98, 0.5)], SEC);
+    let asked = requests(&r.take_out());
+    let (_, cands) = asked
+        .iter()
+        .rfind(|(q, _)| q.kind == vlm_kind::SELECT_CANDIDATE)
+        .expect("a candidate query");
+    let flags = |ref_id| {
+        cands
+            .iter()
+            .find(|c| c.ref_id == ref_id)
+            .map(|c| c.flags)
+            .expect("offered")
+    };
+    assert_eq!(flags(1), candidate_flag::INNER_FRONTIER, "{cands:?}");
+    assert_eq!(flags(2), 0);
+    assert_eq!(
+        (
+            r.stats.frontiers_offered > 0,
+            r.stats.inner_frontiers_offered > 0
+        ),
+        (true, true)
+    );
 }

@@ -23,7 +23,7 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
-use ipc_types::candidate_kind;
+use ipc_types::{candidate_flag, candidate_kind};
 use seeker_sim::world::stats::{ROOM_TYPES, Stats, room_index};
 use serde::Deserialize;
 use serde_json::json;
@@ -485,13 +485,26 @@ pub fn answer_text(
                     },
                     // A frontier leads to space not seen yet: a target already seen in its room
                     // is offered as its own candidate when the ranker holds it, so here the
-                    // sighting tells only what kind of room the frontier opens.
+                    // sighting tells only what kind of room the frontier opens. An inner
+                    // frontier (an enclosed pocket behind furniture) opens onto no other room:
+                    // it is worth what its own room is (§3.3.2: the small occluded regions of a
+                    // room that does not suit the target are not worth the detour).
                     _ => match scene.room_at(c.x_m, c.y_m) {
                         Some(room) => {
                             let (s, why) = reasoner.room_type_score(scene, room, &affinity);
                             let f = if room.explored { 0.3 } else { 1.0 };
-                            let opening = cfg.frontier_opening_share as f64 * unseen;
-                            if opening > s * f {
+                            let inner = c.flags & candidate_flag::INNER_FRONTIER != 0;
+                            let opening = if inner {
+                                0.0
+                            } else {
+                                cfg.frontier_opening_share as f64 * unseen
+                            };
+                            if inner {
+                                (
+                                    s * f,
+                                    format!("an enclosed pocket inside room {} ({why})", room.id),
+                                )
+                            } else if opening > s * f {
                                 (
                                     opening,
                                     format!(
@@ -1043,6 +1056,19 @@ mod tests {
             pick(&cfg, vec![f(0, 2.0, 6.5, 1.0), f(1, 5.5, 2.5, 4.0)]),
             1
         );
+        // An enclosed pocket in the kitchen leads nowhere else: the kitchen's farther frontier,
+        // which may open onto another room, wins over it ...
+        let inner = |mut c: VlmCandidate| {
+            c.flags = candidate_flag::INNER_FRONTIER;
+            c
+        };
+        let kitchen_pocket = vec![inner(f(0, 2.0, 6.5, 1.0)), f(1, 2.2, 6.8, 3.0)];
+        assert_eq!(pick(&cfg, kitchen_pocket), 1);
+        let unflagged = vec![f(0, 2.0, 6.5, 1.0), f(1, 2.2, 6.8, 3.0)];
+        assert_eq!(pick(&cfg, unflagged), 0, "unmarked, the nearer one");
+        // ... while a pocket of the bathroom-like room keeps that room's worth.
+        let bathroom_pocket = vec![inner(f(0, 5.5, 2.5, 1.5)), f(1, 2.2, 6.8, 1.5)];
+        assert_eq!(pick(&cfg, bathroom_pocket), 0);
     }
 
     #[test]
