@@ -65,6 +65,9 @@ pub struct RankerParams {
     /// an inner frontier (app. A.6: unseen floor behind furniture, no way to another room; the
     /// scene graph's rooms use the same bound); 0 marks none.
     pub inner_pocket_max_m2: f32,
+    /// Height of the robot's camera above the floor: what a target's stop sees over (set from
+    /// the robot description).
+    pub camera_height_m: f32,
     /// An EXPLORE waypoint that gets no 0.3 m closer for this long is given up.
     pub stuck_s: f32,
     /// Decide only once a task arrived (else explore from the start, without a target).
@@ -97,6 +100,7 @@ impl Default for RankerParams {
             distance_move_m: 0.5,
             unreachable_block_s: 20.0,
             inner_pocket_max_m2: 4.0,
+            camera_height_m: 0.88,
             stuck_s: 15.0,
             wait_for_task: true,
             opening_sweep_turns: 4,
@@ -1221,10 +1225,11 @@ impl Ranker {
                     // a door from another room) ends out of its sight: no success. Take the nearest
                     // navigable point within reach that sees it; with none (its own room not yet
                     // explored) explore on and try again later, a bounded number of times.
+                    let over = looked_over(&self.scene, id, self.p.camera_height_m);
                     if let (Some(sight), Some((grid, field))) = (self.sight.as_ref(), map)
-                        && !sees_object(sight, goal, h.near, outline)
+                        && !sees_object(sight, goal, h.near, outline, &over)
                     {
-                        let sees = |p: (f32, f32)| sees_object(sight, p, h.near, outline);
+                        let sees = |p: (f32, f32)| sees_object(sight, p, h.near, outline, &over);
                         let reach = stop_reach(&self.p.target);
                         let area = outline.unwrap_or((h.near, h.near));
                         match nearest_navigable_within(
@@ -1510,14 +1515,19 @@ fn stop_tolerance(target: &TargetParams, area: ((f32, f32), (f32, f32)), stop: (
 /// draw the object's own cells beyond its box, hiding it from every point).
 const MAX_BLIND_STOPS: u32 = 2;
 
+/// An axis-aligned footprint (lo, hi) in the world frame.
+type Footprint = ((f32, f32), (f32, f32));
+
 /// Whether the straight line from `p` to the nearest point of the object's box `outline` (to
 /// `near` without a box) crosses no occupied cell of the undilated grid `sight` outside the box
-/// grown by a cell (the object's own cells are obstacles on the map).
+/// grown by a cell (the object's own cells are obstacles on the map) and outside the footprints
+/// in `looked_over`, grown likewise (furniture the camera sees the target over).
 fn sees_object(
     sight: &NavGrid,
     p: (f32, f32),
     near: (f32, f32),
-    outline: Option<((f32, f32), (f32, f32))>,
+    outline: Option<Footprint>,
+    looked_over: &[Footprint],
 ) -> bool {
     let res = sight.resolution_m;
     let (lo, hi) = outline.unwrap_or((near, near));
@@ -1528,8 +1538,33 @@ fn sees_object(
     (0..=steps).all(|i| {
         let t = i as f32 / steps as f32;
         let q = (p.0 + t * (aim.0 - p.0), p.1 + t * (aim.1 - p.1));
-        box_distance((lo, hi), q) <= res || sight.at(q.0, q.1) != Cell::Occupied
+        box_distance((lo, hi), q) <= res
+            || sight.at(q.0, q.1) != Cell::Occupied
+            || looked_over.iter().any(|&b| box_distance(b, q) <= res)
     })
+}
+
+/// The footprints of the scene's objects (but `target`) whose boxes end below
+/// min(camera height, the target's top): a ray from the camera to the target's top stays
+/// between those two heights, so it passes over them — a bed or a table does not hide a
+/// picture on the wall behind it, or a chair's back. The map's occupancy has no heights; the
+/// graph's 3D boxes do. Walls and objects the graph has no box for still block.
+fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> Vec<Footprint> {
+    let Some(t) = scene.object(target) else {
+        return Vec::new();
+    };
+    let below = camera_height_m.min(t.min[2].max(t.max[2]));
+    scene
+        .objects
+        .iter()
+        .filter(|o| o.id != target && o.min[2].max(o.max[2]) < below)
+        .map(|o| {
+            (
+                (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
+                (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
+            )
+        })
+        .collect()
 }
 
 /// Distance from `p` to the axis-aligned box (lo, hi) (0 inside).

@@ -1124,10 +1124,10 @@ fn a_stop_behind_a_wall_does_not_see_the_target_and_one_beside_it_does() {
     // cells; the stop search that requires sight takes only the far side.
     let g = crate::grid::tests::sink_behind_wall();
     let (near, outline) = ((3.3, 0.0), Some(((3.25, -0.5), (3.75, 0.5))));
-    assert!(!sees_object(&g, (2.65, 0.0), near, outline));
-    assert!(!sees_object(&g, (2.65, 0.45), near, outline));
-    assert!(sees_object(&g, (3.45, 0.75), near, outline));
-    let sees = |p: (f32, f32)| sees_object(&g, p, near, outline);
+    assert!(!sees_object(&g, (2.65, 0.0), near, outline, &[]));
+    assert!(!sees_object(&g, (2.65, 0.45), near, outline, &[]));
+    assert!(sees_object(&g, (3.45, 0.75), near, outline, &[]));
+    let sees = |p: (f32, f32)| sees_object(&g, p, near, outline, &[]);
     let area = outline.unwrap();
     let (x, y) = nearest_navigable_within(&g, None, area, 0.6, (2.65, 0.45), &|_| true, &sees)
         .expect("beside the sink");
@@ -1364,4 +1364,63 @@ fn a_frontier_beside_an_enclosed_pocket_is_offered_as_inner() {
         ),
         (true, true)
     );
+}
+
+#[test]
+fn a_picture_above_a_bed_is_seen_over_the_bed_but_not_over_a_wardrobe() {
+    // A 4 m × 3 m room of 0.1 m cells; a picture on the north wall (y = 3) above a bed whose
+    // cells fill x in [1.5, 2.5], y in [1.0, 2.9]. From the bed's foot the line to the picture
+    // crosses the bed's cells.
+    let mut g = NavGrid::unknown(40, 30, 0.1, (0.0, 0.0));
+    for r in 0..30 {
+        for c in 0..40 {
+            let (x, y) = g.center_of(c, r);
+            let bed = (1.5..2.5).contains(&x) && (1.0..2.9).contains(&y);
+            g.set(c, r, if bed { Cell::Occupied } else { Cell::Free });
+        }
+    }
+    let obj = |id, min: [f32; 3], max: [f32; 3]| crate::scene::Object {
+        id,
+        flags: 0,
+        room: 1,
+        label: String::new(),
+        confidence: 0.9,
+        count: 5,
+        missed: 0,
+        center: [
+            (min[0] + max[0]) / 2.0,
+            (min[1] + max[1]) / 2.0,
+            (min[2] + max[2]) / 2.0,
+        ],
+        min,
+        max,
+        best_view_seq: 0,
+        last_seen_ns: 0,
+    };
+    let picture = obj(7, [1.8, 2.95, 1.2], [2.2, 3.0, 1.6]);
+    let bed = obj(3, [1.5, 1.0, 0.0], [2.5, 2.9, 0.6]);
+    let scene = |others: Vec<crate::scene::Object>| SceneView {
+        objects: [vec![picture.clone()], others].concat(),
+        ..SceneView::default()
+    };
+    let outline = Some(((1.8, 2.95), (2.2, 3.0)));
+    let foot = (2.0, 0.5);
+    assert!(
+        !sees_object(&g, foot, (2.0, 2.95), outline, &[]),
+        "flat map: the bed hides it"
+    );
+    let over = looked_over(&scene(vec![bed.clone()]), 7, 0.88);
+    assert_eq!(over.len(), 1);
+    assert!(sees_object(&g, foot, (2.0, 2.95), outline, &over));
+    // A wardrobe of 2 m in the same place hides it; so does a bed for a camera below its top.
+    let wardrobe = obj(3, [1.5, 1.0, 0.0], [2.5, 2.9, 2.0]);
+    assert!(looked_over(&scene(vec![wardrobe]), 7, 0.88).is_empty());
+    assert!(looked_over(&scene(vec![bed.clone()]), 7, 0.5).is_empty());
+    // A target lower than the bed (a cup on the floor behind it) is not seen over it.
+    let cup = obj(7, [1.9, 2.9, 0.0], [2.0, 3.0, 0.1]);
+    let low = SceneView {
+        objects: vec![cup, bed],
+        ..SceneView::default()
+    };
+    assert!(looked_over(&low, 7, 0.88).is_empty());
 }
