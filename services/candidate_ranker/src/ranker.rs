@@ -1518,16 +1518,26 @@ const MAX_BLIND_STOPS: u32 = 2;
 /// An axis-aligned footprint (lo, hi) in the world frame.
 type Footprint = ((f32, f32), (f32, f32));
 
+/// Objects the camera may see a target over: footprints with the height of their box's top,
+/// and the heights a ray runs between (camera, target's top).
+#[derive(Debug, Clone, Default, PartialEq)]
+struct LookOver {
+    boxes: Vec<(Footprint, f32)>,
+    camera_m: f32,
+    target_top_m: f32,
+}
+
 /// Whether the straight line from `p` to the nearest point of the object's box `outline` (to
 /// `near` without a box) crosses no occupied cell of the undilated grid `sight` outside the box
-/// grown by a cell (the object's own cells are obstacles on the map) and outside the footprints
-/// in `looked_over`, grown likewise (furniture the camera sees the target over).
+/// grown by a cell (the object's own cells are obstacles on the map), where a cell within a cell
+/// of a box in `over` does not count when the ray from the camera to the target's top passes
+/// above that box's top there (furniture the camera sees the target over).
 fn sees_object(
     sight: &NavGrid,
     p: (f32, f32),
     near: (f32, f32),
     outline: Option<Footprint>,
-    looked_over: &[Footprint],
+    over: &LookOver,
 ) -> bool {
     let res = sight.resolution_m;
     let (lo, hi) = outline.unwrap_or((near, near));
@@ -1538,33 +1548,45 @@ fn sees_object(
     (0..=steps).all(|i| {
         let t = i as f32 / steps as f32;
         let q = (p.0 + t * (aim.0 - p.0), p.1 + t * (aim.1 - p.1));
+        let ray_m = over.camera_m + t * (over.target_top_m - over.camera_m);
         box_distance((lo, hi), q) <= res
             || sight.at(q.0, q.1) != Cell::Occupied
-            || looked_over.iter().any(|&b| box_distance(b, q) <= res)
+            || over
+                .boxes
+                .iter()
+                .any(|&(b, top)| top < ray_m && box_distance(b, q) <= res)
     })
 }
 
-/// The footprints of the scene's objects (but `target`) whose boxes end below
-/// min(camera height, the target's top): a ray from the camera to the target's top stays
-/// between those two heights, so it passes over them — a bed or a table does not hide a
-/// picture on the wall behind it, or a chair's back. The map's occupancy has no heights; the
-/// graph's 3D boxes do. Walls and objects the graph has no box for still block.
-fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> Vec<Footprint> {
+/// What the camera may see `target` over: the scene's other objects whose boxes end below the
+/// camera or the target's top — a ray from the camera to the target's top, straight in height
+/// as in plan, may pass over them (a bed under a picture, a low shelf before it). The map's
+/// occupancy has no heights; the graph's 3D boxes do. Walls and objects without a box block.
+fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver {
     let Some(t) = scene.object(target) else {
-        return Vec::new();
+        return LookOver::default();
     };
-    let below = camera_height_m.min(t.min[2].max(t.max[2]));
-    scene
+    let target_top_m = t.min[2].max(t.max[2]);
+    let highest = camera_height_m.max(target_top_m);
+    let boxes = scene
         .objects
         .iter()
-        .filter(|o| o.id != target && o.min[2].max(o.max[2]) < below)
+        .filter(|o| o.id != target && o.min[2].max(o.max[2]) < highest)
         .map(|o| {
             (
-                (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
-                (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
+                (
+                    (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
+                    (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
+                ),
+                o.min[2].max(o.max[2]),
             )
         })
-        .collect()
+        .collect();
+    LookOver {
+        boxes,
+        camera_m: camera_height_m,
+        target_top_m,
+    }
 }
 
 /// Distance from `p` to the axis-aligned box (lo, hi) (0 inside).
