@@ -65,6 +65,9 @@ pub struct RankerParams {
     /// an inner frontier (app. A.6: unseen floor behind furniture, no way to another room; the
     /// scene graph's rooms use the same bound); 0 marks none.
     pub inner_pocket_max_m2: f32,
+    /// Height of the robot's camera above the floor: what a target's stop sees over (set from
+    /// the robot description).
+    pub camera_height_m: f32,
     /// An EXPLORE waypoint that gets no 0.3 m closer for this long is given up.
     pub stuck_s: f32,
     /// Decide only once a task arrived (else explore from the start, without a target).
@@ -97,6 +100,7 @@ impl Default for RankerParams {
             distance_move_m: 0.5,
             unreachable_block_s: 20.0,
             inner_pocket_max_m2: 4.0,
+            camera_height_m: 0.88,
             stuck_s: 15.0,
             wait_for_task: true,
             opening_sweep_turns: 4,
@@ -1221,12 +1225,11 @@ impl Ranker {
                     // a door from another room) ends out of its sight: no success. Take the nearest
                     // navigable point within reach that sees it; with none (its own room not yet
                     // explored) explore on and try again later, a bounded number of times.
-                    let furniture = furniture(&self.scene, id);
+                    let over = looked_over(&self.scene, id, self.p.camera_height_m);
                     if let (Some(sight), Some((grid, field))) = (self.sight.as_ref(), map)
-                        && !sees_object(sight, goal, h.near, outline, &furniture)
+                        && !sees_object(sight, goal, h.near, outline, &over)
                     {
-                        let sees =
-                            |p: (f32, f32)| sees_object(sight, p, h.near, outline, &furniture);
+                        let sees = |p: (f32, f32)| sees_object(sight, p, h.near, outline, &over);
                         let reach = stop_reach(&self.p.target);
                         let area = outline.unwrap_or((h.near, h.near));
                         match nearest_navigable_within(
@@ -1515,18 +1518,26 @@ const MAX_BLIND_STOPS: u32 = 2;
 /// An axis-aligned footprint (lo, hi) in the world frame.
 type Footprint = ((f32, f32), (f32, f32));
 
+/// Objects the camera may see a target over: footprints with the height of their box's top,
+/// and the heights a ray runs between (camera, target's top).
+#[derive(Debug, Clone, Default, PartialEq)]
+struct LookOver {
+    boxes: Vec<(Footprint, f32)>,
+    camera_m: f32,
+    target_top_m: f32,
+}
+
 /// Whether the straight line from `p` to the nearest point of the object's box `outline` (to
 /// `near` without a box) crosses no occupied cell of the undilated grid `sight` outside the box
-/// grown by a cell (the object's own cells are obstacles on the map) and outside the boxes of
-/// `furniture`, grown likewise. The stop must not end behind a wall; furniture between the
-/// robot and the target does not hide it from the success test (a picture above a bed, a shelf
-/// under it), and the flat map cannot tell a bed's cells from a wall's: the graph's boxes can.
+/// grown by a cell (the object's own cells are obstacles on the map), where a cell within a cell
+/// of a box in `over` does not count when the ray from the camera to the target's top passes
+/// above that box's top there (furniture the camera sees the target over).
 fn sees_object(
     sight: &NavGrid,
     p: (f32, f32),
     near: (f32, f32),
     outline: Option<Footprint>,
-    furniture: &[Footprint],
+    over: &LookOver,
 ) -> bool {
     let res = sight.resolution_m;
     let (lo, hi) = outline.unwrap_or((near, near));
@@ -1537,25 +1548,45 @@ fn sees_object(
     (0..=steps).all(|i| {
         let t = i as f32 / steps as f32;
         let q = (p.0 + t * (aim.0 - p.0), p.1 + t * (aim.1 - p.1));
+        let ray_m = over.camera_m + t * (over.target_top_m - over.camera_m);
         box_distance((lo, hi), q) <= res
             || sight.at(q.0, q.1) != Cell::Occupied
-            || furniture.iter().any(|&b| box_distance(b, q) <= res)
+            || over
+                .boxes
+                .iter()
+                .any(|&(b, top)| top < ray_m && box_distance(b, q) <= res)
     })
 }
 
-/// The footprints of the scene's objects but `target`.
-fn furniture(scene: &SceneView, target: u32) -> Vec<Footprint> {
-    scene
+/// What the camera may see `target` over: the scene's other objects whose boxes end below the
+/// camera or the target's top — a ray from the camera to the target's top, straight in height
+/// as in plan, may pass over them (a bed under a picture, a low shelf before it). The map's
+/// occupancy has no heights; the graph's 3D boxes do. Walls and objects without a box block.
+fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver {
+    let Some(t) = scene.object(target) else {
+        return LookOver::default();
+    };
+    let target_top_m = t.min[2].max(t.max[2]);
+    let highest = camera_height_m.max(target_top_m);
+    let boxes = scene
         .objects
         .iter()
-        .filter(|o| o.id != target)
+        .filter(|o| o.id != target && o.min[2].max(o.max[2]) < highest)
         .map(|o| {
             (
-                (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
-                (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
+                (
+                    (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
+                    (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
+                ),
+                o.min[2].max(o.max[2]),
             )
         })
-        .collect()
+        .collect();
+    LookOver {
+        boxes,
+        camera_m: camera_height_m,
+        target_top_m,
+    }
 }
 
 /// Distance from `p` to the axis-aligned box (lo, hi) (0 inside).

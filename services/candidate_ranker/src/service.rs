@@ -20,7 +20,7 @@ use crate::candidates::MAX_CANDIDATES;
 use crate::config::Config;
 use crate::geometry::Pose2;
 use crate::grid::NavGrid;
-use crate::ranker::{Out, Ranker};
+use crate::ranker::{Out, Ranker, RankerParams};
 use crate::scene::SceneView;
 
 /// Odometry in.
@@ -253,8 +253,13 @@ pub fn run(
     rt: Runtime,
     cfg: &Config,
     robot_radius_m: f32,
+    camera_height_m: f32,
 ) -> Result<(StopReason, serde_json::Value), ServiceError> {
-    let ranker = Ranker::new(cfg.params(), cfg.build_policy());
+    let params = RankerParams {
+        camera_height_m,
+        ..cfg.params()
+    };
+    let ranker = Ranker::new(params, cfg.build_policy());
     let q = Qos::default();
     let mut state = Service {
         ranker,
@@ -327,7 +332,12 @@ pub fn main(args: ServiceArgs) -> ServiceResult {
     cfg.validate(file)?;
     let robot = robot::resolve(&cfg.robot)?;
     let rt = Runtime::new(RuntimeOptions::new(&args.name, args.env.clone()))?;
-    let (reason, summary) = run(rt, &cfg, robot.footprint_radius_m as f32)?;
+    let (reason, summary) = run(
+        rt,
+        &cfg,
+        robot.footprint_radius_m as f32,
+        robot.camera.z_m as f32,
+    )?;
     if let Some(p) = write_summary(&summary) {
         info!(path = %p.display(), "ranker summary written");
     }

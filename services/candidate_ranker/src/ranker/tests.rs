@@ -1124,10 +1124,29 @@ fn a_stop_behind_a_wall_does_not_see_the_target_and_one_beside_it_does() {
     // cells; the stop search that requires sight takes only the far side.
     let g = crate::grid::tests::sink_behind_wall();
     let (near, outline) = ((3.3, 0.0), Some(((3.25, -0.5), (3.75, 0.5))));
-    assert!(!sees_object(&g, (2.65, 0.0), near, outline, &[]));
-    assert!(!sees_object(&g, (2.65, 0.45), near, outline, &[]));
-    assert!(sees_object(&g, (3.45, 0.75), near, outline, &[]));
-    let sees = |p: (f32, f32)| sees_object(&g, p, near, outline, &[]);
+    assert!(!sees_object(
+        &g,
+        (2.65, 0.0),
+        near,
+        outline,
+        &LookOver::default()
+    ));
+    assert!(!sees_object(
+        &g,
+        (2.65, 0.45),
+        near,
+        outline,
+        &LookOver::default()
+    ));
+    assert!(sees_object(
+        &g,
+        (3.45, 0.75),
+        near,
+        outline,
+        &LookOver::default()
+    ));
+    let none = LookOver::default();
+    let sees = |p: (f32, f32)| sees_object(&g, p, near, outline, &none);
     let area = outline.unwrap();
     let (x, y) = nearest_navigable_within(&g, None, area, 0.6, (2.65, 0.45), &|_| true, &sees)
         .expect("beside the sink");
@@ -1367,25 +1386,16 @@ fn a_frontier_beside_an_enclosed_pocket_is_offered_as_inner() {
 }
 
 #[test]
-fn a_picture_above_a_bed_is_in_sight_past_the_bed_but_not_past_a_wall() {
-    // A 4 m × 3 m room of 0.1 m cells; a picture on the north wall (y = 3) above a bed whose
-    // cells fill x in [1.5, 2.5], y in [1.0, 2.9]. From the bed's foot the line to the picture
-    // crosses the bed's cells: on the flat map alone they look like a wall.
+fn a_picture_above_a_bed_is_seen_over_the_bed_and_a_low_shelf_but_not_over_a_wardrobe() {
+    // A 4 m × 3 m room of 0.1 m cells; a picture (z 1.4–1.9 m) on the north wall (y = 3)
+    // above a bed whose cells fill x in [1.5, 2.5], y in [1.0, 2.9]. From the bed's foot the
+    // line to the picture crosses the bed's cells.
     let mut g = NavGrid::unknown(40, 30, 0.1, (0.0, 0.0));
     for r in 0..30 {
         for c in 0..40 {
             let (x, y) = g.center_of(c, r);
             let bed = (1.5..2.5).contains(&x) && (1.0..2.9).contains(&y);
-            let wall = (0.45..0.55).contains(&y);
-            g.set(
-                c,
-                r,
-                if bed || wall {
-                    Cell::Occupied
-                } else {
-                    Cell::Free
-                },
-            );
+            g.set(c, r, if bed { Cell::Occupied } else { Cell::Free });
         }
     }
     let obj = |id, min: [f32; 3], max: [f32; 3]| crate::scene::Object {
@@ -1406,27 +1416,56 @@ fn a_picture_above_a_bed_is_in_sight_past_the_bed_but_not_past_a_wall() {
         best_view_seq: 0,
         last_seen_ns: 0,
     };
-    let scene = SceneView {
-        objects: vec![
-            obj(7, [1.8, 2.95, 1.4], [2.2, 3.0, 1.9]),
-            obj(3, [1.5, 1.0, 0.0], [2.5, 2.9, 0.6]),
-        ],
+    let picture = obj(7, [1.8, 2.95, 1.4], [2.2, 3.0, 1.9]);
+    let scene = |target: &crate::scene::Object, other: crate::scene::Object| SceneView {
+        objects: vec![target.clone(), other],
         ..SceneView::default()
     };
     let outline = Some(((1.8, 2.95), (2.2, 3.0)));
-    let near = (2.0, 2.95);
-    let foot = (2.0, 0.7);
+    let (near, foot) = ((2.0, 2.95), (2.0, 0.5));
+    let flat = LookOver::default();
     assert!(
-        !sees_object(&g, foot, near, outline, &[]),
+        !sees_object(&g, foot, near, outline, &flat),
         "flat map: the bed hides it"
     );
-    let furniture = furniture(&scene, 7);
-    assert_eq!(
-        furniture,
-        vec![((1.5, 1.0), (2.5, 2.9))],
-        "the bed's, not the picture's"
-    );
-    assert!(sees_object(&g, foot, near, outline, &furniture));
-    // The wall at y = 0.5 still hides it from beyond.
-    assert!(!sees_object(&g, (2.0, 0.2), near, outline, &furniture));
+    let sees_over = |o: crate::scene::Object, camera_m: f32| {
+        let over = looked_over(&scene(&picture, o), 7, camera_m);
+        sees_object(&g, foot, near, outline, &over)
+    };
+    let bed = obj(3, [1.5, 1.0, 0.0], [2.5, 2.9, 0.6]);
+    assert!(sees_over(bed.clone(), 0.88));
+    // A wardrobe of 2 m there hides it; so does the bed for a camera so low (0.2 m) that the
+    // ray is still below the bed's top (0.6 m) where the bed begins (at 0.5 m it is above).
+    assert!(!sees_over(obj(3, [1.5, 1.0, 0.0], [2.5, 2.9, 2.0]), 0.88));
+    assert!(sees_over(bed.clone(), 0.5));
+    assert!(!sees_over(bed.clone(), 0.2));
+    // A shelf 0.4 m deep against the wall under the picture, seen from 1.5 m: the ray climbs
+    // from 0.88 m to 1.9 m and is at 1.5 m where the shelf's cells begin (0.1 m before its
+    // box): over a 1.2 m shelf, not over a 1.6 m one.
+    let mut shelf_grid = g.clone();
+    for r in 0..30 {
+        for c in 0..40 {
+            let (x, y) = shelf_grid.center_of(c, r);
+            let shelf = (1.5..2.5).contains(&x) && (2.5..2.9).contains(&y);
+            shelf_grid.set(c, r, if shelf { Cell::Occupied } else { Cell::Free });
+        }
+    }
+    let from = (2.0, 1.5);
+    let sees_over_shelf = |top: f32| {
+        let shelf = obj(3, [1.5, 2.5, 0.0], [2.5, 2.9, top]);
+        let over = looked_over(&scene(&picture, shelf), 7, 0.88);
+        sees_object(&shelf_grid, from, near, outline, &over)
+    };
+    assert!(sees_over_shelf(1.2));
+    assert!(!sees_over_shelf(1.6));
+    // A target lower than the bed (a cup on the floor behind it) is not seen over it.
+    let cup = obj(7, [1.9, 2.9, 0.0], [2.0, 3.0, 0.1]);
+    let over = looked_over(&scene(&cup, bed), 7, 0.88);
+    assert!(!sees_object(
+        &g,
+        foot,
+        (1.95, 2.9),
+        Some(((1.9, 2.9), (2.0, 3.0))),
+        &over
+    ));
 }
