@@ -1558,8 +1558,12 @@ fn sees_object(
     })
 }
 
-/// What the camera may see `target` over: the scene's other objects whose boxes end below the
-/// camera or the target's top — a ray from the camera to the target's top, straight in height
+/// A box whose bottom is higher than this hangs on something — on a wall its cells are the
+/// wall's (a mirror on the far face of a partition): it never lets a ray pass.
+const STANDS_ON_FLOOR_M: f32 = 0.3;
+
+/// What the camera may see `target` over: the scene's other objects standing on the floor whose
+/// boxes end below the camera or the target's top — a ray from the camera to the target's top, straight in height
 /// as in plan, may pass over them (a bed under a picture, a low shelf before it). The map's
 /// occupancy has no heights; the graph's 3D boxes do. Walls and objects without a box block.
 fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver {
@@ -1571,7 +1575,11 @@ fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver
     let boxes = scene
         .objects
         .iter()
-        .filter(|o| o.id != target && o.min[2].max(o.max[2]) < highest)
+        .filter(|o| {
+            o.id != target
+                && o.min[2].max(o.max[2]) < highest
+                && o.min[2].min(o.max[2]) <= STANDS_ON_FLOOR_M
+        })
         .map(|o| {
             (
                 (

@@ -1458,6 +1458,16 @@ fn a_picture_above_a_bed_is_seen_over_the_bed_and_a_low_shelf_but_not_over_a_war
     };
     assert!(sees_over_shelf(1.2));
     assert!(!sees_over_shelf(1.6));
+    // A mirror (z 1.0–1.85 m) on the far face of a wall before the picture lets no ray through
+    // the wall, though the ray is above its top near the picture.
+    let mut walled = g.clone();
+    for c in 0..40 {
+        walled.set(c, 27, Cell::Occupied);
+    }
+    let mirror = obj(3, [1.5, 2.65, 1.0], [2.5, 2.7, 1.85]);
+    let over = looked_over(&scene(&picture, mirror), 7, 0.88);
+    assert!(over.boxes.is_empty());
+    assert!(!sees_object(&walled, (2.0, 2.0), near, outline, &over));
     // A target lower than the bed (a cup on the floor behind it) is not seen over it.
     let cup = obj(7, [1.9, 2.9, 0.0], [2.0, 3.0, 0.1]);
     let over = looked_over(&scene(&cup, bed), 7, 0.88);
