@@ -1563,9 +1563,10 @@ fn sees_object(
 const STANDS_ON_FLOOR_M: f32 = 0.3;
 
 /// What the camera may see `target` over: the scene's other objects standing on the floor whose
-/// boxes end below the camera or the target's top — a ray from the camera to the target's top, straight in height
-/// as in plan, may pass over them (a bed under a picture, a low shelf before it). The map's
-/// occupancy has no heights; the graph's 3D boxes do. Walls and objects without a box block.
+/// boxes end below the camera or the target's top — a ray from the camera to the target's top,
+/// straight in height as in plan, may pass over them (a bed under a picture, a low shelf before
+/// it). The map's occupancy has no heights; the graph's 3D boxes do. Walls and objects without a
+/// box block.
 fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver {
     let Some(t) = scene.object(target) else {
         return LookOver::default();
