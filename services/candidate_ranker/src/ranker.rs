@@ -1211,12 +1211,7 @@ impl Ranker {
             }
             Stage::Confirmed => {
                 let map = self.grid.as_ref().map(|g| (g, self.field.as_ref()));
-                let outline = self.scene.object(id).map(|o| {
-                    (
-                        (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
-                        (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
-                    )
-                });
+                let outline = self.scene.object(id).map(|o| o.footprint());
                 let (goal, tol) = {
                     let own_room = own_room_test(&self.scene, id);
                     let (mut goal, mut tol) =
@@ -1571,25 +1566,15 @@ fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver
     let Some(t) = scene.object(target) else {
         return LookOver::default();
     };
-    let target_top_m = t.min[2].max(t.max[2]);
+    let target_top_m = t.top_m();
     let highest = camera_height_m.max(target_top_m);
     let boxes = scene
         .objects
         .iter()
         .filter(|o| {
-            o.id != target
-                && o.min[2].max(o.max[2]) < highest
-                && o.min[2].min(o.max[2]) <= STANDS_ON_FLOOR_M
+            o.id != target && o.top_m() < highest && o.min[2].min(o.max[2]) <= STANDS_ON_FLOOR_M
         })
-        .map(|o| {
-            (
-                (
-                    (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
-                    (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
-                ),
-                o.min[2].max(o.max[2]),
-            )
-        })
+        .map(|o| (o.footprint(), o.top_m()))
         .collect();
     LookOver {
         boxes,

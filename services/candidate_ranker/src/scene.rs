@@ -59,6 +59,19 @@ impl Object {
     pub fn has(&self, flag: u32) -> bool {
         self.flags & flag != 0
     }
+
+    /// The box's footprint in the plane, (lo, hi) whichever way round the bounds came.
+    pub fn footprint(&self) -> ((f32, f32), (f32, f32)) {
+        (
+            (self.min[0].min(self.max[0]), self.min[1].min(self.max[1])),
+            (self.min[0].max(self.max[0]), self.min[1].max(self.max[1])),
+        )
+    }
+
+    /// Height of the box's top.
+    pub fn top_m(&self) -> f32 {
+        self.min[2].max(self.max[2])
+    }
 }
 
 /// One revision of the scene graph.

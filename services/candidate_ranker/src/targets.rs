@@ -132,10 +132,7 @@ impl Hypothesis {
 /// the box point nearest to the agent (the median of its nearest points); p = 0.7·B + 0.3·A.
 pub fn localise(o: &Object, robot: &Pose2) -> ((f32, f32), (f32, f32)) {
     let a = (o.center[0], o.center[1]);
-    let (lo, hi) = (
-        (o.min[0].min(o.max[0]), o.min[1].min(o.max[1])),
-        (o.min[0].max(o.max[0]), o.min[1].max(o.max[1])),
-    );
+    let (lo, hi) = o.footprint();
     let b = if lo.0.is_finite() && hi.0.is_finite() && lo.1.is_finite() && hi.1.is_finite() {
         (robot.x_m.clamp(lo.0, hi.0), robot.y_m.clamp(lo.1, hi.1))
     } else {
