@@ -53,6 +53,10 @@ pub mod candidate_flag {
     /// the bit a frontier may open onto space not seen yet; senders that do not classify leave it
     /// clear.
     pub const INNER_FRONTIER: u32 = 1;
+    /// The candidate the robot is driving to now (the goal of the last decision, not yet
+    /// reached): a model that weighs keeping its course against a new choice can tell which
+    /// option is the course.
+    pub const CURRENT_GOAL: u32 = 2;
 }
 
 /// One option offered to the VLM.

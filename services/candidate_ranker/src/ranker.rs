@@ -870,6 +870,23 @@ impl Ranker {
                 }
             }
         }
+        // The goal being driven, while it is still being driven: the VLM weighs its course
+        // against the other options (IntentNav's directional intent, §5.2.4).
+        if !self.idle()
+            && let Some(cur) = self.current
+        {
+            let kind = match cur.kind {
+                waypoint_kind::EXPLORE => Some(candidate_kind::FRONTIER),
+                waypoint_kind::APPROACH_TARGET => Some(candidate_kind::TARGET),
+                _ => None,
+            };
+            if let Some(c) = out
+                .iter_mut()
+                .find(|c| Some(c.kind) == kind && c.ref_id == cur.ref_id)
+            {
+                c.flags |= candidate_flag::CURRENT_GOAL;
+            }
+        }
         out
     }
 

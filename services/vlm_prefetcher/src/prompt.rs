@@ -420,7 +420,8 @@ detected.\n\
 - Every candidate comes with an egocentric RGB memory image <image_ego> taken where it was first \
 seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative to your heading; \
 type=inner_frontier marks a small enclosed unexplored pocket inside a room (behind furniture), \
-which cannot lead to another room.\n\
+which cannot lead to another room; current_goal marks the candidate you are driving to now \
+(switching away from it costs the way back).\n\
 - Goal: search for and navigate to **{}**.",
         goal_text(r)
     );
@@ -450,6 +451,9 @@ which cannot lead to another room.\n\
             "<cand> <id_{}> type={kind} pos=({:.2}, {:.2}) f=[{:.3}, {:.3}, {:.3}] distance={:.2}m",
             c.id, c.x_m, c.y_m, c.geometry[0], c.geometry[1], c.geometry[2], c.distance_m
         ));
+        if c.flags & candidate_flag::CURRENT_GOAL != 0 {
+            user.push_str(" current_goal");
+        }
         if let Some(uri) = frame(&images, c.birth_frame_seq) {
             user.push_str(" <image_ego>");
             parts.push(ImagePart {
@@ -624,7 +628,7 @@ mod tests {
             VlmCandidate {
                 id: 2,
                 kind: candidate_kind::FRONTIER,
-                flags: candidate_flag::INNER_FRONTIER,
+                flags: candidate_flag::INNER_FRONTIER | candidate_flag::CURRENT_GOAL,
                 ..VlmCandidate::default()
             },
         ];
@@ -646,6 +650,8 @@ mod tests {
         assert!(p.user.contains("<cand> <id_1> type=target"));
         assert!(p.user.contains("<cand> <id_0> type=frontier "));
         assert!(p.user.contains("<cand> <id_2> type=inner_frontier "));
+        assert!(p.user.contains("distance=0.00m current_goal </cand>"));
+        assert_eq!(p.user.matches("current_goal").count(), 1);
         assert!(p.user.ends_with("in the form <id_k>."));
         assert_eq!(
             p.schema.unwrap()["properties"]["candidate"]["enum"],

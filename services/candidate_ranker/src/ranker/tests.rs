@@ -1386,6 +1386,59 @@ fn a_frontier_beside_an_enclosed_pocket_is_offered_as_inner() {
 }
 
 #[test]
+fn the_frontier_being_driven_is_offered_as_the_current_goal_until_it_is_reached() {
+    let mut r = started(Box::new(IntentNav::new(1.0)));
+    r.on_frontiers(&[frontier(1, 2.0, 0.0), frontier(2, -3.0, 0.0)], 0);
+    let asked = requests(&r.take_out());
+    let (q, cands) = asked.last().expect("a candidate query");
+    assert!(
+        cands.iter().all(|c| c.flags == 0),
+        "no course yet: {cands:?}"
+    );
+    let id_of =
+        |cands: &[VlmCandidate], ref_id| cands.iter().find(|c| c.ref_id == ref_id).unwrap().id;
+    r.on_answer(
+        &answer(
+            q.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            id_of(cands, 2) as i32,
+        ),
+        SEC / 10,
+    );
+    let w = waypoints(&r.take_out());
+    assert_eq!(w.last().map(|w| w.ref_id), Some(2));
+    let driving = w.last().unwrap().decision_id;
+    r.on_status(&status(driving, planner_state::DRIVING, 3.0), SEC / 5);
+    // The re-query period: the next question marks frontier 2, and only it.
+    r.tick(6 * SEC);
+    let asked = requests(&r.take_out());
+    let (q, cands) = asked.last().expect("asked again");
+    let flags =
+        |cands: &[VlmCandidate], ref_id| cands.iter().find(|c| c.ref_id == ref_id).unwrap().flags;
+    assert_eq!(flags(cands, 2), candidate_flag::CURRENT_GOAL, "{cands:?}");
+    assert_eq!(flags(cands, 1), 0);
+    // Kept, then reached: no course to keep.
+    r.on_answer(
+        &answer(
+            q.request_id,
+            vlm_kind::SELECT_CANDIDATE,
+            answer_status::OK,
+            id_of(cands, 2) as i32,
+        ),
+        6 * SEC + SEC / 10,
+    );
+    let driving = waypoints(&r.take_out())
+        .last()
+        .map_or(driving, |w| w.decision_id);
+    r.on_status(&status(driving, planner_state::ARRIVED, 0.0), 7 * SEC);
+    r.tick(7 * SEC + 1);
+    let asked = requests(&r.take_out());
+    let (_, cands) = asked.last().expect("asked on arrival");
+    assert!(cands.iter().all(|c| c.flags == 0), "{cands:?}");
+}
+
+#[test]
 fn a_picture_above_a_bed_is_seen_over_the_bed_and_a_low_shelf_but_not_over_a_wardrobe() {
     // A 4 m × 3 m room of 0.1 m cells; a picture (z 1.4–1.9 m) on the north wall (y = 3)
     // above a bed whose cells fill x in [1.5, 2.5], y in [1.0, 2.9]. From the bed's foot the

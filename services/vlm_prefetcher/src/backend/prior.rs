@@ -11,7 +11,11 @@
 //!   target (not rejected) is already in it.
 //! - Utility of a room or candidate: score / (1 + d / D) with d the penalized distance of eq. 3.1
 //!   (rooms) or the candidate's distance, D = `distance_scale_m`; candidates also gain for lying
-//!   ahead (cos of the bearing, eq. 5.4's third component).
+//!   ahead (cos of the bearing, eq. 5.4's third component) and for keeping the robot's course:
+//!   the goal it is driving to (`candidate_flag::CURRENT_GOAL`) and the options in its direction
+//!   gain up to `course_bonus`, spread by the von Mises kernel of eq. 5.5
+//!   exp(κ(cos Δθ − 1)), κ = σ⁻², σ = `course_sigma_deg` (25° in the thesis): the labelled
+//!   intent of §5.2.4 is a direction, not one waypoint.
 //! - Verification: the label must name the target (open vocabulary, [`crate::text_match`]), the
 //!   detector confidence must reach a floor, and the context plausibility
 //!   Σ_r P(r | other objects) · w_t(r) / max_r w_t(r) must reach a floor unless the detection
@@ -64,6 +68,13 @@ pub struct PriorConfig {
     /// room that does not suit the target, their near-zero scores (0.003 against 0.006) decide
     /// over distance and the robot crosses the house between equally hopeless rooms.
     pub frontier_opening_share: f32,
+    /// Most a candidate's utility gains for lying in the direction of the goal being driven
+    /// (the goal itself gains all of it; 0 = every answer starts afresh). Without it two
+    /// options of near-equal promise on opposite sides win in turn as the robot moves, and it
+    /// drives back and forth between them.
+    pub course_bonus: f32,
+    /// σ of the kernel spreading the course bonus over bearings, degrees.
+    pub course_sigma_deg: f32,
     /// Open-vocabulary matching after exact names and synonyms: character trigrams, or
     /// all-MiniLM-L6-v2 embeddings first (builds with the `minilm` feature).
     pub text_match: TextMatch,
@@ -94,6 +105,8 @@ impl Default for PriorConfig {
             verify_strong_confidence: 0.6,
             inner_frontier_share: 0.35,
             frontier_opening_share: 0.25,
+            course_bonus: 0.3,
+            course_sigma_deg: 25.0,
             text_match: TextMatch::Trigram,
             minilm_dir: String::new(),
             minilm_min_similarity: 0.55,
@@ -465,6 +478,14 @@ pub fn answer_text(
                 .zip(reasoner.type_prior)
                 .map(|(a, b)| a * b)
                 .sum();
+            let bearing =
+                |c: &ipc_types::VlmCandidate| (c.y_m - r.robot_y_m).atan2(c.x_m - r.robot_x_m);
+            let course = r
+                .candidates
+                .iter()
+                .find(|c| c.flags & candidate_flag::CURRENT_GOAL != 0)
+                .map(|c| (c.kind, bearing(c)));
+            let kappa = 1.0 / (cfg.course_sigma_deg.max(1.0) as f64).to_radians().powi(2);
             let mut best: Option<(u32, f64, String)> = None;
             let mut steps = Vec::new();
             for c in &r.candidates {
@@ -531,8 +552,20 @@ pub fn answer_text(
                 } else {
                     c.geometry[2]
                 };
+                // A target hypothesis keeps only its own course; frontiers share theirs with
+                // the frontiers in the same direction.
+                let along = match course {
+                    _ if c.flags & candidate_flag::CURRENT_GOAL != 0 => 1.0,
+                    Some((candidate_kind::FRONTIER, theta))
+                        if c.kind == candidate_kind::FRONTIER =>
+                    {
+                        (kappa * ((bearing(c) - theta) as f64).cos() - kappa).exp()
+                    }
+                    _ => 0.0,
+                };
                 let u = utility(score, d)
-                    * (1.0 + cfg.heading_weight as f64 * (cos as f64 + 1.0) / 2.0);
+                    * (1.0 + cfg.heading_weight as f64 * (cos as f64 + 1.0) / 2.0)
+                    * (1.0 + cfg.course_bonus.max(0.0) as f64 * along);
                 // Ids are written without angle brackets here: only the answer carries a token.
                 steps.push(format!("id {}: {why}, {d:.1} m, utility {u:.3}", c.id));
                 if best.as_ref().is_none_or(|b| u > b.1) {
@@ -1069,6 +1102,61 @@ mod tests {
         // ... while a pocket of the bathroom-like room keeps that room's worth.
         let bathroom_pocket = vec![inner(f(0, 5.5, 2.5, 1.5)), f(1, 2.2, 6.8, 1.5)];
         assert_eq!(pick(&cfg, bathroom_pocket), 0);
+    }
+
+    #[test]
+    fn the_goal_being_driven_and_its_direction_are_kept_over_a_slightly_better_option() {
+        // A toilet; the robot at (2, 2), no room known yet: every frontier is equally
+        // promising (west at 5 m, east at 7 m, east-north-east at 7 m, far east at 10 m). The
+        // heading term is the same for all.
+        let f = |id, x, y, d, flags| VlmCandidate {
+            id,
+            kind: candidate_kind::FRONTIER,
+            flags,
+            x_m: x,
+            y_m: y,
+            distance_m: d,
+            geometry: [0.2, 0.0, 1.0],
+            ..VlmCandidate::default()
+        };
+        let pick_in = |els: &[ipc_types::SceneElement], cfg: &PriorConfig, candidates| {
+            let mut r = req(Kind::SelectCandidate, "toilet");
+            r.candidates = candidates;
+            let scene = Scene::decode(1, 1, els);
+            ask_with(cfg, &query(Kind::SelectCandidate, scene, r)).choice
+        };
+        let pick = |cfg: &PriorConfig, candidates| pick_in(&[], cfg, candidates);
+        const CUR: u32 = candidate_flag::CURRENT_GOAL;
+        let cfg = PriorConfig::default();
+        let west_east = |east_flags| vec![f(0, -3.0, 2.0, 5.0, 0), f(1, 9.0, 2.0, 7.0, east_flags)];
+        assert_eq!(pick(&cfg, west_east(0)), 0, "afresh, the nearer");
+        assert_eq!(pick(&cfg, west_east(CUR)), 1, "the course is kept");
+        let fresh = PriorConfig {
+            course_bonus: 0.0,
+            ..PriorConfig::default()
+        };
+        assert_eq!(pick(&fresh, west_east(CUR)), 0, "no bonus: afresh");
+        // The bonus spreads over the course's direction: the option 7° off it wins over the
+        // farther current goal and the nearer option behind.
+        let spread = |far_flags| {
+            vec![
+                f(0, -3.0, 2.0, 5.0, 0),
+                f(1, 9.0, 2.9, 7.0, 0),
+                f(2, 12.0, 2.0, 10.0, far_flags),
+            ]
+        };
+        assert_eq!(pick(&cfg, spread(0)), 0);
+        assert_eq!(pick(&cfg, spread(CUR)), 1);
+        // A clearly better option still wins: in the two rooms, the frontier into the
+        // bathroom-like room over the kitchen's nearer one being driven.
+        assert_eq!(
+            pick_in(
+                &two_rooms(),
+                &cfg,
+                vec![f(0, 2.0, 6.5, 1.0, CUR), f(1, 5.5, 2.5, 4.0, 0)]
+            ),
+            1
+        );
     }
 
     #[test]
