@@ -567,7 +567,15 @@ pub fn answer_text(
                     * (1.0 + cfg.heading_weight as f64 * (cos as f64 + 1.0) / 2.0)
                     * (1.0 + cfg.course_bonus.max(0.0) as f64 * along);
                 // Ids are written without angle brackets here: only the answer carries a token.
-                steps.push(format!("id {}: {why}, {d:.1} m, utility {u:.3}", c.id));
+                let on_course = if along >= 0.01 {
+                    format!(", on course {along:.2}")
+                } else {
+                    String::new()
+                };
+                steps.push(format!(
+                    "id {}: {why}, {d:.1} m{on_course}, utility {u:.3}",
+                    c.id
+                ));
                 if best.as_ref().is_none_or(|b| u > b.1) {
                     best = Some((c.id, u, why));
                 }
@@ -1147,6 +1155,16 @@ mod tests {
         };
         assert_eq!(pick(&cfg, spread(0)), 0);
         assert_eq!(pick(&cfg, spread(CUR)), 1);
+        let mut r = req(Kind::SelectCandidate, "toilet");
+        r.candidates = spread(CUR);
+        let text = answer_text(
+            reasoner(),
+            &cfg,
+            &query(Kind::SelectCandidate, Scene::decode(1, 1, &[]), r),
+        )
+        .unwrap();
+        assert!(text.contains("10.0 m, on course 1.00"), "{text}");
+        assert!(!text.contains("5.0 m, on course"), "{text}");
         // A clearly better option still wins: in the two rooms, the frontier into the
         // bathroom-like room over the kitchen's nearer one being driven.
         assert_eq!(
