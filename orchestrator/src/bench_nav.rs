@@ -116,15 +116,23 @@ pub fn summarise(rows: Vec<EpisodeRow>, failed: Vec<FailedRun>) -> BenchSummary 
     }
 }
 
+/// Rates as whole percent, `/`-separated.
+fn rates(r: &BTreeMap<u32, f64>) -> String {
+    r.values()
+        .map(|r| format!("{:.0}", 100.0 * r))
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
 /// The markdown table of `summary.md` (rates in percent, distances in metres, times in seconds).
 pub fn markdown(s: &BenchSummary) -> String {
     let mut t = String::from(
-        "| policy | episodes | SR % | SPL % | SoftSPL % | DTG m | SPT % | AT s | ECR | LSR | PMR | RRR | collisions | VLM calls/min | SR % by 60/90/120 s |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| policy | episodes | SR % | SPL % | SoftSPL % | DTG m | SPT % | AT s | ECR | LSR | PMR | RRR | collisions | VLM calls/min | SR % by 60/90/120 s | SR % by 500 steps |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for (p, m) in &s.by_policy {
         t += &format!(
-            "| {p} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.1} | {} |\n",
+            "| {p} | {} | {:.1} | {:.1} | {:.1} | {:.2} | {:.1} | {:.1} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {:.1} | {} | {} |\n",
             m.episodes,
             100.0 * m.sr,
             100.0 * m.spl,
@@ -138,11 +146,8 @@ pub fn markdown(s: &BenchSummary) -> String {
             m.rrr,
             m.collisions,
             m.vlm_calls_per_min,
-            m.sr_within
-                .values()
-                .map(|r| format!("{:.0}", 100.0 * r))
-                .collect::<Vec<_>>()
-                .join("/"),
+            rates(&m.sr_within),
+            rates(&m.sr_within_steps),
         );
     }
     if !s.failed_runs.is_empty() {
@@ -364,7 +369,8 @@ mod tests {
         assert!(md.contains("| a | 2 | 50.0 | 25.0 |"), "{md}");
         assert!(md.contains("b-y: crashed"), "{md}");
         // Row "a": one success (its time is within every budget), one failure.
-        assert!(md.contains("| 50/50/50 |"), "{md}");
+        assert!(md.contains("| 50/50/50 | 50 |"), "{md}");
         assert_eq!(v["by_policy"]["a"]["sr_within"]["90"], 0.5);
+        assert_eq!(v["by_policy"]["a"]["sr_within_steps"]["500"], 0.5);
     }
 }

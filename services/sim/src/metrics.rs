@@ -256,10 +256,19 @@ pub struct Summary {
     /// the target; this does.
     #[serde(default)]
     pub sr_within: BTreeMap<u32, f64>,
+    /// The success rate had the step budget been each of [`SR_BUDGETS_STEPS`] steps (0.25 m of
+    /// translation or 30° of turn each): the thesis's ObjectNav protocol allows 500 (§3.4),
+    /// which is where a random candidate choice falls behind (Table 5.2). Exact for every
+    /// policy: none reads the step budget.
+    #[serde(default)]
+    pub sr_within_steps: BTreeMap<u32, f64>,
 }
 
 /// Time budgets (s) of [`Summary::sr_within`].
 pub const SR_BUDGETS_S: [u32; 3] = [60, 90, 120];
+
+/// Step budgets of [`Summary::sr_within_steps`].
+pub const SR_BUDGETS_STEPS: [u32; 1] = [500];
 
 impl Summary {
     /// Means of `eps` (all zero for none).
@@ -303,6 +312,13 @@ impl Summary {
                 .map(|&t| {
                     let by_then = succ.iter().filter(|e| e.time_s <= f64::from(t)).count();
                     (t, by_then as f64 / n as f64)
+                })
+                .collect(),
+            sr_within_steps: SR_BUDGETS_STEPS
+                .iter()
+                .map(|&k| {
+                    let by_then = succ.iter().filter(|e| e.steps <= u64::from(k)).count();
+                    (k, by_then as f64 / n as f64)
                 })
                 .collect(),
         }
@@ -452,25 +468,30 @@ mod tests {
 
     #[test]
     fn the_success_rate_within_a_budget_counts_successes_by_then() {
-        let ep = |success: bool, time_s: f64| EpisodeMetrics {
+        let ep = |success: bool, time_s: f64, steps: u64| EpisodeMetrics {
             success,
             time_s,
+            steps,
             ..EpisodeMetrics::default()
         };
-        // Successes at 45 s, 90 s and 150 s; a failure that ran out the budget.
+        // Successes at 45 s, 90 s and 150 s (the last after 501 steps); a failure that ran out
+        // the budget within 500 steps.
         let s = Summary::of(&[
-            ep(true, 45.0),
-            ep(true, 90.0),
-            ep(true, 150.0),
-            ep(false, 300.0),
+            ep(true, 45.0, 180),
+            ep(true, 90.0, 500),
+            ep(true, 150.0, 501),
+            ep(false, 300.0, 400),
         ]);
         let got: Vec<(u32, f64)> = s.sr_within.iter().map(|(t, r)| (*t, *r)).collect();
         assert_eq!(got, vec![(60, 0.25), (90, 0.5), (120, 0.5)]);
+        let got: Vec<(u32, f64)> = s.sr_within_steps.iter().map(|(k, r)| (*k, *r)).collect();
+        assert_eq!(got, vec![(500, 0.5)]);
         assert!((s.sr - 0.75).abs() < 1e-12);
         // A report written before the field existed still reads.
         let mut v = serde_json::to_value(&s).unwrap();
         v.as_object_mut().unwrap().remove("sr_within");
+        v.as_object_mut().unwrap().remove("sr_within_steps");
         let back: Summary = serde_json::from_value(v).unwrap();
-        assert!(back.sr_within.is_empty());
+        assert!(back.sr_within.is_empty() && back.sr_within_steps.is_empty());
     }
 }
