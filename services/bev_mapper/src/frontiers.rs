@@ -6,7 +6,8 @@
 //! unknown 4-neighbour. Isolated frontier cells are removed (morphological filtering), the rest
 //! are grouped into 8-connected pieces, pieces smaller than `min_size_cells` are dropped (unless
 //! no larger piece is left), and
-//! candidates within `robot_clear_m` of the robot or near the crop border are removed. At most
+//! candidates within `robot_clear_m` of the robot or near the crop border are removed — unless
+//! none is left inside the crop: then the pieces beyond it are what there is to explore. At most
 //! `max_candidates` remain, the best by size / distance. Ids and birth frames persist while a
 //! frontier stays within `match_radius_m` of where it was.
 //!
@@ -370,6 +371,8 @@ pub fn cluster(
     };
     let mut pieces = Vec::new();
     let mut small = Vec::new();
+    // Pieces beyond the crop (large, small).
+    let mut beyond = (Vec::new(), Vec::new());
     let mut stack = Vec::new();
     let mut members = Vec::new();
     let mut nb = [0usize; 8];
@@ -415,7 +418,7 @@ pub fn cluster(
         let (x, y) = map.center_of(centre % n, centre / n);
         let (dx, dy) = (x - robot.x_m, y - robot.y_m);
         let d = dx.hypot(dy);
-        if d < p.robot_clear_m || dx.abs() > limit || dy.abs() > limit {
+        if d < p.robot_clear_m {
             continue;
         }
         let piece = Piece {
@@ -424,10 +427,15 @@ pub fn cluster(
             y_m: y,
             score: members.len() as f64 / d.max(p.robot_clear_m),
         };
-        if members.len() < p.min_size_cells {
-            small.push(piece);
+        let (large, few) = if dx.abs() > limit || dy.abs() > limit {
+            (&mut beyond.0, &mut beyond.1)
         } else {
-            pieces.push(piece);
+            (&mut pieces, &mut small)
+        };
+        if members.len() < p.min_size_cells {
+            few.push(piece);
+        } else {
+            large.push(piece);
         }
     }
     if pieces.is_empty() {
@@ -435,6 +443,17 @@ pub fn cluster(
         // what there is to explore — a doorway half hidden behind a sofa shows only a few
         // frontier cells, and dropping them would end the search with rooms unseen.
         pieces = small;
+    }
+    if pieces.is_empty() {
+        // Nothing inside the crop: on a floor plan the rest of the search can lie farther
+        // than its half edge (a corridor's far rooms, 11 m off). The crop image does not show
+        // them, but leaving them out would hold the robot for good with space known to be
+        // unexplored (seen: a 300 s episode held from 52 s on).
+        pieces = if beyond.0.is_empty() {
+            beyond.1
+        } else {
+            beyond.0
+        };
     }
     pieces.sort_by(|a, b| b.score.total_cmp(&a.score));
     pieces.truncate(p.max_candidates);

@@ -494,6 +494,39 @@ fn frontiers_behind_dilated_walls_and_in_unconnected_regions_are_not_candidates(
 }
 
 #[test]
+fn frontiers_beyond_the_crop_are_offered_only_when_none_is_left_inside_it() {
+    // A 1 m-wide corridor explored from x = -1 to x = 12 m, walled along its sides and closed at
+    // the robot's end: its open end, at x = 12 m, lies beyond the crop's half edge less the
+    // border margin (10.7 m).
+    let p = FrontierParams::default();
+    let limit = p.crop_half_m - p.border_margin_m;
+    let corridor = |side_door: bool| {
+        let mut m = mapper_at_origin();
+        explore_rect(&mut m, -1.0, -0.5, 12.0, 0.5);
+        occupy_rect(&mut m, -1.0, -0.55, 12.0, -0.5);
+        occupy_rect(&mut m, -1.05, -0.5, -1.0, 0.5);
+        if side_door {
+            // A 1 m door in the north wall at x = 3.5–4.5 m, unknown beyond it.
+            occupy_rect(&mut m, -1.0, 0.5, 3.5, 0.55);
+            occupy_rect(&mut m, 4.5, 0.5, 12.0, 0.55);
+        } else {
+            occupy_rect(&mut m, -1.0, 0.5, 12.0, 0.55);
+        }
+        m
+    };
+    let f = frontiers_of(&mut corridor(false), 1);
+    assert_eq!(f.len(), 1, "{f:?}");
+    assert!(f[0].center_x_m > limit, "the far end: {f:?}");
+    // With a door inside the crop, only the door is offered.
+    let f = frontiers_of(&mut corridor(true), 1);
+    assert_eq!(f.len(), 1, "{f:?}");
+    assert!(
+        (f[0].center_x_m - 4.0).abs() < 0.3 && f[0].center_y_m > 0.3,
+        "{f:?}"
+    );
+}
+
+#[test]
 fn a_room_whose_only_way_on_shows_a_few_frontier_cells_keeps_them() {
     // A walled room whose one opening (+x) leaves only a few frontier cells once the walls
     // are dilated, fewer than `min_size_cells`: with nothing larger left, they are the
@@ -528,7 +561,7 @@ fn a_room_whose_only_way_on_shows_a_few_frontier_cells_keeps_them() {
 }
 
 #[test]
-fn tiny_pieces_near_pieces_and_pieces_past_the_crop_border_are_filtered() {
+fn pieces_near_the_robot_are_filtered_and_a_short_corridor_keeps_its_frontier() {
     let mut m = mapper_at_origin();
     // A 0.8 m free disc around the robot closed by a wall, with a 0.5 m opening 0.5 m away:
     // its frontier lies within 0.7 m of the robot.
@@ -541,16 +574,8 @@ fn tiny_pieces_near_pieces_and_pieces_past_the_crop_border_are_filtered() {
     let f = frontiers_of(&mut m, 1);
     assert!(f.is_empty(), "closed room: {f:?}");
 
-    // A long corridor to x = 12 m: its end lies beyond the 11.2 m crop half-width.
-    let mut m = mapper_at_origin();
-    explore_rect(&mut m, -0.5, -0.5, 12.0, 0.5);
-    occupy_rect(&mut m, -0.5, 0.5, 12.0, 0.55);
-    occupy_rect(&mut m, -0.5, -0.55, 12.0, -0.5);
-    occupy_rect(&mut m, -0.55, -0.5, -0.5, 0.5);
-    let f = frontiers_of(&mut m, 1);
-    assert!(f.is_empty(), "corridor end past the crop border: {f:?}");
-
-    // The same corridor ending at 3 m has its one frontier.
+    // A corridor ending at 3 m has its one frontier (one past the crop border: see
+    // `frontiers_beyond_the_crop_are_offered_only_when_none_is_left_inside_it`).
     let mut m = mapper_at_origin();
     explore_rect(&mut m, -0.5, -0.5, 3.0, 0.5);
     occupy_rect(&mut m, -0.5, 0.5, 3.0, 0.55);
