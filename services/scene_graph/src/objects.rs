@@ -35,6 +35,12 @@ pub struct ObjectParams {
     /// hidden: a detector reports nothing smaller (the simulated one nothing under 150 visible
     /// pixels), and the rectangle round a box is about twice its silhouette.
     pub min_visible_px: u32,
+    /// ... and only with at least this share of its silhouette not hidden (§C.4: missed only
+    /// when "not occluded"). A box mostly behind a door jamb shows a sliver of it (or of the
+    /// floor behind it, the box being a few centimetres off) large enough in pixels, while the
+    /// detector sees too little of the object to report it: a stool seen through a doorway
+    /// was dropped as missed while the robot drove to it, and never offered again.
+    pub min_unoccluded_share: f32,
 }
 
 impl Default for ObjectParams {
@@ -48,6 +54,7 @@ impl Default for ObjectParams {
             merge_containment: 0.5,
             occlusion_tolerance_m: 0.05,
             min_visible_px: 400,
+            min_unoccluded_share: 0.5,
         }
     }
 }
@@ -484,7 +491,10 @@ impl ObjectMap {
             if !(u >= 0.0 && v >= 0.0 && (u as usize) < w && (v as usize) < h) {
                 continue;
             }
-            if visible_px(&n.bbox, &inv, obs, p) >= p.min_visible_px {
+            let (shown, silhouette) = visible_px(&n.bbox, &inv, obs, p);
+            if shown >= p.min_visible_px
+                && shown as f32 >= p.min_unoccluded_share * silhouette as f32
+            {
                 n.missed += 1;
             }
         }
@@ -497,13 +507,14 @@ impl ObjectMap {
 /// the ray enters it by more than `occlusion_tolerance_m` (per pixel: a wall seen obliquely in
 /// front of the box is closer than the box along every ray, though farther than its nearest
 /// corner). Sampled every `pixel_stride` pixels, each sample counted as stride² pixels; 0 when
-/// a corner lies behind the camera. No return hides the pixel.
+/// a corner lies behind the camera. No return hides the pixel. Returns (shown, silhouette): the
+/// second counts every pixel whose ray enters the box, hidden or not.
 fn visible_px(
     b: &Aabb,
     world_to_camera: &Isometry3<f64>,
     obs: &Observation<'_>,
     p: ObjectParams,
-) -> u32 {
+) -> (u32, u32) {
     let c = &obs.camera;
     let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for k in 0..8 {
@@ -516,7 +527,7 @@ fn visible_px(
         };
         let q = world_to_camera * Point3::new(pick(0) as f64, pick(1) as f64, pick(2) as f64);
         if q.z <= 1e-3 {
-            return 0;
+            return (0, 0);
         }
         let (u, v) = (c.fx_px * q.x / q.z + c.cx_px, c.fy_px * q.y / q.z + c.cy_px);
         (u0, v0, u1, v1) = (u0.min(u), v0.min(v), u1.max(u), v1.max(v));
@@ -533,7 +544,7 @@ fn visible_px(
     let rot = obs.pose_world_camera.rotation;
     let stride = p.pixel_stride.max(1);
     let tol = p.occlusion_tolerance_m as f64;
-    let mut shown = 0u32;
+    let (mut shown, mut silhouette) = (0u32, 0u32);
     for v in (v0..v1).step_by(stride) {
         for u in (u0..u1).step_by(stride) {
             let d = obs.depth[v * w + u];
@@ -548,14 +559,16 @@ fn visible_px(
                     (v as f64 + 0.5 - c.cy_px) / c.fy_px,
                     1.0,
                 );
-            if let Some(enter) = ray_enters_box(origin.into(), ray, b)
-                && f64::from(d) >= enter - tol
-            {
-                shown += 1;
+            if let Some(enter) = ray_enters_box(origin.into(), ray, b) {
+                silhouette += 1;
+                if f64::from(d) >= enter - tol {
+                    shown += 1;
+                }
             }
         }
     }
-    shown.saturating_mul((stride * stride) as u32)
+    let px = (stride * stride) as u32;
+    (shown.saturating_mul(px), silhouette.saturating_mul(px))
 }
 
 /// The ray parameter (≥ 0) where `origin + t·dir` enters box `b`, if it meets it (slab test).
@@ -1011,6 +1024,36 @@ pub(crate) mod tests {
         // In plain view and not detected: missed.
         observe(&mut map, &chair, looking_along_x(0.0, 0.0), &[], 4);
         assert_eq!(map.nodes()[0].missed, 1);
+    }
+
+    #[test]
+    fn an_object_mostly_hidden_by_a_wall_edge_is_not_counted_as_missed() {
+        // The chair 3–3.5 m ahead; its node box (from the depth of its front face) spans y from
+        // -0.2 to 0.05 m. A wall at 1.5 m whose edge (y = -0.0125 m) hides about 70 % of that
+        // width: the sliver in view is more than `min_visible_px` (lowered to 8 for this small
+        // camera), so only the share of the silhouette tells that the chair is occluded.
+        let chair = Scene {
+            objects: vec![([3.0, -0.25, 0.0], [3.5, 0.25, 0.9], 1)],
+        };
+        let wall_edge = Scene {
+            objects: vec![([1.5, -2.0, -1.0], [1.6, -0.0125, 3.0], 9)],
+        };
+        let missed_with = |share: f32| {
+            let mut map = ObjectMap::new(ObjectParams {
+                min_unoccluded_share: share,
+                min_visible_px: 8,
+                ..small_camera_params()
+            });
+            let pose = looking_along_x(0.0, 0.0);
+            observe(&mut map, &chair, pose, &[(1, "chair")], 1);
+            let both = Scene {
+                objects: [chair.objects.clone(), wall_edge.objects.clone()].concat(),
+            };
+            observe(&mut map, &both, pose, &[], 2);
+            map.nodes()[0].missed
+        };
+        assert_eq!(missed_with(0.5), 0, "mostly hidden");
+        assert_eq!(missed_with(0.0), 1, "the sliver alone would count");
     }
 
     #[test]
