@@ -281,6 +281,10 @@ impl Summary {
         let succ: Vec<&EpisodeMetrics> = eps.iter().filter(|e| e.success).collect();
         let total_min: f64 = eps.iter().map(|e| e.time_s).sum::<f64>() / 60.0;
         let calls: u64 = eps.iter().map(|e| e.vlm_calls).sum();
+        // The share of all episodes that succeeded within a budget.
+        let share_by = |within: &dyn Fn(&EpisodeMetrics) -> bool| {
+            succ.iter().filter(|e| within(e)).count() as f64 / n as f64
+        };
         Self {
             episodes: n,
             sr: succ.len() as f64 / n as f64,
@@ -309,17 +313,11 @@ impl Summary {
             vlm_wait_s: mean(&|e| e.vlm_wait_s),
             sr_within: SR_BUDGETS_S
                 .iter()
-                .map(|&t| {
-                    let by_then = succ.iter().filter(|e| e.time_s <= f64::from(t)).count();
-                    (t, by_then as f64 / n as f64)
-                })
+                .map(|&t| (t, share_by(&|e| e.time_s <= f64::from(t))))
                 .collect(),
             sr_within_steps: SR_BUDGETS_STEPS
                 .iter()
-                .map(|&k| {
-                    let by_then = succ.iter().filter(|e| e.steps <= u64::from(k)).count();
-                    (k, by_then as f64 / n as f64)
-                })
+                .map(|&k| (k, share_by(&|e| e.steps <= u64::from(k))))
                 .collect(),
         }
     }

@@ -1395,17 +1395,18 @@ fn the_frontier_being_driven_is_offered_as_the_current_goal_until_it_is_reached(
         cands.iter().all(|c| c.flags == 0),
         "no course yet: {cands:?}"
     );
-    let id_of =
-        |cands: &[VlmCandidate], ref_id| cands.iter().find(|c| c.ref_id == ref_id).unwrap().id;
-    r.on_answer(
-        &answer(
+    // The VLM picks the candidate of frontier `ref_id`.
+    let pick = |r: &mut Ranker, q: &VlmRequest, cands: &[VlmCandidate], ref_id, now_ns| {
+        let id = cands.iter().find(|c| c.ref_id == ref_id).unwrap().id;
+        let a = answer(
             q.request_id,
             vlm_kind::SELECT_CANDIDATE,
             answer_status::OK,
-            id_of(cands, 2) as i32,
-        ),
-        SEC / 10,
-    );
+            id as i32,
+        );
+        r.on_answer(&a, now_ns);
+    };
+    pick(&mut r, q, cands, 2, SEC / 10);
     let w = waypoints(&r.take_out());
     assert_eq!(w.last().map(|w| w.ref_id), Some(2));
     let driving = w.last().unwrap().decision_id;
@@ -1419,15 +1420,7 @@ fn the_frontier_being_driven_is_offered_as_the_current_goal_until_it_is_reached(
     assert_eq!(flags(cands, 2), candidate_flag::CURRENT_GOAL, "{cands:?}");
     assert_eq!(flags(cands, 1), 0);
     // Kept, then reached: no course to keep.
-    r.on_answer(
-        &answer(
-            q.request_id,
-            vlm_kind::SELECT_CANDIDATE,
-            answer_status::OK,
-            id_of(cands, 2) as i32,
-        ),
-        6 * SEC + SEC / 10,
-    );
+    pick(&mut r, q, cands, 2, 6 * SEC + SEC / 10);
     let driving = waypoints(&r.take_out())
         .last()
         .map_or(driving, |w| w.decision_id);
