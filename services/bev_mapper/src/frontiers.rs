@@ -371,8 +371,7 @@ pub fn cluster(
     };
     let mut pieces = Vec::new();
     let mut small = Vec::new();
-    // Pieces beyond the crop (large, small).
-    let mut beyond = (Vec::new(), Vec::new());
+    let (mut beyond, mut beyond_small) = (Vec::new(), Vec::new());
     let mut stack = Vec::new();
     let mut members = Vec::new();
     let mut nb = [0usize; 8];
@@ -428,7 +427,7 @@ pub fn cluster(
             score: members.len() as f64 / d.max(p.robot_clear_m),
         };
         let (large, few) = if dx.abs() > limit || dy.abs() > limit {
-            (&mut beyond.0, &mut beyond.1)
+            (&mut beyond, &mut beyond_small)
         } else {
             (&mut pieces, &mut small)
         };
@@ -438,22 +437,17 @@ pub fn cluster(
             large.push(piece);
         }
     }
-    if pieces.is_empty() {
-        // Small pieces are dropped as clutter while larger ones remain; with none left they are
-        // what there is to explore — a doorway half hidden behind a sofa shows only a few
-        // frontier cells, and dropping them would end the search with rooms unseen.
-        pieces = small;
-    }
+    // Small pieces are dropped as clutter while larger ones remain; with none left they are
+    // what there is to explore — a doorway half hidden behind a sofa shows only a few frontier
+    // cells, and dropping them would end the search with rooms unseen.
+    let or_small = |large: Vec<Piece>, small| if large.is_empty() { small } else { large };
+    let mut pieces = or_small(pieces, small);
     if pieces.is_empty() {
         // Nothing inside the crop: on a floor plan the rest of the search can lie farther
         // than its half edge (a corridor's far rooms, 11 m off). The crop image does not show
         // them, but leaving them out would hold the robot for good with space known to be
         // unexplored (seen: a 300 s episode held from 52 s on).
-        pieces = if beyond.0.is_empty() {
-            beyond.1
-        } else {
-            beyond.0
-        };
+        pieces = or_small(beyond, beyond_small);
     }
     pieces.sort_by(|a, b| b.score.total_cmp(&a.score));
     pieces.truncate(p.max_candidates);

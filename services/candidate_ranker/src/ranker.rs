@@ -1588,9 +1588,7 @@ fn looked_over(scene: &SceneView, target: u32, camera_height_m: f32) -> LookOver
     let boxes = scene
         .objects
         .iter()
-        .filter(|o| {
-            o.id != target && o.top_m() < highest && o.min[2].min(o.max[2]) <= STANDS_ON_FLOOR_M
-        })
+        .filter(|o| o.id != target && o.top_m() < highest && o.bottom_m() <= STANDS_ON_FLOOR_M)
         .map(|o| (o.footprint(), o.top_m()))
         .collect();
     LookOver {

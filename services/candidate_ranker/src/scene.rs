@@ -72,6 +72,11 @@ impl Object {
     pub fn top_m(&self) -> f32 {
         self.min[2].max(self.max[2])
     }
+
+    /// Height of the box's bottom.
+    pub fn bottom_m(&self) -> f32 {
+        self.min[2].min(self.max[2])
+    }
 }
 
 /// One revision of the scene graph.

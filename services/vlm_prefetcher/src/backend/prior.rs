@@ -546,9 +546,7 @@ pub fn answer_text(
                     (c.x_m - r.robot_x_m).hypot(c.y_m - r.robot_y_m)
                 };
                 let cos = if c.geometry == [0.0; 3] {
-                    let bearing =
-                        (c.y_m - r.robot_y_m).atan2(c.x_m - r.robot_x_m) - r.robot_yaw_rad;
-                    bearing.cos()
+                    (bearing(c) - r.robot_yaw_rad).cos()
                 } else {
                     c.geometry[2]
                 };
