@@ -62,7 +62,7 @@ pub mod candidate_flag {
 /// One option offered to the VLM.
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]
 #[repr(C)]
-#[type_name("seeker.VlmCandidate.v1")]
+#[type_name("seeker.VlmCandidate.v2")]
 pub struct VlmCandidate {
     /// The id offered in the prompt (`<id_k>`, or the room index).
     pub id: u32,
@@ -81,6 +81,11 @@ pub struct VlmCandidate {
     pub distance_m: f32,
     /// Camera frame in which the option was first seen (its birth view), 0 = none.
     pub birth_frame_seq: u64,
+    /// Area of the enclosed pocket of unknown space an [`candidate_flag::INNER_FRONTIER`]
+    /// borders, m²; 0 = not measured or not enclosed. What share of its room the pocket is
+    /// tells how likely a target not yet seen in the room hides there.
+    pub unknown_m2: f32,
+    pub _reserved: u32,
 }
 
 /// A query (`vlm/request`); payload: `count` [`VlmCandidate`]s (empty for queries about one

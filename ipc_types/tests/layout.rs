@@ -329,7 +329,7 @@ fn the_graph_vlm_and_mission_layouts_are_pinned() {
         confidence: 140,
         revision: 144
     });
-    pin::<VlmCandidate>(48, 8, "seeker.VlmCandidate.v1");
+    pin::<VlmCandidate>(56, 8, "seeker.VlmCandidate.v2");
     offsets!(VlmCandidate {
         id: 0,
         kind: 4,
@@ -339,7 +339,8 @@ fn the_graph_vlm_and_mission_layouts_are_pinned() {
         y_m: 20,
         geometry: 24,
         distance_m: 36,
-        birth_frame_seq: 40
+        birth_frame_seq: 40,
+        unknown_m2: 48
     });
     pin::<VlmRequest>(536, 8, "seeker.VlmRequest.v1");
     offsets!(VlmRequest {

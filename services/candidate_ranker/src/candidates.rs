@@ -28,6 +28,8 @@ pub struct Candidate {
     /// Path distance from the robot (Euclidean until a distance field exists), metres.
     pub distance_m: f32,
     pub birth_frame_seq: u64,
+    /// Area of the enclosed unknown pocket an inner frontier borders, m² (0 = not measured).
+    pub unknown_m2: f32,
 }
 
 impl Candidate {
@@ -43,6 +45,8 @@ impl Candidate {
             geometry: self.geometry,
             distance_m: self.distance_m,
             birth_frame_seq: self.birth_frame_seq,
+            unknown_m2: self.unknown_m2,
+            _reserved: 0,
         }
     }
 }
@@ -97,6 +101,7 @@ pub fn build(
             geometry: agent_geometry(robot, x, y),
             distance_m: d,
             birth_frame_seq: birth,
+            unknown_m2: 0.0,
         });
     };
     for t in targets {

@@ -190,22 +190,21 @@ impl NavGrid {
         best.map(|(_, (c, r))| self.center_of(c, r))
     }
 
-    /// Whether the unknown space beside a point is a small enclosed pocket — unseen floor behind
-    /// furniture, not a way out of the room: the 4-connected unknown cells reached from every
-    /// unknown cell within `seek_cells` of it number at most `max_cells` and none lies on the
-    /// window's edge. It is the inner-frontier test of thesis app. A.6 (the scene graph applies
-    /// it to its rooms), here for one frontier at a time; the search stops at `max_cells`. False
-    /// when no unknown cell is near or the point lies outside the window.
-    pub fn unknown_pocket_is_enclosed(
+    /// The size in cells of the unknown space beside a point when it is a small enclosed pocket
+    /// — unseen floor behind furniture, not a way out of the room: the 4-connected unknown cells
+    /// reached from every unknown cell within `seek_cells` of it number at most `max_cells` and
+    /// none lies on the window's edge. It is the inner-frontier test of thesis app. A.6 (the
+    /// scene graph applies it to its rooms), here for one frontier at a time; the search stops
+    /// at `max_cells`. `None` when the space is not enclosed, no unknown cell is near or the
+    /// point lies outside the window.
+    pub fn enclosed_unknown_pocket(
         &self,
         x_m: f32,
         y_m: f32,
         seek_cells: usize,
         max_cells: usize,
-    ) -> bool {
-        let Some((c, r)) = self.cell_of(x_m, y_m) else {
-            return false;
-        };
+    ) -> Option<usize> {
+        let (c, r) = self.cell_of(x_m, y_m)?;
         let (w, h) = (self.width, self.height);
         let k = seek_cells as isize;
         let mut seen: std::collections::HashSet<usize> = std::collections::HashSet::new();
@@ -223,12 +222,12 @@ impl NavGrid {
             }
         }
         if stack.is_empty() {
-            return false;
+            return None;
         }
         while let Some(i) = stack.pop() {
             let (cc, rr) = (i % w, i / w);
             if cc == 0 || rr == 0 || cc == w - 1 || rr == h - 1 || seen.len() > max_cells {
-                return false;
+                return None;
             }
             for j in [i - 1, i + 1, i - w, i + w] {
                 if self.cells[j] == Cell::Unknown && seen.insert(j) {
@@ -236,7 +235,7 @@ impl NavGrid {
                 }
             }
         }
-        true
+        Some(seen.len())
     }
 }
 
@@ -482,16 +481,17 @@ pub(crate) mod tests {
             g.set(c, 34, Cell::Occupied); // the sofa, seen from the south
         }
         // The pocket's edge (its frontier) at (1.75, 1.9): 100 unknown cells, enclosed.
-        assert!(g.unknown_pocket_is_enclosed(1.75, 1.9, 3, 1600));
-        assert!(
-            !g.unknown_pocket_is_enclosed(1.75, 1.9, 3, 50),
+        assert_eq!(g.enclosed_unknown_pocket(1.75, 1.9, 3, 1600), Some(100));
+        assert_eq!(
+            g.enclosed_unknown_pocket(1.75, 1.9, 3, 50),
+            None,
             "larger than the bound"
         );
         // The doorway's frontier at (3.98, 1.75): unknown to the window's edge.
-        assert!(!g.unknown_pocket_is_enclosed(3.98, 1.75, 3, 1600));
+        assert_eq!(None, g.enclosed_unknown_pocket(3.98, 1.75, 3, 1600));
         // Nothing unknown near, or outside the window.
-        assert!(!g.unknown_pocket_is_enclosed(0.5, 0.5, 3, 1600));
-        assert!(!g.unknown_pocket_is_enclosed(-1.0, 0.5, 3, 1600));
+        assert_eq!(None, g.enclosed_unknown_pocket(0.5, 0.5, 3, 1600));
+        assert_eq!(None, g.enclosed_unknown_pocket(-1.0, 0.5, 3, 1600));
     }
 
     #[test]

@@ -865,8 +865,9 @@ impl Ranker {
                 .iter_mut()
                 .filter(|c| c.kind == candidate_kind::FRONTIER)
             {
-                if sight.unknown_pocket_is_enclosed(c.x_m, c.y_m, 3, max_cells) {
+                if let Some(cells) = sight.enclosed_unknown_pocket(c.x_m, c.y_m, 3, max_cells) {
                     c.flags |= candidate_flag::INNER_FRONTIER;
+                    c.unknown_m2 = cells as f32 * cell_m2;
                 }
             }
         }

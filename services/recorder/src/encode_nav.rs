@@ -265,6 +265,7 @@ struct CandidateJson {
     geometry: [f32; 3],
     distance_m: f32,
     birth_frame_seq: u64,
+    unknown_m2: f32,
 }
 
 impl From<&VlmCandidate> for CandidateJson {
@@ -279,6 +280,7 @@ impl From<&VlmCandidate> for CandidateJson {
             geometry: c.geometry,
             distance_m: c.distance_m,
             birth_frame_seq: c.birth_frame_seq,
+            unknown_m2: c.unknown_m2,
         }
     }
 }
@@ -514,9 +516,14 @@ mod tests {
             count: 1,
             ..VlmRequest::default()
         };
+        let pocket = VlmCandidate {
+            unknown_m2: 1.5,
+            ..VlmCandidate::default()
+        };
         let v: serde_json::Value =
-            serde_json::from_slice(&vlm_request(&r, &[VlmCandidate::default()]).unwrap()).unwrap();
+            serde_json::from_slice(&vlm_request(&r, &[pocket]).unwrap()).unwrap();
         assert_eq!(v["candidates"].as_array().unwrap().len(), 1);
+        assert_eq!(v["candidates"][0]["unknown_m2"], 1.5);
         for bytes in [
             mission_status(&MissionStatus::default()).unwrap(),
             task(&Task::default()).unwrap(),

@@ -420,7 +420,8 @@ detected.\n\
 - Every candidate comes with an egocentric RGB memory image <image_ego> taken where it was first \
 seen, and its geometry f = [distance / W, sin(bearing), cos(bearing)] relative to your heading; \
 type=inner_frontier marks a small enclosed unexplored pocket inside a room (behind furniture), \
-which cannot lead to another room; current_goal marks the candidate you are driving to now \
+which cannot lead to another room, and unseen_m2 its area: the rest of that room was seen; \
+current_goal marks the candidate you are driving to now \
 (switching away from it costs the way back).\n\
 - Goal: search for and navigate to **{}**.",
         goal_text(r)
@@ -451,6 +452,12 @@ which cannot lead to another room; current_goal marks the candidate you are driv
             "<cand> <id_{}> type={kind} pos=({:.2}, {:.2}) f=[{:.3}, {:.3}, {:.3}] distance={:.2}m",
             c.id, c.x_m, c.y_m, c.geometry[0], c.geometry[1], c.geometry[2], c.distance_m
         ));
+        if c.flags & candidate_flag::INNER_FRONTIER != 0
+            && c.unknown_m2 > 0.0
+            && c.unknown_m2.is_finite()
+        {
+            user.push_str(&format!(" unseen_m2={:.1}", c.unknown_m2));
+        }
         if c.flags & candidate_flag::CURRENT_GOAL != 0 {
             user.push_str(" current_goal");
         }
@@ -629,6 +636,14 @@ mod tests {
                 id: 2,
                 kind: candidate_kind::FRONTIER,
                 flags: candidate_flag::INNER_FRONTIER | candidate_flag::CURRENT_GOAL,
+                unknown_m2: 1.26,
+                ..VlmCandidate::default()
+            },
+            VlmCandidate {
+                id: 3,
+                kind: candidate_kind::FRONTIER,
+                flags: candidate_flag::INNER_FRONTIER,
+                unknown_m2: f32::NAN,
                 ..VlmCandidate::default()
             },
         ];
@@ -650,12 +665,16 @@ mod tests {
         assert!(p.user.contains("<cand> <id_1> type=target"));
         assert!(p.user.contains("<cand> <id_0> type=frontier "));
         assert!(p.user.contains("<cand> <id_2> type=inner_frontier "));
-        assert!(p.user.contains("distance=0.00m current_goal </cand>"));
+        assert!(
+            p.user
+                .contains("distance=0.00m unseen_m2=1.3 current_goal </cand>")
+        );
         assert_eq!(p.user.matches("current_goal").count(), 1);
+        assert_eq!(p.user.matches("unseen_m2").count(), 1, "not for a NaN area");
         assert!(p.user.ends_with("in the form <id_k>."));
         assert_eq!(
             p.schema.unwrap()["properties"]["candidate"]["enum"],
-            json!(["<id_0>", "<id_1>", "<id_2>"])
+            json!(["<id_0>", "<id_1>", "<id_2>", "<id_3>"])
         );
         let plain = build(
             Kind::SelectCandidate,

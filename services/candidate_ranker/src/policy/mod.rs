@@ -208,6 +208,7 @@ pub(crate) mod testing {
             geometry: crate::geometry::agent_geometry(&ROBOT, x, y),
             distance_m: d,
             birth_frame_seq: 0,
+            unknown_m2: 0.0,
         }
     }
 

@@ -74,6 +74,7 @@ pub fn room_options(
                 geometry: agent_geometry(&w.robot, g.0, g.1),
                 distance_m: distance(r, g, d),
                 birth_frame_seq: r.best_view_seq,
+                unknown_m2: 0.0,
             })
         })
         .collect()

@@ -1376,6 +1376,16 @@ fn a_frontier_beside_an_enclosed_pocket_is_offered_as_inner() {
     };
     assert_eq!(flags(1), candidate_flag::INNER_FRONTIER, "{cands:?}");
     assert_eq!(flags(2), 0);
+    // The pocket's area goes with it (144 cells of 0.05 m); the open unknown has none.
+    let area = |ref_id| {
+        cands
+            .iter()
+            .find(|c| c.ref_id == ref_id)
+            .unwrap()
+            .unknown_m2
+    };
+    assert!((area(1) - 0.36).abs() < 1e-4, "{}", area(1));
+    assert_eq!(area(2), 0.0);
     assert_eq!(
         (
             r.stats.frontiers_offered > 0,

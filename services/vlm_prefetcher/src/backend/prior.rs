@@ -75,6 +75,13 @@ pub struct PriorConfig {
     pub course_bonus: f32,
     /// σ of the kernel spreading the course bonus over bearings, degrees.
     pub course_sigma_deg: f32,
+    /// Weigh an enclosed pocket by its share of its room's floor: the robot has seen the rest
+    /// of the room without the target, so the room's score s is updated by Bayes' rule for a
+    /// target placed uniformly over the floor, s·q / (1 − s·(1 − q)) with q the pocket's share
+    /// (false = a pocket is worth its whole room). Without it every pocket behind a desk is
+    /// worth as much as an unseen room of the same type, and on a floor of many offices the
+    /// robot searches each room's corners before it looks into the next room.
+    pub pockets_by_area: bool,
     /// Open-vocabulary matching after exact names and synonyms: character trigrams, or
     /// all-MiniLM-L6-v2 embeddings first (builds with the `minilm` feature).
     pub text_match: TextMatch,
@@ -107,6 +114,7 @@ impl Default for PriorConfig {
             frontier_opening_share: 0.25,
             course_bonus: 0.3,
             course_sigma_deg: 25.0,
+            pockets_by_area: true,
             text_match: TextMatch::Trigram,
             minilm_dir: String::new(),
             minilm_min_similarity: 0.55,
@@ -309,6 +317,13 @@ impl Reasoner {
         };
         (score, why)
     }
+}
+
+/// The share q of its room's floor an enclosed pocket of `pocket_m2` unseen floor is, the room
+/// having `room_m2` of floor seen; `None` when either is not measured.
+fn pocket_share(pocket_m2: f32, room_m2: f32) -> Option<f64> {
+    (pocket_m2 > 0.0 && room_m2 > 0.0 && pocket_m2.is_finite() && room_m2.is_finite())
+        .then(|| pocket_m2 as f64 / (pocket_m2 as f64 + room_m2 as f64))
 }
 
 /// Sightings the §C.4 detection buffer would pass (two positives): a single frame's label, a
@@ -521,10 +536,27 @@ pub fn answer_text(
                                 cfg.frontier_opening_share as f64 * unseen
                             };
                             if inner {
-                                (
-                                    s * f,
-                                    format!("an enclosed pocket inside room {} ({why})", room.id),
-                                )
+                                let q = pocket_share(c.unknown_m2, room.area_m2)
+                                    .filter(|_| cfg.pockets_by_area);
+                                let p = s * f;
+                                match q {
+                                    Some(q) => (
+                                        p * q / (1.0 - p * (1.0 - q)).max(1e-9),
+                                        format!(
+                                            "an enclosed pocket of {:.1} m² inside room {} ({why}), {:.0} % of its floor",
+                                            c.unknown_m2,
+                                            room.id,
+                                            q * 100.0
+                                        ),
+                                    ),
+                                    None => (
+                                        p,
+                                        format!(
+                                            "an enclosed pocket inside room {} ({why})",
+                                            room.id
+                                        ),
+                                    ),
+                                }
                             } else if opening > s * f {
                                 (
                                     opening,
@@ -1108,6 +1140,67 @@ mod tests {
         // ... while a pocket of the bathroom-like room keeps that room's worth.
         let bathroom_pocket = vec![inner(f(0, 5.5, 2.5, 1.5)), f(1, 2.2, 6.8, 1.5)];
         assert_eq!(pick(&cfg, bathroom_pocket), 0);
+    }
+
+    #[test]
+    fn a_pocket_is_worth_the_share_of_its_room_it_hides() {
+        // A pocket behind the kitchen's stove (room 3, 16 m² seen) 2 m away, or behind the
+        // bathroom's sink (room 2, 9 m²); 4 m away a frontier opens onto space no room is
+        // known in.
+        let f = |id, x, y, d, m2| VlmCandidate {
+            id,
+            kind: candidate_kind::FRONTIER,
+            flags: if m2 > 0.0 {
+                candidate_flag::INNER_FRONTIER
+            } else {
+                0
+            },
+            x_m: x,
+            y_m: y,
+            distance_m: d,
+            geometry: [0.2, 0.0, 1.0],
+            unknown_m2: m2,
+            ..VlmCandidate::default()
+        };
+        let ask_pick = |cfg: &PriorConfig, target: &str, at: [f32; 2], pocket_m2: f32| {
+            let mut r = req(Kind::SelectCandidate, target);
+            r.candidates = vec![
+                f(0, at[0], at[1], 2.0, pocket_m2),
+                f(1, 12.0, 12.0, 4.0, 0.0),
+            ];
+            let scene = Scene::decode(1, 1, &two_rooms());
+            ask_with(cfg, &query(Kind::SelectCandidate, scene, r))
+        };
+        let cfg = PriorConfig::default();
+        let kitchen = [2.0, 6.5];
+        // A chair may be in a kitchen, but the rest of it was seen without one: 0.8 m² behind
+        // the stove is a poor bet against new space ...
+        let d = ask_pick(&cfg, "chair", kitchen, 0.8);
+        assert_eq!(d.choice, 1, "{d:?}");
+        // ... which it was not while a pocket was worth its whole room.
+        let whole = PriorConfig {
+            pockets_by_area: false,
+            ..PriorConfig::default()
+        };
+        assert_eq!(ask_pick(&whole, "chair", kitchen, 0.8).choice, 0);
+        assert_eq!(
+            ask_pick(&cfg, "chair", kitchen, 0.0).choice,
+            0,
+            "unmeasured"
+        );
+        // A bathroom without a visible toilet hides it somewhere: Bayes' rule keeps even a
+        // small pocket of it the better bet.
+        let d = ask_pick(&cfg, "toilet", [5.5, 2.5], 0.5);
+        assert_eq!(d.choice, 0, "{d:?}");
+        assert!(
+            d.reason.contains("0.5 m²") && d.reason.contains("5 % of its floor"),
+            "{}",
+            d.reason
+        );
+        // Bad values are not measurements.
+        assert_eq!(pocket_share(f32::NAN, 9.0), None);
+        assert_eq!(pocket_share(1.0, 0.0), None);
+        assert!((pocket_share(1.0, 9.0).unwrap() - 0.1).abs() < 1e-9);
     }
 
     #[test]
