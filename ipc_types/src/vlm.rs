@@ -88,6 +88,17 @@ pub struct VlmCandidate {
     pub _reserved: u32,
 }
 
+impl VlmCandidate {
+    /// The area of the enclosed pocket an inner frontier borders, when measured: `None` for
+    /// other candidates and for a zero, negative or non-finite area.
+    pub fn pocket_m2(&self) -> Option<f32> {
+        (self.flags & candidate_flag::INNER_FRONTIER != 0
+            && self.unknown_m2 > 0.0
+            && self.unknown_m2.is_finite())
+        .then_some(self.unknown_m2)
+    }
+}
+
 /// A query (`vlm/request`); payload: `count` [`VlmCandidate`]s (empty for queries about one
 /// subject).
 #[derive(Debug, Default, Clone, Copy, PartialEq, ZeroCopySend)]

@@ -452,11 +452,8 @@ current_goal marks the candidate you are driving to now \
             "<cand> <id_{}> type={kind} pos=({:.2}, {:.2}) f=[{:.3}, {:.3}, {:.3}] distance={:.2}m",
             c.id, c.x_m, c.y_m, c.geometry[0], c.geometry[1], c.geometry[2], c.distance_m
         ));
-        if c.flags & candidate_flag::INNER_FRONTIER != 0
-            && c.unknown_m2 > 0.0
-            && c.unknown_m2.is_finite()
-        {
-            user.push_str(&format!(" unseen_m2={:.1}", c.unknown_m2));
+        if let Some(m2) = c.pocket_m2() {
+            user.push_str(&format!(" unseen_m2={m2:.1}"));
         }
         if c.flags & candidate_flag::CURRENT_GOAL != 0 {
             user.push_str(" current_goal");

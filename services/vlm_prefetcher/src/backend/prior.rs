@@ -319,10 +319,11 @@ impl Reasoner {
     }
 }
 
-/// The share q of its room's floor an enclosed pocket of `pocket_m2` unseen floor is, the room
-/// having `room_m2` of floor seen; `None` when either is not measured.
+/// The share q of its room's floor an enclosed pocket of `pocket_m2` unseen floor (a
+/// [`VlmCandidate::pocket_m2`]) is, the room having `room_m2` of floor seen; `None` when the
+/// room's floor is not measured.
 fn pocket_share(pocket_m2: f32, room_m2: f32) -> Option<f64> {
-    (pocket_m2 > 0.0 && room_m2 > 0.0 && pocket_m2.is_finite() && room_m2.is_finite())
+    (room_m2 > 0.0 && room_m2.is_finite())
         .then(|| pocket_m2 as f64 / (pocket_m2 as f64 + room_m2 as f64))
 }
 
@@ -523,25 +524,22 @@ pub fn answer_text(
                     // is offered as its own candidate when the ranker holds it, so here the
                     // sighting tells only what kind of room the frontier opens. An inner
                     // frontier (an enclosed pocket behind furniture) opens onto no other room:
-                    // it is worth what its own room is (§3.3.2: the small occluded regions of a
-                    // room that does not suit the target are not worth the detour).
+                    // it is worth what its own room is, or the share of it the pocket can hide
+                    // (§3.3.2: the small occluded regions of a room that does not suit the
+                    // target are not worth the detour).
                     _ => match scene.room_at(c.x_m, c.y_m) {
                         Some(room) => {
                             let (s, why) = reasoner.room_type_score(scene, room, &affinity);
                             let f = if room.explored { 0.3 } else { 1.0 };
-                            let inner = c.flags & candidate_flag::INNER_FRONTIER != 0;
-                            let opening = if inner {
-                                0.0
-                            } else {
-                                cfg.frontier_opening_share as f64 * unseen
-                            };
-                            if inner {
-                                let q = pocket_share(c.unknown_m2, room.area_m2)
-                                    .filter(|_| cfg.pockets_by_area);
-                                let p = s * f;
-                                match q {
+                            let own = s * f;
+                            if c.flags & candidate_flag::INNER_FRONTIER != 0 {
+                                match c
+                                    .pocket_m2()
+                                    .and_then(|m2| pocket_share(m2, room.area_m2))
+                                    .filter(|_| cfg.pockets_by_area)
+                                {
                                     Some(q) => (
-                                        p * q / (1.0 - p * (1.0 - q)).max(1e-9),
+                                        own * q / (1.0 - own * (1.0 - q)).max(1e-9),
                                         format!(
                                             "an enclosed pocket of {:.1} m² inside room {} ({why}), {:.0} % of its floor",
                                             c.unknown_m2,
@@ -550,23 +548,26 @@ pub fn answer_text(
                                         ),
                                     ),
                                     None => (
-                                        p,
+                                        own,
                                         format!(
                                             "an enclosed pocket inside room {} ({why})",
                                             room.id
                                         ),
                                     ),
                                 }
-                            } else if opening > s * f {
-                                (
-                                    opening,
-                                    format!(
-                                        "borders room {} ({why}), may open onto a room not seen yet",
-                                        room.id
-                                    ),
-                                )
                             } else {
-                                (s * f, format!("borders room {} ({why})", room.id))
+                                let opening = cfg.frontier_opening_share as f64 * unseen;
+                                if opening > own {
+                                    (
+                                        opening,
+                                        format!(
+                                            "borders room {} ({why}), may open onto a room not seen yet",
+                                            room.id
+                                        ),
+                                    )
+                                } else {
+                                    (own, format!("borders room {} ({why})", room.id))
+                                }
                             }
                         }
                         None => (unseen, "no room known there".to_owned()),
@@ -1147,14 +1148,10 @@ mod tests {
         // A pocket behind the kitchen's stove (room 3, 16 m² seen) 2 m away, or behind the
         // bathroom's sink (room 2, 9 m²); 4 m away a frontier opens onto space no room is
         // known in.
-        let f = |id, x, y, d, m2| VlmCandidate {
+        let f = |id, x, y, d, flags, m2| VlmCandidate {
             id,
             kind: candidate_kind::FRONTIER,
-            flags: if m2 > 0.0 {
-                candidate_flag::INNER_FRONTIER
-            } else {
-                0
-            },
+            flags,
             x_m: x,
             y_m: y,
             distance_m: d,
@@ -1165,8 +1162,15 @@ mod tests {
         let ask_pick = |cfg: &PriorConfig, target: &str, at: [f32; 2], pocket_m2: f32| {
             let mut r = req(Kind::SelectCandidate, target);
             r.candidates = vec![
-                f(0, at[0], at[1], 2.0, pocket_m2),
-                f(1, 12.0, 12.0, 4.0, 0.0),
+                f(
+                    0,
+                    at[0],
+                    at[1],
+                    2.0,
+                    candidate_flag::INNER_FRONTIER,
+                    pocket_m2,
+                ),
+                f(1, 12.0, 12.0, 4.0, 0, 0.0),
             ];
             let scene = Scene::decode(1, 1, &two_rooms());
             ask_with(cfg, &query(Kind::SelectCandidate, scene, r))
@@ -1183,11 +1187,11 @@ mod tests {
             ..PriorConfig::default()
         };
         assert_eq!(ask_pick(&whole, "chair", kitchen, 0.8).choice, 0);
-        assert_eq!(
-            ask_pick(&cfg, "chair", kitchen, 0.0).choice,
-            0,
-            "unmeasured"
-        );
+        for unmeasured in [0.0, -1.0, f32::NAN] {
+            let d = ask_pick(&cfg, "chair", kitchen, unmeasured);
+            assert_eq!(d.choice, 0, "{unmeasured}: {d:?}");
+            assert!(!d.reason.contains("m²"), "{}", d.reason);
+        }
         // A bathroom without a visible toilet hides it somewhere: Bayes' rule keeps even a
         // small pocket of it the better bet.
         let d = ask_pick(&cfg, "toilet", [5.5, 2.5], 0.5);
@@ -1198,8 +1202,12 @@ mod tests {
             d.reason
         );
         // Bad values are not measurements.
-        assert_eq!(pocket_share(f32::NAN, 9.0), None);
+        let inner = candidate_flag::INNER_FRONTIER;
+        assert_eq!(f(0, 5.5, 2.5, 2.0, inner, f32::NAN).pocket_m2(), None);
+        assert_eq!(f(0, 5.5, 2.5, 2.0, inner, 0.5).pocket_m2(), Some(0.5));
+        assert_eq!(f(0, 5.5, 2.5, 2.0, 0, 0.5).pocket_m2(), None, "not inner");
         assert_eq!(pocket_share(1.0, 0.0), None);
+        assert_eq!(pocket_share(1.0, f32::NAN), None);
         assert!((pocket_share(1.0, 9.0).unwrap() - 0.1).abs() < 1e-9);
     }
 
