@@ -1087,15 +1087,7 @@ mod tests {
         // A toilet; one frontier at the kitchen's edge (room 3), one at the explored
         // bedroom's (room 1), both straight ahead: neither room suits a toilet, so the nearer
         // one is the better bet, whichever it is.
-        let f = |id, x, y, d| VlmCandidate {
-            id,
-            kind: candidate_kind::FRONTIER,
-            x_m: x,
-            y_m: y,
-            distance_m: d,
-            geometry: [0.2, 0.0, 1.0],
-            ..VlmCandidate::default()
-        };
+        let f = |id, x, y, d| frontier(id, x, y, d, 0);
         let pick = |cfg: &PriorConfig, candidates: Vec<VlmCandidate>| {
             let mut r = req(Kind::SelectCandidate, "toilet");
             r.candidates = candidates;
@@ -1143,12 +1135,9 @@ mod tests {
         assert_eq!(pick(&cfg, bathroom_pocket), 0);
     }
 
-    #[test]
-    fn a_pocket_is_worth_the_share_of_its_room_it_hides() {
-        // A pocket behind the kitchen's stove (room 3, 16 m² seen) 2 m away, or behind the
-        // bathroom's sink (room 2, 9 m²); 4 m away a frontier opens onto space no room is
-        // known in.
-        let f = |id, x, y, d, flags, m2| VlmCandidate {
+    /// A frontier option straight ahead of the robot, `d` metres away by path.
+    fn frontier(id: u32, x: f32, y: f32, d: f32, flags: u32) -> VlmCandidate {
+        VlmCandidate {
             id,
             kind: candidate_kind::FRONTIER,
             flags,
@@ -1156,8 +1145,18 @@ mod tests {
             y_m: y,
             distance_m: d,
             geometry: [0.2, 0.0, 1.0],
-            unknown_m2: m2,
             ..VlmCandidate::default()
+        }
+    }
+
+    #[test]
+    fn a_pocket_is_worth_the_share_of_its_room_it_hides() {
+        // A pocket behind the kitchen's stove (room 3, 16 m² seen) 2 m away, or behind the
+        // bathroom's sink (room 2, 9 m²); 4 m away a frontier opens onto space no room is
+        // known in.
+        let f = |id, x, y, d, flags, m2| VlmCandidate {
+            unknown_m2: m2,
+            ..frontier(id, x, y, d, flags)
         };
         let ask_pick = |cfg: &PriorConfig, target: &str, at: [f32; 2], pocket_m2: f32| {
             let mut r = req(Kind::SelectCandidate, target);
@@ -1216,16 +1215,7 @@ mod tests {
         // A toilet; the robot at (2, 2), no room known yet: every frontier is equally
         // promising (west at 5 m, east at 7 m, east-north-east at 7 m, far east at 10 m). The
         // heading term is the same for all.
-        let f = |id, x, y, d, flags| VlmCandidate {
-            id,
-            kind: candidate_kind::FRONTIER,
-            flags,
-            x_m: x,
-            y_m: y,
-            distance_m: d,
-            geometry: [0.2, 0.0, 1.0],
-            ..VlmCandidate::default()
-        };
+        let f = frontier;
         let pick_in = |els: &[ipc_types::SceneElement], cfg: &PriorConfig, candidates| {
             let mut r = req(Kind::SelectCandidate, "toilet");
             r.candidates = candidates;
