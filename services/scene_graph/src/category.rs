@@ -6,10 +6,16 @@
 //! room type's votes (Laplace-smoothed) and P(room) the room type's share of all votes.
 //! Categories the table does not know carry no evidence.
 
-use seeker_sim::world::stats::{ROOM_TYPES, Stats};
+#[cfg(doc)]
+use seeker_sim::world::segment::RoomShape;
+use seeker_sim::world::stats::{HALLWAY, ROOM_TYPES, Stats};
 
 /// Label of a room without evidence.
 pub const UNKNOWN_ROOM: &str = "unknown";
+
+/// How sure a corridor shape makes the hallway label: a long lab or a galley kitchen can be as
+/// narrow.
+const CORRIDOR_HALLWAY_CONFIDENCE: f32 = 0.9;
 
 /// Classifies rooms by their objects.
 #[derive(Debug, Clone)]
@@ -45,8 +51,24 @@ impl RoomClassifier {
         self.stats.get(category).is_some()
     }
 
-    /// The most probable room type and its posterior probability; [`UNKNOWN_ROOM`] and 0 without
-    /// known objects.
+    /// [`Self::classify`] for a room whose shape is known: a corridor-shaped room
+    /// ([`RoomShape::is_corridor`]) is a hallway whatever its objects. A corridor carries few
+    /// objects of its own, and the ones seen along it include those of the rooms seen through
+    /// its doors (a room not yet closed off by the segmentation is part of the corridor): their
+    /// votes would call every floor's corridor its living room.
+    pub fn classify_room<'a>(
+        &self,
+        objects: impl IntoIterator<Item = &'a str>,
+        corridor: bool,
+    ) -> (&'static str, f32) {
+        if corridor {
+            return (ROOM_TYPES[HALLWAY], CORRIDOR_HALLWAY_CONFIDENCE);
+        }
+        self.classify(objects)
+    }
+
+    /// The most probable room type by its objects and its posterior probability;
+    /// [`UNKNOWN_ROOM`] and 0 without known objects.
     pub fn classify<'a>(&self, objects: impl IntoIterator<Item = &'a str>) -> (&'static str, f32) {
         let grand: f64 = self.totals.iter().sum();
         if grand <= 0.0 {
@@ -93,6 +115,18 @@ mod tests {
         let (label, p) = c.classify(["toilet", "sink", "towel"]);
         assert_eq!(label, "bathroom");
         assert!(p > 0.9 && p <= 1.0, "{p}");
+    }
+
+    #[test]
+    fn a_corridor_is_a_hallway_whatever_its_objects() {
+        let c = RoomClassifier::new(Stats::builtin());
+        let seen = ["sofa", "tv", "coffee table"];
+        assert_eq!(c.classify(seen).0, "living room");
+        assert_eq!(c.classify_room(seen, true), ("hallway", 0.9));
+        assert_eq!(c.classify_room([], true), ("hallway", 0.9));
+        // A room of another shape goes by its objects, and is unknown without them.
+        assert_eq!(c.classify_room(seen, false), c.classify(seen));
+        assert_eq!(c.classify_room([], false), (UNKNOWN_ROOM, 0.0));
     }
 
     #[test]

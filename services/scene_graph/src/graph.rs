@@ -14,6 +14,10 @@ use crate::rooms::{GridError, GridView, RoomParams, RoomTracker};
 use crate::viewpoints::{ViewpointParams, Viewpoints};
 use crate::walls::{ObserveCounts, Pinhole, WallLayer, WallParams};
 
+/// Rooms smaller than this (m²) are classified by their objects only: a room of a few square
+/// metres seen so far has no telling shape yet.
+const MIN_SHAPED_ROOM_M2: f64 = 6.0;
+
 /// Tuning of the whole graph.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GraphParams {
@@ -272,7 +276,8 @@ impl SceneGraph {
                 .filter(|(_, room)| *room == r.id)
                 .filter_map(|(o, _)| self.objects.get(*o))
                 .map(|o| o.category.as_str());
-            let (label, conf) = self.classifier.classify(cats);
+            let corridor = r.shape.area_m2 >= MIN_SHAPED_ROOM_M2 && r.shape.is_corridor();
+            let (label, conf) = self.classifier.classify_room(cats, corridor);
             let mut flags = frontier_flags(r);
             if r.visited {
                 flags |= scene_flag::VISITED;

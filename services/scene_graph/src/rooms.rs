@@ -10,6 +10,7 @@ use std::collections::HashMap;
 
 use ipc_types::Frontier;
 use seeker_sim::world::Cell;
+use seeker_sim::world::segment::{RoomShape, room_shapes};
 
 use crate::roomseg::{RoomSegConfig, segment_cells_with_walls};
 use crate::walls::{Evidence, WallEvidence};
@@ -110,6 +111,9 @@ pub struct Room {
     pub frontiers: Vec<(u32, bool)>,
     /// It had a frontier at some point (finished = had one and has none now).
     pub had_frontier: bool,
+    /// Width and elongation, space not seen yet counted as open: a corridor is told by its shape
+    /// long before a piece of furniture says anything.
+    pub shape: RoomShape,
 }
 
 impl Room {
@@ -401,8 +405,9 @@ impl RoomTracker {
             e.2 += y;
             e.3 = [e.3[0].min(x), e.3[1].min(y), e.3[2].max(x), e.3[3].max(y)];
         }
+        let shapes = room_shapes(&seg.labels, cw, ch, res, |i| cell_of(i) == Cell::Unknown);
         let previous = std::mem::take(&mut self.rooms);
-        for id in id_of.iter().skip(1).copied() {
+        for (l, id) in id_of.iter().copied().enumerate().skip(1) {
             let Some(&(n, sx, sy, b)) = acc.get(&id) else {
                 continue;
             };
@@ -420,6 +425,7 @@ impl RoomTracker {
                 visited: prev.is_some_and(|p| p.visited),
                 frontiers: prev.map(|p| p.frontiers.clone()).unwrap_or_default(),
                 had_frontier: prev.is_some_and(|p| p.had_frontier),
+                shape: shapes.get(l).copied().unwrap_or_default(),
             });
         }
         self.rooms.sort_by_key(|r| r.id);
@@ -616,6 +622,41 @@ pub(crate) mod tests {
         assert!((area - 4.4 * 4.4).abs() < 3.0, "{area}");
         // Same map again: nothing new.
         assert!(t.update(&full.view(), 3).unwrap().new_rooms.is_empty());
+    }
+
+    #[test]
+    fn a_corridor_room_has_a_corridor_shape_and_the_room_off_it_not() {
+        // A 1.5 m × 9.5 m corridor along the bottom, a 4 m × 3.2 m room above its middle
+        // through a 0.9 m door; all explored.
+        let (w, h) = (200, 100);
+        let mut occ = vec![0u8; w * h];
+        let mut exp = vec![0u8; w * h];
+        for r in 5..100 {
+            for c in 5..195 {
+                let corridor = r <= 36;
+                let room = (60..140).contains(&c) && r > 36;
+                if !corridor && !room {
+                    continue;
+                }
+                exp[r * w + c] = 1;
+                let wall = r == 5
+                    || c == 5
+                    || c == 194
+                    || (r == 36 && !(95..113).contains(&c))
+                    || (room && (c == 60 || c == 139 || r == 99));
+                if wall {
+                    occ[r * w + c] = 1;
+                }
+            }
+        }
+        let m = TestMap { w, h, occ, exp };
+        let mut t = RoomTracker::new(RoomParams::default());
+        t.update(&m.view(), 1).unwrap();
+        assert_eq!(t.rooms().len(), 2, "{:?}", t.rooms());
+        let hall = t.room(t.labels().id_at(1.0, -1.0)).unwrap();
+        let room = t.room(t.labels().id_at(4.0, 1.5)).unwrap();
+        assert!(hall.shape.is_corridor(), "{:?}", hall.shape);
+        assert!(!room.shape.is_corridor(), "{:?}", room.shape);
     }
 
     #[test]

@@ -5,8 +5,10 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use seeker_sim::rng::Rng;
 use seeker_sim::world::generate::{BuildingKind, GenConfig, generate};
-use seeker_sim::world::segment::{SegmentConfig, segment_rooms};
+use seeker_sim::world::populate::assign_categories;
+use seeker_sim::world::segment::{SegmentConfig, room_shapes, segment_rooms};
 use seeker_sim::world::{Cell, FloorPlan, MapError, PlanWithRooms, ipa, ros_map};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data");
@@ -828,6 +830,52 @@ fn segmentation_is_deterministic_and_finds_rooms_in_every_ros_map() {
         }
         if folder == "yujin_yujin_inno_room" {
             assert_eq!(segment_rooms(&plan, &SegmentConfig::default()), p);
+        }
+    }
+}
+
+#[test]
+fn every_ipa_floor_has_its_corridor_as_a_hallway_and_no_compact_room_as_one() {
+    let Some(dir) = data("ipa_room_seg") else {
+        return;
+    };
+    for (stem, _) in IPA_MAPS {
+        let p = ipa::load(&dir.join(format!("{stem}.png"))).unwrap_or_else(|e| panic!("{e}"));
+        let info = assign_categories(
+            &p.plan,
+            &p.rooms,
+            &p.room_kinds,
+            BuildingKind::Home,
+            &mut Rng::new(7),
+        );
+        let shapes = room_shapes(
+            &p.rooms.labels,
+            p.rooms.width,
+            p.rooms.height,
+            p.plan.resolution_m,
+            |_| false,
+        );
+        let halls: Vec<_> = info.iter().filter(|r| r.category == "hallway").collect();
+        let largest = halls.iter().map(|r| r.area_m2).fold(0.0, f64::max);
+        eprintln!(
+            "{stem}: {} hallways, the largest {largest:.0} m²",
+            halls.len()
+        );
+        // Every floor of the benchmark is rooms off corridors.
+        assert!(largest >= 20.0, "{stem}: no corridor became a hallway");
+        for r in &info {
+            let s = shapes[r.label as usize];
+            assert_eq!(
+                r.category == "hallway",
+                s.is_corridor(),
+                "{stem}: room {} ({}, {s:?})",
+                r.label,
+                r.category
+            );
+        }
+        // The home's living room, kitchen, bedroom and bathroom still find rooms.
+        for want in ["living room", "kitchen", "bedroom", "bathroom"] {
+            assert!(info.iter().any(|r| r.category == want), "{stem}: no {want}");
         }
     }
 }

@@ -6,6 +6,7 @@ use std::path::Path;
 use super::catalogue;
 use super::floorplan::Cell;
 use super::model::{World, WorldError};
+use super::segment;
 
 /// Tint of a room category (also printed in the legend).
 pub fn category_tint(category: &str) -> [u8; 3] {
@@ -139,12 +140,29 @@ pub fn legend(world: &World) -> String {
         world.room_info.len(),
         world.objects.len()
     );
+    let rooms = &world.rooms;
+    let shapes = segment::room_shapes(
+        &rooms.labels,
+        rooms.width,
+        rooms.height,
+        world.plan.resolution_m,
+        |_| false,
+    );
     for r in &world.room_info {
         let n = world.objects.iter().filter(|o| o.room == r.label).count();
         let t = category_tint(&r.category);
+        let shape = shapes.get(r.label as usize).copied().unwrap_or_default();
         s += &format!(
-            "  room {:>2}  {:<13} {:>6.1} m²  {:>2} objects  tint #{:02x}{:02x}{:02x}\n",
-            r.label, r.category, r.area_m2, n, t[0], t[1], t[2]
+            "  room {:>2}  {:<13} {:>6.1} m²  {:>4.1} m wide  {:>5.1}:1  {:>2} objects  tint #{:02x}{:02x}{:02x}\n",
+            r.label,
+            r.category,
+            r.area_m2,
+            shape.width_m(),
+            shape.elongation(),
+            n,
+            t[0],
+            t[1],
+            t[2]
         );
     }
     let against = world.objects.iter().filter(|o| o.against_stats).count();

@@ -9,7 +9,8 @@ use serde::{Deserialize, Serialize};
 use super::catalogue::{self, KINDS, Kind, Placement};
 use super::floorplan::{Cell, Door, FloorPlan, RoomMap};
 use super::generate::BuildingKind;
-use super::stats::{ROOM_TYPES, Stats, room_index};
+use super::segment;
+use super::stats::{HALLWAY, ROOM_TYPES, Stats, room_index};
 use crate::rng::Rng;
 
 /// Population settings (`[objects]` of a world config).
@@ -156,6 +157,20 @@ pub fn assign_categories(
                 .map(|k| ROOM_TYPES[k])
         })
         .collect();
+    // A corridor of a floor plan without room names is a hallway: furnishing it as the living
+    // room (it is the largest room of most floors) puts sofas and beds along the corridors.
+    let shapes = segment::room_shapes(
+        &rooms.labels,
+        rooms.width,
+        rooms.height,
+        plan.resolution_m,
+        |_| false,
+    );
+    for (i, c) in category.iter_mut().enumerate() {
+        if c.is_none() && shapes.get(i + 1).is_some_and(|s| s.is_corridor()) {
+            *c = Some(ROOM_TYPES[HALLWAY]);
+        }
+    }
     let mut free: Vec<usize> = (0..n)
         .filter(|&i| category[i].is_none() && areas[i].0 > 0.5)
         .collect();

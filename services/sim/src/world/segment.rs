@@ -353,6 +353,93 @@ fn door_widths(cfg: &SegmentConfig) -> Vec<f64> {
     (0..=steps).map(|i| lo + i as f64 * step).collect()
 }
 
+/// The size and width of one room of a label grid: enough to tell a corridor from a room.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RoomShape {
+    /// Floor area (m²).
+    pub area_m2: f64,
+    /// Mean distance of the room's cells to its walls (m).
+    pub mean_clearance_m: f64,
+}
+
+impl RoomShape {
+    /// The room's typical width (m): four times its mean clearance, since across a strip of width
+    /// W the distance to the nearer wall runs evenly from 0 to W/2. Unlike the widest inscribed
+    /// disc, it is not thrown by a hall where corridors meet.
+    pub fn width_m(&self) -> f64 {
+        4.0 * self.mean_clearance_m
+    }
+
+    /// Floor area over the square of the width: about length over width for a corridor, near 2
+    /// for a square room.
+    pub fn elongation(&self) -> f64 {
+        self.area_m2 / self.width_m().powi(2).max(1e-9)
+    }
+
+    /// Whether the room is a corridor: at most [`CORRIDOR_MAX_WIDTH_M`] wide and at least
+    /// [`CORRIDOR_MIN_ELONGATION`] times as long as wide.
+    pub fn is_corridor(&self) -> bool {
+        self.width_m() <= CORRIDOR_MAX_WIDTH_M && self.elongation() >= CORRIDOR_MIN_ELONGATION
+    }
+}
+
+/// Widest corridor (m).
+pub const CORRIDOR_MAX_WIDTH_M: f64 = 3.5;
+/// Least length-to-width ratio of a corridor.
+pub const CORRIDOR_MIN_ELONGATION: f64 = 5.0;
+
+/// The [`RoomShape`] of every label of a `w × h` label grid (index = label; 0 = no room). A cell
+/// beside another room counts as that room's wall, so a doorway does not widen either room;
+/// unlabelled cells are walls unless `open` says they are not (space not seen yet, which may
+/// widen the room).
+pub fn room_shapes<L: Copy + Into<u32>>(
+    labels: &[L],
+    w: usize,
+    h: usize,
+    resolution_m: f64,
+    open: impl Fn(usize) -> bool,
+) -> Vec<RoomShape> {
+    let lab = |i: usize| labels[i].into();
+    let count = labels.iter().map(|&l| l.into()).max().unwrap_or(0) as usize;
+    let free: Vec<bool> = (0..w * h)
+        .map(|i| {
+            let l = lab(i);
+            if l == 0 {
+                return open(i);
+            }
+            let (col, row) = (i % w, i / w);
+            let same = |j: usize| {
+                let m = lab(j);
+                m == 0 || m == l
+            };
+            (col == 0 || same(i - 1))
+                && (col + 1 == w || same(i + 1))
+                && (row == 0 || same(i - w))
+                && (row + 1 == h || same(i + w))
+        })
+        .collect();
+    let sq = squared_distance_to_walls(&free, w, h);
+    let mut cells = vec![0usize; count + 1];
+    let mut sum = vec![0.0f64; count + 1];
+    for (i, &d) in sq.iter().enumerate() {
+        let l = lab(i) as usize;
+        if l != 0 {
+            cells[l] += 1;
+            // A cell's distance is to the nearest wall cell's centre; its edge is half a cell nearer.
+            sum[l] += (f64::from(d).sqrt() - 0.5).max(0.0);
+        }
+    }
+    let cell_m2 = resolution_m * resolution_m;
+    cells
+        .iter()
+        .zip(&sum)
+        .map(|(&n, &s)| RoomShape {
+            area_m2: n as f64 * cell_m2,
+            mean_clearance_m: s / n.max(1) as f64 * resolution_m,
+        })
+        .collect()
+}
+
 /// Squared Euclidean distance (in cells²) of each cell to the nearest non-free cell or the border.
 ///
 /// The first pass of the separable transform is a binary one (distance to the nearest wall in the
@@ -685,6 +772,61 @@ pub(crate) fn doors_between_rooms(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 2 m × 20 m corridor (label 1) with a 5 m × 5 m room (label 2) off its middle, walls
+    /// (label 0) around both, at 0.1 m cells.
+    fn corridor_and_room() -> (usize, usize, Vec<u16>) {
+        let (w, h) = (220, 90);
+        let mut labels = vec![0u16; w * h];
+        for row in 10..30 {
+            for col in 10..210 {
+                labels[row * w + col] = 1;
+            }
+        }
+        for row in 31..81 {
+            for col in 85..135 {
+                labels[row * w + col] = 2;
+            }
+        }
+        // The doorway: 1 m of the wall row between them is the room's.
+        for col in 105..115 {
+            labels[30 * w + col] = 2;
+        }
+        (w, h, labels)
+    }
+
+    #[test]
+    fn a_corridor_is_narrow_and_long_and_a_room_is_neither() {
+        let (w, h, labels) = corridor_and_room();
+        let shapes = room_shapes(&labels, w, h, 0.1, |_| false);
+        assert_eq!(shapes.len(), 3);
+        let (hall, room) = (shapes[1], shapes[2]);
+        assert!((hall.area_m2 - 40.0).abs() < 1e-6, "{hall:?}");
+        assert!((hall.width_m() - 2.0).abs() < 0.15, "{hall:?}");
+        assert!(hall.elongation() > 8.0 && hall.is_corridor(), "{hall:?}");
+        // The doorway does not widen the corridor, and the room's width is about 2/3 of its side.
+        assert!((room.width_m() - 10.0 / 3.0).abs() < 0.3, "{room:?}");
+        assert!(room.elongation() < 3.0 && !room.is_corridor(), "{room:?}");
+    }
+
+    #[test]
+    fn a_strip_seen_of_a_large_hall_is_no_corridor_while_the_rest_is_unseen() {
+        // A 2 m × 12 m strip (label 1) along the wall of a 12 m × 12 m hall; the hall's other
+        // 10 m are not seen yet. Taken for walls, the unseen part makes the strip a corridor.
+        let (w, h) = (140, 140);
+        let mut labels = vec![0u16; w * h];
+        for row in 10..30 {
+            for col in 10..130 {
+                labels[row * w + col] = 1;
+            }
+        }
+        let unseen = |i: usize| (10..130).contains(&(i % w)) && (30..130).contains(&(i / w));
+        let walled = room_shapes(&labels, w, h, 0.1, |_| false)[1];
+        assert!(walled.is_corridor(), "{walled:?}");
+        let open = room_shapes(&labels, w, h, 0.1, unseen)[1];
+        assert!(open.width_m() > 3.5 && !open.is_corridor(), "{open:?}");
+        assert_eq!(open.area_m2, walled.area_m2);
+    }
 
     #[test]
     fn the_distance_transform_is_euclidean() {

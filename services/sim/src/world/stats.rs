@@ -22,6 +22,9 @@ pub const ROOM_TYPES: [&str; 10] = [
     "rec room",
 ];
 
+/// Index of "hallway" in [`ROOM_TYPES`]: the one type a room's shape tells.
+pub const HALLWAY: usize = 4;
+
 /// Column names of the source CSV for [`ROOM_TYPES`], in the same order.
 const SOURCE_COLUMNS: [&str; 10] = [
     "Bathroom",
@@ -270,6 +273,12 @@ mod tests {
     const CSV: &str = "Category Tag,# of Scenes,# of Regions,Regions per Scene,# of Instances,Mean Instances per Scene,Mean Instances per Region,GT Name (if specified),Bathroom,Bedroom,Dining room,Garage,Hall/stairwell,Kitchen,Laundry room,Living room,Office,Rec room,Unknown room\n\
 toilet,10,12,1.2,30,3.0,2.5,bathroom,2780,34,0,0,7,14,16,4,11,0,8128\n\
 \"rare, thing\",1,1,1,1,1,1,,1,0,0,0,0,0,0,0,0,0,5\n";
+
+    #[test]
+    fn hallway_indexes_its_room_type() {
+        assert_eq!(ROOM_TYPES[HALLWAY], "hallway");
+        assert_eq!(room_index("Hallway"), Some(HALLWAY));
+    }
 
     #[test]
     fn derive_keeps_supported_categories_and_round_trips() {

@@ -28,7 +28,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use ipc_types::{candidate_flag, candidate_kind};
-use seeker_sim::world::stats::{ROOM_TYPES, Stats, room_index};
+use seeker_sim::world::stats::{HALLWAY, ROOM_TYPES, Stats, room_index};
 use serde::Deserialize;
 use serde_json::json;
 
@@ -82,6 +82,11 @@ pub struct PriorConfig {
     /// worth as much as an unseen room of the same type, and on a floor of many offices the
     /// robot searches each room's corners before it looks into the next room.
     pub pockets_by_area: bool,
+    /// A frontier of a hallway opens onto a room not seen yet: its opening share rises from
+    /// `frontier_opening_share` to 1 with the room's probability of being a hallway (false =
+    /// every room's frontiers keep `frontier_opening_share`). Without it a corridor's frontiers,
+    /// the way to every room off it, are worth a quarter of a patch of floor of unknown type.
+    pub hallway_frontiers_open: bool,
     /// Open-vocabulary matching after exact names and synonyms: character trigrams, or
     /// all-MiniLM-L6-v2 embeddings first (builds with the `minilm` feature).
     pub text_match: TextMatch,
@@ -115,6 +120,7 @@ impl Default for PriorConfig {
             course_bonus: 0.3,
             course_sigma_deg: 25.0,
             pockets_by_area: true,
+            hallway_frontiers_open: true,
             text_match: TextMatch::Trigram,
             minilm_dir: String::new(),
             minilm_min_similarity: 0.55,
@@ -556,13 +562,20 @@ pub fn answer_text(
                                     ),
                                 }
                             } else {
-                                let opening = cfg.frontier_opening_share as f64 * unseen;
+                                let base = (cfg.frontier_opening_share as f64).clamp(0.0, 1.0);
+                                let hall = if cfg.hallway_frontiers_open {
+                                    reasoner.room_dist(scene, room, None)[HALLWAY]
+                                } else {
+                                    0.0
+                                };
+                                let opening = (base + (1.0 - base) * hall) * unseen;
                                 if opening > own {
                                     (
                                         opening,
                                         format!(
-                                            "borders room {} ({why}), may open onto a room not seen yet",
-                                            room.id
+                                            "borders room {} ({why}), {} onto a room not seen yet",
+                                            room.id,
+                                            if hall >= 0.5 { "opens" } else { "may open" }
                                         ),
                                     )
                                 } else {
@@ -1147,6 +1160,48 @@ mod tests {
             geometry: [0.2, 0.0, 1.0],
             ..VlmCandidate::default()
         }
+    }
+
+    #[test]
+    fn a_hallway_frontier_opens_onto_rooms_not_seen_yet() {
+        // A bathtub; a corridor (room 4, a hallway by its shape) runs east of the bedroom, its open
+        // end 2 m away; 1 m away a frontier at the kitchen's edge (room 3) may open onto another
+        // room.
+        let mut elements = two_rooms();
+        elements.push(ipc_types::SceneElement {
+            confidence: 0.9,
+            ..room(
+                4,
+                "hallway",
+                scene_flag::HAS_FRONTIER | scene_flag::TRUE_FRONTIER,
+                [7.0, 0.0],
+                [17.0, 2.0],
+            )
+        });
+        elements.push(object(16, 4, "picture", [9.0, 1.9], 0.8));
+        let ask_pick = |cfg: &PriorConfig| {
+            let mut r = req(Kind::SelectCandidate, "bathtub");
+            r.candidates = vec![
+                frontier(0, 16.5, 1.0, 2.0, 0),
+                frontier(1, 2.0, 7.5, 1.0, 0),
+            ];
+            let scene = Scene::decode(1, 1, &elements);
+            ask_with(cfg, &query(Kind::SelectCandidate, scene, r))
+        };
+        let d = ask_pick(&PriorConfig::default());
+        assert_eq!(d.choice, 0, "{d:?}");
+        assert!(
+            d.reason.contains("opens onto a room not seen yet"),
+            "{}",
+            d.reason
+        );
+        // Worth the kitchen's quarter of the unknown, the corridor loses to the nearer frontier.
+        let closed = PriorConfig {
+            hallway_frontiers_open: false,
+            ..PriorConfig::default()
+        };
+        let d = ask_pick(&closed);
+        assert_eq!(d.choice, 1, "{d:?}");
     }
 
     #[test]
