@@ -83,9 +83,11 @@ pub struct PriorConfig {
     /// robot searches each room's corners before it looks into the next room.
     pub pockets_by_area: bool,
     /// A frontier of a hallway opens onto a room not seen yet: its opening share rises from
-    /// `frontier_opening_share` to 1 with the room's probability of being a hallway (false =
-    /// every room's frontiers keep `frontier_opening_share`). Without it a corridor's frontiers,
-    /// the way to every room off it, are worth a quarter of a patch of floor of unknown type.
+    /// `frontier_opening_share` to 1 with the room's probability of being a hallway, and a
+    /// hallway with a true frontier is worth as much as a next room (false = every room's
+    /// frontiers keep `frontier_opening_share`, and a room is worth its own score). Without it a
+    /// corridor's frontiers, the way to every room off it, are worth a quarter of a patch of
+    /// floor of unknown type.
     pub hallway_frontiers_open: bool,
     /// Open-vocabulary matching after exact names and synonyms: character trigrams, or
     /// all-MiniLM-L6-v2 embeddings first (builds with the `minilm` feature).
@@ -418,6 +420,20 @@ pub fn answer_text(
     let utility = |score: f64, d: f32| {
         score / (1.0 + d.max(0.0) as f64 / cfg.distance_scale_m.max(0.1) as f64)
     };
+    // The target's score in a room of unknown type (the table's room-type prior).
+    let unseen: f64 = affinity
+        .iter()
+        .zip(reasoner.type_prior)
+        .map(|(a, b)| a * b)
+        .sum();
+    // How likely a room is a hallway, whose way on opens onto rooms not seen yet.
+    let hallway = |room: &Room| {
+        if cfg.hallway_frontiers_open {
+            reasoner.room_dist(scene, room, None)[HALLWAY]
+        } else {
+            0.0
+        }
+    };
     let v = match q.kind {
         Kind::NextRoom => {
             let mut scored: Vec<(u32, f64, String)> = q
@@ -426,7 +442,17 @@ pub fn answer_text(
                 .iter()
                 .filter_map(|id| scene.room(*id))
                 .map(|room| {
-                    let (s, why) = reasoner.room_score(scene, room, &r.target, &affinity);
+                    let (mut s, mut why) = reasoner.room_score(scene, room, &r.target, &affinity);
+                    // A corridor still open is worth the rooms it leads to, as its frontiers are.
+                    let beyond = if room.true_frontier {
+                        hallway(room) * unseen
+                    } else {
+                        0.0
+                    };
+                    if beyond > s {
+                        s = beyond;
+                        why += ", a hallway leading on to rooms not seen yet";
+                    }
                     let d = room_distance(scene, r, room, q.max_time_s);
                     let u = utility(s, d.penalized_m);
                     (
@@ -494,12 +520,6 @@ pub fn answer_text(
         }
         Kind::VerifyTarget => verify(reasoner, cfg, q, target_match.as_ref(), &affinity, &note),
         Kind::SelectCandidate => {
-            // The target's score in a room of unknown type (the table's room-type prior).
-            let unseen: f64 = affinity
-                .iter()
-                .zip(reasoner.type_prior)
-                .map(|(a, b)| a * b)
-                .sum();
             let bearing =
                 |c: &ipc_types::VlmCandidate| (c.y_m - r.robot_y_m).atan2(c.x_m - r.robot_x_m);
             let course = r
@@ -563,11 +583,7 @@ pub fn answer_text(
                                 }
                             } else {
                                 let base = (cfg.frontier_opening_share as f64).clamp(0.0, 1.0);
-                                let hall = if cfg.hallway_frontiers_open {
-                                    reasoner.room_dist(scene, room, None)[HALLWAY]
-                                } else {
-                                    0.0
-                                };
+                                let hall = hallway(room);
                                 let opening = (base + (1.0 - base) * hall) * unseen;
                                 if opening > own {
                                     (
@@ -1202,6 +1218,31 @@ mod tests {
         };
         let d = ask_pick(&closed);
         assert_eq!(d.choice, 1, "{d:?}");
+        // As a room to explore next, the corridor is worth the rooms it leads to as well.
+        let next = |cfg: &PriorConfig, target: &str| {
+            let scene = Scene::decode(1, 1, &elements);
+            ask_with(
+                cfg,
+                &query(Kind::NextRoom, scene, req(Kind::NextRoom, target)),
+            )
+        };
+        let on = next(&PriorConfig::default(), "bed");
+        assert_eq!(on.choice, 4, "{on:?}");
+        assert!(
+            on.reason
+                .contains("leading on to rooms not seen yet, score 0.111"),
+            "{}",
+            on.reason
+        );
+        let off = next(&closed, "bed");
+        assert!(
+            off.reason
+                .contains("hallway (p=0.90) from 1 objects, score 0.039"),
+            "{}",
+            off.reason
+        );
+        // ... but not above a room that suits the target.
+        assert_eq!(next(&PriorConfig::default(), "oven").choice, 3);
     }
 
     #[test]
