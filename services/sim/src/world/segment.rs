@@ -360,6 +360,9 @@ pub struct RoomShape {
     pub area_m2: f64,
     /// Mean distance of the room's cells to its walls (m).
     pub mean_clearance_m: f64,
+    /// The distance to its walls that 99 % of the room's cells are within (m): high when some
+    /// part of it is a room's width across, however narrow the rest.
+    pub p99_clearance_m: f64,
 }
 
 impl RoomShape {
@@ -376,10 +379,15 @@ impl RoomShape {
         self.area_m2 / self.width_m().powi(2).max(1e-9)
     }
 
-    /// Whether the room is a corridor: at most [`CORRIDOR_MAX_WIDTH_M`] wide and at least
-    /// [`CORRIDOR_MIN_ELONGATION`] times as long as wide.
+    /// Whether the room is a corridor: at most [`CORRIDOR_MAX_WIDTH_M`] wide, at least
+    /// [`CORRIDOR_MIN_ELONGATION`] times as long as wide, and nowhere more than
+    /// [`CORRIDOR_MAX_SPAN_M`] across (twice the 99th percentile of clearance; a strip's is
+    /// 0.99 W): a room the segmentation has not yet closed off from its corridor leaves the
+    /// region long and, on average, narrow, but not narrow throughout.
     pub fn is_corridor(&self) -> bool {
-        self.width_m() <= CORRIDOR_MAX_WIDTH_M && self.elongation() >= CORRIDOR_MIN_ELONGATION
+        self.width_m() <= CORRIDOR_MAX_WIDTH_M
+            && self.elongation() >= CORRIDOR_MIN_ELONGATION
+            && 2.0 * self.p99_clearance_m <= CORRIDOR_MAX_SPAN_M
     }
 }
 
@@ -387,6 +395,8 @@ impl RoomShape {
 pub const CORRIDOR_MAX_WIDTH_M: f64 = 3.5;
 /// Least length-to-width ratio of a corridor.
 pub const CORRIDOR_MIN_ELONGATION: f64 = 5.0;
+/// Widest span of any part of a corridor (m): where corridors meet, a hall may be wider.
+pub const CORRIDOR_MAX_SPAN_M: f64 = 4.0;
 
 /// The [`RoomShape`] of every label of a `w × h` label grid (index = label; 0 = no room). A cell
 /// beside another room counts as that room's wall, so a doorway does not widen either room;
@@ -419,23 +429,32 @@ pub fn room_shapes<L: Copy + Into<u32>>(
         })
         .collect();
     let sq = squared_distance_to_walls(&free, w, h);
-    let mut cells = vec![0usize; count + 1];
-    let mut sum = vec![0.0f64; count + 1];
+    // Clearances in cells, per room.
+    let mut clear: Vec<Vec<f32>> = vec![Vec::new(); count + 1];
     for (i, &d) in sq.iter().enumerate() {
         let l = lab(i) as usize;
         if l != 0 {
-            cells[l] += 1;
             // A cell's distance is to the nearest wall cell's centre; its edge is half a cell nearer.
-            sum[l] += (f64::from(d).sqrt() - 0.5).max(0.0);
+            clear[l].push((f64::from(d).sqrt() - 0.5).max(0.0) as f32);
         }
     }
     let cell_m2 = resolution_m * resolution_m;
-    cells
-        .iter()
-        .zip(&sum)
-        .map(|(&n, &s)| RoomShape {
-            area_m2: n as f64 * cell_m2,
-            mean_clearance_m: s / n.max(1) as f64 * resolution_m,
+    clear
+        .into_iter()
+        .map(|mut c| {
+            let n = c.len();
+            let mean = c.iter().map(|&x| f64::from(x)).sum::<f64>() / n.max(1) as f64;
+            let p99 = if n == 0 {
+                0.0
+            } else {
+                let k = (n * 99 / 100).min(n - 1);
+                f64::from(*c.select_nth_unstable_by(k, f32::total_cmp).1)
+            };
+            RoomShape {
+                area_m2: n as f64 * cell_m2,
+                mean_clearance_m: mean * resolution_m,
+                p99_clearance_m: p99 * resolution_m,
+            }
         })
         .collect()
 }
@@ -807,6 +826,21 @@ mod tests {
         // The doorway does not widen the corridor, and the room's width is about 2/3 of its side.
         assert!((room.width_m() - 10.0 / 3.0).abs() < 0.3, "{room:?}");
         assert!(room.elongation() < 3.0 && !room.is_corridor(), "{room:?}");
+    }
+
+    #[test]
+    fn a_corridor_with_a_room_not_yet_closed_off_is_no_corridor() {
+        // The corridor and the room of `corridor_and_room` as one region: long and, on average,
+        // narrow (2.5 m, 10:1), but a part of it is 5 m across.
+        let (w, h, mut labels) = corridor_and_room();
+        for l in labels.iter_mut() {
+            if *l == 2 {
+                *l = 1;
+            }
+        }
+        let s = room_shapes(&labels, w, h, 0.1, |_| false)[1];
+        assert!(s.width_m() < 3.5 && s.elongation() > 5.0, "{s:?}");
+        assert!(2.0 * s.p99_clearance_m > 4.0 && !s.is_corridor(), "{s:?}");
     }
 
     #[test]
