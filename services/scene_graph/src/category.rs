@@ -54,8 +54,7 @@ impl RoomClassifier {
     /// [`Self::classify`] for a room whose shape is known: a corridor-shaped room
     /// ([`RoomShape::is_corridor`]) is a hallway whatever its objects. A corridor carries few
     /// objects of its own, and the ones seen along it include those of the rooms seen through
-    /// its doors (a room not yet closed off by the segmentation is part of the corridor): their
-    /// votes would call every floor's corridor its living room.
+    /// its doors: their votes would call every floor's corridor its living room.
     pub fn classify_room<'a>(
         &self,
         objects: impl IntoIterator<Item = &'a str>,
