@@ -314,6 +314,17 @@ impl Reasoner {
         room: &Room,
         affinity: &TypeDist,
     ) -> (f64, String) {
+        let (score, why, _) = self.room_type_score_and_types(scene, room, affinity);
+        (score, why)
+    }
+
+    /// [`Self::room_type_score`] and the room type distribution it came from.
+    fn room_type_score_and_types(
+        &self,
+        scene: &Scene,
+        room: &Room,
+        affinity: &TypeDist,
+    ) -> (f64, String, TypeDist) {
         let p = self.room_dist(scene, room, None);
         let score: f64 = p.iter().zip(affinity).map(|(a, b)| a * b).sum();
         let (ty, tp) = Self::best_type(&p);
@@ -323,7 +334,7 @@ impl Reasoner {
         } else {
             format!("likely a {ty} (p={tp:.2}) from {objects} objects")
         };
-        (score, why)
+        (score, why, p)
     }
 }
 
@@ -426,10 +437,11 @@ pub fn answer_text(
         .zip(reasoner.type_prior)
         .map(|(a, b)| a * b)
         .sum();
-    // How likely a room is a hallway, whose way on opens onto rooms not seen yet.
-    let hallway = |room: &Room| {
+    // How likely a room of type distribution `p` is a hallway, whose way on opens onto rooms
+    // not seen yet.
+    let hallway = |p: &TypeDist| {
         if cfg.hallway_frontiers_open {
-            reasoner.room_dist(scene, room, None)[HALLWAY]
+            p[HALLWAY]
         } else {
             0.0
         }
@@ -445,7 +457,7 @@ pub fn answer_text(
                     let (mut s, mut why) = reasoner.room_score(scene, room, &r.target, &affinity);
                     // A corridor still open is worth the rooms it leads to, as its frontiers are.
                     let beyond = if room.true_frontier {
-                        hallway(room) * unseen
+                        hallway(&reasoner.room_dist(scene, room, None)) * unseen
                     } else {
                         0.0
                     };
@@ -555,7 +567,8 @@ pub fn answer_text(
                     // target are not worth the detour).
                     _ => match scene.room_at(c.x_m, c.y_m) {
                         Some(room) => {
-                            let (s, why) = reasoner.room_type_score(scene, room, &affinity);
+                            let (s, why, types) =
+                                reasoner.room_type_score_and_types(scene, room, &affinity);
                             let f = if room.explored { 0.3 } else { 1.0 };
                             let own = s * f;
                             if c.flags & candidate_flag::INNER_FRONTIER != 0 {
@@ -583,7 +596,7 @@ pub fn answer_text(
                                 }
                             } else {
                                 let base = (cfg.frontier_opening_share as f64).clamp(0.0, 1.0);
-                                let hall = hallway(room);
+                                let hall = hallway(&types);
                                 let opening = (base + (1.0 - base) * hall) * unseen;
                                 if opening > own {
                                     (
